@@ -1,0 +1,222 @@
+"""What must be proved: the conditions of Theorem 4 as polynomial positivity on basic
+semialgebraic sets. Plain data; nothing here knows about a solver.
+
+A `Condition` says  p(x) ≥ 0  for all x with  g_k(x) ≥ 0,  h_l(x) = 0  (and the circle ideal
+of the angle coordinates). p and the g_k may hold decision variables linearly (a Lyapunov
+candidate with unknown coefficients); the S-procedure that proves it is chosen in `sos`.
+
+Conditions produced (paper numbering):
+  positivity    V − ε‖x‖² ≥ 0 on A                                   (30), (33)
+  continuous    −∇Vᵀ[q̇; H⁻¹(Bu − C)] ≥ 0 on A, i.e. (9) or (35) with u
+  contact i     −∂V/∂v H⁻¹(J_iᵀ + J_f,iᵀ λ_T,i) ≥ 0 on D_i           (19) on (20)–(25)
+  boundary      V − 1 ≥ 0 on A ∩ {g_O = 1}                            (33)
+  inner         1 − V ≥ 0 on A ∩ G_I (INITIALIZE of Algorithm 1), or
+                g_I − 1 ≥ 0 on A ∖ Ω₁                                 (33)
+  unsafe j      V − 1 ≥ 0 on A ∩ X_u,j                                (34)
+
+Friction enters (19) affinely in λ_T, so for a planar contact the default `friction="edges"`
+imposes (19) at the two cone edges λ_T = ∓μ, each on its slip-sign half (J_f v ≥ 0 resp. ≤ 0):
+exactly equivalent to (20)–(25) with one fewer indeterminate and no equality (24).
+`friction="indeterminate"` keeps λ_T as the paper writes it; 3D contacts always do (26)–(29).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.symbolic import Polynomial, Variable
+
+from .model import ContactSystem
+from .poly import CircleIdeal
+
+__all__ = ["Condition", "lyapunov_conditions", "boundary_condition", "inner_condition",
+           "inner_containment_condition", "unsafe_condition", "quadratic_form",
+           "FRICTION_MODES"]
+
+FRICTION_MODES = ("edges", "indeterminate")
+
+
+@dataclass(frozen=True, eq=False)
+class Condition:
+    """p ≥ 0 on {g_k ≥ 0} ∩ {h_l = 0} (modulo the circle ideal)."""
+    name: str
+    kind: str
+    p: Polynomial
+    inequalities: tuple = ()          # tuple[Polynomial]
+    equalities: tuple = ()            # tuple[Polynomial]
+    indeterminates: tuple = ()        # tuple[Variable]: x plus any λ_T
+    ideal: CircleIdeal = field(default_factory=CircleIdeal)
+    labels: tuple = ()                # readable names of the inequalities
+    eq_labels: tuple = ()
+    equation: str = ""                # the paper's equation numbers
+
+    def __repr__(self):
+        return (f"Condition({self.name!r}, deg p={self.p.TotalDegree()}, "
+                f"{len(self.inequalities)} inequalities, {len(self.equalities)} equalities)")
+
+    def with_inequality(self, g: Polynomial, label: str) -> "Condition":
+        return Condition(self.name, self.kind, self.p, self.inequalities + (g,),
+                         self.equalities, self.indeterminates, self.ideal,
+                         self.labels + (label,), self.eq_labels, self.equation)
+
+
+def quadratic_form(G, x) -> Polynomial:
+    """xᵀ G x as a Polynomial (G numeric or of decision variables)."""
+    G = np.asarray(G, dtype=object)
+    n = len(x)
+    total = Polynomial(0.0)
+    for i in range(n):
+        for j in range(n):
+            if isinstance(G[i, j], (int, float, np.floating)) and G[i, j] == 0:
+                continue
+            total += Polynomial(G[i, j] * x[i] * x[j], list(x))
+    return total
+
+
+def _dot(a, b) -> Polynomial:
+    return sum((ai * bi for ai, bi in zip(a, b)), Polynomial(0.0))
+
+
+def _admissible(system: ContactSystem, skip: int | None = None):
+    pm = system.poly
+    gs, labels = [], []
+    for j, (phi, name) in enumerate(zip(pm.phi, system.contact_names)):
+        if j != skip:
+            gs.append(phi)
+            labels.append(f"φ({name}) ≥ 0")
+    return gs, labels
+
+
+def _region(region):
+    """(g's, labels) for G_O = {g_O ≤ 1}: 1 − g_O ≥ 0; nothing for a global analysis."""
+    if region is None:
+        return [], []
+    return [1 - region], ["g_O ≤ 1"]
+
+
+def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynomial = None,
+                        controller=None, eps: float = 1e-3, positivity: str | None = "local",
+                        friction: str = "edges") -> list[Condition]:
+    """Theorem 4's conditions for V on A (or A ∩ G_O when `region` = g_O is given).
+
+    controller: closed-loop input u(x), a sequence of Polynomials in x (35); None for u = 0.
+    positivity: "local": V − ε‖x‖² ≥ 0 (on a bounded G_O); "global": V·(1 + ‖x‖²) − ε‖x‖² ≥ 0,
+        i.e. V ≥ α(‖x‖) with the class-K α(r) = ε r²/(1 + r²), which a linear potential
+        (m g z) satisfies on A; None for safety (34), where V need not be positive.
+    """
+    if friction not in FRICTION_MODES:
+        raise ValueError(f"friction must be one of {FRICTION_MODES}, got {friction!r}")
+    pm = system.poly
+    x = list(pm.x)
+    n = system.n
+    ideal = pm.ideal
+    reduce = ideal.reduce
+    g_reg, l_reg = _region(region)
+    g_adm, l_adm = _admissible(system)
+    dVdv = [V.Differentiate(vj) for vj in pm.velocities]
+    out = []
+
+    if positivity not in ("local", "global", None):
+        raise ValueError(f"positivity must be 'local', 'global' or None, got {positivity!r}")
+    if positivity:
+        norm2 = sum((Polynomial(xi * xi) for xi in x), Polynomial(0.0))
+        lower = V - eps * norm2 if positivity == "local" else V * (1 + norm2) - eps * norm2
+        out.append(Condition("V positive", "positivity", reduce(lower),
+                             tuple(g_adm + g_reg), (), tuple(x), ideal,
+                             tuple(l_adm + l_reg), (), "(30)"))
+
+    # continuous evolution (9)/(35): −[∂V/∂pos · q̇ · det H + ∂V/∂v · adj(H)(Bu − C)] ≥ 0
+    force = [-c for c in pm.C]
+    if controller is not None:
+        u = list(controller)
+        if len(u) != pm.B.shape[1]:
+            raise ValueError(f"controller has {len(u)} entries, B has {pm.B.shape[1]} columns")
+        force = [f + _dot(pm.B[i], u) for i, f in enumerate(force)]
+    vdot_num = pm.Hinv_times(force)
+    pos_part = sum((V.Differentiate(xv) * pm.qdot[xv.get_id()] for xv in pm.positions),
+                   Polynomial(0.0))
+    pdot = reduce(-(pos_part * pm.detH + _dot(dVdv, vdot_num)))
+    out.append(Condition("continuous dynamics", "continuous", pdot, tuple(g_adm + g_reg), (),
+                         tuple(x), ideal, tuple(l_adm + l_reg), (),
+                         "(35)" if controller is not None else "(9)"))
+
+    # impacts and contact forces (19)–(25), one contact at a time (Theorem 4)
+    v = [Polynomial(vj) for vj in pm.velocities]
+    for i, (c, name) in enumerate(zip(system.contacts, system.contact_names)):
+        Jv = _dot(pm.J[i], v)
+        Jfv = [_dot(row, v) for row in pm.J_f[i]]
+        g_other, l_other = _admissible(system, skip=i)
+        common_g = [-1 * Jv] + g_other + g_reg
+        common_l = [f"J v ≤ 0 at {name}"] + l_other + l_reg
+
+        def contact_p(lam_T):
+            gen = [pm.J[i][k] + sum((pm.J_f[i][d, k] * lam_T[d] for d in range(len(lam_T))),
+                                    Polynomial(0.0)) for k in range(n)]
+            return reduce(-1 * _dot(dVdv, pm.Hinv_times(gen)))
+
+        if c.dim == 0:
+            out.append(Condition(f"impact at {name}", "contact", contact_p([]),
+                                 tuple(common_g), (pm.phi[i],), tuple(x), ideal,
+                                 tuple(common_l), (f"φ({name}) = 0",), "(19)–(21), (25)"))
+        elif c.dim == 1 and friction == "edges":
+            for lam, slip in ((-c.mu, +1), (c.mu, -1)):
+                sign = "+" if slip > 0 else "−"
+                out.append(Condition(
+                    f"impact at {name}, slip {sign}", "contact", contact_p([Polynomial(lam)]),
+                    tuple(common_g + [slip * Jfv[0]]), (pm.phi[i],), tuple(x), ideal,
+                    tuple(common_l + [f"J_f v {'≥' if slip > 0 else '≤'} 0 at {name}"]),
+                    (f"φ({name}) = 0",), "(19)–(25), λ_T at a cone edge"))
+        else:
+            lam = [Variable(f"lamT_{name}_{d}") for d in range(c.dim)]
+            L = [Polynomial(li) for li in lam]
+            cone = c.mu ** 2 - _dot(L, L)
+            g = common_g + [-1 * Jfv[d] * L[d] for d in range(c.dim)] + [cone]
+            lab = common_l + [f"(J_f v)_{d} λ_T,{d} ≤ 0" for d in range(c.dim)] + ["‖λ_T‖ ≤ μ"]
+            h = [pm.phi[i]] + [cone * Jfv[d] for d in range(c.dim)]
+            hl = [f"φ({name}) = 0"] + [f"(μ² − ‖λ_T‖²)(J_f v)_{d} = 0" for d in range(c.dim)]
+            if c.dim == 2:
+                h.append(L[0] * Jfv[1] - L[1] * Jfv[0])
+                hl.append("λ_T ∥ −J_f v")
+            out.append(Condition(f"impact at {name}", "contact", contact_p(L), tuple(g),
+                                 tuple(h), tuple(x) + tuple(lam), ideal, tuple(lab),
+                                 tuple(hl), "(19)–(25)" if c.dim == 1 else "(19)–(21), (25)–(29)"))
+    return out
+
+
+def boundary_condition(system: ContactSystem, V: Polynomial, g_O: Polynomial) -> Condition:
+    """V ≥ 1 on A ∩ {g_O = 1} (33): the component of Ω₁ ∩ A at the rest stays inside G_O."""
+    pm = system.poly
+    g, l = _admissible(system)
+    return Condition("V ≥ 1 on ∂G_O", "boundary", pm.ideal.reduce(V - 1), tuple(g),
+                     (pm.ideal.reduce(g_O - 1),), tuple(pm.x), pm.ideal, tuple(l),
+                     ("g_O = 1",), "(33)")
+
+
+def inner_condition(system: ContactSystem, V: Polynomial, g_I: Polynomial) -> Condition:
+    """V ≤ 1 on A ∩ G_I, G_I = {g_I ≤ 1} (Algorithm 1, INITIALIZE; bisection on ρ)."""
+    pm = system.poly
+    g, l = _admissible(system)
+    return Condition("V ≤ 1 on G_I", "inner", pm.ideal.reduce(1 - V),
+                     tuple(g + [pm.ideal.reduce(1 - g_I)]), (), tuple(pm.x), pm.ideal,
+                     tuple(l + ["g_I ≤ 1"]), (), "Alg. 1")
+
+
+def inner_containment_condition(system: ContactSystem, V: Polynomial,
+                                g_I: Polynomial) -> Condition:
+    """g_I ≥ 1 on A ∖ Ω₁ (33); the inequality V − 1 ≥ 0 needs a fixed multiplier or a fixed V."""
+    pm = system.poly
+    g, l = _admissible(system)
+    return Condition("g_I ≥ 1 outside Ω₁", "inner", pm.ideal.reduce(g_I - 1),
+                     tuple(g + [pm.ideal.reduce(V - 1)]), (), tuple(pm.x), pm.ideal,
+                     tuple(l + ["V ≥ 1"]), (), "(33)")
+
+
+def unsafe_condition(system: ContactSystem, V: Polynomial, unsafe, name: str) -> Condition:
+    """V ≥ 1 on A ∩ X_u with X_u = {u_k ≥ 0} (34)."""
+    pm = system.poly
+    g, l = _admissible(system)
+    u = [pm.ideal.reduce(p) for p in unsafe]
+    return Condition(f"V ≥ 1 on unsafe set {name}", "unsafe", pm.ideal.reduce(V - 1),
+                     tuple(g + u), (), tuple(pm.x), pm.ideal,
+                     tuple(l + [f"{name}[{k}] ≥ 0" for k in range(len(u))]), (), "(34)")

@@ -1,0 +1,422 @@
+"""How conditions are proved: the S-procedure, monomial bases, compilation to an SDP.
+
+| certificate | identity proved (modulo the circle ideal I)                    | paper      |
+|-------------|-----------------------------------------------------------------|------------|
+| `Putinar`   | p = σ₀ + Σ_k σ_k g_k + Σ_l τ_l h_l,  σ SOS, τ free               | App. C     |
+
+Structure exploited (each can be switched off for benchmarks, see `CompileOptions`):
+- exact reduction modulo s² + w² − 2w: quotient-ring bases, no equality multipliers;
+- elimination of an equality that is linear in a translational variable (φ_i = 0 on a
+  flat ground gives z = l cos(θ ± α)): that variable leaves the condition;
+- monomials forced to vanish at the rest: when p(0) = 0 and the rest satisfies the set's
+  constraints, σ₀(0) = 0 and σ_k(0) g_k(0) = 0, so constants leave those bases;
+- multiplier degrees no higher than the degree balance needs.
+
+`compile_problem` returns a `CompiledProgram` whose `size` can be read before solving;
+`CompiledProgram.solve` returns an immutable `Solution`."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.solvers import MathematicalProgram
+from pydrake.symbolic import Expression, Monomial, MonomialBasis, Polynomial, Variable, Variables
+
+from ..conditions import Condition
+from ..poly import as_expression, is_constant
+from ..poly import substitute
+from .solvers import Status, run_solver
+
+__all__ = ["Putinar", "CompileOptions", "SOSProblem", "CompiledProgram", "ProgramSize",
+           "Solution", "compile_problem"]
+
+
+@dataclass(frozen=True)
+class Putinar:
+    """p = σ₀ + Σ σ_k g_k + Σ τ_l h_l (mod I) with σ SOS and τ free polynomials.
+
+    degree:  even total degree of the identity (None: the smallest that covers p, g, h).
+    fixed:   ((k, polynomial), ...) — multipliers of inequality k held fixed (alternation);
+             the inequality may then hold decision variables (e.g. V − 1)."""
+    degree: int | None = None
+    fixed: tuple = ()
+
+    def fixed_multiplier(self, k: int):
+        for idx, poly in self.fixed:
+            if idx == k:
+                return poly
+        return None
+
+
+@dataclass(frozen=True)
+class CompileOptions:
+    eliminate: bool = True        # substitute equalities linear in a translational variable
+    quotient: bool = True         # reduce modulo the circle ideal (else free multipliers)
+    drop_forced: bool = True      # drop monomials forced to vanish at the rest
+    degree_bump: int = 0          # raise every certificate degree by this (even) amount
+
+
+@dataclass
+class SOSProblem:
+    """Conditions plus the decision variables they share (V's coefficients, G_I, ...).
+
+    psd:        symmetric matrices of decision variables that must be PSD (G_I, G_O).
+    equalities: affine Expressions that must vanish.
+    cost:       affine Expression to minimise (None: feasibility).
+    bounds:     ((Variable, lo, hi), ...)."""
+    conditions: list
+    decision_variables: list = field(default_factory=list)
+    certificates: dict = field(default_factory=dict)
+    psd: list = field(default_factory=list)
+    equalities: list = field(default_factory=list)
+    cost: object = None
+    bounds: list = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class ProgramSize:
+    psd_blocks: tuple          # sizes of every PSD (Gram) block, largest first
+    decision_variables: int
+    equality_rows: int
+
+    @property
+    def largest_block(self) -> int:
+        return self.psd_blocks[0] if self.psd_blocks else 0
+
+    def __str__(self):
+        return (f"{len(self.psd_blocks)} PSD blocks (largest {self.largest_block}), "
+                f"{self.decision_variables} variables, {self.equality_rows} equality rows")
+
+    def as_dict(self) -> dict:
+        return {"psd_blocks": list(self.psd_blocks), "largest_block": self.largest_block,
+                "decision_variables": self.decision_variables,
+                "equality_rows": self.equality_rows}
+
+
+@dataclass
+class Multiplier:
+    label: str
+    g: Polynomial                 # the constraint it multiplies (after presolve)
+    basis: tuple = ()             # Gram basis (SOS) or coefficient basis (free)
+    gram: object = None           # matrix of Variables (SOS) / vector of Variables (free)
+    fixed: Polynomial = None      # a fixed multiplier (alternation)
+    free: bool = False
+
+
+@dataclass
+class CertificateRecord:
+    """Every piece of one condition's certificate, kept by name for diagnostics."""
+    condition: Condition          # after presolve
+    original: Condition
+    sigma0: Multiplier = None
+    multipliers: list = field(default_factory=list)
+    eliminated: tuple = ()        # ((Variable, Polynomial), ...)
+    trivial: str = ""             # why no certificate is needed ("" otherwise)
+
+    @property
+    def name(self) -> str:
+        return self.original.name
+
+    def multiplier(self, label: str) -> Multiplier:
+        for m in self.multipliers:
+            if m.label == label:
+                return m
+        raise KeyError(f"condition {self.name!r} has no multiplier {label!r}; "
+                       f"it has {[m.label for m in self.multipliers]}")
+
+
+def _is_zero(e) -> bool:
+    e = as_expression(e)
+    return is_constant(e) and e.Evaluate() == 0.0
+
+
+def _constant_term(p: Polynomial):
+    return p.monomial_to_coefficient_map().get(Monomial(), as_expression(0.0))
+
+
+def _numeric_constant(p: Polynomial):
+    """p's value if p is a numeric constant, else None."""
+    if p.TotalDegree() > 0:
+        return None
+    c = _constant_term(p)
+    return c.Evaluate() if is_constant(c) else None
+
+
+def _variable_ids(p: Polynomial) -> set:
+    """Ids of the indeterminates that occur in p's monomials with a nonzero coefficient."""
+    return {v.get_id() for m, c in p.monomial_to_coefficient_map().items() if not _is_zero(c)
+            for v in m.GetVariables()}
+
+
+def _linear_elimination(h: Polynomial, candidates: dict):
+    """If h = a·y + r with a a nonzero constant and y ∉ r, return (y, −r/a)."""
+    for mono, coeff in h.monomial_to_coefficient_map().items():
+        powers = mono.get_powers()
+        if mono.total_degree() != 1 or not is_constant(coeff):
+            continue
+        (y, _), = powers.items()
+        if y.get_id() not in candidates:
+            continue
+        a = coeff.Evaluate()
+        rest = h - Polynomial({mono: coeff})
+        if a != 0 and y.get_id() not in _variable_ids(rest):
+            return y, (-1.0 / a) * rest
+    return None
+
+
+def presolve(cond: Condition, options: CompileOptions):
+    """Eliminate linear equalities; drop constant inequalities. Returns (condition,
+    eliminated pairs, trivial-reason)."""
+    ideal = cond.ideal if options.quotient else None
+    reduce = ideal.reduce if ideal else (lambda p: p)
+    p, gs, hs = cond.p, list(cond.inequalities), list(cond.equalities)
+    labels, eq_labels = list(cond.labels), list(cond.eq_labels)
+    angle_ids = {v.get_id() for pair in cond.ideal.pairs for v in pair}
+    candidates = {v.get_id(): v for v in cond.indeterminates if v.get_id() not in angle_ids}
+    eliminated = []
+    if options.eliminate:
+        changed = True
+        while changed:
+            changed = False
+            for l, h in enumerate(hs):
+                hit = _linear_elimination(h, candidates)
+                if hit is None:
+                    continue
+                y, val = hit
+                sub = [(y, val)]
+                p = reduce(substitute(p, sub))
+                gs = [reduce(substitute(g, sub)) for g in gs]
+                hs = [reduce(substitute(h2, sub)) for j, h2 in enumerate(hs) if j != l]
+                eq_labels = [e for j, e in enumerate(eq_labels) if j != l]
+                eliminated.append((y, val))
+                del candidates[y.get_id()]
+                changed = True
+                break
+    keep_g, keep_l = [], []
+    for g, lab in zip(gs, labels):
+        c = _numeric_constant(g)
+        if c is None:
+            keep_g.append(g)
+            keep_l.append(lab)
+        elif c < 0:
+            return None, tuple(eliminated), f"the set is empty ({lab} is {c} < 0)"
+    keep_h, keep_hl = [], []
+    for h, lab in zip(hs, eq_labels):
+        c = _numeric_constant(h)
+        if c is None:
+            keep_h.append(h)
+            keep_hl.append(lab)
+        elif abs(c) > 0:
+            return None, tuple(eliminated), f"the set is empty ({lab} is {c} ≠ 0)"
+    if not ideal and cond.ideal:
+        for gen in cond.ideal.generators():
+            keep_h.append(gen)
+            keep_hl.append("s² + c² = 1")
+    reason = ""
+    if all(_is_zero(c) for c in p.monomial_to_coefficient_map().values()):
+        reason = "p is identically zero"
+    elif _numeric_constant(p) is not None and _numeric_constant(p) >= 0:
+        reason = "p is a nonnegative constant"
+    out = Condition(cond.name, cond.kind, p, tuple(keep_g), tuple(keep_h),
+                    cond.indeterminates, cond.ideal if ideal else type(cond.ideal)(),
+                    tuple(keep_l), tuple(keep_hl), cond.equation)
+    return out, tuple(eliminated), reason
+
+
+def _indeterminates_in(cond: Condition, polys) -> list:
+    present = set().union(*(_variable_ids(p) for p in polys))
+    return [x for x in cond.indeterminates if x.get_id() in present]
+
+
+def _basis(variables, degree, ideal, drop_constant):
+    if degree < 0 or not variables:
+        return (Monomial(),) if degree >= 0 and not drop_constant else ()
+    mons = [m for m in MonomialBasis(Variables(variables), degree)
+            if (not ideal or ideal.is_standard(m))]
+    if drop_constant:
+        mons = [m for m in mons if m.total_degree() > 0]
+    return tuple(sorted(mons, key=lambda m: (m.total_degree(), str(m))))
+
+
+def _value_at_rest(p: Polynomial, cond: Condition) -> float | None:
+    """p at x = 0 (any λ_T = 0) if numeric there."""
+    c = _constant_term(p)
+    return c.Evaluate() if is_constant(c) else None
+
+
+class CompiledProgram:
+    """A MathematicalProgram with every certificate recorded; inspect `size` first."""
+
+    def __init__(self, problem: SOSProblem, options: CompileOptions):
+        t0 = time.perf_counter()
+        self.problem = problem
+        self.options = options
+        prog = MathematicalProgram()
+        self.prog = prog
+        if problem.decision_variables:
+            prog.AddDecisionVariables(np.array(problem.decision_variables, dtype=object))
+        self.records: list[CertificateRecord] = []
+        self._blocks: list[int] = []
+        self._eq_rows = 0
+        indets = {}
+        for cond in problem.conditions:
+            for x in cond.indeterminates:
+                indets[x.get_id()] = x
+        prog.AddIndeterminates(np.array(list(indets.values()), dtype=object))
+        for cond in problem.conditions:
+            self.records.append(self._add_condition(cond, problem.certificates.get(cond.name,
+                                                                                 Putinar())))
+        for M in problem.psd:
+            M = np.asarray(M, dtype=object)
+            prog.AddPositiveSemidefiniteConstraint(M)
+            self._blocks.append(M.shape[0])
+        if problem.equalities:
+            eqs = np.array(problem.equalities, dtype=object)
+            prog.AddLinearEqualityConstraint(eqs, np.zeros(len(eqs)))
+            self._eq_rows += len(eqs)
+        for var, lo, hi in problem.bounds:
+            prog.AddBoundingBoxConstraint(lo, hi, var)
+        if problem.cost is not None:
+            prog.AddLinearCost(as_expression(problem.cost))
+        self.build_seconds = time.perf_counter() - t0
+
+    @property
+    def size(self) -> ProgramSize:
+        return ProgramSize(tuple(sorted(self._blocks, reverse=True)), self.prog.num_vars(),
+                           self._eq_rows)
+
+    def _new_sos(self, basis):
+        prog = self.prog
+        N = len(basis)
+        if N == 1:
+            q = prog.NewContinuousVariables(1, "q")[0]
+            prog.AddBoundingBoxConstraint(0, np.inf, q)
+            Q = np.array([[q]], dtype=object)
+        else:
+            Q = prog.NewSymmetricContinuousVariables(N, "Q")
+            prog.AddPositiveSemidefiniteConstraint(Q)
+        self._blocks.append(N)
+        poly = Polynomial()
+        for a in range(N):
+            poly += Polynomial({basis[a] * basis[a]: as_expression(Q[a, a])})
+            for b in range(a + 1, N):
+                poly += Polynomial({basis[a] * basis[b]: 2 * Q[a, b]})
+        return poly, Q
+
+    def _add_condition(self, cond: Condition, cert: Putinar) -> CertificateRecord:
+        opts = self.options
+        pre, eliminated, trivial = presolve(cond, opts)
+        rec = CertificateRecord(pre if pre is not None else cond, cond, eliminated=eliminated,
+                                trivial=trivial)
+        if pre is None or trivial:
+            if pre is None:
+                rec.trivial = trivial
+            return rec
+        ideal = pre.ideal if (opts.quotient and pre.ideal) else None
+        reduce = ideal.reduce if ideal else (lambda p: p)
+        gs, hs = list(pre.inequalities), list(pre.equalities)
+        variables = _indeterminates_in(pre, [pre.p] + gs + hs)
+        deg = max([pre.p.TotalDegree()] + [g.TotalDegree() for g in gs]
+                  + [h.TotalDegree() for h in hs] + [0])
+        if cert.degree is not None:
+            deg = max(deg, cert.degree)
+        deg = deg + (deg % 2) + opts.degree_bump
+        # rest argument: p(0) = 0, g_k(0) ≥ 0, h_l(0) = 0 ⇒ σ₀(0) = 0 and σ_k(0) g_k(0) = 0
+        at_rest = opts.drop_forced and _value_at_rest(pre.p, pre) == 0.0
+        g0 = [_value_at_rest(g, pre) for g in gs]
+        h0 = [_value_at_rest(h, pre) for h in hs]
+        at_rest = at_rest and all(v is not None and v >= 0 for v in g0) and all(
+            v is not None and v == 0 for v in h0)
+        identity = pre.p
+        sigma0_basis = _basis(variables, deg // 2, ideal, drop_constant=at_rest)
+        for k, (g, lab) in enumerate(zip(gs, pre.labels)):
+            fixed = cert.fixed_multiplier(k)
+            if fixed is not None:
+                rec.multipliers.append(Multiplier(lab, g, fixed=fixed))
+                identity = identity - fixed * g
+                continue
+            half = (deg - g.TotalDegree()) // 2
+            basis = _basis(variables, half, ideal, drop_constant=at_rest and g0[k] > 0)
+            if not basis:
+                continue
+            sigma, Q = self._new_sos(basis)
+            rec.multipliers.append(Multiplier(lab, g, basis, Q))
+            identity = identity - reduce(sigma * g)
+        for l, (h, lab) in enumerate(zip(hs, pre.eq_labels)):
+            d = deg - h.TotalDegree()
+            basis = _basis(variables, d, ideal, drop_constant=False)
+            coeffs = self.prog.NewContinuousVariables(len(basis), "tau")
+            tau = Polynomial({m: as_expression(c) for m, c in zip(basis, coeffs)})
+            rec.multipliers.append(Multiplier(lab, h, basis, coeffs, free=True))
+            identity = identity - reduce(tau * h)
+        if sigma0_basis:
+            sigma0, Q0 = self._new_sos(sigma0_basis)
+            rec.sigma0 = Multiplier("σ₀", Polynomial(1.0), sigma0_basis, Q0)
+            identity = identity - reduce(sigma0)
+        identity = reduce(identity)
+        rows = [c for c in identity.monomial_to_coefficient_map().values() if not _is_zero(c)]
+        if rows:
+            self.prog.AddLinearEqualityConstraint(np.array(rows, dtype=object),
+                                                  np.zeros(len(rows)))
+            self._eq_rows += len(rows)
+        return rec
+
+    def solve(self, solver: str = "clarabel", options: dict | None = None,
+              isolate: bool | None = None) -> "Solution":
+        status, raw, x, cost, seconds = run_solver(self.prog, solver, options, isolate)
+        return Solution(self, status, raw, solver.lower(), self.build_seconds, seconds, x, cost)
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """A solver's answer to a CompiledProgram: status, timings and values. Immutable;
+    nothing is written back into the program or the model."""
+    program: CompiledProgram
+    status: Status
+    raw_status: str
+    solver: str
+    build_seconds: float
+    solve_seconds: float
+    x: np.ndarray | None
+    cost: float
+
+    @property
+    def has_values(self) -> bool:
+        return self.x is not None and np.all(np.isfinite(self.x))
+
+    def env(self) -> dict:
+        if not self.has_values:
+            raise ValueError(f"no solution values (status {self.status.value}: "
+                             f"{self.raw_status})")
+        cache = self.__dict__.get("_env")
+        if cache is None:
+            cache = dict(zip(self.program.prog.decision_variables(), self.x))
+            object.__setattr__(self, "_env", cache)
+        return cache
+
+    def value(self, e) -> float:
+        return as_expression(e).Evaluate(self.env())
+
+    def values(self, arr) -> np.ndarray:
+        env = self.env()
+        arr = np.asarray(arr, dtype=object)
+        return np.vectorize(lambda e: as_expression(e).Evaluate(env), otypes=[float])(arr)
+
+    def polynomial(self, p: Polynomial) -> Polynomial:
+        """p with every decision variable replaced by its value (numeric coefficients)."""
+        env = self.env()
+        return Polynomial({m: as_expression(c.Evaluate(env))
+                           for m, c in p.monomial_to_coefficient_map().items()})
+
+    @property
+    def stats(self) -> dict:
+        return {"solver": self.solver, "status": self.status.value, "raw": self.raw_status,
+                "build_seconds": self.build_seconds, "solve_seconds": self.solve_seconds,
+                **self.program.size.as_dict()}
+
+
+def compile_problem(problem: SOSProblem, options: CompileOptions | None = None
+                    ) -> CompiledProgram:
+    return CompiledProgram(problem, options or CompileOptions())

@@ -1,0 +1,151 @@
+"""The one module that talks to SDP solvers (through Drake's MathematicalProgram).
+
+A solve returns a `Status` read from the solver's own report, not Drake's `is_success()`
+(which is true for SCS "solved inaccurate" and Clarabel "AlmostSolved"). Solvers that can
+abort the process (CSDP) run in a forked child, so a crash becomes `Status.CRASHED`."""
+
+from __future__ import annotations
+
+import enum
+import multiprocessing as mp
+import os
+import time
+import traceback
+
+import numpy as np
+from pydrake.solvers import (
+    ClarabelSolver, CsdpSolver, MosekSolver, ScsSolver, SolverOptions, CommonSolverOption,
+)
+
+from ..errors import SolverError
+
+__all__ = ["Status", "SOLVERS", "available_solvers", "run_solver"]
+
+
+class Status(enum.Enum):
+    SOLVED = "solved"
+    INACCURATE = "inaccurate"            # solver's "almost solved" / "solved inaccurate"
+    INFEASIBLE = "infeasible"            # primal infeasible: no certificate of this form
+    DUAL_INFEASIBLE = "dual infeasible"
+    NUMERICAL_ERROR = "numerical error"  # common near the feasibility boundary
+    ITERATION_LIMIT = "iteration limit"
+    CRASHED = "crashed"                  # the solver process died
+    INTERRUPTED = "interrupted"
+    UNKNOWN = "unknown"
+
+    @property
+    def ok(self) -> bool:
+        return self is Status.SOLVED
+
+
+SOLVERS = {"clarabel": ClarabelSolver, "csdp": CsdpSolver, "scs": ScsSolver,
+           "mosek": MosekSolver}
+
+
+def available_solvers() -> list[str]:
+    return [name for name, cls in SOLVERS.items() if cls().available() and cls().enabled()]
+
+
+def _solver(name: str):
+    key = str(name).lower()
+    if key not in SOLVERS:
+        raise SolverError(f"unknown solver {name!r}; available here: {available_solvers()} "
+                          f"(known: {list(SOLVERS)})")
+    s = SOLVERS[key]()
+    if not (s.available() and s.enabled()):
+        why = "needs a licence (MOSEKLM_LICENSE_FILE)" if key == "mosek" else "not built"
+        raise SolverError(f"solver {name!r} is not usable here ({why}); available: "
+                          f"{available_solvers()}")
+    return s
+
+
+def _status(name: str, result) -> tuple[Status, str]:
+    details = result.get_solver_details()
+    if name == "clarabel":
+        raw = str(details.status)
+        table = {"Solved": Status.SOLVED, "AlmostSolved": Status.INACCURATE,
+                 "PrimalInfeasible": Status.INFEASIBLE,
+                 "AlmostPrimalInfeasible": Status.INFEASIBLE,
+                 "DualInfeasible": Status.DUAL_INFEASIBLE,
+                 "AlmostDualInfeasible": Status.DUAL_INFEASIBLE,
+                 "MaxIterations": Status.ITERATION_LIMIT, "MaxTime": Status.ITERATION_LIMIT,
+                 "NumericalError": Status.NUMERICAL_ERROR,
+                 "InsufficientProgress": Status.NUMERICAL_ERROR}
+        return table.get(raw, Status.UNKNOWN), raw
+    if name == "scs":
+        code = int(details.scs_status)
+        table = {1: Status.SOLVED, 2: Status.INACCURATE, -2: Status.INFEASIBLE,
+                 -1: Status.DUAL_INFEASIBLE, -6: Status.INFEASIBLE, -7: Status.DUAL_INFEASIBLE,
+                 -3: Status.UNKNOWN, -4: Status.NUMERICAL_ERROR, -5: Status.INTERRUPTED,
+                 0: Status.UNKNOWN, 3: Status.ITERATION_LIMIT}
+        return table.get(code, Status.UNKNOWN), f"scs_status {code}"
+    if name == "csdp":
+        code = int(details.return_code)
+        table = {0: Status.SOLVED, 1: Status.INFEASIBLE, 2: Status.DUAL_INFEASIBLE,
+                 3: Status.INACCURATE, 4: Status.ITERATION_LIMIT}
+        return table.get(code, Status.NUMERICAL_ERROR), f"csdp return code {code}"
+    if name == "mosek":
+        raw = str(result.get_solution_result())
+        sol = int(details.solution_status)
+        # MSK_SOL_STA_OPTIMAL = 1, PRIM_INFEAS_CER = 3, DUAL_INFEAS_CER = 4
+        table = {1: Status.SOLVED, 3: Status.INFEASIBLE, 4: Status.DUAL_INFEASIBLE}
+        return table.get(sol, Status.UNKNOWN), f"{raw}, solution status {sol}"
+    return Status.UNKNOWN, str(result.get_solution_result())
+
+
+def _solve_here(prog, name, options):
+    solver = _solver(name)
+    opts = SolverOptions()
+    for key, val in (options or {}).items():
+        opts.SetOption(solver.solver_id(), key, val)
+    t = time.perf_counter()
+    result = solver.Solve(prog, None, opts)
+    seconds = time.perf_counter() - t
+    status, raw = _status(name, result)
+    x = result.GetSolution(prog.decision_variables()) if status not in (
+        Status.CRASHED,) else None
+    cost = result.get_optimal_cost()
+    return status, raw, np.asarray(x, dtype=float), float(cost), seconds
+
+
+def _child(conn, prog, name, options):
+    try:
+        conn.send(("ok", _solve_here(prog, name, options)))
+    except BaseException as exc:  # the parent reports it; nothing may escape a fork
+        conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
+    finally:
+        conn.close()
+        os._exit(0)
+
+
+ISOLATED_BY_DEFAULT = {"csdp"}
+
+
+def run_solver(prog, name: str = "clarabel", options: dict | None = None,
+               isolate: bool | None = None):
+    """Solve `prog`; returns (Status, raw status, solution vector, cost, seconds).
+
+    isolate: run in a forked child so that a solver abort cannot take the caller down
+    (default: on for CSDP)."""
+    _solver(name)  # validate the name before forking
+    name = name.lower()
+    if isolate is None:
+        isolate = name in ISOLATED_BY_DEFAULT
+    if not isolate:
+        return _solve_here(prog, name, options)
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    t = time.perf_counter()
+    proc = ctx.Process(target=_child, args=(child, prog, name, options))
+    proc.start()
+    child.close()
+    try:
+        kind, payload = parent.recv()
+    except EOFError:
+        proc.join()
+        return (Status.CRASHED, f"solver process died (exit code {proc.exitcode})", None,
+                float("nan"), time.perf_counter() - t)
+    proc.join()
+    if kind == "error":
+        return Status.CRASHED, payload, None, float("nan"), time.perf_counter() - t
+    return payload
