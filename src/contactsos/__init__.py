@@ -1,0 +1,13 @@
+"""contactsos: sum-of-squares certificates for rigid bodies with impacts and friction.
+
+Posa, Tobenkin, Tedrake, "Stability Analysis and Control of Rigid-Body Systems with Impacts
+and Friction" (IEEE TAC 2016). Layers, data flowing one way:
+model → conditions → sos → analysis → validate / simulate / plot / cli."""
+from .errors import CertificateError, ContactSOSError, ModelError, SolverError
+from .model import Contact, ContactSystem, from_lagrangian
+from .analysis import Result, verify_global, verify_region
+from .sos import Status
+
+__all__ = ["Contact", "ContactSystem", "from_lagrangian", "verify_global", "verify_region", "Result",
+           "Status", "ModelError", "SolverError", "CertificateError", "ContactSOSError"]
+__version__ = "0.1.0"

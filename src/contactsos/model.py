@@ -97,10 +97,13 @@ class ContactSystem:
                  checked to be an equilibrium (see `check_equilibrium`).
     energy:      optional total energy expression (a natural Lyapunov candidate).
     parameters:  named physical parameters, recorded in certificates.
+    shapes:      default {"inner": ..., "outer": ...} shapes for regional analysis (§IV-B),
+                 expressions in q, v whose 1-sublevel sets are G_I (up to ρ) and G_O.
     """
 
     def __init__(self, q, v, H, C, contacts, *, B=None, u=None, angles=(), ignore=(),
-                 equilibrium=None, energy=None, name="system", parameters=None):
+                 equilibrium=None, energy=None, name="system", parameters=None,
+                 shapes=None):
         self.q = tuple(q)
         self.v = tuple(v)
         n = len(self.q)
@@ -137,6 +140,7 @@ class ContactSystem:
         self.energy = as_expression(energy) if energy is not None else None
         self.name = name
         self.parameters = dict(parameters or {})
+        self.shapes = dict(shapes or {})
         self.q0 = self._as_q_array(equilibrium if equilibrium is not None else np.zeros(n))
         self.J, self.J_f = self._jacobians()
         self.check_equilibrium()

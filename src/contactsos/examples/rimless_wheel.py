@@ -23,6 +23,22 @@ def rimless_wheel(m: float = 1.0, l: float = 1.0, I: float = 0.1, alpha: float =
     (θ = ±α, z = l) lies m g l (1 − cos α) above the rest."""
     x, z, th = Variable("x"), Variable("z"), Variable("theta")
     xd, zd, thd = Variable("xd"), Variable("zd"), Variable("thetad")
+    E_star = m * g * l * (1 - math.cos(alpha))        # single-support energy above rest
+    dz, sn, w = z - l * math.cos(alpha), sin(th), 1 - cos(th)
+    # G_O: an ellipsoid in (z̃, s, 1 − c, v) whose boundary passes through the single-support
+    # saddle (z̃, s, w) = (l(1 − cos α), l sin α, 1 − cos α)·(1/√3 of each half-axis²) and
+    # whose velocity half-axes exceed the kinetic-energy reach √(2E*/m), √(2E*/I) by ≈ 6 %:
+    # sampled, E ≥ 1.002 E* on ∂G_O ∩ A, so a scaled energy is feasible.
+    k = math.sqrt(3.0)
+    a = {"z": k * l * (1 - math.cos(alpha)), "s": k * l * math.sin(alpha),
+         "w": k * (1 - math.cos(alpha)), "v": 1.064 * math.sqrt(2 * E_star / m),
+         "w_th": 1.087 * math.sqrt(2 * E_star / I)}
+    outer = ((dz / a["z"]) ** 2 + (sn / a["s"]) ** 2 + (w / a["w"]) ** 2
+             + (xd ** 2 + zd ** 2) / a["v"] ** 2 + (thd / a["w_th"]) ** 2)
+    # inner shape: energy-matched half-axes (E = E* at each axis end; z̃ via m g z̃ = E*)
+    inner = ((dz / (l * (1 - math.cos(alpha)))) ** 2 + (sn / (l * math.sin(alpha))) ** 2
+             + (w / (1 - math.cos(alpha))) ** 2 + m * (xd ** 2 + zd ** 2) / (2 * E_star)
+             + I * thd ** 2 / (2 * E_star))
     feet = []
     for name, sign in (("foot_right", 1.0), ("foot_left", -1.0)):
         feet.append(Contact(phi=z - l * cos(th + sign * alpha),
@@ -32,5 +48,5 @@ def rimless_wheel(m: float = 1.0, l: float = 1.0, I: float = 0.1, alpha: float =
         C=[0, m * g, 0], contacts=feet, angles=[th], ignore=[x],
         equilibrium={x: 0.0, z: l * math.cos(alpha), th: 0.0},
         energy=0.5 * m * (xd ** 2 + zd ** 2) + 0.5 * I * thd ** 2 + m * g * z,
-        name="rimless_wheel",
+        name="rimless_wheel", shapes={"inner": inner, "outer": outer},
         parameters={"m": m, "l": l, "I": I, "alpha": alpha, "g": g, "mu": mu})

@@ -26,7 +26,8 @@ from pydrake.symbolic import Expression, Polynomial
 
 from ..poly import as_expression
 
-__all__ = ["ConditionCheck", "ProgramCheck", "check_solution", "project"]
+__all__ = ["ConditionCheck", "ProgramCheck", "check_solution", "project", "numeric_polynomial",
+           "gram_polynomial"]
 
 PSD_TOL = 1e-7
 RES_TOL = 1e-7
@@ -85,13 +86,13 @@ def project(prog, x: np.ndarray) -> np.ndarray:
     return x + d
 
 
-def _numeric(p: Polynomial, env) -> Polynomial:
+def numeric_polynomial(p: Polynomial, env) -> Polynomial:
     """env: {variable id: value}."""
     return Polynomial({m: as_expression(c.Evaluate({v: env[v.get_id()] for v in c.GetVariables()}))
                        for m, c in p.monomial_to_coefficient_map().items()})
 
 
-def _gram_poly(basis, Q) -> Polynomial:
+def gram_polynomial(basis, Q) -> Polynomial:
     out = Polynomial()
     N = len(basis)
     for a in range(N):
@@ -120,14 +121,14 @@ def check_record(rec, env, psd_tol=PSD_TOL, res_tol=RES_TOL) -> ConditionCheck:
     cond = rec.condition
     ideal = cond.ideal if cond.ideal else None
     reduce = ideal.reduce if ideal else (lambda p: p)
-    p = _numeric(cond.p, env)
+    p = numeric_polynomial(cond.p, env)
     scale = max([1.0] + [abs(c.Evaluate()) for c in p.monomial_to_coefficient_map().values()])
     identity = p
     min_mult = np.inf
     for m in rec.multipliers:
-        g = _numeric(m.g, env)
+        g = numeric_polynomial(m.g, env)
         if m.fixed is not None:
-            identity = identity - _numeric(m.fixed, env) * g
+            identity = identity - numeric_polynomial(m.fixed, env) * g
         elif m.free:
             coeffs = [env[c.get_id()] for c in m.gram]
             tau = Polynomial({b: as_expression(c) for b, c in zip(m.basis, coeffs)})
@@ -135,13 +136,13 @@ def check_record(rec, env, psd_tol=PSD_TOL, res_tol=RES_TOL) -> ConditionCheck:
         else:
             Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(m.gram)
             min_mult = min(min_mult, _min_eig(Q) / max(1.0, np.max(np.abs(Q))))
-            identity = identity - reduce(_gram_poly(m.basis, Q) * g)
+            identity = identity - reduce(gram_polynomial(m.basis, Q) * g)
     margin = np.inf
     Q0 = None
     if rec.sigma0 is not None:
         Q0 = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(rec.sigma0.gram)
         margin = _min_eig(Q0)
-        identity = identity - reduce(_gram_poly(rec.sigma0.basis, Q0))
+        identity = identity - reduce(gram_polynomial(rec.sigma0.basis, Q0))
     identity = reduce(identity)
     coeffs = {m: c.Evaluate() for m, c in identity.monomial_to_coefficient_map().items()}
     residual = max([0.0] + [abs(c) for c in coeffs.values()])

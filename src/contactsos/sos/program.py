@@ -56,6 +56,12 @@ class CompileOptions:
     quotient: bool = True         # reduce modulo the circle ideal (else free multipliers)
     drop_forced: bool = True      # drop monomials forced to vanish at the rest
     degree_bump: int = 0          # raise every certificate degree by this (even) amount
+    scale: tuple = ()             # ((variable id, d), ...): prove in x̂ with x = d·x̂, so
+                                  # G_O is about the unit ball (translations, velocities)
+    regularize: float = 0.0       # add regularize·Σ trace(Gram) to the cost (App. C): picks
+                                  # a small, well-centred certificate on degenerate faces
+    min_degree: int = 4           # a quadratic identity has only constant multipliers for
+                                  # linear φ_i, too weak near the rest's corner of A
 
 
 @dataclass
@@ -194,6 +200,12 @@ def presolve(cond: Condition, options: CompileOptions):
                 del candidates[y.get_id()]
                 changed = True
                 break
+    scale = [(v, Polynomial(d * v)) for vid, d in options.scale
+             for v in [candidates.get(vid)] if v is not None]
+    if scale:
+        p = substitute(p, scale)
+        gs = [substitute(g, scale) for g in gs]
+        hs = [substitute(h, scale) for h in hs]
     keep_g, keep_l = [], []
     for g, lab in zip(gs, labels):
         c = _numeric_constant(g)
@@ -259,6 +271,7 @@ class CompiledProgram:
             prog.AddDecisionVariables(np.array(problem.decision_variables, dtype=object))
         self.records: list[CertificateRecord] = []
         self._blocks: list[int] = []
+        self._grams: list = []
         self._eq_rows = 0
         indets = {}
         for cond in problem.conditions:
@@ -278,8 +291,12 @@ class CompiledProgram:
             self._eq_rows += len(eqs)
         for var, lo, hi in problem.bounds:
             prog.AddBoundingBoxConstraint(lo, hi, var)
-        if problem.cost is not None:
-            prog.AddLinearCost(as_expression(problem.cost))
+        cost = as_expression(problem.cost) if problem.cost is not None else None
+        if options.regularize:
+            trace = sum(Q[i, i] for Q in self._grams for i in range(Q.shape[0]))
+            cost = options.regularize * trace if cost is None else cost + options.regularize * trace
+        if cost is not None:
+            prog.AddLinearCost(cost)
         self.build_seconds = time.perf_counter() - t0
 
     @property
@@ -298,6 +315,7 @@ class CompiledProgram:
             Q = prog.NewSymmetricContinuousVariables(N, "Q")
             prog.AddPositiveSemidefiniteConstraint(Q)
         self._blocks.append(N)
+        self._grams.append(Q)
         poly = Polynomial()
         for a in range(N):
             poly += Polynomial({basis[a] * basis[a]: as_expression(Q[a, a])})
@@ -323,6 +341,8 @@ class CompiledProgram:
         if cert.degree is not None:
             deg = max(deg, cert.degree)
         deg = deg + (deg % 2) + opts.degree_bump
+        if gs and deg < opts.min_degree:
+            deg = opts.min_degree
         # rest argument: p(0) = 0, g_k(0) ≥ 0, h_l(0) = 0 ⇒ σ₀(0) = 0 and σ_k(0) g_k(0) = 0
         at_rest = opts.drop_forced and _value_at_rest(pre.p, pre) == 0.0
         g0 = [_value_at_rest(g, pre) for g in gs]

@@ -118,17 +118,19 @@ def _child(conn, prog, name, options):
         os._exit(0)
 
 
-ISOLATED_BY_DEFAULT = {"csdp"}
+ISOLATED_BY_DEFAULT = {"csdp", "clarabel", "scs", "mosek"}
 
 
 def run_solver(prog, name: str = "clarabel", options: dict | None = None,
                isolate: bool | None = None):
     """Solve `prog`; returns (Status, raw status, solution vector, cost, seconds).
 
-    isolate: run in a forked child so that a solver abort cannot take the caller down
-    (default: on for CSDP)."""
+    isolate: run in a forked child so that a solver abort (CSDP's exit, a segfault on a
+    degenerate program) cannot take the caller down; default on (≈ 10 ms a solve)."""
     _solver(name)  # validate the name before forking
     name = name.lower()
+    if prog.num_vars() == 0:  # nothing to decide (every condition was trivial)
+        return Status.SOLVED, "empty program: nothing to solve", np.zeros(0), 0.0, 0.0
     if isolate is None:
         isolate = name in ISOLATED_BY_DEFAULT
     if not isolate:

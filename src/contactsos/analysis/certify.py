@@ -1,0 +1,80 @@
+"""The gate every `verify_*` passes through: a result is *verified* only when
+
+1. the solver reported success (its own status, not Drake's `is_success()`),
+2. the projected certificate passes the Gram-margin / residual check (`sos.check`), and
+3. every condition holds on sampled admissible points (`sampling`).
+
+Otherwise the reason names the failing condition and by how much."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..sampling import SampleCheck, sample_condition
+from ..sos import ProgramCheck, Status, check_solution
+from ..sos.check import numeric_polynomial as _numeric, project
+from ..sos.program import Solution
+
+__all__ = ["Verdict", "certify", "numeric_solution_env"]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    verified: bool
+    reason: str
+    check: ProgramCheck | None
+    samples: tuple            # tuple[SampleCheck]
+
+    def report(self) -> list[dict]:
+        """One row per condition: margin, residual, worst sampled value, pass/fail."""
+        rows = {}
+        for c in (self.check.conditions if self.check else ()):
+            rows[c.name] = {"condition": c.name, "margin": c.margin,
+                            "multiplier_min_eig": c.multiplier_min_eig,
+                            "residual": c.residual, "strict": c.strict,
+                            "sos_passed": c.passed, "note": c.note}
+        for s in self.samples:
+            row = rows.setdefault(s.name, {"condition": s.name})
+            row.update({"samples": s.samples, "worst_sample": s.worst,
+                        "sample_passed": s.passed})
+            if s.note:
+                row["note"] = (row.get("note", "") + "; " + s.note).strip("; ")
+        return list(rows.values())
+
+
+def numeric_solution_env(solution: Solution) -> dict:
+    """{decision-variable id: value} after projection onto the equalities."""
+    prog = solution.program.prog
+    x = project(prog, solution.x)
+    return {v.get_id(): val for v, val in zip(prog.decision_variables(), x)}
+
+
+def certify(solution: Solution, n_samples: int = 20_000, half_widths=None,
+            seed: int = 0) -> Verdict:
+    """Apply the three tests above to a solved program."""
+    if solution.status is not Status.SOLVED:
+        return Verdict(False, f"solver {solution.solver} reported {solution.status.value} "
+                       f"({solution.raw_status}): not verified", None, ())
+    check = check_solution(solution)
+    env = numeric_solution_env(solution)
+    samples = []
+    for rec in solution.program.records:
+        cond = rec.condition
+        if rec.trivial.startswith("the set is empty"):
+            continue
+        samples.append(sample_condition(
+            rec.name, _numeric(cond.p, env), [_numeric(g, env) for g in cond.inequalities],
+            [_numeric(h, env) for h in cond.equalities], cond.indeterminates,
+            cond.ideal.pairs, n=n_samples, half_widths=half_widths, seed=seed))
+    bad_sos = check.failed()
+    bad_samples = [s for s in samples if not s.passed]
+    if bad_sos or bad_samples or not check.passed:
+        parts = [f"{c.name}: {c.note}" for c in bad_sos]
+        parts += [f"{s.name}: {s.note} (x = {np.round(s.worst_point, 4).tolist()})"
+                  for s in bad_samples]
+        if check.psd_min_eig < 0 and not parts:
+            parts.append(f"a region matrix has λ_min = {check.psd_min_eig:.3g}")
+        return Verdict(False, "not verified: " + "; ".join(parts), check, tuple(samples))
+    return Verdict(True, "verified", check, tuple(samples))

@@ -1,0 +1,96 @@
+"""Pieces shared by the analyses: Lyapunov candidates, user shapes, one solve-and-certify."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.symbolic import Expression, MonomialBasis, Polynomial, Variable, Variables
+
+from ..errors import ModelError
+from ..model import ContactSystem
+import dataclasses
+
+from ..sos import CompileOptions, SOSProblem, Status, compile_problem
+from .certify import certify
+
+__all__ = ["candidate", "fixed_polynomial", "solve_certified"]
+
+
+def candidate(system: ContactSystem, degree: int, name: str = "V",
+              symmetric=None) -> tuple[Polynomial, list]:
+    """A polynomial of the given degree in the analysis state with unknown coefficients,
+    no constant term (V(0) = 0), in the quotient basis (at most linear in each w).
+    symmetric: optional callable monomial → bool keeping only invariant monomials."""
+    if degree < 1:
+        raise ValueError(f"a Lyapunov candidate needs degree ≥ 1, got {degree}")
+    pm = system.poly
+    monos = [m for m in MonomialBasis(Variables(list(pm.x)), degree)
+             if m.total_degree() > 0 and pm.ideal.is_standard(m)
+             and (symmetric is None or symmetric(m))]
+    coeffs = [Variable(f"{name}{k}") for k in range(len(monos))]
+    V = Polynomial({m: Expression(c) for m, c in zip(monos, coeffs)})
+    return V, coeffs
+
+
+def fixed_polynomial(system: ContactSystem, V, what="V", shift=True) -> Polynomial:
+    """A user's V (pydrake expression in q, v, or "energy") → Polynomial in x, shifted so
+    V(rest) = 0 when `shift`."""
+    pm = system.poly
+    if isinstance(V, str):
+        if V != "energy":
+            raise ModelError(f"{what}={V!r}: give a pydrake expression in the system's q, v or "
+                             "'energy'")
+        if pm.energy is None:
+            raise ModelError(f"{what}='energy' but {system.name} has no energy; pass "
+                             "energy= to ContactSystem or use from_lagrangian")
+        return pm.energy
+    P = V if isinstance(V, Polynomial) and _in_state(V, pm) else pm.convert(V, what)
+    if shift:
+        P = P - Polynomial(P.EvaluatePartial({x: 0.0 for x in pm.x}).ToExpression())
+    return P
+
+
+def _in_state(P: Polynomial, pm) -> bool:
+    ids = {x.get_id() for x in pm.x}
+    return all(v.get_id() in ids for v in P.indeterminates())
+
+
+REGULARIZATIONS = (0.0, 1e-4, 1e-2, 1e-3)
+
+
+def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | None,
+                    solver_options=None, n_samples: int = 20_000, half_widths=None,
+                    regularizations=REGULARIZATIONS):
+    """Compile, solve, and certify; returns (solution, verdict, stats).
+
+    Degenerate SOS programs (no strictly feasible point, e.g. dV/dt ≡ 0 in free flight for
+    an energy-like V) often end as Clarabel "AlmostSolved". Each weight in
+    `regularizations` is tried in turn (the trace regularisation of Appendix C) until one
+    gives a SOLVED and independently checked certificate; every attempt is in stats."""
+    options = options or CompileOptions()
+    attempts = []
+    for weight in regularizations:
+        program = compile_problem(problem, dataclasses.replace(options, regularize=weight))
+        solution = program.solve(solver, solver_options)
+        verdict = certify(solution, n_samples=n_samples, half_widths=half_widths)
+        attempts.append({"regularize": weight, "status": solution.status.value,
+                         "verified": verdict.verified,
+                         "solve_seconds": solution.solve_seconds})
+        if verdict.verified or solution.status in (Status.INFEASIBLE, Status.CRASHED):
+            break
+    stats = dict(solution.stats, attempts=attempts,
+                 solve_seconds_total=sum(a["solve_seconds"] for a in attempts))
+    return solution, verdict, stats
+
+
+def numeric(solution, P: Polynomial) -> Polynomial:
+    from .certify import numeric_solution_env
+    from ..sos.check import numeric_polynomial
+    return numeric_polynomial(P, numeric_solution_env(solution))
+
+
+def matrix_value(solution, M) -> np.ndarray:
+    from .certify import numeric_solution_env
+    env = numeric_solution_env(solution)
+    return np.vectorize(lambda e: Expression(e).Evaluate({v: env[v.get_id()]
+                                                          for v in Expression(e).GetVariables()}),
+                        otypes=[float])(np.asarray(M, dtype=object))

@@ -1,0 +1,52 @@
+"""Global verification, program (30): every sublevel set of V on A is positively invariant."""
+
+from __future__ import annotations
+
+from ..conditions import lyapunov_conditions
+from ..model import ContactSystem
+from ..sos import CompileOptions, SOSProblem, Status
+from .common import candidate, fixed_polynomial, numeric, solve_certified
+from .result import Result
+
+__all__ = ["verify_global"]
+
+
+def verify_global(system: ContactSystem, V=None, *, degree: int = 2,
+                  solver: str = "clarabel", eps: float = 1e-3, friction: str = "edges",
+                  options: CompileOptions | None = None, solver_options: dict | None = None,
+                  n_samples: int = 20_000) -> Result:
+    """Program (30): check a given V (an expression in q, v, or "energy"), or search a V of
+    `degree` with V(0) = 0 and V ≥ α(‖x‖), α(r) = ε r²/(1 + r²), on A; the continuous
+    condition (9) on A; and (19) on every D_i (Theorem 4).
+
+    With a given V the conditions are independent, so a failure is diagnosed by solving each
+    alone: `result.failing` names the conditions that have no certificate."""
+    if V is not None:
+        P = fixed_polynomial(system, V)
+        decision = []
+    else:
+        P, decision = candidate(system, degree)
+    conds = lyapunov_conditions(system, P, eps=eps, positivity="global", friction=friction)
+    problem = SOSProblem(conds, decision)
+    solution, verdict, stats = solve_certified(problem, solver, options, solver_options,
+                                               n_samples)
+    if V is not None and solution.status is not Status.SOLVED:
+        failing = []
+        for cond in conds:
+            sol_i, ver_i, _ = solve_certified(SOSProblem([cond]), solver, options,
+                                              solver_options, n_samples=1000)
+            if not ver_i.verified:
+                failing.append(cond.name)
+        stats = dict(stats, failing=failing)
+        reason = (f"not verified: no certificate for {', '.join(failing)}" if failing else
+                  verdict.reason)
+        return Result("global", system, False, solution.status, reason, P, stats, None,
+                      solution)
+    Vnum = P if V is not None else (numeric(solution, P) if solution.has_values else None)
+    if V is None and solution.status is not Status.SOLVED:
+        reason = (f"not verified: no V of degree {degree} satisfies (30) jointly "
+                  f"({solution.status.value}: {solution.raw_status})")
+        return Result("global", system, False, solution.status, reason, Vnum, stats,
+                      verdict, solution)
+    return Result("global", system, verdict.verified, solution.status, verdict.reason, Vnum,
+                  stats, verdict, solution)

@@ -1,0 +1,128 @@
+"""Regional verification, program (33), by bisection on the inner scale ρ.
+
+Fix G_O = {g_O ≤ 1} and the inner shape s(x) up to scale; for a trial ρ find V with
+  V − ε‖x‖² ≥ 0, (9) and (19)–(25) on A ∩ G_O;  V ≥ 1 on A ∩ {g_O = 1};  V ≤ 1 on A ∩ {s ≤ ρ}.
+All are linear in V (§IV-B, "an alternate approach to bilinear alternations"), so each ρ is
+one convex program. The certified set is the connected component C of Ω₁ ∩ A containing the
+rest (Theorem 2); {s ≤ ρ} ∩ A ⊆ C is its inner approximation G_I. A ρ whose program is not
+SOLVED, or whose certificate fails the independent check, counts as *not verified at ρ* —
+Clarabel's NumericalError near the boundary is never a success."""
+
+from __future__ import annotations
+
+import time
+
+from pydrake.symbolic import Polynomial
+
+from ..conditions import boundary_condition, inner_condition, lyapunov_conditions
+from ..model import ContactSystem
+from ..sos import CompileOptions, SOSProblem, Status
+from .common import candidate, numeric, solve_certified
+from .result import Result
+from .shapes import containment_limit, sampling_widths, shape_polynomial
+
+__all__ = ["verify_region", "region_program"]
+
+
+def region_program(system, V, decision, g_O, shape, rho, eps=1e-3, friction="edges"):
+    """Program (33) at a fixed inner scale: the SOSProblem for trial ρ."""
+    conds = lyapunov_conditions(system, V, region=g_O, eps=eps, positivity="local",
+                                friction=friction)
+    conds.append(boundary_condition(system, V, g_O))
+    conds.append(inner_condition(system, V, (1.0 / rho) * shape))
+    return SOSProblem(conds, decision)
+
+
+def default_shapes(system: ContactSystem):
+    """The example's documented shapes when it has them, else the unit ball in x."""
+    shapes = system.shapes or {}
+    pm = system.poly
+    unit = sum((Polynomial(x * x) for x in pm.x), Polynomial())
+    return shapes.get("inner", unit), shapes.get("outer", unit)
+
+
+def _scaled(system, options, widths):
+    """Scale translations and velocities by G_O's half-widths (unit-ball G_O)."""
+    import dataclasses
+    options = options or CompileOptions()
+    if options.scale or not widths:
+        return options
+    angle_ids = {v.get_id() for pair in system.poly.ideal.pairs for v in pair}
+    scale = tuple((vid, w) for vid, w in widths.items() if vid not in angle_ids)
+    return dataclasses.replace(options, scale=scale)
+
+
+def _scaled_widths(options, widths):
+    scaled = dict(options.scale)
+    return {vid: (w / scaled[vid] if vid in scaled else w) for vid, w in widths.items()}
+
+
+def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisection", *,
+                  inner=None, outer=None, solver: str = "clarabel", max_iters: int = 12,
+                  tol: float = 0.01, rho_max: float | None = None, eps: float = 1e-3,
+                  friction: str = "edges", options: CompileOptions | None = None,
+                  solver_options: dict | None = None, n_samples: int = 20_000,
+                  progress=None) -> Result:
+    """Largest verified inner set {inner ≤ ρ} ∩ A for a V of `degree` (program (33)).
+
+    inner, outer: shapes (expressions in q, v with sin/cos allowed; Polynomials or matrices
+    over the analysis state); default: the example's documented shapes.
+    method: "bisection" (fixed shapes, ρ bisected). Bracket [ρ_ok, ρ_fail] is returned;
+    ρ_ok verified, ρ_fail did not (solver status or independent check)."""
+    if method == "alternation":
+        from .alternation import verify_region_alternation
+        return verify_region_alternation(
+            system, degree, inner=inner, outer=outer, solver=solver, max_iters=max_iters,
+            tol=tol, eps=eps, friction=friction, options=options,
+            solver_options=solver_options, n_samples=n_samples, progress=progress)
+    if method != "bisection":
+        raise ValueError(f"method must be 'bisection' or 'alternation', got {method!r}")
+    d_inner, d_outer = default_shapes(system)
+    shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
+    g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")
+    hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
+    widths = sampling_widths(system, g_O)
+    options = _scaled(system, options, widths)
+    widths = _scaled_widths(options, widths)
+    V, decision = candidate(system, degree)
+    say = progress or (lambda *_: None)
+    lo, best, history = 0.0, None, []
+    total = time.perf_counter()
+    rho = hi
+    status = Status.UNKNOWN
+    try:
+        for it in range(max_iters):
+            problem = region_program(system, V, decision, g_O, shape, rho, eps, friction)
+            solution, verdict, stats = solve_certified(problem, solver, options,
+                                                       solver_options, n_samples, widths)
+            ok = verdict.verified
+            history.append({"step": it, "rho": rho, "status": solution.status.value,
+                            "verified": ok, "solve_seconds": stats["solve_seconds"],
+                            "reason": "" if ok else verdict.reason})
+            say(f"bisection {it + 1}/{max_iters}: rho = {rho:.5g} "
+                f"{'verified' if ok else 'not verified'} ({solution.status.value}, "
+                f"{stats['solve_seconds']:.2f} s)")
+            if ok:
+                lo, best = rho, (solution, verdict, stats)
+            else:
+                hi = rho
+            if hi - lo <= tol * hi:
+                break   # also when the containment limit itself verified
+            rho = 0.5 * (lo + hi)
+    except KeyboardInterrupt:
+        status = Status.INTERRUPTED
+        say("interrupted: returning the largest rho verified so far")
+    seconds = time.perf_counter() - total
+    if best is None:
+        reason = ("not verified: no trial ρ was verified"
+                  + (f" (last: {history[-1]['reason']})" if history else ""))
+        return Result("region", system, False, status if history else Status.INTERRUPTED,
+                      reason, None, {"total_seconds": seconds}, None, None, None, (lo, hi),
+                      None, g_O, tuple(history))
+    solution, verdict, stats = best
+    stats = dict(stats, total_seconds=seconds, iterations=len(history))
+    Vnum = numeric(solution, V)
+    return Result("region", system, True, solution.status if status is Status.UNKNOWN
+                  else status, f"verified for rho = {lo:.5g} (bracket [{lo:.5g}, {hi:.5g}])",
+                  Vnum, stats, verdict, solution, lo, (lo, hi), (1.0 / lo) * shape, g_O,
+                  tuple(history))

@@ -1,0 +1,125 @@
+"""Immutable results of the analyses: status, numbers, timings; they speak the system's
+own coordinates (`value(q, v)`, `inner_contains(q, v)`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.symbolic import Polynomial
+
+from ..model import ContactSystem
+from ..poly import as_expression, evaluate
+from ..sos import Status
+from ..sos.check import gram_polynomial, numeric_polynomial
+from .certify import Verdict, numeric_solution_env
+
+__all__ = ["Result"]
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """What an analysis established.
+
+    kind:      "global" (30), "region" (33), "safety" (34) or "control" (Alg. 1).
+    verified:  solver success AND independent certificate check AND sampled conditions.
+    V:         the Lyapunov function, a numeric Polynomial in `system.poly.x`.
+    rho, bracket: bisection's verified ρ and [ρ_ok, ρ_fail].
+    g_I, g_O:  the inner / outer shapes as Polynomials in x ({g ≤ 1} are G_I, G_O).
+    history:   per-iteration records of an alternation or bisection.
+    stats:     SDP sizes, build and solve seconds, solver and its raw status."""
+    kind: str
+    system: ContactSystem
+    verified: bool
+    status: Status
+    reason: str
+    V: Polynomial | None
+    stats: dict = field(default_factory=dict)
+    verdict: Verdict | None = None
+    solution: object = None
+    rho: float | None = None
+    bracket: tuple | None = None
+    g_I: Polynomial | None = None
+    g_O: Polynomial | None = None
+    history: tuple = ()
+    controller: tuple | None = None
+
+    def __repr__(self):
+        extra = f", rho={self.rho:.4g}" if self.rho is not None else ""
+        return (f"Result({self.kind}, {self.system.name}, verified={self.verified}, "
+                f"status={self.status.value}{extra})")
+
+    # ---------------------------------------------------------------- states
+    def _x(self, q, v=None) -> np.ndarray:
+        pm = self.system.poly
+        if isinstance(q, dict) or np.ndim(q) == 1:
+            qa, va = self.system.as_state(q, v)
+            return pm.state(qa, va)[None, :]
+        Q = np.atleast_2d(np.asarray(q, dtype=float))
+        Vv = np.zeros_like(Q) if v is None else np.atleast_2d(np.asarray(v, dtype=float))
+        return pm.states(Q, Vv)
+
+    def _scalar(self, vals, q):
+        return float(vals[0]) if (isinstance(q, dict) or np.ndim(q) == 1) else vals
+
+    def value(self, q, v=None):
+        """V at system coordinates (dicts keyed by Variables, or arrays over all of q, v;
+        2-D arrays evaluate many states)."""
+        if self.V is None:
+            raise ValueError(f"this result has no V (status {self.status.value})")
+        return self._scalar(evaluate(self.V, self.system.poly.x, self._x(q, v)), q)
+
+    def admissible(self, q, v=None):
+        X = self._x(q, v)
+        ok = np.ones(X.shape[0], dtype=bool)
+        for phi in self.system.poly.phi:
+            ok &= evaluate(phi, self.system.poly.x, X) >= 0
+        return self._scalar(ok, q)
+
+    def inner_contains(self, q, v=None):
+        """Membership of the certified inner set G_I ∩ A ∩ Ω₁ (G_I ∩ A lies in the verified
+        component C when G_I ∩ A is connected, e.g. for a convex A-slice; Theorem 2)."""
+        if self.g_I is None:
+            raise ValueError("this result has no inner set g_I (a global result certifies "
+                             "every sublevel set of V on A instead)")
+        X = self._x(q, v)
+        x = self.system.poly.x
+        ok = evaluate(self.g_I, x, X) <= 1
+        ok &= evaluate(self.V, x, X) < 1
+        for phi in self.system.poly.phi:
+            ok &= evaluate(phi, x, X) >= 0
+        return self._scalar(ok, q)
+
+    # ------------------------------------------------------------ certificate
+    def multipliers(self, condition: str) -> dict:
+        """{constraint label: multiplier polynomial} of one condition's certificate."""
+        if self.solution is None or not self.solution.has_values:
+            raise ValueError("no solved certificate is attached to this result")
+        env = numeric_solution_env(self.solution)
+        for rec in self.solution.program.records:
+            if rec.name == condition:
+                out = {}
+                for m in rec.multipliers:
+                    if m.fixed is not None:
+                        out[m.label] = numeric_polynomial(m.fixed, env)
+                    elif m.free:
+                        out[m.label] = Polynomial({b: as_expression(env[c.get_id()])
+                                                   for b, c in zip(m.basis, m.gram)})
+                    else:
+                        Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(m.gram)
+                        out[m.label] = gram_polynomial(m.basis, Q)
+                return out
+        names = [r.name for r in self.solution.program.records]
+        raise KeyError(f"no condition {condition!r}; conditions are {names}")
+
+    @property
+    def failing(self) -> list[str]:
+        """Names of the conditions that failed (empty when verified)."""
+        if self.verdict is None:
+            return list(self.stats.get("failing", []))
+        rows = self.verdict.report()
+        return [r["condition"] for r in rows
+                if not (r.get("sos_passed", True) and r.get("sample_passed", True))]
+
+    def report(self) -> list[dict]:
+        return self.verdict.report() if self.verdict else []

@@ -1,0 +1,136 @@
+"""Command line: `contactsos list | verify-global | verify | check | demo`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+from .errors import ContactSOSError
+
+EXIT_NOT_VERIFIED = 1
+EXIT_ERROR = 2
+
+
+def _examples():
+    from .examples import EXAMPLES
+    return EXAMPLES
+
+
+def _system(name):
+    ex = _examples()
+    if name not in ex:
+        raise ContactSOSError(f"unknown example {name!r}; choose one of {sorted(ex)} "
+                              "(`contactsos list`)")
+    return ex[name]()
+
+
+def _print_result(result, out_dir, stem):
+    from .certificate import save
+    print(f"{result.system.name}: {'VERIFIED' if result.verified else 'NOT VERIFIED'} "
+          f"— {result.reason}")
+    st = result.stats
+    if st:
+        print(f"  solver {st.get('solver')} ({st.get('raw')}); SDP: {st.get('psd_blocks') and len(st['psd_blocks'])} "
+              f"PSD blocks, largest {st.get('largest_block')}, {st.get('decision_variables')} "
+              f"variables, {st.get('equality_rows')} equality rows; build "
+              f"{st.get('build_seconds', 0):.2f} s, solve {st.get('solve_seconds', 0):.2f} s")
+    if result.rho is not None:
+        print(f"  rho = {result.rho:.6g}, bracket {result.bracket}")
+    for row in result.report():
+        flag = "ok " if row.get("sos_passed", True) and row.get("sample_passed", True) else "FAIL"
+        print(f"  [{flag}] {row['condition']}: margin {row.get('margin', float('nan')):.3g}, "
+              f"residual {row.get('residual', float('nan')):.2g}, worst sample "
+              f"{row.get('worst_sample', float('nan')):.3g} over {row.get('samples', 0)}")
+    if out_dir:
+        path = save(result, os.path.join(out_dir, f"{stem}.json"))
+        print(f"  wrote {path}")
+
+
+def cmd_list(args):
+    for name, fn in sorted(_examples().items()):
+        doc = (fn.__module__ and sys.modules[fn.__module__].__doc__ or "").strip().splitlines()
+        print(f"{name:16s} {doc[0] if doc else ''}")
+    return 0
+
+
+def cmd_verify_global(args):
+    from .analysis import verify_global
+    system = _system(args.example)
+    V = None if args.V is None else args.V
+    if V is not None and V != "energy":
+        raise ContactSOSError("--V takes 'energy' on the command line; use the Python API "
+                              "for other candidates")
+    result = verify_global(system, V, degree=args.degree, solver=args.solver)
+    _print_result(result, args.out, f"{system.name}_global")
+    return 0 if result.verified else EXIT_NOT_VERIFIED
+
+
+def cmd_verify(args):
+    from .analysis import verify_region
+    system = _system(args.example)
+    result = verify_region(system, degree=args.degree, method=args.method, solver=args.solver,
+                           max_iters=args.max_iters, progress=print)
+    _print_result(result, args.out, system.name)
+    if args.out and result.V is not None:
+        from .plot import save_slice
+        print(f"  wrote {save_slice(result, os.path.join(args.out, system.name + '_slice.png'))}")
+    return 0 if result.verified else EXIT_NOT_VERIFIED
+
+
+def cmd_check(args):
+    from .validate import check_file
+    report = check_file(args.file)
+    print(json.dumps(report, indent=1, ensure_ascii=False))
+    return 0 if report.get("verified") else EXIT_NOT_VERIFIED
+
+
+def cmd_demo(args):
+    from .demo import run_demo
+    return 0 if run_demo(args.out, progress=print) else EXIT_NOT_VERIFIED
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .sos.solvers import SOLVERS
+    p = argparse.ArgumentParser(prog="contactsos", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="list the example systems").set_defaults(fn=cmd_list)
+    g = sub.add_parser("verify-global", help="program (30): global Lyapunov certificate")
+    g.add_argument("example")
+    g.add_argument("--V", default=None, help="'energy' to check the total energy")
+    g.add_argument("--degree", type=int, default=2, help="degree of the searched V")
+    g.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
+    g.add_argument("--out", default=None, help="folder for the JSON certificate")
+    g.set_defaults(fn=cmd_verify_global)
+    r = sub.add_parser("verify", help="program (33): regional certificate")
+    r.add_argument("example")
+    r.add_argument("--degree", type=int, default=2)
+    r.add_argument("--method", default="bisection", choices=["bisection", "alternation"])
+    r.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
+    r.add_argument("--max-iters", type=int, default=20)
+    r.add_argument("--out", default=None)
+    r.set_defaults(fn=cmd_verify)
+    c = sub.add_parser("check", help="re-validate a certificate file (no solver run)")
+    c.add_argument("file")
+    c.set_defaults(fn=cmd_check)
+    d = sub.add_parser("demo", help="the flagship job: bean bag and rimless wheel")
+    d.add_argument("--out", default="out")
+    d.set_defaults(fn=cmd_demo)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.fn(args)
+    except ContactSOSError as exc:
+        print(f"contactsos: error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("contactsos: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

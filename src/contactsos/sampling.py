@@ -1,0 +1,89 @@
+"""Sampled check of a condition: evaluate p on many points of its semialgebraic set.
+
+Independent of any SOS certificate: a condition that is proved must also hold at samples.
+Angle pairs (s, w) are sampled through θ (s = sin θ, w = 1 − cos θ), so samples lie on the
+circle exactly; equalities eliminated by the presolve hold exactly; other equalities are
+imposed by rejection (|h| ≤ 1e-9) and a condition with none left is reported "not sampled"."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .poly import evaluate
+
+__all__ = ["SampleCheck", "sample_condition"]
+
+
+@dataclass(frozen=True)
+class SampleCheck:
+    name: str
+    samples: int              # admissible points evaluated
+    worst: float              # smallest p seen (≥ −tol when passed)
+    worst_point: tuple        # where (analysis coordinates of the condition)
+    passed: bool
+    note: str = ""
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "samples": self.samples, "worst": float(self.worst),
+                "worst_point": [float(v) for v in self.worst_point], "passed": self.passed,
+                "note": self.note}
+
+
+def _draw(variables, pairs, half_widths, n, rng):
+    cols = {}
+    pair_of = {}
+    for s, w in pairs:
+        pair_of[s.get_id()] = (s, w)
+        pair_of[w.get_id()] = (s, w)
+    for var in variables:
+        vid = var.get_id()
+        if vid in cols:
+            continue
+        if vid in pair_of:
+            s, w = pair_of[vid]
+            r = min(half_widths.get(s.get_id(), np.pi), np.pi)
+            th = rng.uniform(-r, r, n)
+            cols[s.get_id()] = np.sin(th)
+            cols[w.get_id()] = 1 - np.cos(th)
+        else:
+            r = half_widths.get(vid, 1.0)
+            cols[vid] = rng.uniform(-r, r, n)
+    return np.column_stack([cols[v.get_id()] for v in variables])
+
+
+def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_000,
+                     half_widths=None, tol=1e-7, seed=0, batches=20) -> SampleCheck:
+    """Check p ≥ −tol·max(1, max|p|) on ≥ n admissible samples (rejection from a box).
+
+    p, inequalities, equalities: numeric Polynomials in `variables`;
+    half_widths: {variable id: half-width of the sampling box} (default 1; θ ≤ π)."""
+    rng = np.random.default_rng(seed)
+    half_widths = half_widths or {}
+    variables = list(variables)
+    kept, worst, worst_pt, scale = 0, np.inf, (), 1.0
+    for _ in range(batches):
+        X = _draw(variables, pairs, half_widths, n, rng)
+        mask = np.ones(n, dtype=bool)
+        for g in inequalities:
+            mask &= evaluate(g, variables, X) >= 0
+        for h in equalities:
+            mask &= np.abs(evaluate(h, variables, X)) <= 1e-9
+        if not mask.any():
+            continue
+        X = X[mask]
+        vals = evaluate(p, variables, X)
+        kept += len(vals)
+        scale = max(scale, float(np.max(np.abs(vals))))
+        i = int(np.argmin(vals))
+        if vals[i] < worst:
+            worst, worst_pt = float(vals[i]), tuple(X[i])
+        if kept >= n:
+            break
+    if kept == 0:
+        return SampleCheck(name, 0, np.nan, (), True,
+                           "not sampled: no admissible sample (the set is thin or empty)")
+    passed = worst >= -tol * scale
+    note = "" if passed else f"p = {worst:.4g} < 0 at a sampled admissible point"
+    return SampleCheck(name, kept, worst, worst_pt, passed, note)

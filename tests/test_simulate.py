@@ -1,0 +1,290 @@
+"""Physical checks of the time stepper and of Routh's impact law (paper §II)."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.symbolic import Variable, atan2, exp, sqrt, tanh
+from pydrake.symbolic import abs as sym_abs, max as sym_max, min as sym_min
+
+from contactsos import Contact, ContactSystem
+from contactsos.errors import ModelError
+from contactsos.examples import bean_bag, rimless_wheel
+from contactsos.simulate import (
+    Status, compile_function, lemke, routh_impact, simulate,
+)
+
+G = 9.81
+ALPHA = math.pi / 8
+
+
+def energy(system, traj):
+    return compile_function(system, system.energy)(traj.q, traj.v)
+
+
+def evaluate(system, arr, q, v=None):
+    """Reference evaluation with pydrake's own Evaluate (independent of the compiler)."""
+    env = {x: float(val) for x, val in zip(system.q, q)}
+    env |= {x: float(val) for x, val in zip(system.v, np.zeros(system.n) if v is None else v)}
+    return np.vectorize(lambda e: e.Evaluate(env), otypes=[float])(np.asarray(arr, object))
+
+
+def kinetic(H, v):
+    return 0.5 * v @ H @ v
+
+
+def point_mass_3d(mu=0.5):
+    x, y, z = Variable("x"), Variable("y"), Variable("z")
+    vx, vy, vz = Variable("vx"), Variable("vy"), Variable("vz")
+    return ContactSystem(
+        q=[x, y, z], v=[vx, vy, vz], H=np.eye(3), C=[0, 0, G],
+        contacts=[Contact(phi=z, tangent=[x, y], mu=mu, name="floor")], ignore=[x, y],
+        equilibrium={x: 0.0, y: 0.0, z: 0.0}, energy=0.5 * (vx**2 + vy**2 + vz**2) + G * z,
+        name="point_mass_3d")
+
+
+def pushed_mass():
+    """A vertical mass on a floor with an input force (for controller tests)."""
+    z, zd, u = Variable("z"), Variable("zd"), Variable("u")
+    return ContactSystem(q=[z], v=[zd], H=[[1.0]], C=[G], contacts=[Contact(phi=z, name="floor")],
+                         B=[[1.0]], u=[u], equilibrium={z: 0.0}, name="pushed_mass")
+
+
+def left_support(theta):
+    """Rimless wheel configuration standing on its left foot at angle θ."""
+    return np.array([0.0, math.cos(theta - ALPHA), theta])
+
+
+# ------------------------------------------------------------------ the stepper
+def test_passive_systems_never_gain_energy():
+    bag, wheel = bean_bag(), rimless_wheel()
+    runs = [(bag, simulate(bag, [0, 1.0], [1.0, 0.5], 1.5)),
+            (wheel, simulate(wheel, left_support(0.3), [0, 0, -1.0], 3.0)),
+            (wheel, simulate(wheel, [0, math.cos(ALPHA) + 0.2, 0.1], [0.5, 0, 2.0], 3.0))]
+    for system, traj in runs:
+        assert traj.status is Status.HORIZON
+        e = energy(system, traj)
+        assert np.max(np.diff(e)) <= 1e-9 * (1 + np.abs(e).max())
+        assert e[-1] < e[0]
+        assert np.min(compile_function(system, [c.phi for c in system.contacts])(traj.q)) \
+            >= -1e-9
+
+
+@pytest.mark.parametrize("make", [bean_bag, rimless_wheel, point_mass_3d])
+def test_rest_stays_at_rest(make):
+    system = make()
+    traj = simulate(system, system.q0, None, 1.0)
+    assert traj.status is Status.HORIZON and len(traj.t) == 1001
+    assert np.allclose(traj.q, system.q0, atol=1e-12)
+    assert np.allclose(traj.v, 0, atol=1e-12)
+    assert traj.active.all()
+    total = traj.impulses[:, :, 0].sum(axis=1)   # the contacts carry the weight m g dt
+    assert np.allclose(total, G * 1e-3)
+
+
+def test_dropped_bean_bag_lands_and_stops():
+    bag = bean_bag()
+    traj = simulate(bag, {bag.q[0]: 0.0, bag.q[1]: 1.0, bag.v[0]: 0.5, bag.v[1]: 0.0}, None, 2.0)
+    landing = np.argmax(traj.active[:, 0])
+    assert abs(traj.t[landing + 1] - math.sqrt(2 / G)) < 2e-3
+    assert abs(traj.q[-1, 1]) < 1e-12 and np.allclose(traj.v[-1], 0, atol=1e-12)
+    assert traj.active[landing:, 0].all()
+
+
+def test_sliding_mass_decelerates_at_mu_g():
+    mu, v0, dt = 0.5, 2.0, 1e-3
+    bag = bean_bag(mu=mu)
+    traj = simulate(bag, [0, 0], [v0, 0], 0.6, dt=dt)
+    stop = traj.t[np.argmax(traj.v[:, 0] <= 1e-12)]
+    assert abs(stop - v0 / (mu * G)) <= 2 * dt
+    assert np.max(np.abs(traj.q[:, 1])) < 1e-12            # no hovering while sliding
+    sliding = traj.v[1:, 0] > 1e-12
+    normal, tangential = traj.impulses[sliding, 0, 0], traj.impulses[sliding, 0, 1]
+    assert np.allclose(normal, G * dt) and np.allclose(tangential, -mu * normal)
+
+
+def test_3d_sliding_uses_the_8_edge_cone():
+    mu, v0, dt = 0.5, 2.0, 1e-3
+    system = point_mass_3d(mu)
+    along_edge = simulate(system, [0, 0, 0], [v0, 0, 0], 0.6, dt=dt)
+    stop = along_edge.t[np.argmax(np.linalg.norm(along_edge.v, axis=1) <= 1e-12)]
+    assert abs(stop - v0 / (mu * G)) <= 2 * dt
+    ang = math.pi / 8                                       # between two edges
+    between = simulate(system, [0, 0, 0], [v0 * math.cos(ang), v0 * math.sin(ang), 0], 0.6)
+    speed = np.linalg.norm(between.v, axis=1)
+    stop = between.t[np.argmax(speed <= 1e-12)]
+    assert v0 / (mu * G) - 2 * dt <= stop <= v0 / (mu * G * math.cos(ang)) + 2 * dt
+    assert np.max(np.abs(between.q[:, 2])) < 1e-12 and np.all(np.diff(speed) <= 1e-12)
+
+
+@pytest.mark.parametrize("q0, v0", [(left_support(0.1), [0, 0, 0]),         # tilted, falls
+                                    (left_support(0.3), [0, 0, -1.0]),      # rocking
+                                    ([0, math.cos(ALPHA), 0], [0, 0, 1.5])])  # kicked
+def test_rimless_wheel_settles(q0, v0):
+    wheel = rimless_wheel()
+    traj = simulate(wheel, q0, v0, 3.0)
+    assert traj.status is Status.HORIZON
+    assert np.max(np.abs(traj.v[-1])) < 1e-6
+    assert abs(traj.q[-1, 1] - math.cos(ALPHA)) < 1e-9 and abs(traj.q[-1, 2]) < 1e-9
+    assert traj.active[-1].all()                            # back in double support
+
+
+def test_stop_region_chatter_and_failed_step():
+    bag = bean_bag()
+    left = simulate(bag, [0, 1.0], [0, 0], 2.0, stop_region=lambda q, v: q[1] > 0.5)
+    assert left.status is Status.LEFT_REGION and left.q[-1, 1] <= 0.5 < left.q[-2, 1]
+    assert abs(left.t[-1] - math.sqrt(2 * 0.5 / G)) < 2e-3
+
+    mass = pushed_mass()
+    bang_bang = simulate(mass, [0.0], [0.0], 1.0,
+                         controller=lambda q, v: [30.0] if q[0] <= 1e-12 else [-30.0])
+    assert bang_bang.status is Status.CHATTER and len(bang_bang.t) < 300
+    held = simulate(mass, [0.0], [0.0], 0.5, controller=lambda q, v: [0.5 * G])
+    assert held.status is Status.HORIZON
+    assert np.allclose(held.impulses[:, 0, 0], 0.5 * G * 1e-3)
+
+    failed = simulate(mass, [0.0], [0.0], 1.0, controller=lambda q, v: [math.nan])
+    assert failed.status is Status.STEP_FAILED and len(failed.t) == 1
+
+
+def test_bad_input_raises_model_error():
+    bag, mass = bean_bag(), pushed_mass()
+    with pytest.raises(ModelError):
+        simulate(bag, [0, 0, 0], [0, 0], 1.0)               # wrong-length q0
+    with pytest.raises(ModelError):
+        simulate(bag, [0, 0], [0, 0, 0], 1.0)
+    with pytest.raises(ModelError, match="penetrates"):
+        simulate(bag, [0, -0.1], [0, 0], 1.0)
+    with pytest.raises(ModelError):
+        simulate(bag, [0, 1], [0, 0], 1.0, dt=0.0)
+    with pytest.raises(ModelError, match="no inputs"):
+        simulate(bag, [0, 1], [0, 0], 1.0, controller=lambda q, v: [0.0])
+    with pytest.raises(ModelError, match="inputs"):
+        simulate(mass, [0.0], [0.0], 1.0, controller=lambda q, v: [0.0, 1.0])
+    with pytest.raises(ModelError):
+        routh_impact(bag, [0, 0, 0], [0, -1])
+    with pytest.raises(ModelError, match="unknown contact"):
+        routh_impact(bag, [0, 0], [0, -1], contacts=["floor"])
+    with pytest.raises(ModelError, match="weights"):
+        routh_impact(bag, [0, 0], [0, -1], weights=[1.0, 2.0])
+
+
+# ----------------------------------------------------------------- Routh's impacts
+def test_routh_frictionless_single_contact_is_eq_7():
+    wheel = rimless_wheel(mu=0.0)
+    q, v = left_support(0.2), np.array([1.5, -1.0, 1.0])
+    path = routh_impact(wheel, q, v)
+    assert path.contacts == ("foot_left",)
+    H = evaluate(wheel, wheel.H, q)
+    J = evaluate(wheel, wheel.J[1], q)[None, :]
+    W = np.linalg.inv(H)
+    Lambda = -np.linalg.solve(J @ W @ J.T, J @ v)                                # eq. (6)
+    v_plus = (np.eye(3) - W @ J.T @ np.linalg.solve(J @ W @ J.T, J)) @ v         # eq. (7)
+    assert np.allclose(path.v_plus, v_plus, rtol=0, atol=1e-13)
+    assert np.allclose(path.impulses[-1, 0], [Lambda[0], 0, 0], rtol=0, atol=1e-13)
+    assert len(path.velocities) == 2
+
+
+@pytest.mark.parametrize("v_minus, v_plus", [([2.0, -1.0], [1.5, 0.0]),   # slides throughout
+                                             ([0.3, -1.0], [0.0, 0.0]),   # slides, then sticks
+                                             ([0.0, -1.0], [0.0, 0.0])])  # sticks
+def test_routh_bean_bag_matches_coulomb(v_minus, v_plus):
+    path = routh_impact(bean_bag(mu=0.5), [0, 0], v_minus)
+    assert np.allclose(path.v_plus, v_plus, atol=1e-14)
+    assert math.isclose(path.impulses[-1, 0, 0], -v_minus[1])
+    assert len(path.velocities) == (3 if 0 < v_minus[0] < 0.5 else 2)
+
+
+def test_routh_3d_slides_against_the_slip():
+    path = routh_impact(point_mass_3d(mu=0.5), [0, 0, 0], [0.6, 0.8, -1.0])
+    assert np.allclose(path.v_plus, [0.3, 0.4, 0.0], atol=1e-12)
+
+
+def test_routh_friction_dissipates_and_ends_at_zero_normal_velocity():
+    rng = np.random.default_rng(1)
+    H = np.diag([1.0, 1.0, 0.1])
+    seen = 0
+    for mu in (0.1, 0.3, 1.0):
+        wheel = rimless_wheel(mu=mu)
+        for _ in range(30):
+            q = left_support(rng.uniform(0.0, 0.35))
+            v = rng.normal(size=3)
+            J = evaluate(wheel, wheel.J[1], q)
+            if J @ v >= 0:
+                continue
+            seen += 1
+            path = routh_impact(wheel, q, v)
+            vs = path.velocities
+            ke = [kinetic(H, x) for x in vs]
+            mid = [kinetic(H, x) for x in 0.5 * (vs[1:] + vs[:-1])]
+            assert np.all(np.diff(ke) <= 1e-12) and np.all(mid <= np.array(ke[:-1]) + 1e-12)
+            assert abs(J @ path.v_plus) < 1e-9
+            steps = np.diff(path.impulses[:, 0], axis=0)
+            assert np.all(steps[:, 0] > 0)
+            assert np.all(np.abs(steps[:, 1]) <= mu * steps[:, 0] * (1 + 1e-9))
+    assert seen > 40
+
+
+def test_routh_slip_reversal_slides_on_the_other_edge():
+    """Fig. 1(b): the slip vanishes, sticking needs more than μ, the slip reverses."""
+    mu = 0.2
+    wheel = rimless_wheel(mu=mu)
+    q, v = left_support(0.1), np.array([-0.5, -1.0, 1.0])
+    path = routh_impact(wheel, q, v)
+    Jf = evaluate(wheel, wheel.J_f[1], q)[0]
+    slips = path.velocities @ Jf
+    steps = np.diff(path.impulses[:, 0], axis=0)
+    assert len(path.velocities) == 3
+    assert slips[0] > 0 and abs(slips[1]) < 1e-12 and slips[2] < 0
+    assert np.allclose(steps[:, 1], [-mu * steps[0, 0], mu * steps[1, 0]])
+
+
+def test_routh_simultaneous_impacts_follow_the_weights():
+    wheel = rimless_wheel()
+    q, v = np.array([0, math.cos(ALPHA), 0]), np.array([0.3, -1.0, 0.5])
+    H = np.diag([1.0, 1.0, 0.1])
+    J = np.array([evaluate(wheel, Ji, q) for Ji in wheel.J])
+    results = []
+    for w in ([1.0, 3.0], {"foot_right": 1.0, "foot_left": 3.0}, [3.0, 1.0]):
+        path = routh_impact(wheel, q, v, weights=w)
+        first = path.impulses[1, :, 0] - path.impulses[0, :, 0]
+        expected = np.array([w["foot_right"], w["foot_left"]] if isinstance(w, dict) else w)
+        assert np.allclose(first / first.sum(), expected / expected.sum())
+        assert np.all(J @ path.v_plus >= -1e-9)
+        assert np.all(np.diff([kinetic(H, x) for x in path.velocities]) <= 1e-12)
+        results.append(path.v_plus)
+    assert np.allclose(results[0], results[1]) and not np.allclose(results[0], results[2])
+
+
+def test_no_impact_leaves_the_velocity_unchanged():
+    path = routh_impact(bean_bag(), [0, 0], [1.0, 0.5])
+    assert path.contacts == () and np.array_equal(path.v_plus, [1.0, 0.5])
+
+
+# -------------------------------------------------------------- compiler and LCP
+def test_compiled_expressions_match_pydrake():
+    wheel = rimless_wheel()
+    rng = np.random.default_rng(2)
+    exprs = [wheel.energy, *wheel.C, *(c.phi for c in wheel.contacts), *wheel.J[0],
+             *wheel.J_f[1].ravel()]
+    x, thd = wheel.q[0], wheel.v[2]
+    exprs += [exp(x) / (1 + x**2), sqrt(x**2 + 1) ** 1.5, atan2(x, thd), tanh(thd) * sym_abs(x),
+              sym_max(x, thd) - sym_min(x, thd)]
+    f = compile_function(wheel, exprs)
+    for _ in range(20):
+        q, v = rng.normal(size=3), rng.normal(size=3)
+        assert np.allclose(f(q, v), evaluate(wheel, exprs, q, v), rtol=1e-13, atol=1e-13)
+    with pytest.raises(ModelError, match="neither in q"):
+        compile_function(wheel, [x * Variable("k")])
+
+
+def test_lemke_solves_positive_definite_lcps():
+    rng = np.random.default_rng(3)
+    for n in (1, 4, 12):
+        A, S = rng.normal(size=(n, n)), rng.normal(size=(n, n))
+        M, q = A @ A.T + 0.1 * np.eye(n) + (S - S.T), rng.normal(size=n)
+        z = lemke(M, q)
+        w = M @ z + q
+        assert np.all(z >= 0) and np.all(w >= -1e-10) and abs(z @ w) < 1e-10
+    assert np.array_equal(lemke(np.eye(2), [1.0, 2.0]), [0.0, 0.0])
+    assert lemke(-np.eye(1), [-1.0]) is None                 # ray termination: no solution
