@@ -1,0 +1,170 @@
+"""Issue 2: model, conditions, SOS layer, global verification on the bean bag."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.symbolic import Polynomial, Variable, cos, sqrt
+
+import contactsos as cs
+from contactsos.conditions import Condition, lyapunov_conditions
+from contactsos.examples import bean_bag, rimless_wheel
+from contactsos.sos import SOSProblem, Status, compile_problem
+from contactsos.analysis.certify import certify
+from contactsos.sos.check import check_solution
+
+
+@pytest.fixture(scope="module")
+def bag():
+    return bean_bag()
+
+
+def test_bean_bag_energy_verifies(bag):
+    r = cs.verify_global(bag, "energy")
+    assert r.verified and r.status is Status.SOLVED
+    assert all(row["sos_passed"] and row.get("sample_passed", True) for row in r.report())
+
+
+def test_bean_bag_quartic_search_verifies(bag):
+    r = cs.verify_global(bag, degree=4)
+    assert r.verified
+    assert r.V.TotalDegree() <= 4
+    # V vanishes at the rest and is positive away from it on A
+    assert abs(r.value([0, 0], [0, 0])) < 1e-9
+    assert r.value([0, 0.5], [0.3, -0.2]) > 0
+
+
+@pytest.mark.parametrize("which", ["double potential", "kinetic only"])
+def test_wrong_V_is_rejected_and_named(bag, which):
+    (y, z), (yd, zd) = bag.q, bag.v
+    m, g = bag.parameters["m"], bag.parameters["g"]
+    V = 0.5 * m * (yd ** 2 + zd ** 2) + (2 * m * g * z if which == "double potential" else 0)
+    r = cs.verify_global(bag, V)
+    assert not r.verified
+    assert "continuous dynamics" in r.failing
+    if which == "kinetic only":
+        assert "V positive" in r.failing
+
+
+def test_bean_bag_conditions_match_paper(bag):
+    """(36): −∇Vᵀ[v; v̇] = −mgż + mgż = 0; (37) at λ_T = ∓μ: −ż ± μ ẏ."""
+    pm = bag.poly
+    conds = {c.name: c for c in lyapunov_conditions(bag, pm.energy)}
+    assert all(abs(c.Evaluate()) < 1e-12 for c in
+               conds["continuous dynamics"].p.monomial_to_coefficient_map().values())
+    mu = bag.parameters["mu"]
+    yd, zd = pm.velocities
+    for name, lam in (("impact at ground, slip +", -mu), ("impact at ground, slip −", mu)):
+        expected = Polynomial(-zd - lam * yd)
+        diff = conds[name].p - expected
+        assert all(abs(c.Evaluate()) < 1e-12 for c in diff.monomial_to_coefficient_map().values())
+    # the paper's literal form keeps λ_T as an indeterminate with (22)–(24)
+    lit = [c for c in lyapunov_conditions(bag, pm.energy, friction="indeterminate")
+           if c.kind == "contact"]
+    assert len(lit) == 1 and len(lit[0].indeterminates) == 4 and len(lit[0].equalities) == 2
+
+
+def test_literal_friction_form_also_verifies(bag):
+    r = cs.verify_global(bag, "energy", friction="indeterminate")
+    assert r.verified
+
+
+def test_unstable_equilibrium_not_verified():
+    th, thd = Variable("th"), Variable("thd")
+    m, l, g = 1.0, 1.0, 9.81  # inverted pendulum, no contact: U = m g l cos θ
+    sys = cs.from_lagrangian([th], [thd], 0.5 * m * l ** 2 * thd ** 2, m * g * l * cos(th), [],
+                             angles=[th], name="inverted")
+    for degree in (2, 4):
+        assert not cs.verify_global(sys, degree=degree).verified
+    assert not cs.verify_global(sys, "energy").verified
+
+
+def test_equilibrium_checks():
+    y, z, yd, zd = (Variable(n) for n in ("y", "z", "yd", "zd"))
+    base = dict(q=[y, z], v=[yd, zd], H=[[1, 0], [0, 1]], ignore=[y])
+    ground = [cs.Contact(phi=z, tangent=y, mu=0.5, name="ground")]
+    with pytest.raises(cs.ModelError, match="not an equilibrium"):  # hovering mass
+        cs.ContactSystem(C=[0, 9.81], contacts=ground, equilibrium={y: 0, z: 1.0}, **base)
+    with pytest.raises(cs.ModelError, match="tensile"):  # gravity pulls away from the floor
+        cs.ContactSystem(C=[0, -9.81], contacts=ground, equilibrium={y: 0, z: 0.0}, **base)
+    with pytest.raises(cs.ModelError, match="friction"):  # a slope steeper than μ allows
+        cs.ContactSystem(C=[5.0, 9.81], contacts=ground, equilibrium={y: 0, z: 0.0}, **base)
+    with pytest.raises(cs.ModelError, match="penetrates"):
+        cs.ContactSystem(C=[0, 9.81], contacts=ground, equilibrium={y: 0, z: -0.1}, **base)
+
+
+def test_bad_inputs_raise_typed_errors():
+    y, z, yd, zd = (Variable(n) for n in ("y", "z", "yd", "zd"))
+    with pytest.raises(cs.ModelError, match="μ"):
+        cs.Contact(phi=z, tangent=y, mu=-0.1)
+    with pytest.raises(cs.ModelError, match="2×2"):
+        cs.ContactSystem([y, z], [yd, zd], [[1, 0, 0]], [0, 9.81],
+                         [cs.Contact(phi=z, tangent=y, mu=0.5)])
+    with pytest.raises(cs.ModelError, match="sqrt"):
+        cs.ContactSystem([y, z], [yd, zd], [[1, 0], [0, 1]], [0, 9.81 + 0.01 * sqrt(z + 1) - 0.01],
+                         [cs.Contact(phi=z, tangent=y, mu=0.5)], ignore=[y]).poly
+    with pytest.raises(cs.SolverError, match="available"):
+        cs.verify_global(bean_bag(), "energy", solver="gurobi-magic")
+
+
+def _sos_problem(p, xs):
+    return SOSProblem([Condition("p SOS", "test", p, (), (), tuple(xs))])
+
+
+def test_motzkin_negative_control():
+    """Motzkin is nonnegative but not SOS; times (x² + y² + 1) it is SOS."""
+    x, y = Variable("x"), Variable("y")
+    M = Polynomial(x ** 4 * y ** 2 + x ** 2 * y ** 4 - 3 * x ** 2 * y ** 2 + 1)
+    sol = compile_problem(_sos_problem(M, [x, y])).solve("clarabel")
+    assert not certify(sol, n_samples=1000).verified
+    sol2 = compile_problem(_sos_problem(M * Polynomial(x ** 2 + y ** 2 + 1), [x, y])).solve()
+    assert certify(sol2, n_samples=1000).verified
+
+
+def test_perturbed_certificate_fails_check(bag):
+    """A Gram entry pushed negative fails without projection; a perturbed coefficient of the
+    certified polynomial fails even after projection (the identity is recomputed)."""
+    import dataclasses
+    from contactsos.sos.check import check_record
+    r = cs.verify_global(bag, "energy")
+    sol = r.solution
+    assert check_solution(sol).passed
+    bad_x = sol.x.copy()
+    rec = next(rr for rr in sol.program.records if rr.sigma0 is not None)
+    bad_x[sol.program.prog.FindDecisionVariableIndex(rec.sigma0.gram[0, 0])] -= 5.0
+    bad = dataclasses.replace(sol, x=bad_x)
+    assert not check_solution(bad, do_project=False).passed
+    env = {v.get_id(): val for v, val in zip(sol.program.prog.decision_variables(), sol.x)}
+    z = bag.poly.x[0]
+    wrong = dataclasses.replace(rec, condition=dataclasses.replace(
+        rec.condition, p=rec.condition.p + Polynomial(-1e-3 * z * z)))
+    assert check_record(rec, env).passed
+    assert not check_record(wrong, env).passed
+
+
+def test_solver_success_is_read_from_its_status(bag):
+    r = cs.verify_global(bag, "energy")
+    sol = r.solution
+    import dataclasses
+    inaccurate = dataclasses.replace(sol, status=Status.INACCURATE, raw_status="AlmostSolved")
+    v = certify(inaccurate)
+    assert not v.verified and "inaccurate" in v.reason
+
+
+@pytest.mark.parametrize("solver", ["csdp", "scs"])
+def test_other_solvers_do_not_crash(bag, solver):
+    r = cs.verify_global(bag, "energy", solver=solver)
+    assert r.status in set(Status)        # a status, never a crashed caller
+    if r.verified:
+        assert r.status is Status.SOLVED
+
+
+def test_rimless_wheel_model():
+    w = rimless_wheel()
+    pm = w.poly
+    assert [x.get_name() for x in pm.x] == ["z~", "s_theta", "w_theta", "xd", "zd", "thetad"]
+    # φ at the rest is zero for both feet, positive when lifted
+    x0 = pm.state(w.q0, np.zeros(3))
+    assert all(abs(float(p.Evaluate({v: val for v, val in zip(pm.x, x0)}))) < 1e-12
+               for p in pm.phi)
+    assert not cs.verify_global(w, "energy").verified  # energy is not positive on all of A
