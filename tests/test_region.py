@@ -1,0 +1,76 @@
+"""Issue 3 (fast part): regional verification (33) by bisection on the rimless wheel."""
+
+import math
+
+import numpy as np
+import pytest
+
+import contactsos as cs
+import contactsos.poly
+from contactsos.examples import rimless_wheel
+
+
+@pytest.fixture(scope="module")
+def wheel_quadratic():
+    w = rimless_wheel()
+    return w, cs.verify_region(w, degree=2, max_iters=6)
+
+
+def _energy(w, Q, V):
+    p = w.parameters
+    return (0.5 * p["m"] * (V[:, 0] ** 2 + V[:, 1] ** 2) + 0.5 * p["I"] * V[:, 2] ** 2
+            + p["m"] * p["g"] * (Q[:, 1] - p["l"] * math.cos(p["alpha"])))
+
+
+def test_quadratic_region_verified_with_bracket(wheel_quadratic):
+    w, r = wheel_quadratic
+    assert r.verified and r.rho > 0.4
+    lo, hi = r.bracket
+    assert lo == r.rho and hi > lo
+    failed = [h for h in r.history if not h["verified"]]
+    assert failed and min(h["rho"] for h in failed) == pytest.approx(hi)
+
+
+def test_quadratic_region_is_the_energy_level_below_single_support(wheel_quadratic):
+    """§V-B: a quadratic V recovers the energy sublevel set that holds no other equilibrium."""
+    w, r = wheel_quadratic
+    p = w.parameters
+    E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))
+    rng = np.random.default_rng(1)
+    n = 200_000
+    Q = np.column_stack([np.zeros(n), w.q0[1] + rng.uniform(-0.05, 0.15, n),
+                         rng.uniform(-0.6, 0.6, n)])
+    V = rng.normal(size=(n, 3)) * np.array([0.8, 0.8, 2.5])
+    inside = r.inner_contains(Q, V)
+    assert inside.sum() > 100
+    assert np.max(_energy(w, Q[inside], V[inside])) <= E_star * 1.001
+    # on the boundary of Ω₁ (V = 1) in A ∩ G_O, near the rest, the energy is ≥ 90 % of E*
+    Vx = r.value(Q, V)
+    gO = cs.poly.evaluate(r.g_O, w.poly.x, w.poly.states(Q, V))
+    edge = (np.abs(Vx - 1) < 0.01) & r.admissible(Q, V) & (gO <= 1)
+    assert edge.sum() > 20
+    assert np.min(_energy(w, Q[edge], V[edge])) >= 0.9 * E_star
+
+
+def test_result_speaks_system_coordinates(wheel_quadratic):
+    w, r = wheel_quadratic
+    x, z, th = w.q
+    xd, zd, thd = w.v
+    rest = {x: 3.0, z: w.q0[1], th: 0.0}
+    assert abs(r.value(rest, {xd: 0, zd: 0, thd: 0})) < 1e-6
+    assert r.inner_contains(rest, {xd: 0.0, zd: 0.0, thd: 0.0})
+    far = {x: 0.0, z: w.q0[1] + 0.5, th: 0.0}
+    assert not r.inner_contains(far, {xd: 0.0, zd: 0.0, thd: 0.0})
+
+
+def test_unstable_single_support_not_verified():
+    """The wheel balanced upright on one spoke is an equilibrium, but not a stable one: no
+    trial ρ verifies."""
+    w = rimless_wheel()
+    a = w.parameters["alpha"]
+    upright = cs.ContactSystem(w.q, w.v, w.H, w.C, w.contacts, angles=w.angles,
+                               ignore=w.ignore, equilibrium=np.array([0.0, 1.0, a]),
+                               name="wheel_on_one_spoke")
+    r = cs.verify_region(upright, degree=2, max_iters=3)
+    assert not r.verified
+    assert r.history and not any(h["verified"] for h in r.history)
