@@ -106,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("verify", help="program (33): regional certificate")
     r.add_argument("example")
     r.add_argument("--degree", type=int, default=2)
-    r.add_argument("--method", default="bisection", choices=["bisection", "alternation"])
+    r.add_argument("--method", default="bisection", choices=["bisection"])
     r.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     r.add_argument("--max-iters", type=int, default=20)
     r.add_argument("--out", default=None)

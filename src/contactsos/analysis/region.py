@@ -67,16 +67,11 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
 
     inner, outer: shapes (expressions in q, v with sin/cos allowed; Polynomials or matrices
     over the analysis state); default: the example's documented shapes.
-    method: "bisection" (fixed shapes, ρ bisected). Bracket [ρ_ok, ρ_fail] is returned;
+    method: "bisection" (fixed shapes, ρ bisected); the result's bracket [ρ_ok, ρ_fail]:
     ρ_ok verified, ρ_fail did not (solver status or independent check)."""
-    if method == "alternation":
-        from .alternation import verify_region_alternation
-        return verify_region_alternation(
-            system, degree, inner=inner, outer=outer, solver=solver, max_iters=max_iters,
-            tol=tol, eps=eps, friction=friction, options=options,
-            solver_options=solver_options, n_samples=n_samples, progress=progress)
     if method != "bisection":
-        raise ValueError(f"method must be 'bisection' or 'alternation', got {method!r}")
+        raise ValueError(f"method must be 'bisection', got {method!r} (the bilinear "
+                         "alternation of Appendix C is not implemented yet)")
     d_inner, d_outer = default_shapes(system)
     shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
     g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")

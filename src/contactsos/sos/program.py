@@ -172,6 +172,20 @@ def _linear_elimination(h: Polynomial, candidates: dict):
     return None
 
 
+def _drop_constants(polys, labels, holds, failure):
+    """Split off numeric-constant constraints: those that hold are dropped; the first that
+    fails makes the set empty (returned as its description)."""
+    kept, kept_labels = [], []
+    for poly, lab in zip(polys, labels):
+        c = _numeric_constant(poly)
+        if c is None:
+            kept.append(poly)
+            kept_labels.append(lab)
+        elif not holds(c):
+            return kept, kept_labels, f"{lab} is {c} {failure}"
+    return kept, kept_labels, ""
+
+
 def presolve(cond: Condition, options: CompileOptions):
     """Eliminate linear equalities; drop constant inequalities. Returns (condition,
     eliminated pairs, trivial-reason)."""
@@ -206,22 +220,10 @@ def presolve(cond: Condition, options: CompileOptions):
         p = substitute(p, scale)
         gs = [substitute(g, scale) for g in gs]
         hs = [substitute(h, scale) for h in hs]
-    keep_g, keep_l = [], []
-    for g, lab in zip(gs, labels):
-        c = _numeric_constant(g)
-        if c is None:
-            keep_g.append(g)
-            keep_l.append(lab)
-        elif c < 0:
-            return None, tuple(eliminated), f"the set is empty ({lab} is {c} < 0)"
-    keep_h, keep_hl = [], []
-    for h, lab in zip(hs, eq_labels):
-        c = _numeric_constant(h)
-        if c is None:
-            keep_h.append(h)
-            keep_hl.append(lab)
-        elif abs(c) > 0:
-            return None, tuple(eliminated), f"the set is empty ({lab} is {c} ≠ 0)"
+    keep_g, keep_l, empty_g = _drop_constants(gs, labels, lambda c: c >= 0, "< 0")
+    keep_h, keep_hl, empty_h = _drop_constants(hs, eq_labels, lambda c: c == 0, "≠ 0")
+    if empty_g or empty_h:
+        return None, tuple(eliminated), f"the set is empty ({empty_g or empty_h})"
     if not ideal and cond.ideal:
         for gen in cond.ideal.generators():
             keep_h.append(gen)
