@@ -87,12 +87,12 @@ def save_slice(result, path, axes=None, fixed=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     sys = result.system
-    if axes is None:
-        free = [x for x in sys.q if all(x.get_id() != y.get_id() for y in sys.ignore)]
-        axes = [(free[-1], (sys.q0[list(sys.q).index(free[-1])] - 1.0,
-                            sys.q0[list(sys.q).index(free[-1])] + 1.0)),
-                (free[0], (sys.q0[list(sys.q).index(free[0])] - 0.1,
-                           sys.q0[list(sys.q).index(free[0])] + 0.3))]
+    if axes is None:   # the first and last kept coordinates around the rest (Fig. 3)
+        ignored = {y.get_id() for y in sys.ignore}
+        kept = [(j, x) for j, x in enumerate(sys.q) if x.get_id() not in ignored]
+        (j1, x1), (j2, x2) = kept[-1], kept[0]
+        axes = [(x1, (sys.q0[j1] - 1.0, sys.q0[j1] + 1.0)),
+                (x2, (sys.q0[j2] - 0.1, sys.q0[j2] + 0.3))]
     fig, ax = plt.subplots(figsize=(6, 4.5))
     plot_slice(result, axes, fixed, ax=ax)
     fig.tight_layout()
