@@ -55,11 +55,6 @@ class Condition:
         return (f"Condition({self.name!r}, deg p={self.p.TotalDegree()}, "
                 f"{len(self.inequalities)} inequalities, {len(self.equalities)} equalities)")
 
-    def with_inequality(self, g: Polynomial, label: str) -> "Condition":
-        return Condition(self.name, self.kind, self.p, self.inequalities + (g,),
-                         self.equalities, self.indeterminates, self.ideal,
-                         self.labels + (label,), self.eq_labels, self.equation)
-
 
 def quadratic_form(G, x) -> Polynomial:
     """xᵀ G x as a Polynomial (G numeric or of decision variables)."""

@@ -10,9 +10,10 @@ from ..model import ContactSystem
 import dataclasses
 
 from ..sos import CompileOptions, SOSProblem, Status, compile_problem
-from .certify import certify
+from ..sos.check import numeric_polynomial
+from .certify import certify, numeric_solution_env
 
-__all__ = ["candidate", "fixed_polynomial", "solve_certified"]
+__all__ = ["candidate", "fixed_polynomial", "solve_certified", "numeric"]
 
 
 def candidate(system: ContactSystem, degree: int, name: str = "V",
@@ -83,14 +84,5 @@ def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | 
 
 
 def numeric(solution, P: Polynomial) -> Polynomial:
-    from .certify import numeric_solution_env
-    from ..sos.check import numeric_polynomial
+    """P with the (projected) solution values substituted."""
     return numeric_polynomial(P, numeric_solution_env(solution))
-
-
-def matrix_value(solution, M) -> np.ndarray:
-    from .certify import numeric_solution_env
-    env = numeric_solution_env(solution)
-    return np.vectorize(lambda e: Expression(e).Evaluate({v: env[v.get_id()]
-                                                          for v in Expression(e).GetVariables()}),
-                        otypes=[float])(np.asarray(M, dtype=object))

@@ -254,7 +254,7 @@ def _basis(variables, degree, ideal, drop_constant):
     return tuple(sorted(mons, key=lambda m: (m.total_degree(), str(m))))
 
 
-def _value_at_rest(p: Polynomial, cond: Condition) -> float | None:
+def _value_at_rest(p: Polynomial) -> float | None:
     """p at x = 0 (any λ_T = 0) if numeric there."""
     c = _constant_term(p)
     return c.Evaluate() if is_constant(c) else None
@@ -346,9 +346,9 @@ class CompiledProgram:
         if gs and deg < opts.min_degree:
             deg = opts.min_degree
         # rest argument: p(0) = 0, g_k(0) ≥ 0, h_l(0) = 0 ⇒ σ₀(0) = 0 and σ_k(0) g_k(0) = 0
-        at_rest = opts.drop_forced and _value_at_rest(pre.p, pre) == 0.0
-        g0 = [_value_at_rest(g, pre) for g in gs]
-        h0 = [_value_at_rest(h, pre) for h in hs]
+        at_rest = opts.drop_forced and _value_at_rest(pre.p) == 0.0
+        g0 = [_value_at_rest(g) for g in gs]
+        h0 = [_value_at_rest(h) for h in hs]
         at_rest = at_rest and all(v is not None and v >= 0 for v in g0) and all(
             v is not None and v == 0 for v in h0)
         identity = pre.p
