@@ -14,7 +14,7 @@ import numpy as np
 
 from ..sampling import SampleCheck, sample_condition
 from ..sos import ProgramCheck, Status, check_solution
-from ..sos.check import numeric_polynomial as _numeric, project
+from ..sos.check import numeric_polynomial as _numeric
 from ..sos.program import Solution
 
 __all__ = ["Verdict", "certify", "numeric_solution_env"]
@@ -47,7 +47,7 @@ class Verdict:
 def numeric_solution_env(solution: Solution) -> dict:
     """{decision-variable id: value} after projection onto the equalities."""
     prog = solution.program.prog
-    x = project(prog, solution.x)
+    x = solution.projected()
     return {v.get_id(): val for v, val in zip(prog.decision_variables(), x)}
 
 

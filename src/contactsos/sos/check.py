@@ -175,7 +175,7 @@ def check_solution(solution, psd_tol=PSD_TOL, res_tol=RES_TOL, do_project=True
     prog = program.prog
     if not solution.has_values:
         return ProgramCheck((), -np.inf, False, False)
-    x = project(prog, solution.x) if do_project else solution.x
+    x = solution.projected() if do_project else solution.x
     env = {v.get_id(): val for v, val in zip(prog.decision_variables(), x)}
     checks = tuple(check_record(rec, env, psd_tol, res_tol) for rec in program.records)
     psd_min = np.inf

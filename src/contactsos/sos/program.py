@@ -432,6 +432,15 @@ class Solution:
         return Polynomial({m: as_expression(c.Evaluate(env))
                            for m, c in p.monomial_to_coefficient_map().items()})
 
+    def projected(self) -> np.ndarray:
+        """The solution moved onto the coefficient-matching equalities (computed once)."""
+        cache = self.__dict__.get("_projected")
+        if cache is None:
+            from .check import project
+            cache = project(self.program.prog, self.x)
+            object.__setattr__(self, "_projected", cache)
+        return cache
+
     @property
     def stats(self) -> dict:
         return {"solver": self.solver, "status": self.status.value, "raw": self.raw_status,
