@@ -99,11 +99,16 @@ class ContactSystem:
     parameters:  named physical parameters, recorded in certificates.
     shapes:      default {"inner": ..., "outer": ...} shapes for regional analysis (§IV-B),
                  expressions in q, v whose 1-sublevel sets are G_I (up to ρ) and G_O.
+    mirror:      coordinates whose sign flips (with their velocities) under a reflection
+                 that maps the system to itself, e.g. (x, θ) of the rimless wheel (its feet
+                 swap). The analysis then searches mirror-invariant certificates and proves
+                 each mirrored pair of contact conditions once; the pairing is verified
+                 exactly, so a wrong declaration costs speed, never soundness.
     """
 
     def __init__(self, q, v, H, C, contacts, *, B=None, u=None, angles=(), ignore=(),
                  equilibrium=None, energy=None, name="system", parameters=None,
-                 shapes=None):
+                 shapes=None, mirror=()):
         self.q = tuple(q)
         self.v = tuple(v)
         n = len(self.q)
@@ -142,6 +147,14 @@ class ContactSystem:
         self.parameters = dict(parameters or {})
         self.shapes = dict(shapes or {})
         self.q0 = self._as_q_array(equilibrium if equilibrium is not None else np.zeros(n))
+        self.mirror = tuple(mirror)
+        for var in self.mirror:
+            if var.get_id() not in qids:
+                raise ModelError(f"mirror coordinate {var} is not one of q = {list(self.q)}")
+            if self.q0[qids.index(var.get_id())] != 0.0:
+                raise ModelError(f"mirror coordinate {var} is "
+                                 f"{self.q0[qids.index(var.get_id())]} at the equilibrium; a "
+                                 "reflection q → −q must fix the rest (shift the coordinate)")
         self.J, self.J_f = self._jacobians()
         self.check_equilibrium()
 
@@ -267,7 +280,7 @@ class ContactSystem:
         """A hash of the model (dynamics, contacts, equilibrium) for certificate files."""
         parts = [self.name, str(self.q), str(self.v), str(self.H.tolist()),
                  str(self.C.tolist()), str(self.B.tolist()), str(self.angles),
-                 str(self.ignore), np.array2string(self.q0, precision=12)]
+                 str(self.ignore), np.array2string(self.q0, precision=12), str(self.mirror)]
         for c, J, Jf in zip(self.contacts, self.J, self.J_f):
             parts += [str(c.phi), str(J.tolist()), str(Jf.tolist()), repr(c.mu)]
         return hashlib.sha256("|".join(parts).encode()).hexdigest()[:16]
@@ -346,6 +359,7 @@ class PolynomialModel:
                                          .ToExpression())
         self.qdot = self._qdot()
         self._invert_H(name)
+        self.mirror = self._mirror_signs()
 
     # ---------------------------------------------------------------- convert
     def convert(self, expr, what: str = "expression") -> Polynomial:
@@ -384,6 +398,18 @@ class PolynomialModel:
                 s, w = c.vars
                 out[s.get_id()] = (1 - Polynomial(w)) * vj      # d/dt sin = cos θ̇
                 out[w.get_id()] = Polynomial(s) * vj            # d/dt (1 − cos) = sin θ̇
+        return out
+
+    def _mirror_signs(self) -> dict:
+        """{id: −1} for the state variables that flip under the declared reflection: x̃ and
+        its velocity for a translation, s (not w) and the velocity for an angle."""
+        flip = {q.get_id() for q in self.system.mirror}
+        out = {}
+        for c in self.coords:
+            if c.q.get_id() in flip and c.kind != "ignored":
+                out[c.vars[0].get_id()] = -1
+            if c.q.get_id() in flip:
+                out[self.system.v[c.index].get_id()] = -1
         return out
 
     def _invert_H(self, name):

@@ -2,31 +2,43 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from pydrake.symbolic import Expression, MonomialBasis, Polynomial, Variable, Variables
 
 from ..errors import ModelError
 from ..model import ContactSystem
-import dataclasses
-
 from ..sos import CompileOptions, SOSProblem, Status, compile_problem
-from ..sos.check import numeric_polynomial
+from ..sos.check import gram_polynomial, numeric_polynomial
+from ..sos.symmetry import Mirror
 from .certify import certify, numeric_solution_env
 
-__all__ = ["candidate", "fixed_polynomial", "solve_certified", "numeric"]
+__all__ = ["candidate", "fixed_polynomial", "solve_certified", "numeric", "problem_mirror",
+           "multiplier_polynomials"]
+
+
+def problem_mirror(system: ContactSystem, options: CompileOptions | None, *fixed) -> Mirror | None:
+    """The system's declared reflection when every fixed polynomial (shapes, a given V, a
+    controller) is invariant under it and `options.symmetry` is on; else None. Searching a
+    mirror-invariant V is then no loss (average a certificate with its image)."""
+    mirror = Mirror.from_signs(system.poly.mirror)
+    if mirror is None or not (options or CompileOptions()).symmetry:
+        return None
+    return mirror if all(P is None or mirror.invariant(P) for P in fixed) else None
 
 
 def candidate(system: ContactSystem, degree: int, name: str = "V",
-              symmetric=None) -> tuple[Polynomial, list]:
+              mirror: Mirror | None = None) -> tuple[Polynomial, list]:
     """A polynomial of the given degree in the analysis state with unknown coefficients,
-    no constant term (V(0) = 0), in the quotient basis (at most linear in each w).
-    symmetric: optional callable monomial → bool keeping only invariant monomials."""
+    no constant term (V(0) = 0), in the quotient basis (at most linear in each w);
+    with a mirror, only its invariant monomials."""
     if degree < 1:
         raise ValueError(f"a Lyapunov candidate needs degree ≥ 1, got {degree}")
     pm = system.poly
     monos = [m for m in MonomialBasis(Variables(list(pm.x)), degree)
              if m.total_degree() > 0 and pm.ideal.is_standard(m)
-             and (symmetric is None or symmetric(m))]
+             and (mirror is None or mirror.sign(m) > 0)]
     coeffs = [Variable(f"{name}{k}") for k in range(len(monos))]
     V = Polynomial({m: Expression(c) for m, c in zip(monos, coeffs)})
     return V, coeffs
@@ -86,3 +98,25 @@ def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | 
 def numeric(solution, P: Polynomial) -> Polynomial:
     """P with the (projected) solution values substituted."""
     return numeric_polynomial(P, numeric_solution_env(solution))
+
+
+def multiplier_polynomials(solution, condition: str) -> dict:
+    """{label: numeric multiplier} of one condition in a solved program (σ₀ as "σ₀")."""
+    env = numeric_solution_env(solution)
+    for rec in solution.program.records:
+        if rec.name != condition:
+            continue
+        out = {}
+        for m in ([rec.sigma0] if rec.sigma0 is not None else []) + rec.multipliers:
+            if m.fixed is not None:
+                poly = numeric_polynomial(m.fixed, env)
+            elif m.free:
+                poly = Polynomial({b: Expression(env[c.get_id()])
+                                   for b, c in zip(m.basis, m.gram)})
+            else:
+                Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(m.gram)
+                poly = gram_polynomial(m.basis, Q)
+            out[m.label] = out[m.label] + poly if m.label in out else poly
+        return out
+    names = [r.name for r in solution.program.records]
+    raise KeyError(f"no condition {condition!r}; conditions are {names}")

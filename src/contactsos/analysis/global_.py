@@ -5,7 +5,7 @@ from __future__ import annotations
 from ..conditions import lyapunov_conditions
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
-from .common import candidate, fixed_polynomial, numeric, solve_certified
+from .common import candidate, fixed_polynomial, numeric, problem_mirror, solve_certified
 from .result import Result
 
 __all__ = ["verify_global"]
@@ -24,10 +24,12 @@ def verify_global(system: ContactSystem, V=None, *, degree: int = 2,
     if V is not None:
         P = fixed_polynomial(system, V)
         decision = []
+        mirror = problem_mirror(system, options, P)
     else:
-        P, decision = candidate(system, degree)
+        mirror = problem_mirror(system, options)
+        P, decision = candidate(system, degree, mirror=mirror)
     conds = lyapunov_conditions(system, P, eps=eps, positivity="global", friction=friction)
-    problem = SOSProblem(conds, decision)
+    problem = SOSProblem(conds, decision, mirror=mirror)
     solution, verdict, stats = solve_certified(problem, solver, options, solver_options,
                                                n_samples)
     if V is not None and solution.status is not Status.SOLVED:

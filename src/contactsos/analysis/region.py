@@ -1,4 +1,5 @@
-"""Regional verification, program (33), by bisection on the inner scale ρ.
+"""Regional verification, program (33), by bisection on the inner scale ρ (the bilinear
+alternation that searches G_I and G_O as well is in `alternation.py`).
 
 Fix G_O = {g_O ≤ 1} and the inner shape s(x) up to scale; for a trial ρ find V with
   V − ε‖x‖² ≥ 0, (9) and (19)–(25) on A ∩ G_O;  V ≥ 1 on A ∩ {g_O = 1};  V ≤ 1 on A ∩ {s ≤ ρ}.
@@ -17,20 +18,28 @@ from pydrake.symbolic import Polynomial
 from ..conditions import boundary_condition, inner_condition, lyapunov_conditions
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
-from .common import candidate, numeric, solve_certified
+from .common import candidate, numeric, problem_mirror, solve_certified
 from .result import Result
 from .shapes import containment_limit, sampling_widths, shape_polynomial
 
-__all__ = ["verify_region", "region_program"]
+__all__ = ["verify_region", "region_program", "outer_conditions", "region_setup"]
 
 
-def region_program(system, V, decision, g_O, shape, rho, eps=1e-3, friction="edges"):
-    """Program (33) at a fixed inner scale: the SOSProblem for trial ρ."""
+def outer_conditions(system, V, g_O, eps=1e-3, friction="edges"):
+    """The conditions of (33) that live on G_O: V − ε‖x‖² ≥ 0, (9) and (19)–(25) on
+    A ∩ G_O, and V ≥ 1 on A ∩ {g_O = 1}."""
     conds = lyapunov_conditions(system, V, region=g_O, eps=eps, positivity="local",
                                 friction=friction)
     conds.append(boundary_condition(system, V, g_O))
+    return conds
+
+
+def region_program(system, V, decision, g_O, shape, rho, eps=1e-3, friction="edges",
+                   mirror=None):
+    """Program (33) at a fixed inner scale: the SOSProblem for trial ρ."""
+    conds = outer_conditions(system, V, g_O, eps, friction)
     conds.append(inner_condition(system, V, (1.0 / rho) * shape))
-    return SOSProblem(conds, decision)
+    return SOSProblem(conds, decision, mirror=mirror)
 
 
 def default_shapes(system: ContactSystem):
@@ -57,29 +66,45 @@ def _scaled_widths(options, widths):
     return {vid: (w / scaled[vid] if vid in scaled else w) for vid, w in widths.items()}
 
 
+def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | None):
+    """Shapes as Polynomials in x, the scaled compile options (G_O ≈ unit ball), the
+    sampling half-widths in the scaled frame, and the mirror (None when not applicable)."""
+    d_inner, d_outer = default_shapes(system)
+    shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
+    g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")
+    widths = sampling_widths(system, g_O)
+    options = _scaled(system, options, widths)
+    mirror = problem_mirror(system, options, shape, g_O)
+    return shape, g_O, options, _scaled_widths(options, widths), mirror
+
+
 def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisection", *,
                   inner=None, outer=None, solver: str = "clarabel", max_iters: int = 12,
                   tol: float = 0.01, rho_max: float | None = None, eps: float = 1e-3,
                   friction: str = "edges", options: CompileOptions | None = None,
                   solver_options: dict | None = None, n_samples: int = 20_000,
                   progress=None) -> Result:
-    """Largest verified inner set {inner ≤ ρ} ∩ A for a V of `degree` (program (33)).
+    """Largest verified inner set for a V of `degree` (program (33)).
 
     inner, outer: shapes (expressions in q, v with sin/cos allowed; Polynomials or matrices
     over the analysis state); default: the example's documented shapes.
-    method: "bisection" (fixed shapes, ρ bisected); the result's bracket [ρ_ok, ρ_fail]:
-    ρ_ok verified, ρ_fail did not (solver status or independent check)."""
+    method: "bisection": fixed shapes, ρ bisected for the largest {inner ≤ ρ} ∩ A; the
+    result's bracket [ρ_ok, ρ_fail]: ρ_ok verified, ρ_fail did not (solver status or
+    independent check). "alternation": G_I, G_O searched too (Appendix C, see
+    `alternation.alternate_region`), starting from {inner ≤ ρ₀} small and G_O = outer.
+    What is certified is the connected component of Ω₁ ∩ A containing the rest
+    (Theorem 2); `Result.inner_contains` tests its inner approximation G_I ∩ G_O ∩ A."""
+    if method == "alternation":
+        from .alternation import alternate_region
+        return alternate_region(system, degree, inner=inner, outer=outer, solver=solver,
+                                max_iters=max_iters, tol=tol, eps=eps, friction=friction,
+                                options=options, solver_options=solver_options,
+                                n_samples=n_samples, progress=progress)
     if method != "bisection":
-        raise ValueError(f"method must be 'bisection', got {method!r} (the bilinear "
-                         "alternation of Appendix C is not implemented yet)")
-    d_inner, d_outer = default_shapes(system)
-    shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
-    g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")
+        raise ValueError(f"method must be 'bisection' or 'alternation', got {method!r}")
+    shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options)
     hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
-    widths = sampling_widths(system, g_O)
-    options = _scaled(system, options, widths)
-    widths = _scaled_widths(options, widths)
-    V, decision = candidate(system, degree)
+    V, decision = candidate(system, degree, mirror=mirror)
     say = progress or (lambda *_: None)
     lo, best, history = 0.0, None, []
     total = time.perf_counter()
@@ -87,7 +112,8 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
     status = Status.UNKNOWN
     try:
         for it in range(max_iters):
-            problem = region_program(system, V, decision, g_O, shape, rho, eps, friction)
+            problem = region_program(system, V, decision, g_O, shape, rho, eps, friction,
+                                     mirror)
             solution, verdict, stats = solve_certified(problem, solver, options,
                                                        solver_options, n_samples, widths)
             ok = verdict.verified
@@ -96,7 +122,7 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
                             "reason": "" if ok else verdict.reason})
             say(f"bisection {it + 1}/{max_iters}: rho = {rho:.5g} "
                 f"{'verified' if ok else 'not verified'} ({solution.status.value}, "
-                f"{stats['solve_seconds']:.2f} s)")
+                f"{stats['solve_seconds_total']:.2f} s)")
             if ok:
                 lo, best = rho, (solution, verdict, stats)
             else:

@@ -11,8 +11,8 @@ from pydrake.symbolic import Polynomial
 from ..model import ContactSystem
 from ..poly import as_expression, evaluate
 from ..sos import Status
-from ..sos.check import gram_polynomial, numeric_polynomial
-from .certify import Verdict, numeric_solution_env
+from .certify import Verdict
+from .common import multiplier_polynomials
 
 __all__ = ["Result"]
 
@@ -92,25 +92,11 @@ class Result:
 
     # ------------------------------------------------------------ certificate
     def multipliers(self, condition: str) -> dict:
-        """{constraint label: multiplier polynomial} of one condition's certificate."""
+        """{constraint label: multiplier polynomial} of one condition's certificate (parity
+        blocks of a split multiplier summed; σ₀ under the label "σ₀")."""
         if self.solution is None or not self.solution.has_values:
             raise ValueError("no solved certificate is attached to this result")
-        env = numeric_solution_env(self.solution)
-        for rec in self.solution.program.records:
-            if rec.name == condition:
-                out = {}
-                for m in rec.multipliers:
-                    if m.fixed is not None:
-                        out[m.label] = numeric_polynomial(m.fixed, env)
-                    elif m.free:
-                        out[m.label] = Polynomial({b: as_expression(env[c.get_id()])
-                                                   for b, c in zip(m.basis, m.gram)})
-                    else:
-                        Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(m.gram)
-                        out[m.label] = gram_polynomial(m.basis, Q)
-                return out
-        names = [r.name for r in self.solution.program.records]
-        raise KeyError(f"no condition {condition!r}; conditions are {names}")
+        return multiplier_polynomials(self.solution, condition)
 
     @property
     def failing(self) -> list[str]:

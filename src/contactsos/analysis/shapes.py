@@ -51,16 +51,23 @@ def diagonal_shape(system: ContactSystem, half_axes: dict) -> Polynomial:
 
 
 def quadratic_matrix(system: ContactSystem, P: Polynomial) -> np.ndarray | None:
-    """G with P = xᵀGx when P is a homogeneous quadratic in x, else None."""
+    """G with P ≡ xᵀGx on the circles s² + w² = 2w, else None. A reduced quadratic shape
+    holds w's square as 2w − s², so a term a·w is read back as (a/2)(s² + w²)."""
     pm = system.poly
     idx = pm.index
     n = len(pm.x)
     G = np.zeros((n, n))
+    partner = {w.get_id(): s for s, w in pm.ideal.pairs}
     for mono, coeff in P.monomial_to_coefficient_map().items():
-        if mono.total_degree() != 2:
-            return None
         powers = list(mono.get_powers().items())
         c = coeff.Evaluate()
+        if mono.total_degree() == 1 and powers[0][0].get_id() in partner:
+            w, s_ = powers[0][0], partner[powers[0][0].get_id()]
+            G[idx[w.get_id()], idx[w.get_id()]] += c / 2
+            G[idx[s_.get_id()], idx[s_.get_id()]] += c / 2
+            continue
+        if mono.total_degree() != 2:
+            return None
         if len(powers) == 1:
             i = idx[powers[0][0].get_id()]
             G[i, i] += c

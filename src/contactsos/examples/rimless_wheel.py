@@ -20,7 +20,8 @@ def rimless_wheel(m: float = 1.0, l: float = 1.0, I: float = 0.1, alpha: float =
     - μ = 1.0: rubber-like feet, enough that a foot sticks while the wheel pivots on it.
     The rest is double support, z = l cos α, θ = 0; x is cyclic and ignored, so the state is
     (z̃, s, w, ẋ, ż, θ̇) with s = sin θ, w = 1 − cos θ. The single-support equilibrium
-    (θ = ±α, z = l) lies m g l (1 − cos α) above the rest."""
+    (θ = ±α, z = l) lies m g l (1 − cos α) above the rest. The reflection (x, θ) → (−x, −θ)
+    swaps the feet (`mirror`), so each foot's conditions are proved once."""
     x, z, th = Variable("x"), Variable("z"), Variable("theta")
     xd, zd, thd = Variable("xd"), Variable("zd"), Variable("thetad")
     E_star = m * g * l * (1 - math.cos(alpha))        # single-support energy above rest
@@ -48,5 +49,5 @@ def rimless_wheel(m: float = 1.0, l: float = 1.0, I: float = 0.1, alpha: float =
         C=[0, m * g, 0], contacts=feet, angles=[th], ignore=[x],
         equilibrium={x: 0.0, z: l * math.cos(alpha), th: 0.0},
         energy=0.5 * m * (xd ** 2 + zd ** 2) + 0.5 * I * thd ** 2 + m * g * z,
-        name="rimless_wheel", shapes={"inner": inner, "outer": outer},
+        name="rimless_wheel", shapes={"inner": inner, "outer": outer}, mirror=[x, th],
         parameters={"m": m, "l": l, "I": I, "alpha": alpha, "g": g, "mu": mu})

@@ -10,7 +10,9 @@ Structure exploited (each can be switched off for benchmarks, see `CompileOption
   flat ground gives z = l cos(θ ± α)): that variable leaves the condition;
 - monomials forced to vanish at the rest: when p(0) = 0 and the rest satisfies the set's
   constraints, σ₀(0) = 0 and σ_k(0) g_k(0) = 0, so constants leave those bases;
-- multiplier degrees no higher than the degree balance needs.
+- multiplier degrees no higher than the degree balance needs;
+- mirror symmetry (`symmetry.py`): a condition that is the exact mirror image of another is
+  proved once; self-mirrored conditions get parity-split Gram blocks.
 
 `compile_problem` returns a `CompiledProgram` whose `size` can be read before solving;
 `CompiledProgram.solve` returns an immutable `Solution`."""
@@ -28,6 +30,7 @@ from ..conditions import Condition
 from ..poly import as_expression, is_constant
 from ..poly import substitute
 from .solvers import Status, run_solver
+from .symmetry import Mirror, Orbit, orbits
 
 __all__ = ["Putinar", "CompileOptions", "SOSProblem", "CompiledProgram", "ProgramSize",
            "Solution", "compile_problem"]
@@ -38,14 +41,16 @@ class Putinar:
     """p = σ₀ + Σ σ_k g_k + Σ τ_l h_l (mod I) with σ SOS and τ free polynomials.
 
     degree:  even total degree of the identity (None: the smallest that covers p, g, h).
-    fixed:   ((k, polynomial), ...) — multipliers of inequality k held fixed (alternation);
-             the inequality may then hold decision variables (e.g. V − 1)."""
+    fixed:   ((label, polynomial), ...) — multipliers held fixed (bilinear alternation),
+             keyed by the inequality's or equality's label (e.g. "g_O ≤ 1", "g_O = 1");
+             that constraint may then hold decision variables (e.g. a searched G_O). A fixed
+             inequality multiplier must be SOS: pass one taken from a checked certificate."""
     degree: int | None = None
     fixed: tuple = ()
 
-    def fixed_multiplier(self, k: int):
-        for idx, poly in self.fixed:
-            if idx == k:
+    def fixed_multiplier(self, label: str):
+        for lab, poly in self.fixed:
+            if lab == label:
                 return poly
         return None
 
@@ -62,6 +67,7 @@ class CompileOptions:
                                   # a small, well-centred certificate on degenerate faces
     min_degree: int = 4           # a quadratic identity has only constant multipliers for
                                   # linear φ_i, too weak near the rest's corner of A
+    symmetry: bool = True         # use the problem's mirror (when it has one)
 
 
 @dataclass
@@ -71,7 +77,9 @@ class SOSProblem:
     psd:        symmetric matrices of decision variables that must be PSD (G_I, G_O).
     equalities: affine Expressions that must vanish.
     cost:       affine Expression to minimise (None: feasibility).
-    bounds:     ((Variable, lo, hi), ...)."""
+    bounds:     ((Variable, lo, hi), ...).
+    mirror:     a `Mirror` under which the decision polynomials are invariant (V∘T = V), or
+                None; conditions are then matched into mirror orbits (exactly)."""
     conditions: list
     decision_variables: list = field(default_factory=list)
     certificates: dict = field(default_factory=dict)
@@ -79,6 +87,7 @@ class SOSProblem:
     equalities: list = field(default_factory=list)
     cost: object = None
     bounds: list = field(default_factory=list)
+    mirror: Mirror | None = None
 
 
 @dataclass(frozen=True)
@@ -109,6 +118,7 @@ class Multiplier:
     gram: object = None           # matrix of Variables (SOS) / vector of Variables (free)
     fixed: Polynomial = None      # a fixed multiplier (alternation)
     free: bool = False
+    part: str = ""                # "even"/"odd": one parity block of a split multiplier
 
 
 @dataclass
@@ -280,9 +290,21 @@ class CompiledProgram:
             for x in cond.indeterminates:
                 indets[x.get_id()] = x
         prog.AddIndeterminates(np.array(list(indets.values()), dtype=object))
-        for cond in problem.conditions:
-            self.records.append(self._add_condition(cond, problem.certificates.get(cond.name,
-                                                                                 Putinar())))
+        pres = [presolve(cond, options) for cond in problem.conditions]
+        mirror = problem.mirror if options.symmetry else None
+        roles = (orbits([pre if pre is not None and not trivial else None
+                         for pre, _, trivial in pres], mirror) if mirror
+                 else [Orbit()] * len(pres))
+        self.mirror = mirror
+        for cond, pre, role in zip(problem.conditions, pres, roles):
+            if role.image_of is not None:
+                kept = problem.conditions[role.image_of].name
+                self.records.append(CertificateRecord(
+                    pre[0], cond, eliminated=pre[1],
+                    trivial=f"the mirror image of {kept!r}, which is proved"))
+                continue
+            self.records.append(self._add_condition(
+                cond, pre, problem.certificates.get(cond.name, Putinar()), role))
         for M in problem.psd:
             M = np.asarray(M, dtype=object)
             prog.AddPositiveSemidefiniteConstraint(M)
@@ -306,6 +328,17 @@ class CompiledProgram:
         return ProgramSize(tuple(sorted(self._blocks, reverse=True)), self.prog.num_vars(),
                            self._eq_rows)
 
+    def _new_sos_blocks(self, label, g, basis, split: bool) -> tuple[Polynomial, list]:
+        """An SOS multiplier of g over `basis`, one Gram block per parity class when split."""
+        blocks = self.mirror.split(basis) if split else [basis]
+        total, mults = Polynomial(), []
+        for b in blocks:
+            sigma, Q = self._new_sos(b)
+            total += sigma
+            part = ("even" if self.mirror.sign(b[0]) > 0 else "odd") if split else ""
+            mults.append(Multiplier(label, g, b, Q, part=part))
+        return total, mults
+
     def _new_sos(self, basis):
         prog = self.prog
         N = len(basis)
@@ -325,9 +358,10 @@ class CompiledProgram:
                 poly += Polynomial({basis[a] * basis[b]: 2 * Q[a, b]})
         return poly, Q
 
-    def _add_condition(self, cond: Condition, cert: Putinar) -> CertificateRecord:
+    def _add_condition(self, cond: Condition, presolved, cert: Putinar,
+                       role: Orbit) -> CertificateRecord:
         opts = self.options
-        pre, eliminated, trivial = presolve(cond, opts)
+        pre, eliminated, trivial = presolved
         rec = CertificateRecord(pre if pre is not None else cond, cond, eliminated=eliminated,
                                 trivial=trivial)
         if pre is None or trivial:
@@ -353,8 +387,18 @@ class CompiledProgram:
             v is not None and v == 0 for v in h0)
         identity = pre.p
         sigma0_basis = _basis(variables, deg // 2, ideal, drop_constant=at_rest)
+        sigmas = {}
         for k, (g, lab) in enumerate(zip(gs, pre.labels)):
-            fixed = cert.fixed_multiplier(k)
+            fixed = cert.fixed_multiplier(lab)
+            partner = role.ineq_perm[k] if role.invariant else k
+            if fixed is None and partner in sigmas:
+                # g_k = g_j∘T: σ_k = σ_j∘T is SOS whenever σ_j is (no new Gram block)
+                fixed = self.mirror.apply(sigmas[partner][0])
+                rec.multipliers.append(Multiplier(
+                    lab, g, fixed=fixed, part=f"mirror image of the {sigmas[partner][1]} "
+                                              "multiplier"))
+                identity = identity - reduce(fixed * g)
+                continue
             if fixed is not None:
                 rec.multipliers.append(Multiplier(lab, g, fixed=fixed))
                 identity = identity - fixed * g
@@ -363,19 +407,29 @@ class CompiledProgram:
             basis = _basis(variables, half, ideal, drop_constant=at_rest and g0[k] > 0)
             if not basis:
                 continue
-            sigma, Q = self._new_sos(basis)
-            rec.multipliers.append(Multiplier(lab, g, basis, Q))
+            sigma, mults = self._new_sos_blocks(lab, g, basis, role.fixes_inequality(k))
+            sigmas[k] = (sigma, lab)
+            rec.multipliers += mults
             identity = identity - reduce(sigma * g)
         for l, (h, lab) in enumerate(zip(hs, pre.eq_labels)):
+            fixed = cert.fixed_multiplier(lab)
+            if fixed is not None:
+                rec.multipliers.append(Multiplier(lab, h, fixed=fixed))
+                identity = identity - fixed * h
+                continue
             d = deg - h.TotalDegree()
             basis = _basis(variables, d, ideal, drop_constant=False)
+            if role.fixes_equality(l):
+                basis = tuple(m for m in basis if self.mirror.sign(m) > 0)
             coeffs = self.prog.NewContinuousVariables(len(basis), "tau")
             tau = Polynomial({m: as_expression(c) for m, c in zip(basis, coeffs)})
             rec.multipliers.append(Multiplier(lab, h, basis, coeffs, free=True))
             identity = identity - reduce(tau * h)
         if sigma0_basis:
-            sigma0, Q0 = self._new_sos(sigma0_basis)
-            rec.sigma0 = Multiplier("σ₀", Polynomial(1.0), sigma0_basis, Q0)
+            sigma0, mults = self._new_sos_blocks("σ₀", Polynomial(1.0), sigma0_basis,
+                                                 role.invariant)
+            rec.sigma0 = mults[0]        # further parity blocks of σ₀ join the multipliers
+            rec.multipliers += mults[1:]
             identity = identity - reduce(sigma0)
         identity = reduce(identity)
         rows = [c for c in identity.monomial_to_coefficient_map().values() if not _is_zero(c)]

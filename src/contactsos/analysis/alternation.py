@@ -1,0 +1,252 @@
+"""Program (33) by bilinear alternation (Appendix C): V, G_I and G_O searched together.
+
+(33) is bilinear: σ·(1 − g_O) and τ·(g_O − 1) pair G_O with its S-procedure multipliers,
+and σ_Ω·(V − 1) pairs V with the multiplier of  g_I ≥ 1 on A ∖ Ω₁. Each half-step fixes one
+side and is a convex program (cost Trace G_I, the paper's volume proxy −Trace G_I):
+
+  INITIALIZE  G_O and a small G_I fixed: the conditions on G_O with V ≤ 1 on A ∩ G_I
+              (Algorithm 1's modification of (33)) → V and the G_O multipliers.
+  G-step      V and the G_O multipliers fixed → G_O, G_I and σ_Ω.
+  V-step      G_O and σ_Ω fixed → V, G_I and the G_O multipliers.
+
+The previous half-step's solution is feasible for the next, so Trace G_I cannot increase
+except by solver tolerance; each solve is regularised and projected (Appendix C; see
+`common.solve_certified`). A half-step that is not SOLVED and checked, or that increases the
+cost, ends the alternation at the best iterate. The certificate reported comes from a final
+program with V, G_I, G_O numeric and every multiplier free, checked independently: nothing
+certified rests on multipliers carried across half-steps.
+
+Trace G_I is measured in the frame where the initial G_O is the unit ball (each coordinate
+divided by G_O's half-width), so no unit dominates the cost."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pydrake.symbolic import Polynomial, Variable
+
+from ..conditions import inner_condition, inner_containment_condition, quadratic_form
+from ..errors import ModelError
+from ..model import ContactSystem
+from ..sos import CompileOptions, Putinar, SOSProblem, Status
+from .certify import numeric_solution_env
+from .common import candidate, multiplier_polynomials, numeric, solve_certified
+from .region import outer_conditions, region_setup
+from .result import Result
+from .shapes import containment_limit, quadratic_matrix
+
+__all__ = ["alternate_region"]
+
+OUTER = "g_O ≤ 1"          # labels of the G_O constraints in the conditions
+BOUNDARY = "g_O = 1"
+OMEGA = "V ≥ 1"
+
+
+def _shape_matrix(name, n, mirror_signs):
+    """A symmetric matrix of new Variables, zero where the mirror forbids (x_i x_j odd);
+    returned with its PSD blocks (one per parity class) and its Variables."""
+    groups = [[i for i in range(n) if mirror_signs[i] == s] for s in (1, -1)]
+    groups = [g for g in groups if g]
+    G = np.zeros((n, n), dtype=object)
+    blocks, variables = [], []
+    for group in groups:
+        B = np.empty((len(group), len(group)), dtype=object)
+        for a, i in enumerate(group):
+            for b, j in enumerate(group[a:], start=a):
+                var = Variable(f"{name}_{i}_{j}")
+                variables.append(var)
+                B[a, b] = B[b, a] = var
+                G[i, j] = G[j, i] = var
+        blocks.append(B)
+    return G, blocks, variables
+
+
+def _weighted_trace(G, weights):
+    return sum(weights[i] ** 2 * G[i, i] for i in range(len(weights)))
+
+
+def _value(M, solution):
+    """A matrix of Variables (and zeros) at the projected solution."""
+    env = numeric_solution_env(solution)
+    return np.vectorize(lambda e: 0.0 if isinstance(e, (int, float)) else env[e.get_id()],
+                        otypes=[float])(M)
+
+
+def _still(mirror, *polys):
+    """The mirror while the fixed polynomials stay invariant under it, else None."""
+    return mirror if mirror and all(mirror.invariant(p) for p in polys) else None
+
+
+def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, outer=None,
+                     solver: str = "clarabel", max_iters: int = 10, tol: float = 0.01,
+                     init_scale: float = 0.25, eps: float = 1e-3, friction: str = "edges",
+                     options: CompileOptions | None = None, solver_options: dict | None = None,
+                     n_samples: int = 20_000, progress=None) -> Result:
+    """Alternate on (33) from G_O = `outer` and G_I = {inner ≤ init_scale·ρ_max} (small, as
+    the paper starts, so as not to bias toward energy), until Trace G_I improves by less
+    than `tol` (relative) over an iteration or after `max_iters` iterations (G + V steps).
+    `result.history` holds every half-step: cost, status, seconds."""
+    shape, g_O0, options, widths, mirror = region_setup(system, inner, outer, options)
+    pm = system.poly
+    x = list(pm.x)
+    n = len(x)
+    G_O0 = quadratic_matrix(system, g_O0)
+    if G_O0 is None or np.min(np.linalg.eigvalsh(G_O0)) <= 0:
+        raise ModelError("the alternation searches quadratic shapes: `outer` must be a "
+                         "positive definite quadratic form in the analysis state")
+    weights = np.sqrt(np.diag(np.linalg.inv(G_O0)))
+    signs = [-1 if mirror and x_i.get_id() in mirror.flip else 1 for x_i in x]
+    say = progress or (lambda *_: None)
+    history, t_start = [], time.perf_counter()
+
+    def solve(problem, step):
+        sol, verdict, stats = solve_certified(problem, solver, options, solver_options,
+                                              n_samples, widths)
+        entry = {"step": step, "status": sol.status.value, "verified": verdict.verified,
+                 "solve_seconds": stats["solve_seconds_total"],
+                 "largest_block": stats["largest_block"]}
+        history.append(entry)
+        return sol, verdict, stats, entry
+
+    def outer_fixed(conds, sol):
+        """Certificates holding each condition's G_O multipliers at `sol`'s values."""
+        certs = {}
+        for cond in conds:
+            rec = next(r for r in sol.program.records if r.name == cond.name)
+            if rec.trivial:
+                continue
+            mults = multiplier_polynomials(sol, cond.name)
+            fixed = tuple((lab, mults[lab]) for lab in (OUTER, BOUNDARY) if lab in mults)
+            if fixed:
+                certs[cond.name] = Putinar(fixed=fixed)
+        return certs
+
+    # INITIALIZE ------------------------------------------------------------------------
+    V, v_dec = candidate(system, degree, mirror=mirror)
+    rho0 = init_scale * containment_limit(system, shape, g_O0)
+    init = None
+    for attempt in range(4):
+        conds = outer_conditions(system, V, g_O0, eps, friction)
+        conds.append(inner_condition(system, V, (1.0 / rho0) * shape))
+        sol, verdict, stats, entry = solve(SOSProblem(conds, v_dec, mirror=mirror),
+                                           "initialize")
+        entry.update(rho0=rho0)
+        say(f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
+            f"{'feasible' if verdict.verified else 'not verified'} "
+            f"({sol.status.value}, {entry['solve_seconds']:.2f} s)")
+        if verdict.verified:
+            init = sol
+            break
+        rho0 *= 0.5
+    if init is None:
+        return Result("region", system, False, sol.status,
+                      f"not verified: no V found even for a small G_I ({verdict.reason})",
+                      None, {"total_seconds": time.perf_counter() - t_start}, verdict, sol,
+                      g_O=g_O0, history=tuple(history))
+
+    G_I0 = quadratic_matrix(system, shape)
+    if G_I0 is None:
+        raise ModelError("the alternation searches quadratic shapes: `inner` must be a "
+                         "quadratic form in the analysis state")
+    G_I0 = G_I0 / rho0
+    best = {"V": numeric(init, V), "G_I": G_I0, "G_O": G_O0,
+            "cost": float(_weighted_trace(G_I0, weights)), "sol": init, "verdict": verdict,
+            "step": "initialize", "initial_cost": float(_weighted_trace(G_I0, weights))}
+    history[-1]["trace_GI"] = best["cost"]
+    last_v_sol, status, stop = init, Status.UNKNOWN, ""
+    iteration_start_cost = best["cost"]
+    try:
+        for it in range(1, max_iters + 1):
+            # G-step: V and the G_O multipliers fixed
+            Vn = best["V"]
+            GO, GO_blocks, GO_vars = _shape_matrix("GO", n, signs)
+            GI, GI_blocks, GI_vars = _shape_matrix("GI", n, signs)
+            g_O = quadratic_form(GO, x)
+            conds = outer_conditions(system, Vn, g_O, eps, friction)
+            certs = outer_fixed(conds, last_v_sol)
+            conds.append(inner_containment_condition(system, Vn, quadratic_form(GI, x)))
+            problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
+                                 cost=_weighted_trace(GI, weights),
+                                 mirror=_still(mirror, Vn))
+            sol, verdict, stats, entry = solve(problem, f"G {it}")
+            if not _accept(verdict, sol, GI, weights, best, entry, say, it, "G"):
+                stop = f"G-step {it} not accepted ({entry.get('why')})"
+                break
+            best.update(G_I=_value(GI, sol), G_O=_value(GO, sol), cost=entry["trace_GI"],
+                        sol=sol, verdict=verdict, step=f"G {it}")
+            sigma_omega = multiplier_polynomials(sol, "g_I ≥ 1 outside Ω₁")[OMEGA]
+
+            # V-step: G_O and σ_Ω fixed
+            g_On = quadratic_form(best["G_O"], x)
+            GI, GI_blocks, GI_vars = _shape_matrix("GI", n, signs)
+            conds = outer_conditions(system, V, g_On, eps, friction)
+            conds.append(inner_containment_condition(system, V, quadratic_form(GI, x)))
+            certs = {"g_I ≥ 1 outside Ω₁": Putinar(fixed=((OMEGA, sigma_omega),))}
+            problem = SOSProblem(conds, v_dec + GI_vars, certs, GI_blocks,
+                                 cost=_weighted_trace(GI, weights),
+                                 mirror=_still(mirror, g_On))
+            sol, verdict, stats, entry = solve(problem, f"V {it}")
+            if not _accept(verdict, sol, GI, weights, best, entry, say, it, "V"):
+                stop = f"V-step {it} not accepted ({entry.get('why')})"
+                break
+            best.update(V=numeric(sol, V), G_I=_value(GI, sol), cost=entry["trace_GI"],
+                        sol=sol, verdict=verdict, step=f"V {it}")
+            last_v_sol = sol
+            gain = (iteration_start_cost - best["cost"]) / max(abs(iteration_start_cost), 1e-12)
+            iteration_start_cost = best["cost"]
+            if gain < tol:
+                stop = f"relative improvement {gain:.3g} < tol = {tol}"
+                break
+        else:
+            stop = f"max_iters = {max_iters} reached"
+    except KeyboardInterrupt:
+        status, stop = Status.INTERRUPTED, "interrupted"
+        say("interrupted: certifying the best iterate so far")
+    say(f"alternation stopped: {stop}")
+    return _final(system, best, history, stop, status, eps, friction, options, widths,
+                  mirror, solver, solver_options, n_samples, weights, t_start, say)
+
+
+def _accept(verdict, sol, GI, weights, best, entry, say, it, step) -> bool:
+    """A half-step counts when SOLVED, checked, and Trace G_I did not grow."""
+    if verdict.verified:
+        entry["trace_GI"] = float(_weighted_trace(_value(GI, sol), weights))
+        if entry["trace_GI"] > best["cost"] * (1 + 1e-6) + 1e-9:
+            entry["why"] = (f"Trace G_I rose from {best['cost']:.6g} to "
+                            f"{entry['trace_GI']:.6g}: solver tolerance")
+    else:
+        entry["why"] = verdict.reason
+    entry["accepted"] = "why" not in entry
+    say(f"iteration {it} {step}-step: "
+        + (f"Trace G_I = {entry['trace_GI']:.6g}" if entry["accepted"] else
+           f"not accepted: {entry['why']}")
+        + f" ({sol.status.value}, {entry['solve_seconds']:.2f} s)")
+    return entry["accepted"]
+
+
+def _final(system, best, history, stop, status, eps, friction, options, widths, mirror,
+           solver, solver_options, n_samples, weights, t_start, say) -> Result:
+    """Certify the best (V, G_I, G_O) with every multiplier free."""
+    x = list(system.poly.x)
+    g_O, g_I = quadratic_form(best["G_O"], x), quadratic_form(best["G_I"], x)
+    conds = outer_conditions(system, best["V"], g_O, eps, friction)
+    conds.append(inner_containment_condition(system, best["V"], g_I))
+    sol, verdict, stats = solve_certified(
+        SOSProblem(conds, [], mirror=_still(mirror, best["V"], g_O, g_I)),
+        solver, options, solver_options, n_samples, widths)
+    say(f"final certificate: {'verified' if verdict.verified else 'not verified'} "
+        f"({sol.status.value}, {stats['solve_seconds_total']:.2f} s)")
+    history.append({"step": "final", "status": sol.status.value,
+                    "verified": verdict.verified, "solve_seconds": stats["solve_seconds_total"],
+                    "trace_GI": best["cost"]})
+    stats = dict(stats, total_seconds=time.perf_counter() - t_start,
+                 iterations=sum(1 for h in history if str(h["step"]).startswith("V ")),
+                 trace_GI=best["cost"], volume_proxy=-best["cost"], stopped=stop,
+                 G_I=best["G_I"].tolist(), G_O=best["G_O"].tolist())
+    reason = (f"verified: alternation ({stop}); Trace G_I = {best['cost']:.5g} from "
+              f"{best['initial_cost']:.5g}" if verdict.verified
+              else f"{verdict.reason} (alternation: {stop})")
+    return Result("region", system, verdict.verified,
+                  status if status is Status.INTERRUPTED else sol.status, reason, best["V"],
+                  stats, verdict, sol, g_I=g_I, g_O=g_O, history=tuple(history))
