@@ -11,7 +11,7 @@ from contactsos import Contact, ContactSystem
 from contactsos.errors import ModelError
 from contactsos.examples import bean_bag, rimless_wheel
 from contactsos.simulate import (
-    Status, compile_function, lemke, routh_impact, simulate,
+    Status, compile_function, lemke, routh_impact, simulate, simulate_many,
 )
 
 G = 9.81
@@ -41,6 +41,15 @@ def point_mass_3d(mu=0.5):
         contacts=[Contact(phi=z, tangent=[x, y], mu=mu, name="floor")], ignore=[x, y],
         equilibrium={x: 0.0, y: 0.0, z: 0.0}, energy=0.5 * (vx**2 + vy**2 + vz**2) + G * z,
         name="point_mass_3d")
+
+
+def pushed_mass_3d(mu=0.5):
+    """A point mass on a plane (3D friction) with a force input u ∈ ℝ³."""
+    system = point_mass_3d(mu)
+    u = [Variable(f"u{i}") for i in range(3)]
+    return ContactSystem(system.q, system.v, system.H, system.C, system.contacts, B=np.eye(3),
+                         u=u, ignore=system.ignore, equilibrium=dict(zip(system.q, system.q0)),
+                         name="pushed_mass_3d")
 
 
 def pushed_mass():
@@ -103,18 +112,80 @@ def test_sliding_mass_decelerates_at_mu_g():
     assert np.allclose(normal, G * dt) and np.allclose(tangential, -mu * normal)
 
 
-def test_3d_sliding_uses_the_8_edge_cone():
+@pytest.mark.parametrize("angle", [0.0, math.pi / 8, 0.3, 2.0])
+def test_3d_sliding_decelerates_along_the_slip_at_mu_g(angle):
+    """Between the pyramid's fixed edges too (π/8): the cone turns to the slip."""
     mu, v0, dt = 0.5, 2.0, 1e-3
-    system = point_mass_3d(mu)
-    along_edge = simulate(system, [0, 0, 0], [v0, 0, 0], 0.6, dt=dt)
-    stop = along_edge.t[np.argmax(np.linalg.norm(along_edge.v, axis=1) <= 1e-12)]
-    assert abs(stop - v0 / (mu * G)) <= 2 * dt
-    ang = math.pi / 8                                       # between two edges
-    between = simulate(system, [0, 0, 0], [v0 * math.cos(ang), v0 * math.sin(ang), 0], 0.6)
-    speed = np.linalg.norm(between.v, axis=1)
-    stop = between.t[np.argmax(speed <= 1e-12)]
-    assert v0 / (mu * G) - 2 * dt <= stop <= v0 / (mu * G * math.cos(ang)) + 2 * dt
-    assert np.max(np.abs(between.q[:, 2])) < 1e-12 and np.all(np.diff(speed) <= 1e-12)
+    direction = np.array([math.cos(angle), math.sin(angle), 0.0])
+    traj = simulate(point_mass_3d(mu), [0, 0, 0], v0 * direction, 0.6, dt=dt)
+    speed = np.linalg.norm(traj.v, axis=1)
+    sliding = speed > 1e-12
+    stop = traj.t[np.argmax(~sliding)]
+    assert abs(stop - v0 / (mu * G)) <= dt
+    assert np.allclose(speed[sliding], v0 - mu * G * traj.t[sliding], rtol=0, atol=1e-12)
+    assert np.allclose(traj.v[sliding] / speed[sliding, None], direction, rtol=0, atol=1e-12)
+    assert np.max(np.abs(traj.q[:, 2])) < 1e-12
+    steps = sliding[1:]
+    normal, tangential = traj.impulses[steps, 0, 0], traj.impulses[steps, 0, 1:]
+    assert np.allclose(normal, G * dt)
+    assert np.allclose(tangential, -mu * normal[:, None] * direction[:2], rtol=0, atol=1e-14)
+
+
+def test_3d_friction_opposes_the_slip_as_it_turns():
+    """A sideways push turns the slip: friction stays −μ Λ_N ŝ(v⁺) at every step."""
+    mu, dt = 0.5, 1e-3
+    mass = pushed_mass_3d(mu)
+    traj = simulate(mass, [0, 0, 0], [2.0, 0, 0], 0.3, dt=dt, controller=lambda q, v: [0, 3.0, 0])
+    slip = traj.v[1:, :2]
+    normal, tangential = traj.impulses[:, 0, 0], traj.impulses[:, 0, 1:]
+    assert np.allclose(normal, G * dt)
+    unit = slip / np.linalg.norm(slip, axis=1, keepdims=True)
+    assert np.allclose(tangential, -mu * normal[:, None] * unit, rtol=0, atol=1e-12)
+    heading = np.arctan2(slip[:, 1], slip[:, 0])
+    assert heading[-1] > 0.3 and np.all(np.diff(heading) > 0)   # the direction did turn
+
+
+@pytest.mark.parametrize("push, sticks", [(0.99, True), (1.01, False)])
+def test_3d_sticking_holds_up_to_mu_in_any_direction(push, sticks):
+    mu, angle = 0.5, math.pi / 8                    # between the edges of a fixed pyramid
+    direction = np.array([math.cos(angle), math.sin(angle), 0.0])
+    force = push * mu * G * direction
+    traj = simulate(pushed_mass_3d(mu), [0, 0, 0], [0, 0, 0], 0.2,
+                    controller=lambda q, v: force)
+    if sticks:
+        assert np.abs(traj.v).max() < 1e-12
+    else:                                           # slides along the push at (F − μmg)/m
+        assert np.allclose(traj.v[-1], (push - 1) * mu * G * traj.t[-1] * direction,
+                           rtol=1e-9, atol=1e-12)
+
+
+def test_batch_matches_single_runs():
+    wheel = rimless_wheel()
+    Q = np.array([left_support(0.3), [0, math.cos(ALPHA) + 0.1, 0.05], [0, math.cos(ALPHA - 0.2), -0.2]])
+    V = np.array([[0, 0, -1.0], [0.5, 0, 2.0], [0.2, -0.3, 0.5]])
+    batch = simulate_many(wheel, Q, V, 1.5)
+    for q0, v0, traj in zip(Q, V, batch):
+        single = simulate(wheel, q0, v0, 1.5)
+        assert traj.status is single.status and len(traj.t) == len(single.t)
+        assert np.allclose(traj.q, single.q, rtol=0, atol=1e-12)
+        assert np.array_equal(traj.active, single.active)
+
+
+def test_rest_stop_is_a_fixed_point_not_an_apex():
+    bag, dt = bean_bag(), 1e-3
+    tossed = simulate(bag, [0, 0], [0, 500 * G * dt], 3.0, rest_tol=1e-9)   # v = 0 at t = 0.5
+    assert abs(tossed.v[500, 1]) < 1e-9 and tossed.status is Status.AT_REST
+    assert abs(tossed.t[-1] - 1.0) <= 2 * dt and abs(tossed.q[-1, 1]) < 1e-12  # landed at t = 1
+    full = simulate(bag, [0, 0], [0, 500 * G * dt], 3.0)
+    assert full.status is Status.HORIZON
+    assert np.allclose(full.q[len(tossed.t):], tossed.q[-1], atol=1e-12)  # it stayed there
+    assert np.allclose(full.v[len(tossed.t):], 0, atol=1e-12)
+
+
+def test_progress_is_reported():
+    calls = []
+    simulate(bean_bag(), [0, 1.0], [0, 0], 1.0, progress=lambda k, n: calls.append((k, n)))
+    assert calls[-1] == (1000, 1000) and 10 <= len(calls) <= 21
 
 
 @pytest.mark.parametrize("q0, v0", [(left_support(0.1), [0, 0, 0]),         # tilted, falls

@@ -1,8 +1,8 @@
 """Simulation of a `ContactSystem`: a rigid-contact time stepper and Routh's impact law (§II).
 
-Time stepping (`simulate`) uses the Stewart–Trinkle velocity-level LCP. Per step of length h,
-with W = H⁻¹ and the free velocity v* = v + h W (B u − C), over the contacts that the motion
-closes (φ_i + h J_i v* ≤ 0, enlarged until no other contact would close):
+Time stepping (`simulate`, `simulate_many`) uses the Stewart–Trinkle velocity-level LCP. Per
+step of length h, with W = H⁻¹ and the free velocity v* = v + h W (B u − C), over the contacts
+that the motion closes (φ_i + h J_i v* ≤ 0, enlarged until no other contact would close):
 
     v⁺ = v* + W Σ_i (J_iᵀ Λ_N,i + D_i β_i),        q⁺ = q + h v⁺,
     0 ≤ Λ_N,i ⊥ J_i v⁺ + φ_i / h ≥ 0     non-penetration; an impact is inelastic,
@@ -10,28 +10,37 @@ closes (φ_i + h J_i v* ≤ 0, enlarged until no other contact would close):
     0 ≤ γ_i   ⊥ μ_i Λ_N,i − eᵀ β_i ≥ 0   the Coulomb cone; γ_i is the slip speed.
 
 Λ are impulses (force × h), the discrete form of eq. (5) and the friction law of §II-B.
-D_i = J_f,iᵀ [1, −1] for a planar contact (exact cone), J_f,iᵀ [cos θ_k; sin θ_k], θ_k = 2πk/N
-with N = `CONE_EDGES` = 8 for a 3D contact (an inscribed pyramid: exact along the edges, down
-to cos(π/8) ≈ 0.92 of μ Λ_N between them), none for a frictionless one. The LCP matrix is
-copositive-plus, so Lemke's algorithm (`lemke`, lexicographic ratio test against cycling on
-the degenerate sticking/resting LCPs) finds a solution. A contact penetrating by −φ is pushed
-out within one step (φ/h); the examples' gaps are convex along the motion, so their linearised
-non-penetration errs on the side of separation and injects no energy.
+D_i = J_f,iᵀ [1, −1] for a planar contact (the exact cone), none for a frictionless one.
+A 3D contact (Contact.dim == 2) gets an inscribed pyramid of N = `CONE_EDGES` = 8 edges
+J_f,iᵀ [cos θ_k; sin θ_k], θ_k = θ₀ + 2πk/N, turned each step so that its first edge opposes
+the contact's slip J_f,i v⁺: the LCP is solved from the slip of v*, and again from the slip
+of the result while that moved (≤ `ALIGN_ITERATIONS` solves; one for a point mass). A
+sliding contact so gets the exact Coulomb force −μ Λ_N ŝ (maximal dissipation over the exact
+disk), keeping its slip direction; a sticking one the pyramid, which reaches cos(π/8) ≈ 0.92
+of μ Λ_N between edges (it starts sliding up to 8 % early). The LCP matrix is copositive-
+plus, so Lemke's algorithm (`lemke`, lexicographic ratio test against cycling on the
+degenerate sticking/resting LCPs) finds a solution. Each step first tries the support of the
+trajectory's previous solution for the same closed contacts (one linear solve, accepted when
+it satisfies the LCP), so Lemke runs only when a contact mode changes. A contact penetrating
+by −φ is pushed out within one step (φ/h); the examples' gaps are convex along the motion,
+so their linearised non-penetration errs on the side of separation and injects no energy.
+
+The stepper is vectorised over a batch of trajectories (`simulate_many`): states grouped by
+their closed contacts and guessed supports share one batched assembly and linear solve.
 
 Why this and not Anitescu's convex relaxation (a QP with (J_i + μ_i d_kᵀ) v⁺ ≥ −φ_i/h per
 cone edge, whose dual LCP `lemke` also solves), measured with both steppers at h = 1 ms:
 the bean bag (μ = 0.5) sliding at 2 m/s on the ground stops at 0.408 s in both (v₀/(μ g) =
 0.4077 s), but the relaxation lifts it off to z = 0.033 m (its normal velocity becomes
-μ·slip) while the LCP keeps z < 1e-18; on the rimless wheel both run ≈ 8400–8700 steps/s
-(≈ 3 Lemke pivots per step). A sliding foot that hovers would change the contact mode the
-stability analysis is about, so the exact complementarity wins at no cost in speed.
+μ·slip) while the LCP keeps z < 1e-18. A sliding foot that hovers would change the contact
+mode the stability analysis is about, so the exact complementarity wins. (Drake's discrete
+SAP solver is such a convex relaxation: landing while sliding, it hops; docs/simulation.md.)
 
 `routh_impact` resolves one impact by Routh's method (eqs. 6–8), independent of the stepper.
 """
 
 from __future__ import annotations
 
-import math
 import weakref
 from dataclasses import dataclass
 from enum import Enum
@@ -42,22 +51,24 @@ from pydrake.symbolic import ExpressionKind
 
 from .errors import ModelError
 from .model import ContactSystem
-from .poly import as_expression
+from .poly import as_expression, is_constant
 
-__all__ = ["CONE_EDGES", "Status", "Trajectory", "ImpactPath", "simulate", "routh_impact",
-           "lemke", "compile_function"]
+__all__ = ["CONE_EDGES", "ALIGN_ITERATIONS", "Status", "Trajectory", "ImpactPath",
+           "simulate", "simulate_many", "routh_impact", "lemke", "compile_function"]
 
 CONE_EDGES = 8
 """Edges of the inscribed polyhedral friction cone of a 3D contact (Contact.dim == 2)."""
+ALIGN_ITERATIONS = 4
+"""Most LCP solves per step that turn the 3D cones to the slip (module docstring)."""
 
 # --------------------------------------------------------------- expression compiler
 _K = ExpressionKind
-_CALLS = {_K.Sin: "sin", _K.Cos: "cos", _K.Tan: "tan", _K.Asin: "asin", _K.Acos: "acos",
-          _K.Atan: "atan", _K.Atan2: "atan2", _K.Sinh: "sinh", _K.Cosh: "cosh",
+_CALLS = {_K.Sin: "sin", _K.Cos: "cos", _K.Tan: "tan", _K.Asin: "arcsin", _K.Acos: "arccos",
+          _K.Atan: "arctan", _K.Atan2: "arctan2", _K.Sinh: "sinh", _K.Cosh: "cosh",
           _K.Tanh: "tanh", _K.Exp: "exp", _K.Log: "log", _K.Sqrt: "sqrt", _K.Abs: "abs",
-          _K.Ceil: "ceil", _K.Floor: "floor", _K.Min: "min", _K.Max: "max", _K.Pow: "pow"}
-_NAMESPACE = {name: getattr(math, name) for name in _CALLS.values()
-              if name not in ("abs", "min", "max")} | {"inf": math.inf, "nan": math.nan}
+          _K.Ceil: "ceil", _K.Floor: "floor", _K.Min: "minimum", _K.Max: "maximum",
+          _K.Pow: "power"}
+_NAMESPACE = {name: getattr(np, name) for name in _CALLS.values()}
 
 
 class _Emitter:
@@ -101,40 +112,49 @@ class _Emitter:
         return self.memo[code]
 
 
-def _compile(system: ContactSystem, exprs, what: str) -> Callable[[list, list], list]:
-    """Expressions in (q, v) → f(q_list, v_list) -> list of floats, as generated Python."""
+def _compile(system: ContactSystem, exprs, what: str) -> Callable:
+    """Expressions in (q, v) → f(Q, V) -> (len(exprs), B) array for B states (rows of Q,
+    V), as generated numpy code (non-finite values where a function is undefined)."""
     names = {x.get_id(): f"q{i}" for i, x in enumerate(system.q)}
     names |= {x.get_id(): f"v{i}" for i, x in enumerate(system.v)}
     emit = _Emitter(names, what)
     outs = [emit(as_expression(e)) for e in exprs]
     qs = ", ".join(f"q{i}" for i in range(system.n))
     vs = ", ".join(f"v{i}" for i in range(system.n))
-    src = "\n".join([f"def f(q, v):", f"    {qs}, = q", f"    {vs}, = v", *emit.lines,
-                     f"    return [{', '.join(outs)}]"])
+    src = "\n".join([f"def f(Q, V, out):", f"    {qs}, = Q.T", f"    {vs}, = V.T",
+                     *emit.lines, *(f"    out[{i}] = {o}" for i, o in enumerate(outs))])
     namespace = dict(_NAMESPACE)
     exec(compile(src, f"<contactsos {what}>", "exec"), namespace)
-    return namespace["f"]
+    f, count = namespace["f"], len(outs)
+
+    def call(Q, V):
+        out = np.empty((count, Q.shape[0]))
+        with np.errstate(all="ignore"):
+            f(Q, V, out)
+        return out
+
+    return call
 
 
 def compile_function(system: ContactSystem, exprs) -> Callable:
     """Compile an array of Expressions in the system's q, v into f(q, v) -> ndarray of the
-    same shape; q, v may be 2-D (one state per row) and v defaults to zero."""
+    same shape; q, v may be 2-D (one state per row: a leading axis in the result) and v
+    defaults to zero."""
     arr = np.asarray(exprs, dtype=object)
     f = _compile(system, arr.ravel(), "expression")
 
     def call(q, v=None):
         q = np.asarray(q, dtype=float)
         v = np.zeros_like(q) if v is None else np.asarray(v, dtype=float)
-        if q.ndim == 2:
-            return np.array([np.reshape(f(a.tolist(), b.tolist()), arr.shape)
-                             for a, b in zip(q, v)])
-        return np.reshape(f(q.tolist(), v.tolist()), arr.shape)
+        out = f(np.atleast_2d(q), np.atleast_2d(v)).T.reshape(-1, *arr.shape)
+        return out if q.ndim == 2 else out[0]
 
     return call
 
 
 class _Model:
-    """A ContactSystem compiled once: H, C, B at (q, v) and φ, J, J_f at q as arrays."""
+    """A ContactSystem compiled once: H, C, B at states (q, v) and φ, J, J_f at q, as arrays
+    with a leading batch axis."""
 
     def __init__(self, system: ContactSystem):
         self.n, self.m, self.k = system.n, len(system.contacts), len(system.u)
@@ -147,20 +167,48 @@ class _Model:
         self._geo = _compile(system, [*(c.phi for c in system.contacts),
                                       *(e for J in system.J for e in J), *jf],
                              "the contacts φ, J, J_f")
+        self.W = None           # H⁻¹ once when H does not depend on q
+        if all(is_constant(h) for h in system.H.ravel()):
+            zero = np.zeros((1, self.n))
+            self.W = np.linalg.inv(self.dynamics(zero, zero)[0][0])
 
-    def dynamics(self, q, v):
-        n, k = self.n, self.k
-        a = np.array(self._dyn(q.tolist(), v.tolist()))
-        return a[:n * n].reshape(n, n), a[n * n:n * n + n], a[n * n + n:].reshape(n, k)
+    def dynamics(self, Q, V):
+        n, k, b = self.n, self.k, Q.shape[0]
+        a = self._dyn(Q, V)
+        return (a[:n * n].T.reshape(b, n, n), a[n * n:n * n + n].T,
+                a[n * n + n:].T.reshape(b, n, k))
 
-    def contacts(self, q, v):
-        n, m = self.n, self.m
-        a = np.array(self._geo(q.tolist(), v.tolist()))
+    def contacts(self, Q, V):
+        n, m, b = self.n, self.m, Q.shape[0]
+        a = self._geo(Q, V)
         Jf, start = [], m + m * n
         for d in self.dims:
-            Jf.append(a[start:start + d * n].reshape(d, n))
+            Jf.append(a[start:start + d * n].T.reshape(b, d, n))
             start += d * n
-        return a[:m], a[m:m + m * n].reshape(m, n), Jf
+        return a[:m].T, a[m:m + m * n].T.reshape(b, m, n), Jf
+
+    def inverse_inertia(self, H):
+        """W = H⁻¹ per state, and a mask of the states whose H is singular or non-finite."""
+        if self.W is not None:
+            return np.broadcast_to(self.W, H.shape), np.zeros(len(H), dtype=bool)
+        bad = ~np.isfinite(H).all(axis=(1, 2))
+        H = np.where(bad[:, None, None], np.eye(self.n), H)
+        try:
+            return np.linalg.inv(H), bad
+        except np.linalg.LinAlgError:     # some H singular: invert state by state
+            W = np.empty_like(H)
+            for r, Hr in enumerate(H):
+                try:
+                    W[r] = np.linalg.inv(Hr)
+                except np.linalg.LinAlgError:
+                    W[r], bad[r] = np.eye(self.n), True
+            return W, bad
+
+    def state(self, q, v):
+        """H, φ, J, J_f at one state (no batch axis)."""
+        Q, V = q[None, :], v[None, :]
+        phi, J, Jf = self.contacts(Q, V)
+        return self.dynamics(Q, V)[0][0], phi[0], J[0], [x[0] for x in Jf]
 
 
 _MODELS: "weakref.WeakKeyDictionary[ContactSystem, _Model]" = weakref.WeakKeyDictionary()
@@ -183,6 +231,8 @@ def lemke(M, q, max_pivots: int | None = None) -> np.ndarray | None:
     n = q.size
     if np.all(q >= 0):
         return np.zeros(n)
+    if not (np.isfinite(M).all() and np.isfinite(q).all()):
+        return None
     # rows: basic variables; columns: w (0..n−1), z (n..2n−1), z₀ (2n), right-hand side.
     T = np.hstack([np.eye(n), -M, -np.ones((n, 1)), q[:, None]])
     basis = np.arange(n)
@@ -198,13 +248,19 @@ def lemke(M, q, max_pivots: int | None = None) -> np.ndarray | None:
             z = np.zeros(n)
             zrows = (basis >= n) & (basis < 2 * n)
             z[basis[zrows] - n] = np.maximum(T[zrows, -1], 0.0)
-            residual = 1e-9 * (1.0 + np.abs(q).max() + np.abs(M).max() * z.max())
-            return z if np.min(M @ z + q) >= -residual else None
+            return z if _solves(M[None], q[None], z[None])[0] else None
         entering = leaving + n if leaving < n else leaving - n
         row = _ratio_test(T, entering, basis, n, tol)
         if row is None:
             return None
     return None
+
+
+def _solves(M, q, z) -> np.ndarray:
+    """Per batch row: z (≥ 0, given) leaves w = M z + q ≥ 0 up to round-off."""
+    scale = np.abs(M).max(axis=(1, 2)) * z.max(axis=1, initial=0.0)
+    residual = 1e-9 * (1.0 + np.abs(q).max(axis=1) + scale)
+    return (np.einsum("bij,bj->bi", M, z) + q).min(axis=1) >= -residual
 
 
 def _ratio_test(T, c, basis, n, tol) -> int | None:
@@ -225,10 +281,53 @@ def _ratio_test(T, c, basis, n, tol) -> int | None:
     return int(rows[0])
 
 
+def _groups(mask: np.ndarray):
+    """Rows of a boolean matrix grouped by pattern: yields (pattern, row indices)."""
+    if len(mask) == 1:
+        yield mask[0], np.zeros(1, dtype=int)
+        return
+    if mask.shape[1] <= 62:                       # a pattern as the bits of an integer
+        keys = mask.astype(np.int64) @ (np.int64(1) << np.arange(mask.shape[1]))
+    else:
+        keys = np.unique(mask, axis=0, return_inverse=True)[1].ravel()
+    _, first, inverse, counts = np.unique(keys, return_index=True, return_inverse=True,
+                                          return_counts=True)
+    rows = np.split(np.argsort(inverse, kind="stable"), np.cumsum(counts)[:-1])
+    for f, members in zip(first, rows):
+        yield mask[f], members
+
+
+def _batch_lcp(M, q, guess):
+    """Solve the LCPs (M[b], q[b]) of one structure. Each row first tries its guessed
+    support S (z_S = −M_SS⁻¹ q_S, z = 0 elsewhere, taken when z_S ≥ 0 and w ≥ 0: zᵀw = 0
+    holds by construction), rows sharing S in one batched solve; the others run `lemke`.
+    Returns z (NaN rows: unsolved) and the supports, the guesses for the next step."""
+    z = np.full(q.shape, np.nan)
+    done = np.zeros(len(q), dtype=bool)
+    for S, rows in _groups(guess):
+        cand = np.zeros((len(rows), q.shape[1]))
+        if S.any():
+            try:
+                cand[:, S] = np.linalg.solve(M[rows][:, S][:, :, S],
+                                             -q[rows][:, S, None])[:, :, 0]
+            except np.linalg.LinAlgError:
+                continue
+        good = (cand >= 0).all(axis=1) & _solves(M[rows], q[rows], cand)
+        z[rows[good]], done[rows[good]] = cand[good], True
+    for r in np.flatnonzero(~done):
+        zr = lemke(M[r], q[r])
+        if zr is not None:
+            z[r], done[r] = zr, True
+    support = np.zeros(q.shape, dtype=bool)
+    support[done] = z[done] > 1e-12 * (1.0 + z[done].max(axis=1, keepdims=True))
+    return z, support
+
+
 # --------------------------------------------------------------------- time stepping
 class Status(Enum):
     """Why a simulation stopped."""
     HORIZON = "horizon"            # reached the final time T
+    AT_REST = "at_rest"            # v stayed within rest_tol of 0 over a step: a fixed point
     LEFT_REGION = "left_region"    # stop_region(q, v) returned False
     CHATTER = "chatter"            # the active contact set switched at half the recent steps
     STEP_FAILED = "step_failed"    # LCP unsolved, singular H or a non-finite state
@@ -253,80 +352,136 @@ class Trajectory:
     message: str
 
 
-class _StepFailed(Exception):
-    """Internal: one time step could not be taken (reported as Status.STEP_FAILED)."""
-
-
-def _cone_edges(dim: int, edges: int) -> np.ndarray:
-    """Directions (dim × e) spanning the tangent plane: ±1 planar, an inscribed e-gon in 3D."""
+def _cone_edges(dim: int, edges: int, slips: np.ndarray) -> np.ndarray:
+    """Directions (b × dim × e) spanning the tangent plane per slip (rows of `slips`): ±1
+    planar; in 3D an inscribed e-gon whose first edge opposes the slip (for no slip: along
+    the first tangent axis)."""
     if dim == 1:
-        return np.array([[1.0, -1.0]])
-    angles = 2 * np.pi * np.arange(edges) / edges
-    return np.vstack([np.cos(angles), np.sin(angles)])[:dim]
+        return np.broadcast_to(np.array([[1.0, -1.0]]), (len(slips), 1, 2))
+    moving = np.any(slips != 0, axis=1)
+    start = np.where(moving, np.arctan2(-slips[:, 1], -slips[:, 0]), 0.0)
+    angles = start[:, None] + 2 * np.pi * np.arange(edges) / edges
+    return np.stack([np.cos(angles), np.sin(angles)], axis=1)
+
+
+def _opposes(edge, slip, tol) -> np.ndarray:
+    """Per row: the edge points against the slip (within 1e-12 in cosine), or no slip."""
+    speed = np.linalg.norm(slip, axis=1)
+    return (speed <= tol) | (np.einsum("bd,bd->b", edge, slip) <= -(1 - 1e-12) * speed)
 
 
 class _Stepper:
-    """One Stewart–Trinkle step (module docstring) for a compiled model."""
+    """One Stewart–Trinkle step (module docstring) for a batch of `size` trajectories of a
+    compiled model. Remembers each trajectory's LCP support per closed-contact set as its
+    next guess (a contact mode persists over most steps)."""
 
-    def __init__(self, model: _Model, dt: float, cone_edges: int):
-        self.model, self.dt = model, dt
-        self.edges = [_cone_edges(d, cone_edges) if fr else None
-                      for d, fr in zip(model.dims, model.frictional)]
+    def __init__(self, model: _Model, dt: float, cone_edges: int, size: int):
+        self.model, self.dt, self.cone_edges, self.size = model, dt, cone_edges, size
+        self.support: dict[tuple, np.ndarray] = {}
 
-    def __call__(self, q, v, u):
+    def __call__(self, q, v, u, ids):
+        """Step the states (rows; `ids`: their trajectories). Returns q⁺, v⁺, the impulses
+        and a mask of the rows whose step failed, with a reason per failed row."""
         model, dt = self.model, self.dt
         H, C, B = model.dynamics(q, v)
-        tau = -C if u is None else B @ u - C
+        W, failed = model.inverse_inertia(H)
+        tau = -C if u is None else np.einsum("bij,bj->bi", B, u) - C
         phi, J, Jf = model.contacts(q, v)
-        vstar = v + dt * np.linalg.solve(H, tau)
-        closed = list(np.flatnonzero(phi + dt * (J @ vstar) <= 0))
-        impulses = np.zeros((model.m, 3))
-        v_next = vstar
-        while closed:
-            v_next, impulses = self._solve(H, vstar, phi, J, Jf, closed)
-            opened = [i for i in np.flatnonzero(phi + dt * (J @ v_next) < 0)
-                      if i not in closed]
-            if not opened:
-                break
-            closed += opened
-        return q + dt * v_next, v_next, impulses
+        vstar = v + dt * np.einsum("bij,bj->bi", W, tau)
+        failed |= ~(np.isfinite(vstar).all(axis=1) & np.isfinite(phi).all(axis=1))
+        why = {r: "singular H, or a non-finite free velocity (H, C, B u) or gap φ"
+               for r in np.flatnonzero(failed)}
+        closed = (phi + dt * np.einsum("bij,bj->bi", J, vstar) <= 0) & ~failed[:, None]
+        v_next, impulses = vstar.copy(), np.zeros((len(q), model.m, 3))
+        todo = closed.any(axis=1)
+        while todo.any():
+            for pattern, rows in _groups(closed[todo]):
+                rows = np.flatnonzero(todo)[rows]
+                c = tuple(np.flatnonzero(pattern))
+                vn, imp, ok = self._aligned(rows, c, W, vstar, phi, J, Jf, ids)
+                v_next[rows], impulses[rows] = vn, imp
+                for r in rows[~ok]:
+                    why[r] = (f"Lemke's algorithm found no solution of the contact LCP "
+                              f"(closed contacts {list(c)}); try a smaller dt")
+                failed[rows[~ok]] = True
+            opened = (phi + dt * np.einsum("bij,bj->bi", J, v_next) < 0) & ~closed
+            opened &= ~failed[:, None]
+            todo = opened.any(axis=1)
+            closed |= opened
+        q_next = q + dt * v_next
+        bad = ~(np.isfinite(q_next).all(axis=1) & np.isfinite(v_next).all(axis=1)) & ~failed
+        why.update({r: "the state became non-finite" for r in np.flatnonzero(bad)})
+        return q_next, v_next, impulses, failed | bad, why
 
-    def _solve(self, H, vstar, phi, J, Jf, closed):
-        """The step's LCP over the closed contacts; returns v⁺ and the impulses."""
-        fr = [i for i in closed if self.model.frictional[i]]
-        D = [Jf[i].T @ self.edges[i] for i in fr]
-        G = np.column_stack([J[closed].T, *D])
-        WG = np.linalg.solve(H, G)
-        a, p, f = len(closed), G.shape[1], len(fr)
-        M = np.zeros((p + f, p + f))
-        M[:p, :p] = G.T @ WG
+    def _aligned(self, rows, c, W, vstar, phi, J, Jf, ids):
+        """The LCPs of the rows sharing the closed set c, each 3D cone turned so that an edge
+        opposes the slip of v⁺: a fixed-point iteration from the slip of v*, at most
+        ALIGN_ITERATIONS solves. Returns v⁺, the impulses and a mask of solved rows."""
+        model = self.model
+        fr = [i for i in c if model.frictional[i]]
+        spatial = [i for i in fr if model.dims[i] == 2]
+        slips = {i: np.einsum("bdn,bn->bd", Jf[i][rows], vstar[rows]) for i in fr}
+        v_next = np.empty((len(rows), model.n))
+        impulses = np.empty((len(rows), model.m, 3))
+        ok = np.ones(len(rows), dtype=bool)
+        tol = 1e-12 * (1.0 + np.abs(vstar[rows]).max(axis=1))
+        pending = np.arange(len(rows))
+        for _ in range(ALIGN_ITERATIONS):
+            sel = rows[pending]
+            edges = {i: _cone_edges(model.dims[i], self.cone_edges, slips[i][pending])
+                     for i in fr}
+            v_next[pending], impulses[pending], ok[pending] = self._solve(
+                sel, c, edges, W, vstar, phi, J, Jf, ids)
+            aligned = ~ok[pending]
+            for i in spatial:
+                s = np.einsum("bdn,bn->bd", Jf[i][sel], v_next[pending])
+                aligned |= _opposes(edges[i][:, :, 0], s, tol[pending])
+                slips[i][pending] = s
+            pending = pending[~aligned] if spatial else pending[:0]
+            if not pending.size:
+                break
+        return v_next, impulses, ok
+
+    def _solve(self, rows, c, edges, W, vstar, phi, J, Jf, ids):
+        """The LCPs over the closed contacts c (friction along `edges`, by contact) for the
+        given rows; returns v⁺, the impulses and a mask of solved rows."""
+        model, b = self.model, len(rows)
+        cl = list(c)
+        D = [np.einsum("bdn,bde->bne", Jf[i][rows], E) for i, E in edges.items()]
+        G = np.concatenate([J[rows][:, cl, :].transpose(0, 2, 1), *D], axis=2)
+        WG = W[rows] @ G
+        a, p, f = len(cl), G.shape[2], len(D)
+        M = np.zeros((b, p + f, p + f))
+        M[:, :p, :p] = G.transpose(0, 2, 1) @ WG
         start = a
-        for j, (i, Di) in enumerate(zip(fr, D)):
-            e = Di.shape[1]
-            M[start:start + e, p + j] = 1.0
-            M[p + j, start:start + e] = -1.0
-            M[p + j, closed.index(i)] = self.model.mu[i]
+        for j, (i, Di) in enumerate(zip(edges, D)):
+            e = Di.shape[2]
+            M[:, start:start + e, p + j] = 1.0
+            M[:, p + j, start:start + e] = -1.0
+            M[:, p + j, cl.index(i)] = model.mu[i]
             start += e
-        qv = np.concatenate([G.T @ vstar, np.zeros(f)])
-        qv[:a] += phi[closed] / self.dt
-        z = lemke(M, qv)
-        if z is None:
-            raise _StepFailed(f"Lemke's algorithm found no solution of the contact LCP "
-                              f"(closed contacts {closed}); try a smaller dt.")
-        impulses = np.zeros((self.model.m, 3))
-        impulses[closed, 0] = z[:a]
+        qv = np.zeros((b, p + f))
+        qv[:, :p] = np.einsum("bnp,bn->bp", G, vstar[rows])
+        qv[:, :a] += phi[rows][:, cl] / self.dt
+        table = self.support.setdefault(c, np.zeros((self.size, p + f), dtype=bool))
+        z, table[ids[rows]] = _batch_lcp(M, qv, table[ids[rows]])
+        ok = ~np.isnan(z).any(axis=1)
+        z[~ok] = 0.0
+        impulses = np.zeros((b, model.m, 3))
+        impulses[:, cl, 0] = z[:, :a]
         start = a
-        for i, Di in zip(fr, D):
-            e = Di.shape[1]
-            tangential = self.edges[i] @ z[start:start + e]
-            impulses[i, 1:1 + tangential.size] = tangential
+        for i, E in edges.items():
+            e = E.shape[2]
+            tangential = np.einsum("bde,be->bd", E, z[:, start:start + e])
+            impulses[:, i, 1:1 + tangential.shape[1]] = tangential
             start += e
-        return vstar + WG @ z[:p], impulses
+        return vstar[rows] + np.einsum("bnp,bp->bn", WG, z[:, :p]), impulses, ok
 
 
 def simulate(system: ContactSystem, q0, v0, T: float, dt: float = 1e-3,
              controller: Callable | None = None, stop_region: Callable | None = None, *,
-             cone_edges: int = CONE_EDGES, chatter_window: int | None = 100) -> Trajectory:
+             cone_edges: int = CONE_EDGES, chatter_window: int | None = 100,
+             rest_tol: float | None = None, progress: Callable | None = None) -> Trajectory:
     """Simulate from (q0, v0) (dicts keyed by the system's Variables, or arrays) for
     round(T/dt) steps of the Stewart–Trinkle stepper (module docstring).
 
@@ -334,50 +489,139 @@ def simulate(system: ContactSystem, q0, v0, T: float, dt: float = 1e-3,
     stop_region:    stop with LEFT_REGION at the first sample where stop_region(q, v) is False.
     chatter_window: stop with CHATTER when the active contact set changed at ≥ half of the
                     last `chatter_window` steps (None: never).
+    rest_tol:       stop with AT_REST once |v| ≤ rest_tol (every entry) before and after a
+                    step: (q, 0) ↦ (q, 0) is then a fixed point of the time-invariant step
+                    map (up to rest_tol), which the rest of the horizon would repeat.
+    progress:       called as progress(step, steps) about every 5 % of the steps.
     Raises ModelError for bad input (wrong sizes, a penetrating q0, dt ≤ 0, a controller
-    without inputs or returning the wrong size). Measured: ≈ 7000 steps/s on the
-    rimless wheel (3 s rocking to rest, dt = 1 ms)."""
-    model = _model(system)
+    without inputs or returning the wrong size). Speed: benchmarks/simulate_bench.py."""
     q, v = system.as_state(q0, v0)
+    return simulate_many(system, q[None], v[None], T, dt, controller, stop_region,
+                         cone_edges=cone_edges, chatter_window=chatter_window,
+                         rest_tol=rest_tol, progress=progress)[0]
+
+
+def simulate_many(system: ContactSystem, Q0, V0, T: float, dt: float = 1e-3,
+                  controller: Callable | None = None, stop_region: Callable | None = None, *,
+                  cone_edges: int = CONE_EDGES, chatter_window: int | None = 100,
+                  rest_tol: float | None = None, progress: Callable | None = None
+                  ) -> list[Trajectory]:
+    """`simulate` for a batch: initial states are the rows of Q0, V0 (arrays over q, v),
+    stepped together by the vectorised stepper; one Trajectory per row, each with its own
+    status. `controller` and `stop_region` are called per trajectory. Memory grows as
+    rows × steps; batches of a few hundred 3 s trajectories are fast."""
+    model = _model(system)
+    Q0, V0 = _batch_states(model, Q0, V0)
     steps = _check_horizon(T, dt)
     if controller is not None and model.k == 0:
         raise ModelError(f"{system.name} has no inputs u (B is n×0): a controller cannot act.")
     if cone_edges < 3:
         raise ModelError(f"cone_edges = {cone_edges}: a polyhedral cone needs ≥ 3 edges.")
-    phi = model.contacts(q, v)[0]
+    if rest_tol is not None and not (np.isfinite(rest_tol) and rest_tol >= 0):
+        raise ModelError(f"rest_tol must be a finite number ≥ 0 or None; got {rest_tol}")
+    phi = model.contacts(Q0, V0)[0]
     if np.any(phi < -1e-9):
-        bad = ", ".join(f"φ({name}) = {p:.3g}" for name, p in zip(system.contact_names, phi)
+        r = int(np.flatnonzero((phi < -1e-9).any(axis=1))[0])
+        bad = ", ".join(f"φ({name}) = {p:.3g}" for name, p in zip(system.contact_names, phi[r])
                         if p < -1e-9)
-        raise ModelError(f"the initial configuration penetrates ({bad}); start with φ ≥ 0.")
-    step = _Stepper(model, dt, cone_edges)
-    Q, V = np.empty((steps + 1, model.n)), np.empty((steps + 1, model.n))
-    impulses = np.zeros((steps, model.m, 3))
-    active = np.zeros((steps, model.m), dtype=bool)
-    Q[0], V[0] = q, v
-    status, message, k = Status.HORIZON, f"reached T = {steps * dt:g} s", 0
-    if stop_region is not None and not stop_region(q.copy(), v.copy()):
-        status, message = Status.LEFT_REGION, "the initial state is outside stop_region"
-        steps = 0
+        where = f" (initial state {r})" if len(Q0) > 1 else ""
+        raise ModelError(f"the initial configuration penetrates{where} ({bad}); start with "
+                         "φ ≥ 0.")
+    run = _Run(model, Q0, V0, steps, dt, cone_edges)
+    run.check(0, np.arange(len(Q0)), stop_region, None, None)
+    every = max(1, steps // 20)
     for k in range(1, steps + 1):
-        u = _control(controller, q, v, model.k)
-        try:
-            q, v, impulses[k - 1] = step(q, v, u)
-            if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-                raise _StepFailed("the state became non-finite")
-        except (_StepFailed, np.linalg.LinAlgError, ArithmeticError) as err:
-            status, message = Status.STEP_FAILED, f"step {k} (t = {k * dt:g} s): {err}"
-            k -= 1
+        ids = np.flatnonzero(run.alive)
+        if not ids.size:
             break
-        Q[k], V[k] = q, v
-        normal = impulses[k - 1, :, 0]
-        active[k - 1] = normal > max(1e-14, 1e-9 * normal.max(initial=0.0))
-        stop = _stop_reason(active[:k], k * dt, q, v, stop_region, chatter_window)
-        if stop:
-            status, message = stop
-            break
-    return Trajectory(t=dt * np.arange(k + 1), q=Q[:k + 1], v=V[:k + 1],
-                      impulses=impulses[:k], active=active[:k],
-                      contact_names=system.contact_names, status=status, message=message)
+        run.step(k, ids, controller)
+        run.check(k, np.flatnonzero(run.alive), stop_region, chatter_window, rest_tol)
+        if progress is not None and (k % every == 0 or k == steps):
+            progress(k, steps)
+    return run.trajectories(system.contact_names)
+
+
+def _batch_states(model, Q0, V0):
+    Q0 = np.atleast_2d(np.asarray(Q0, dtype=float))
+    V0 = np.zeros_like(Q0) if V0 is None else np.atleast_2d(np.asarray(V0, dtype=float))
+    if Q0.ndim != 2 or Q0.shape[1] != model.n or V0.shape != Q0.shape:
+        raise ModelError(f"initial states must be rows of {model.n} positions and "
+                         f"{model.n} velocities; got shapes {Q0.shape} and {V0.shape}")
+    return Q0, V0
+
+
+class _Run:
+    """The trajectories of one `simulate_many` call as they are stepped."""
+
+    def __init__(self, model, Q0, V0, steps, dt, cone_edges):
+        b, n, m = len(Q0), model.n, model.m
+        self.model, self.dt, self.steps = model, dt, steps
+        self.stepper = _Stepper(model, dt, cone_edges, b)
+        self.Q, self.V = np.empty((b, steps + 1, n)), np.empty((b, steps + 1, n))
+        self.Q[:, 0], self.V[:, 0] = Q0, V0
+        self.impulses = np.zeros((b, steps, m, 3))
+        self.active = np.zeros((b, steps, m), dtype=bool)
+        self.switches = np.zeros((b, steps + 1), dtype=int)   # cumulative active-set changes
+        self.length = np.full(b, steps)
+        self.alive = np.ones(b, dtype=bool)
+        self.status = [Status.HORIZON] * b
+        self.message = [f"reached T = {steps * dt:g} s"] * b
+
+    def _stop(self, r, k, status, message):
+        self.alive[r], self.length[r] = False, k
+        self.status[r], self.message[r] = status, message
+
+    def step(self, k, ids, controller):
+        q, v = self.Q[ids, k - 1], self.V[ids, k - 1]
+        u = None if controller is None else np.array(
+            [_control(controller, qr, vr, self.model.k) for qr, vr in zip(q, v)])
+        q, v, imp, failed, why = self.stepper(q, v, u, ids)
+        for j in np.flatnonzero(failed):
+            self._stop(ids[j], k - 1, Status.STEP_FAILED,
+                       f"step {k} (t = {k * self.dt:g} s): {why[j]}")
+        ok = ids[~failed]
+        self.Q[ok, k], self.V[ok, k] = q[~failed], v[~failed]
+        self.impulses[ok, k - 1] = imp[~failed]
+        normal = imp[~failed, :, 0]
+        self.active[ok, k - 1] = normal > np.maximum(
+            1e-14, 1e-9 * normal.max(axis=1, initial=0.0))[:, None]
+        changed = (self.active[ok, k - 1] != self.active[ok, k - 2]).any(axis=1) if k > 1 \
+            else np.zeros(len(ok), dtype=bool)
+        self.switches[ok, k] = self.switches[ok, k - 1] + changed
+
+    def check(self, k, ids, stop_region, window, rest_tol):
+        """Stop the trajectories `ids` that left stop_region, came to rest or chatter at
+        sample k."""
+        t = k * self.dt
+        for r in ids:
+            if stop_region is not None and not stop_region(self.Q[r, k].copy(),
+                                                           self.V[r, k].copy()):
+                self._stop(r, k, Status.LEFT_REGION, f"left stop_region at t = {t:g} s"
+                           if k else "the initial state is outside stop_region")
+        ids = ids[self.alive[ids]]
+        if k and rest_tol is not None:
+            rest = (np.abs(self.V[ids, k]).max(axis=1) <= rest_tol) & \
+                (np.abs(self.V[ids, k - 1]).max(axis=1) <= rest_tol)
+            for r in ids[rest]:
+                self._stop(r, k, Status.AT_REST, f"at rest at t = {t:g} s (|v| ≤ {rest_tol:g})")
+            ids = ids[~rest]
+        if window and k > window:
+            switches = self.switches[ids, k] - self.switches[ids, k - window]
+            for r, s in zip(ids, switches):
+                if 2 * s >= window:
+                    self._stop(r, k, Status.CHATTER, (
+                        f"the active contact set switched at {s} of the last {window} steps "
+                        f"(t = {t:g} s); reduce dt or check the controller"))
+
+    def trajectories(self, names) -> list[Trajectory]:
+        out = []
+        for r, k in enumerate(self.length):
+            out.append(Trajectory(t=self.dt * np.arange(k + 1), q=self.Q[r, :k + 1].copy(),
+                                  v=self.V[r, :k + 1].copy(),
+                                  impulses=self.impulses[r, :k].copy(),
+                                  active=self.active[r, :k].copy(), contact_names=names,
+                                  status=self.status[r], message=self.message[r]))
+        return out
 
 
 def _check_horizon(T, dt) -> int:
@@ -387,26 +631,10 @@ def _check_horizon(T, dt) -> int:
 
 
 def _control(controller, q, v, k):
-    if controller is None:
-        return None
     u = np.atleast_1d(np.asarray(controller(q.copy(), v.copy()), dtype=float)).ravel()
     if u.size != k:
         raise ModelError(f"the controller returned {u.size} inputs; the system has {k}.")
     return u
-
-
-def _stop_reason(active, t, q, v, stop_region, window) -> tuple[Status, str] | None:
-    """LEFT_REGION or CHATTER after the latest step (active: the steps so far), or None."""
-    if stop_region is not None and not stop_region(q.copy(), v.copy()):
-        return Status.LEFT_REGION, f"left stop_region at t = {t:g} s"
-    if window and len(active) > window:
-        recent = active[-window - 1:]
-        switches = int(np.any(recent[1:] != recent[:-1], axis=1).sum())
-        if 2 * switches >= window:
-            return Status.CHATTER, (f"the active contact set switched at {switches} of the "
-                                    f"last {window} steps (t = {t:g} s); reduce dt or check "
-                                    "the controller")
-    return None
 
 
 # ---------------------------------------------------------------- Routh's impact law
@@ -451,8 +679,7 @@ def routh_impact(system: ContactSystem, q, v_minus, contacts=None, weights=None,
     if not (tol > 0 and substeps >= 1 and max_segments >= 1):
         raise ModelError(f"need tol > 0, substeps ≥ 1 and max_segments ≥ 1; got {tol}, "
                          f"{substeps}, {max_segments}")
-    H = model.dynamics(qa, v)[0]
-    phi, J, Jf = model.contacts(qa, v)
+    H, phi, J, Jf = model.state(qa, v)
     idx = _impact_contacts(system, contacts, phi, J @ v, gap_tol)
     w = _impact_weights(system, weights, idx)
     path = _Routh(np.linalg.inv(H), J[idx], [Jf[i] for i in idx], model.mu[idx],
@@ -504,7 +731,8 @@ class _Routh:
         self.W, self.Jn, self.Jt, self.mu, self.fr, self.w = W, Jn, Jt, mu, frictional, w
         self.v = v.copy()
         self.k = len(w)
-        self.edges = [_cone_edges(J.shape[0], CONE_EDGES) for J in Jt]
+        self.edges = [_cone_edges(J.shape[0], CONE_EDGES, np.zeros((1, J.shape[0])))[0]
+                      for J in Jt]
         scale = np.abs(np.concatenate([Jn @ v, *(Jt[i] @ v for i in range(self.k))]))
         self.vtol = tol * (1.0 + scale.max(initial=0.0))
         frictionless = sum(max(0.0, -Jn[i] @ v) / (Jn[i] @ W @ Jn[i])
