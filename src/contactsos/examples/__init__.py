@@ -1,7 +1,16 @@
-"""Example systems of the paper (§V), built with the public constructor only."""
+"""Example systems of the paper (§V) and of its 3D extension (§III-D), built with the public
+constructors only."""
+from .balancing_robot import balancing_robot
 from .bean_bag import bean_bag
+from .bean_bag_3d import bean_bag_3d
+from .perching_glider import perching_glider
 from .rimless_wheel import rimless_wheel
+from .stool import stool
+from .wall_pendulum import wall_pendulum
 
-EXAMPLES = {"bean-bag": bean_bag, "rimless-wheel": rimless_wheel}
+EXAMPLES = {"bean-bag": bean_bag, "rimless-wheel": rimless_wheel,
+            "perching-glider": perching_glider, "balancing-robot": balancing_robot,
+            "wall-pendulum": wall_pendulum, "bean-bag-3d": bean_bag_3d, "stool": stool}
 
-__all__ = ["bean_bag", "rimless_wheel", "EXAMPLES"]
+__all__ = ["balancing_robot", "bean_bag", "bean_bag_3d", "perching_glider", "rimless_wheel",
+           "stool", "wall_pendulum", "EXAMPLES"]

@@ -1,0 +1,151 @@
+"""The perching glider (§V-C, Figs. 4–5): a two-link glider whose feet grip a wall."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.symbolic import Expression, Jacobian, Variable, cos, sin
+
+from ..errors import ModelError
+from ..model import Contact, ContactSystem, from_lagrangian
+
+__all__ = ["perching_glider", "nose_gap", "foot_force", "foot_overload", "unsafe_sets"]
+
+
+def _points(q, p):
+    """Positions (x out of the wall, z up; the foot at the origin) of the leg's and the body's
+    centres of mass, the tail and the nose, as expressions in q = (θ̂₁, θ̂₂)."""
+    t1, t2 = q
+    leg = np.array([sin(t1), -cos(t1)], dtype=object)              # foot → hip
+    boom = np.array([sin(t1 + t2), -cos(t1 + t2)], dtype=object)   # hip → tail
+    hip = p["l_leg"] * leg
+    return {"leg": 0.5 * hip, "body": hip - p["c_body"] * boom,
+            "tail": hip + p["l_tail"] * boom, "nose": hip - p["l_nose"] * boom}
+
+
+def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0.35,
+                    c_body: float = 0.03, m_leg: float = 0.03, m_body: float = 0.37,
+                    I_leg: float = 0.03 * 0.25 ** 2 / 12, I_body: float = 0.012,
+                    k: float = 1.0, b: float = 0.05, rest_angle: float = 0.2604,
+                    mu: float = 0.4, foot_force_limit: float = 4.5,
+                    g: float = 9.81) -> ContactSystem:
+    """q = (θ̂₁, θ̂₂): θ̂₁ the leg's angle from the downward vertical (positive away from the
+    wall), θ̂₂ the hip joint angle (body relative to leg). The wall is x = 0, the foot is
+    pinned at the origin (microspines engaged); the leg hangs from the foot to the hip; the
+    body is a straight link through the hip with the tail l_tail behind and the nose l_nose
+    ahead. The tail is a contact (φ = tail's x ≥ 0) that slides along the wall (tangent: the
+    tail's height) with Coulomb friction; a torsional spring–damper acts on θ̂₂.
+
+    Parameters (the paper adapts [12] without numbers; a 0.4 kg, 0.6 m glider):
+    - m_leg = 0.03 kg, l_leg = 0.25 m, a uniform leg (I_leg = m l²/12);
+    - m_body = 0.37 kg, I_body = 0.012 kg m² (≈ m L²/12 of the 0.6 m fuselage), its centre of
+      mass c_body = 0.03 m ahead of the hip; l_tail = l_leg = 0.25 m, so foot, hip and tail form
+      an isosceles triangle when the tail touches the wall and the rest has θ̂₂ = −2 θ̂₁: with
+      rest_angle = 0.2604 the rest is (0.2604, −0.5208), the paper's offsets
+      (θ₁ = θ̂₁ − 0.2604, θ₂ = θ̂₂ + 0.5207) to rounding; l_nose = 0.35 m;
+    - spring k = 1.0 N m/rad, damper b = 0.05 N m s/rad: a soft suspension (≈ 1 Hz). The spring
+      potential is k(1 − cos(θ̂₂ − θ̂₂*)), which is ½k(θ̂₂ − θ̂₂*)² within 0.5 % for
+      |θ̂₂ − θ̂₂*| < 0.25 and stays polynomial in sin/cos; its free angle θ̂₂* is the preload
+      that makes `rest_angle` the frictionless rest (computed, ≈ 6° of preload);
+    - μ = 0.4: a plastic tail skid on a painted wall;
+    - foot_force_limit = 4.5 N (`foot_overload`): the load at rest is 3.96 N (weight 3.92 N
+      and the 0.56 N pull that balances the tail), so the spines tolerate ≈ 14 % dynamic
+      overload; then both failure modes bound G_I: it first meets the nose set at ρ ≈ 0.18 and
+      the force set at ρ ≈ 0.25 (the paper's model: 0.327).
+    With μ > 0 the rests form an arc of the contact curve (the tail may stick anywhere it
+    does not need more friction than μ), so the glider is posed as a safety problem (34),
+    where V need not be positive definite. State: 4 (two angles, two rates); polynomial
+    variables: 6 (s₁, w₁, s₂, w₂, θ̂₁˙, θ̂₂˙). H depends on θ̂₂, so H⁻¹ = adj(H)/det H (§V-C).
+
+    Shapes: "inner" is the paper's g_I = 2(1 − c₁) + 2(1 − c₂) + 0.1‖v‖² (G_I(ρ) = {g_I < ρ});
+    G_O = ℝ⁴ (no "outer")."""
+    p = {"l_leg": l_leg, "l_tail": l_tail, "l_nose": l_nose, "c_body": c_body,
+         "m_leg": m_leg, "m_body": m_body, "I_leg": I_leg, "I_body": I_body, "k": k, "b": b,
+         "mu": mu, "foot_force_limit": foot_force_limit, "g": g}
+    if not math.isclose(l_leg, l_tail):
+        raise ModelError(f"l_tail = {l_tail} must equal l_leg = {l_leg}: the rest is placed "
+                         "by the isosceles foot–hip–tail triangle (θ̂₂ = −2θ̂₁)")
+    t1, t2 = Variable("theta1"), Variable("theta2")
+    t1d, t2d = Variable("theta1d"), Variable("theta2d")
+    q, v = [t1, t2], [t1d, t2d]
+    pts = _points(q, p)
+    rest = {t1: rest_angle, t2: -2 * rest_angle}
+    # frictionless balance at the rest: gravity's generalized force = Jᵀ λ_N + spring torque
+    U_grav = g * (m_leg * pts["leg"][1] + m_body * pts["body"][1])
+    G = [e.Evaluate(rest) for e in Jacobian([U_grav], q)[0]]
+    J = [e.Evaluate(rest) for e in Jacobian([pts["tail"][0]], q)[0]]
+    lam_N = G[0] / J[0]
+    preload = (lam_N * J[1] - G[1]) / k                      # sin(θ̂₂ − θ̂₂*) at the rest
+    if lam_N <= 0 or abs(preload) >= 1:
+        raise ModelError(f"no frictionless rest at θ̂₁ = {rest_angle}: tail force "
+                         f"{lam_N:.3g} N, spring would need sin(preload) = {preload:.3g}")
+    t2_free = rest[t2] - math.asin(preload)
+    p["rest_angle"] = rest_angle
+
+    # T in closed form (|ṙ_body|² = l²θ̂₁˙² + c²ω² − 2lcθ̂₁˙ω cos θ̂₂, ω = θ̂₁˙ + θ̂₂˙): H then
+    # depends on cos θ̂₂ alone, with no sin²+cos² left for the circle reduction to cancel
+    w = t1d + t2d
+    kinetic = 0.5 * ((m_leg * l_leg ** 2 / 4 + I_leg) * t1d ** 2 + I_body * w ** 2 + m_body * (
+        l_leg ** 2 * t1d ** 2 + c_body ** 2 * w ** 2 - 2 * l_leg * c_body * t1d * w * cos(t2)))
+    tail = Contact(phi=pts["tail"][0], tangent=pts["tail"][1], mu=mu, name="tail")
+    # from_lagrangian gives H, C and E of the undamped glider; the damper −b θ̂₂˙ joins C
+    undamped = from_lagrangian(q, v, kinetic, U_grav + k * (1 - cos(t2 - t2_free)), [tail],
+                               angles=q, equilibrium=rest, name="perching_glider_undamped")
+    d1, d2 = t1 - rest[t1], t2 - rest[t2]
+    return ContactSystem(
+        q, v, undamped.H, undamped.C + np.array([0, b * t2d], dtype=object), [tail],
+        angles=q, equilibrium=rest, energy=undamped.energy, name="perching_glider",
+        parameters=p,
+        shapes={"inner": 2 * (1 - cos(d1)) + 2 * (1 - cos(d2)) + 0.1 * (t1d ** 2 + t2d ** 2)})
+
+
+def nose_gap(glider: ContactSystem) -> Expression:
+    """The nose's distance from the wall, l_leg sin θ̂₁ − l_nose sin(θ̂₁ + θ̂₂); the nose hits
+    the wall (first failure mode of §V-C) where it is ≤ 0."""
+    return _points(glider.q, glider.parameters)["nose"][0]
+
+
+def foot_force(glider: ContactSystem, lam_N=0.0, lam_T=0.0) -> tuple[np.ndarray, Expression]:
+    """The force the wall exerts on the foot through the pin, F = N / D (x, z components), with
+    D = det H(q) > 0 (H is positive definite for every q): Newton's law for the whole glider,
+    F = Σ m_i a_i + M g ẑ − F_tail, with the centre-of-mass accelerations
+    a_i = J_i v̇ + J̇_i v and v̇ = adj(H)(−C + J_tailᵀ λ_N + J_f,tailᵀ λ_T) / D.
+
+    lam_N, lam_T: the tail's normal and tangential (upward) force, numbers or expressions.
+    The default 0 gives the paper's force "as a rational function of the state" (§V-C): the
+    pin load while the tail is off the wall. At the rest with the tail force that balances
+    it, F = (−λ_N, M g − λ_T): the spines pull the glider onto the wall and carry its weight."""
+    p = glider.parameters
+    q, v = glider.q, np.array(glider.v, dtype=object)
+    H = glider.H
+    D = H[0, 0] * H[1, 1] - H[0, 1] * H[1, 0]
+    adj = np.array([[H[1, 1], -H[0, 1]], [-H[1, 0], H[0, 0]]], dtype=object)
+    force = -glider.C + glider.J[0] * lam_N + glider.J_f[0][0] * lam_T
+    vdot_num = adj @ force                                    # D · v̇
+    pts = _points(q, p)
+    N = np.array([Expression(0.0), Expression(p["g"] * (p["m_leg"] + p["m_body"]))]) * D
+    N = N - D * np.array([lam_N, lam_T], dtype=object)
+    for name, m in (("leg", p["m_leg"]), ("body", p["m_body"])):
+        Jr = Jacobian(list(pts[name]), list(q))
+        N = N + m * (Jr @ vdot_num + D * (Jacobian(list(Jr @ v), list(q)) @ v))
+    return N, D
+
+
+def foot_overload(glider: ContactSystem, limit: float | None = None) -> tuple[Expression,
+                                                                              Expression]:
+    """‖F‖² − limit² as (numerator, denominator) with the positive denominator D²
+    (`foot_force`); the microspines let go (second failure mode of §V-C) where it is ≥ 0.
+    limit defaults to the glider's `foot_force_limit`."""
+    limit = glider.parameters["foot_force_limit"] if limit is None else float(limit)
+    if not limit > 0:
+        raise ModelError(f"the foot force limit must be a positive force in N, got {limit}")
+    N, D = foot_force(glider)
+    return N[0] ** 2 + N[1] ** 2 - (limit * D) ** 2, D ** 2
+
+
+def unsafe_sets(glider: ContactSystem, limit: float | None = None) -> dict[str, list]:
+    """The two failure modes of §V-C as basic semialgebraic sets X_u = {u_k ≥ 0}, expressions
+    in q, v (sin/cos of the angles), the rational force cleared by its positive denominator:
+    {"nose": [−nose_gap], "foot force": [numerator of foot_overload]}."""
+    return {"nose": [-nose_gap(glider)], "foot force": [foot_overload(glider, limit)[0]]}

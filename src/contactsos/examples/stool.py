@@ -1,0 +1,61 @@
+"""A three-legged stool (§III-D): a 3D rigid body resting on three frictional feet."""
+
+from __future__ import annotations
+
+import math
+
+from pydrake.symbolic import Variable, cos, sin
+
+from ..model import Contact, ContactSystem, from_lagrangian
+from ._pivot import tipping_barrier
+
+
+def stool(m: float = 2.0, h: float = 0.36, r: float = 0.2, I_h: float = 0.04,
+          I_z: float = 0.04, g: float = 9.81, mu: float = 0.5) -> ContactSystem:
+    """q = (x, y, z, θ, φ): centre of mass (x, y, z) and attitude R = R_y(θ) R_x(φ) (pitch θ,
+    roll φ, no yaw); feet at body points (r cos γ_i, r sin γ_i, −h), γ_i = 0, ±2π/3. Each foot
+    is a 3D contact (φ_i = its height, tangents its x and y; Contact.dim = 2).
+
+    Yaw is locked (the body rides on a gimbal, outer axis y fixed in the world, inner axis
+    the body's x, on a frictionless carriage): the tilt R_y R_x reaches every attitude the
+    stool can tip into, and yaw, though it does not change the gaps, could not be ignored as
+    cyclic — the friction directions J_f (world x, y) turn with it — so it would add three
+    polynomial variables (s, w, rate). The body angular velocity is (φ̇, θ̇ cos φ, −θ̇ sin φ),
+    so T = ½m‖ṗ‖² + ½(I_h φ̇² + (I_h cos² φ + I_z sin² φ) θ̇²), polynomial in sin/cos.
+
+    Parameters (a kitchen stool): m = 2 kg (a 1.2 kg seat at 0.45 m and 0.8 kg of legs put
+    the centre of mass h = 0.36 m above the feet); feet on a circle of radius r = 0.2 m;
+    I_h = I_z = 0.04 kg m² (estimates for this seat and legs are 0.043 about a horizontal
+    axis and 0.035 about the vertical; taking them equal makes H constant, while I_h ≠ I_z
+    gives H(φ) with det H = m³ I_h (I_h cos² φ + I_z sin² φ), cleared as in §III-E);
+    μ = 0.5 (wood on a floor); g = 9.81 m/s². The rest stands on all three feet, z = h,
+    θ = φ = 0; x, y are cyclic and ignored: 8 states, 10 polynomial variables
+    (z̃, s_θ, w_θ, s_φ, w_φ, ẋ, ẏ, ż, θ̇, φ̇). The cheapest way over is tipping about an edge
+    between two feet (at the inradius r/2 from the centre): E* = m g (√(h² + r²/4) − h).
+
+    Shapes: the sublevel sets Q ≤ E*/4 ("inner") and Q ≤ E* ("outer") of
+    Q = T + E*[(z̃/z*)² + (δ²(θ) + δ²(φ))/t*²], δ²(a) = 2(1 − cos a) ≈ a², which approximates
+    the energy on A near the rest: gravity is linear in z̃ and tilting at fixed height lowers a
+    foot into the ground, so the energy has no curvature there; z̃² and the tilt get the
+    edge-tipping rise z* and angle t* as half-axes."""
+    x, y, z, th, ph = (Variable(n) for n in ("x", "y", "z", "theta", "phi"))
+    xd, yd, zd, thd, phd = (Variable(n) for n in ("xd", "yd", "zd", "thetad", "phid"))
+    st, ct, sp, cp = sin(th), cos(th), sin(ph), cos(ph)
+    feet = []
+    for i in range(3):
+        gam = 2 * math.pi * i / 3
+        bx, by, bz = r * math.cos(gam), r * math.sin(gam), -h     # foot in the body frame
+        feet.append(Contact(
+            phi=z - st * bx + ct * sp * by + ct * cp * bz,
+            tangent=[x + ct * bx + st * sp * by + st * cp * bz, y + cp * by - sp * bz],
+            mu=mu, name=f"foot{i}"))
+    kinetic = 0.5 * (m * (xd ** 2 + yd ** 2 + zd ** 2) + I_h * phd ** 2
+                     + (I_h * cp ** 2 + I_z * sp ** 2) * thd ** 2)
+    rise, tilt = tipping_barrier(h, r / 2)
+    E_star = m * g * rise
+    Q = kinetic + E_star * (((z - h) / rise) ** 2 + 2 * (2 - ct - cp) / tilt ** 2)
+    return from_lagrangian(
+        [x, y, z, th, ph], [xd, yd, zd, thd, phd], kinetic, m * g * z, feet,
+        angles=[th, ph], ignore=[x, y], equilibrium={x: 0.0, y: 0.0, z: h, th: 0.0, ph: 0.0},
+        name="stool", shapes={"inner": Q / (E_star / 4), "outer": Q / E_star},
+        parameters={"m": m, "h": h, "r": r, "I_h": I_h, "I_z": I_z, "g": g, "mu": mu})
