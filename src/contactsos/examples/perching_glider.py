@@ -15,13 +15,21 @@ __all__ = ["perching_glider", "nose_gap", "foot_force", "foot_overload", "unsafe
 
 def _points(q, p):
     """Positions (x out of the wall, z up; the foot at the origin) of the leg's and the body's
-    centres of mass, the tail and the nose, as expressions in q = (θ̂₁, θ̂₂)."""
+    centres of mass, the tail and the nose, as (x, z) pairs of expressions in q = (θ̂₁, θ̂₂)."""
     t1, t2 = q
-    leg = np.array([sin(t1), -cos(t1)], dtype=object)              # foot → hip
-    boom = np.array([sin(t1 + t2), -cos(t1 + t2)], dtype=object)   # hip → tail
-    hip = p["l_leg"] * leg
-    return {"leg": 0.5 * hip, "body": hip - p["c_body"] * boom,
-            "tail": hip + p["l_tail"] * boom, "nose": hip - p["l_nose"] * boom}
+    leg = (sin(t1), -cos(t1))                          # unit vector foot → hip
+    boom = (sin(t1 + t2), -cos(t1 + t2))               # unit vector hip → tail
+
+    def along(a, b):                                   # l_leg · leg + b · boom
+        return tuple(p["l_leg"] * a * e1 + b * e2 for e1, e2 in zip(leg, boom))
+
+    return {"leg": along(0.5, 0.0), "body": along(1.0, -p["c_body"]),
+            "tail": along(1.0, p["l_tail"]), "nose": along(1.0, -p["l_nose"])}
+
+
+def _times(M, x):
+    """Matrix (rows of expressions) times vector, without numpy's object ufuncs."""
+    return [sum((a * b for a, b in zip(row, x)), Expression(0.0)) for row in M]
 
 
 def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0.35,
@@ -94,7 +102,7 @@ def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0
                                angles=q, equilibrium=rest, name="perching_glider_undamped")
     d1, d2 = t1 - rest[t1], t2 - rest[t2]
     return ContactSystem(
-        q, v, undamped.H, undamped.C + np.array([0, b * t2d], dtype=object), [tail],
+        q, v, undamped.H, [undamped.C[0], undamped.C[1] + b * t2d], [tail],
         angles=q, equilibrium=rest, energy=undamped.energy, name="perching_glider",
         parameters=p,
         shapes={"inner": 2 * (1 - cos(d1)) + 2 * (1 - cos(d2)) + 0.1 * (t1d ** 2 + t2d ** 2)})
@@ -117,18 +125,21 @@ def foot_force(glider: ContactSystem, lam_N=0.0, lam_T=0.0) -> tuple[np.ndarray,
     pin load while the tail is off the wall. At the rest with the tail force that balances
     it, F = (−λ_N, M g − λ_T): the spines pull the glider onto the wall and carry its weight."""
     p = glider.parameters
-    q, v = glider.q, np.array(glider.v, dtype=object)
+    q, v = list(glider.q), list(glider.v)
     H = glider.H
     D = H[0, 0] * H[1, 1] - H[0, 1] * H[1, 0]
-    adj = np.array([[H[1, 1], -H[0, 1]], [-H[1, 0], H[0, 0]]], dtype=object)
-    force = -glider.C + glider.J[0] * lam_N + glider.J_f[0][0] * lam_T
-    vdot_num = adj @ force                                    # D · v̇
+    adj = [[H[1, 1], -H[0, 1]], [-H[1, 0], H[0, 0]]]
+    force = [-c + j * lam_N + jf * lam_T
+             for c, j, jf in zip(glider.C, glider.J[0], glider.J_f[0][0])]
+    vdot_num = _times(adj, force)                             # D · v̇
+    weight = p["g"] * (p["m_leg"] + p["m_body"])
+    N = [-D * lam_N, D * (weight - lam_T)]
     pts = _points(q, p)
-    N = np.array([Expression(0.0), Expression(p["g"] * (p["m_leg"] + p["m_body"]))]) * D
-    N = N - D * np.array([lam_N, lam_T], dtype=object)
     for name, m in (("leg", p["m_leg"]), ("body", p["m_body"])):
-        Jr = Jacobian(list(pts[name]), list(q))
-        N = N + m * (Jr @ vdot_num + D * (Jacobian(list(Jr @ v), list(q)) @ v))
+        Jr = Jacobian(list(pts[name]), q)
+        Jdot_v = _times(Jacobian(_times(Jr, v), q), v)        # J̇ v
+        N = [n + m * (a + D * b) for n, a, b in zip(N, _times(Jr, vdot_num), Jdot_v)]
+    N = np.array(N, dtype=object)
     return N, D
 
 
