@@ -240,6 +240,87 @@ def test_bad_input_raises_model_error():
         routh_impact(bag, [0, 0], [0, -1], weights=[1.0, 2.0])
 
 
+# ------------------------------------------------- Drake's MultibodyPlant, same bodies
+def drake_point_mass(q0, v0, T, mu=0.5, dt=1e-3):
+    """The bean bag (q = (y, z)) or the 3D point mass (q = (x, y, z)) in Drake: a 1 kg body
+    on prismatic joints (it cannot roll) with a 1 cm sphere on a half-space, continuous
+    time, stiff point contact (10⁶ N/m, Hunt–Crossley 200 s/m: nearly inelastic), Coulomb
+    friction regularised below 1e-5 m/s, RK3 at accuracy 1e-5. Sampled every dt."""
+    from pydrake.geometry import AddContactMaterial, HalfSpace, ProximityProperties, Sphere
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction,
+                                         MultibodyPlantConfig)
+    from pydrake.multibody.tree import PrismaticJoint, SpatialInertia, UnitInertia
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    dims, radius = len(q0), 0.01
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0, contact_model="point",
+                                                      stiction_tolerance=1e-5), builder)
+    frame = plant.world_frame()
+    for i, axis in enumerate(np.eye(3)[[0, 2] if dims == 2 else [0, 1, 2]]):
+        last = i == dims - 1
+        inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(radius)) if last \
+            else SpatialInertia(0.0, np.zeros(3), UnitInertia(0, 0, 0))
+        body = plant.AddRigidBody(f"link{i}", inertia)
+        plant.AddJoint(PrismaticJoint(f"slide{i}", frame, body.body_frame(), axis))
+        frame = body.body_frame()
+    props = ProximityProperties()
+    AddContactMaterial(dissipation=200.0, point_stiffness=1e6,
+                       friction=CoulombFriction(mu, mu), properties=props)
+    plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(radius), "ball", props)
+    plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(), HalfSpace(),
+                                    "ground", CoulombFriction(mu, mu))
+    plant.Finalize()
+    simulator = Simulator(builder.Build())
+    simulator.get_mutable_integrator().set_target_accuracy(1e-5)
+    context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    lift = np.r_[np.zeros(dims - 1), radius]
+    plant.SetPositions(context, np.asarray(q0, dtype=float) + lift)
+    plant.SetVelocities(context, v0)
+    Q, V = [], []
+    for k in range(int(round(T / dt)) + 1):
+        simulator.AdvanceTo(k * dt)
+        Q.append(plant.GetPositions(context) - lift)
+        V.append(plant.GetVelocities(context).copy())
+    return np.array(Q), np.array(V)
+
+
+def stop_time(traj_t, v, after):
+    """First sample after `after` with the horizontal speed below 1 mm/s."""
+    return traj_t[np.argmax((traj_t > after) & (np.linalg.norm(v[:, :-1], axis=1) < 1e-3))]
+
+
+@pytest.mark.parametrize("mu_ours, agrees", [(0.5, True), (0.4, False)])
+def test_landing_slide_matches_drake_multibodyplant(mu_ours, agrees):
+    """Bean bag thrown at 4 m/s from 0.5 m: lands (t = 0.319 s), loses μ·3.13 m/s of its
+    slide in the impact, decelerates at μ g, stops at 0.8155 s (analytic). Agreement with
+    Drake: positions ≤ 3 mm, velocities ≤ 1 cm/s outside ±10 ms of the landing, stop ±2 ms.
+    A 20 % different μ is detected."""
+    q0, v0, T = [0.0, 0.5], [4.0, 0.0], 1.2
+    traj = simulate(bean_bag(mu=mu_ours), q0, v0, T)
+    Q, V = drake_point_mass(q0, v0, T)
+    land = math.sqrt(2 * 0.5 / G)
+    away = np.abs(traj.t - land) > 0.01
+    close = bool(np.abs(traj.q - Q).max() <= 3e-3 and np.abs(traj.v - V)[away].max() <= 1e-2
+             and abs(stop_time(traj.t, traj.v, land) - stop_time(traj.t, V, land)) <= 2e-3)
+    assert close is agrees
+    if agrees:
+        analytic = land + (4.0 - 0.5 * math.sqrt(2 * G * 0.5)) / (0.5 * G)
+        assert abs(stop_time(traj.t, V, land) - analytic) <= 2e-3
+
+
+def test_3d_slide_matches_drake_multibodyplant():
+    """Sliding at 2 m/s at π/8 (between the pyramid's fixed edges): same straight path and
+    stopping point as Drake's exact cone (≤ 1.5 mm), heading equal to 1e-12 rad."""
+    direction = np.array([math.cos(math.pi / 8), math.sin(math.pi / 8), 0.0])
+    traj = simulate(point_mass_3d(0.5), [0, 0, 0], 2.0 * direction, 0.6)
+    Q, V = drake_point_mass([0, 0, 0], 2.0 * direction, 0.6)
+    assert np.abs(traj.q - Q).max() <= 1.5e-3 and np.abs(traj.v - V).max() <= 1e-2
+    headings = [math.atan2(P[-1, 1], P[-1, 0]) for P in (traj.q, Q)]
+    assert np.allclose(headings, math.pi / 8, rtol=0, atol=1e-12)
+
+
 # ----------------------------------------------------------------- Routh's impacts
 def test_routh_frictionless_single_contact_is_eq_7():
     wheel = rimless_wheel(mu=0.0)

@@ -1,4 +1,5 @@
-"""Command line: `contactsos list | verify-global | verify | check | demo`."""
+"""Command line: `contactsos list | verify-global | verify | check | demo | simulate |
+validate-sim`."""
 
 from __future__ import annotations
 
@@ -91,6 +92,81 @@ def cmd_demo(args):
     return 0 if run_demo(args.out, progress=print) else EXIT_NOT_VERIFIED
 
 
+def _initial_state(system, text):
+    """--x0: 'name=value,...' over the names of q and v (others: the rest q₀, v = 0), or
+    2n numbers (q, then v)."""
+    import numpy as np
+    items = [t for t in text.replace(" ", "").split(",") if t]
+    coords = system.q + system.v
+    values = dict(zip((x.get_name() for x in coords), [*system.q0, *np.zeros(system.n)]))
+    try:
+        if items and all("=" in t for t in items):
+            for name, _, val in (t.partition("=") for t in items):
+                if name not in values:
+                    raise ContactSOSError(f"--x0: {name!r} is not a coordinate of "
+                                          f"{system.name}; use {list(values)}")
+                values[name] = float(val)
+            state = np.array(list(values.values()))
+        elif any("=" in t for t in items) or len(items) != 2 * system.n:
+            raise ContactSOSError(f"--x0 takes name=value pairs over {list(values)} or "
+                                  f"{2 * system.n} numbers (q, then v); got {text!r}")
+        else:
+            state = np.array([float(t) for t in items])
+    except ValueError:
+        raise ContactSOSError(f"--x0: {text!r} holds a value that is not a number") from None
+    return state[:system.n], state[system.n:]
+
+
+def _progress_bar(label):
+    def show(k, n):
+        done = int(30 * k / n)
+        print(f"\r{label} [{'#' * done}{'.' * (30 - done)}] {100 * k // n:3d}%",
+              end="\n" if k >= n else "", file=sys.stderr, flush=True)
+    return show
+
+
+def cmd_simulate(args):
+    from .certificate import load
+    from .simcheck import certificate_result, plot_trajectory
+    from .simulate import Status, compile_function, simulate
+    system = _system(args.example)
+    q0, v0 = _initial_state(system, args.x0)
+    traj = simulate(system, q0, v0, args.T, dt=args.dt, progress=_progress_bar("simulate"))
+    series = {}
+    if system.energy is not None:
+        energy = compile_function(system, system.energy)
+        series["energy above the rest"] = energy(traj.q, traj.v) - energy(system.q0)
+    if args.certificate:
+        result = certificate_result(system, load(args.certificate, system))
+        series["V (certificate)"] = result.value(traj.q, traj.v)
+    print(f"{system.name}: {traj.status.value} — {traj.message}; final q = "
+          f"{traj.q[-1].round(6).tolist()}, v = {traj.v[-1].round(6).tolist()}")
+    os.makedirs(args.out, exist_ok=True)
+    path = os.path.join(args.out, f"{system.name}_trajectory.png")
+    plot_trajectory(system, traj, series, path)
+    print(f"  wrote {path}")
+    return EXIT_NOT_VERIFIED if traj.status is Status.STEP_FAILED else 0
+
+
+def cmd_validate_sim(args):
+    from .certificate import load
+    from .simcheck import certificate_system, validate_by_simulation
+    data = load(args.file)
+    system = certificate_system(data)
+    report = validate_by_simulation(
+        system, data, n=args.n, T=args.T, seed=args.seed, workers=args.workers, dt=args.dt,
+        tol=args.tol, level=args.level,
+        progress=lambda line: print(line, file=sys.stderr, flush=True))
+    print(report.summary())
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(report.as_dict(), fh, indent=1, ensure_ascii=False)
+        print(f"  wrote {args.json}")
+    if report.interrupted:
+        return 130
+    return 0 if report.passed else EXIT_NOT_VERIFIED
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .sos.solvers import SOLVERS
     p = argparse.ArgumentParser(prog="contactsos", description=__doc__)
@@ -117,6 +193,28 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="the flagship job: bean bag and rimless wheel")
     d.add_argument("--out", default="out")
     d.set_defaults(fn=cmd_demo)
+    s = sub.add_parser("simulate", help="time-step an example, plot its trajectory")
+    s.add_argument("example")
+    s.add_argument("--x0", required=True,
+                   help="initial state: name=value,... over q and v (others at rest), or "
+                        "2n numbers (q, then v)")
+    s.add_argument("--T", type=float, default=3.0, help="horizon in seconds")
+    s.add_argument("--dt", type=float, default=1e-3)
+    s.add_argument("--certificate", default=None, help="a certificate file: also plot V")
+    s.add_argument("--out", default="out", help="folder for the trajectory PNG")
+    s.set_defaults(fn=cmd_simulate)
+    vs = sub.add_parser("validate-sim", help="check a certificate file by simulation")
+    vs.add_argument("file")
+    vs.add_argument("--n", type=int, default=1000, help="trajectories")
+    vs.add_argument("--T", type=float, default=3.0, help="horizon in seconds")
+    vs.add_argument("--dt", type=float, default=1e-3)
+    vs.add_argument("--tol", type=float, default=1e-3, help="integration tolerance on V")
+    vs.add_argument("--level", type=float, default=None,
+                    help="sublevel set {V ≤ level} for a global certificate (default 1)")
+    vs.add_argument("--seed", type=int, default=0)
+    vs.add_argument("--workers", type=int, default=2)
+    vs.add_argument("--json", default=None, help="also write the report as JSON")
+    vs.set_defaults(fn=cmd_validate_sim)
     return p
 
 

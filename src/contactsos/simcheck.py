@@ -1,0 +1,571 @@
+"""Simulation cross-checks of certificates (paper §V, Fig. 7b).
+
+`empirical_region` simulates from a grid of initial states on a 2-D slice of state space
+(the slice conventions of `plot.slice_grid`) and labels which converge to the equilibrium
+set; `overlay_region` marks them on a `plot.plot_slice` axis (red stars: converged).
+
+`validate_by_simulation` draws random initial states in a certified set and checks that the
+trajectories keep the certificate's promise: V(x(t)) ≤ level + tol at every sample, G_O is
+never left (regional results), no unsafe set is entered (safety results). It accepts a
+`Result` or the dict of a certificate file (`certificate.load`).
+
+Trajectories run in batches (`simulate_many`) on `workers` forked processes. A trajectory
+whose velocity stays within `rest_tol` of zero over a step stops early (Status.AT_REST): it
+sits at a fixed point of the time-invariant step map, which the rest of the horizon would
+repeat. KeyboardInterrupt returns what was computed so far, marked `interrupted`.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from pydrake.symbolic import Expression, Variable
+
+from .analysis.result import Result
+from .certificate import polynomial_from_json
+from .errors import CertificateError, ContactSOSError
+from .model import ContactSystem
+from .poly import evaluate
+from .simulate import Status as SimStatus, compile_function, simulate_many
+from .sos import Status
+
+__all__ = ["CONVERGED", "NOT_CONVERGED", "FAILED", "INADMISSIBLE", "NOT_RUN", "LABELS",
+           "EmpiricalRegion", "Escape", "SimulationReport", "slice_states",
+           "empirical_region", "overlay_region", "plot_trajectory",
+           "validate_by_simulation", "certificate_system", "certificate_result"]
+
+CONVERGED, NOT_CONVERGED, FAILED, INADMISSIBLE, NOT_RUN = 1, 0, -1, -2, -3
+LABELS = {CONVERGED: "converged", NOT_CONVERGED: "not converged", FAILED: "step failed",
+          INADMISSIBLE: "inadmissible", NOT_RUN: "not run (interrupted)"}
+PENETRATION_TOL = 1e-6
+"""A sample with φ_i < −PENETRATION_TOL has left the admissible set A."""
+
+
+# ------------------------------------------------------------------- batched runner
+_JOB = None     # (system, simulate_many keywords, summarize) read by forked workers
+
+
+def _run_chunk(chunk):
+    start, Q, V = chunk
+    system, kwargs, summarize = _JOB
+    return start, summarize(simulate_many(system, Q, V, **kwargs), Q, V)
+
+
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C
+
+
+def _chunks(system, Q, V, kwargs, summarize, workers: int, batch: int):
+    """Simulate the rows of Q, V in batches of `batch` on `workers` forked processes;
+    yields (first row, summarize(trajectories, Q, V)) per batch as batches finish."""
+    global _JOB
+    if not (isinstance(workers, int) and workers >= 1 and isinstance(batch, int)
+            and batch >= 1):
+        raise ContactSOSError(f"workers and batch must be integers ≥ 1; got {workers!r}, "
+                              f"{batch!r}")
+    size = min(batch, -(-len(Q) // workers))          # at least one batch per worker
+    parts = [(s, Q[s:s + size], V[s:s + size]) for s in range(0, len(Q), size)]
+    if not parts:
+        return
+    simulate_many(system, Q[:1], V[:1], 0.0)      # compile the model once, before forking
+    _JOB = (system, kwargs, summarize)
+    try:
+        if workers == 1 or len(parts) <= 1:
+            for part in parts:
+                yield _run_chunk(part)
+            return
+        context = multiprocessing.get_context("fork")
+        with context.Pool(min(workers, len(parts)), initializer=_ignore_sigint) as pool:
+            yield from pool.imap_unordered(_run_chunk, parts)
+    finally:
+        _JOB = None
+
+
+def _say(progress):
+    return progress or (lambda *_: None)
+
+
+# ------------------------------------------------------------------------- slices
+def _index(system: ContactSystem, var) -> int:
+    """Column of `var` in the state [q, v]."""
+    if isinstance(var, Variable):
+        for j, x in enumerate(system.q + system.v):
+            if x.get_id() == var.get_id():
+                return j
+    raise ContactSOSError(f"{var!r} is not a coordinate of {system.name}: use one of "
+                          f"{[x.get_name() for x in system.q + system.v]}")
+
+
+def slice_states(system: ContactSystem, axes, fixed=None, n=21):
+    """The states of a 2-D slice, with the conventions of `plot.slice_grid`.
+
+    axes:  two (coordinate Variable of q or v, (lo, hi)) pairs;
+    fixed: {Variable: value} for other coordinates (default: the rest q₀, zero velocity);
+    n:     grid points per axis (an int or a pair).
+    Returns X1, X2 (meshgrids, n2 × n1) and Q, V (rows in the meshgrid's order)."""
+    if len(axes) != 2:
+        raise ContactSOSError(f"a slice needs two axes, got {len(axes)}")
+    n1, n2 = (n, n) if np.ndim(n) == 0 else n
+    if min(n1, n2) < 2:
+        raise ContactSOSError(f"a slice grid needs ≥ 2 points per axis, got {n}")
+    base = np.concatenate([system.q0, np.zeros(system.n)])
+    for var, val in (fixed or {}).items():
+        base[_index(system, var)] = float(val)
+    lines = []
+    for var, (lo, hi) in axes:
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ContactSOSError(f"the range of {var} must be finite with lo < hi, got "
+                                  f"({lo}, {hi})")
+        lines.append((_index(system, var), np.linspace(lo, hi, n1 if not lines else n2)))
+    if lines[0][0] == lines[1][0]:
+        raise ContactSOSError("the two slice axes are the same coordinate")
+    X1, X2 = np.meshgrid(lines[0][1], lines[1][1])
+    S = np.tile(base, (X1.size, 1))
+    S[:, lines[0][0]], S[:, lines[1][0]] = X1.ravel(), X2.ravel()
+    return X1, X2, S[:, :system.n], S[:, system.n:]
+
+
+def _admissible(system, Q, V, tol=0.0):
+    X = system.poly.states(Q, V)
+    ok = np.ones(len(Q), dtype=bool)
+    for phi in system.poly.phi:
+        ok &= evaluate(phi, system.poly.x, X) >= -tol
+    return ok
+
+
+def _converged(system, q, v, tol) -> bool:
+    """The analysis state (positions relative to the rest, ignored coordinates dropped,
+    velocities) is within tol of the origin: the trajectory reached the equilibrium set."""
+    return bool(np.abs(system.poly.states(q, v)).max() <= tol)
+
+
+@dataclass(frozen=True, eq=False)
+class EmpiricalRegion:
+    """Which initial states of a slice converge to the equilibrium set.
+
+    axes, fixed: the slice (as `plot.slice_grid`); X1, X2: its grid (meshgrids);
+    label:       per grid point one of LABELS (read-only int array);
+    T, dt, tol:  horizon, step, and the convergence test ‖x(T)‖∞ ≤ tol on the analysis
+                 state; interrupted: stopped by KeyboardInterrupt (points NOT_RUN)."""
+    system: ContactSystem
+    axes: tuple
+    fixed: dict
+    X1: np.ndarray
+    X2: np.ndarray
+    label: np.ndarray
+    T: float
+    dt: float
+    tol: float
+    seconds: float
+    interrupted: bool = False
+
+    @property
+    def converged(self) -> np.ndarray:
+        return self.label == CONVERGED
+
+    def counts(self) -> dict:
+        return {name: int((self.label == code).sum()) for code, name in LABELS.items()}
+
+
+def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float = 5.0,
+                     controller: Callable | None = None, *, dt: float = 1e-3,
+                     tol: float = 1e-3, rest_tol: float | None = 1e-9, workers: int = 2,
+                     batch: int = 125, progress=None) -> EmpiricalRegion:
+    """Simulate from every admissible point of a slice (`slice_states`) for T seconds and
+    label it CONVERGED when the final state is within `tol` of the equilibrium set (the
+    rest, any value of ignored coordinates), NOT_CONVERGED, FAILED (the step solver
+    failed) or INADMISSIBLE (φ < 0: not simulated)."""
+    start = time.perf_counter()
+    X1, X2, Q, V = slice_states(system, axes, fixed, grid)
+    label = np.full(X1.size, INADMISSIBLE)
+    ok = np.flatnonzero(_admissible(system, Q, V))
+    label[ok] = NOT_RUN
+    say = _say(progress)
+
+    def summarize(trajs, *_):
+        return [FAILED if tr.status is SimStatus.STEP_FAILED else
+                CONVERGED if _converged(system, tr.q[-1], tr.v[-1], tol) else NOT_CONVERGED
+                for tr in trajs]
+
+    kwargs = dict(T=T, dt=dt, controller=controller, chatter_window=None, rest_tol=rest_tol)
+    interrupted, done = False, 0
+    runs = _chunks(system, Q[ok], V[ok], kwargs, summarize, workers, batch)
+    try:
+        for first, labels in runs:
+            label[ok[first:first + len(labels)]] = labels
+            done += len(labels)
+            say(f"empirical region: {done}/{ok.size} states simulated, "
+                f"{int((label == CONVERGED).sum())} converged "
+                f"({time.perf_counter() - start:.1f} s)")
+    except KeyboardInterrupt:
+        interrupted = True
+        say(f"interrupted after {done}/{ok.size} states")
+    finally:
+        runs.close()            # stops the worker processes
+    label = label.reshape(X1.shape)
+    label.flags.writeable = False
+    return EmpiricalRegion(system, tuple(axes), dict(fixed or {}), X1, X2, label, T, dt, tol,
+                           time.perf_counter() - start, interrupted)
+
+
+def overlay_region(region: EmpiricalRegion, ax=None, show_others: bool = True):
+    """Mark an empirical region on a matplotlib axis (e.g. one drawn by `plot.plot_slice`
+    with the same axes): converged initial states as red stars (Fig. 7b), the others as
+    grey dots and failed steps as black crosses. Returns the handles by label."""
+    import matplotlib.pyplot as plt
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6, 4.5))
+    styles = {CONVERGED: dict(marker="*", color="#d62728", s=40, label="converged"),
+              NOT_CONVERGED: dict(marker=".", color="0.45", s=12, label="not converged"),
+              FAILED: dict(marker="x", color="k", s=20, label="step failed")}
+    handles = {"ax": ax}
+    for code, style in styles.items():
+        mask = region.label == code
+        if mask.any() and (show_others or code == CONVERGED):
+            handles[LABELS[code]] = ax.scatter(region.X1[mask], region.X2[mask], zorder=5,
+                                               **style)
+    return handles
+
+
+def plot_trajectory(system: ContactSystem, traj, series=None, path=None):
+    """Positions and velocities of a Trajectory against time, and a third panel with
+    `series` ({label: values per sample}, e.g. V(x(t)) or the energy) when given; saved
+    as PNG to `path` if given. Returns the figure."""
+    import matplotlib
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    panels = 3 if series else 2
+    fig, axes = plt.subplots(panels, 1, figsize=(7, 2.4 * panels), sharex=True)
+    for ax, data, names, what in ((axes[0], traj.q, system.q, "positions"),
+                                  (axes[1], traj.v, system.v, "velocities")):
+        for j, x in enumerate(names):
+            ax.plot(traj.t, data[:, j], label=x.get_name())
+        ax.set_ylabel(what)
+        ax.legend(loc="upper right", fontsize=8)
+    for label, values in (series or {}).items():
+        axes[2].plot(traj.t, values, label=label)
+    if series:
+        axes[2].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title(f"{system.name}: {traj.status.value} — {traj.message}")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
+
+
+# --------------------------------------------------------------------- validation
+@dataclass(frozen=True)
+class Escape:
+    """A trajectory that broke the certificate's promise (or whose step failed)."""
+    index: int
+    q0: tuple
+    v0: tuple
+    t: float
+    reason: str
+    worst_V: float
+
+
+@dataclass(frozen=True, eq=False)
+class SimulationReport:
+    """What `validate_by_simulation` found.
+
+    passed:    every requested trajectory was simulated, none escaped, no step failed.
+    worst_V:   the largest V(x(t)) over all samples of all trajectories (worst_index: which).
+    escapes:   trajectories that exceeded level + tol, left G_O or A, or entered an unsafe
+               set, with their initial states; failures: trajectories whose step failed.
+    converged: trajectories ending within 1e-3 of the equilibrium set (informative)."""
+    system: str
+    kind: str
+    sampled: str
+    level: float
+    tol: float
+    n: int
+    simulated: int
+    passed: bool
+    worst_V: float
+    worst_index: int | None
+    escapes: tuple[Escape, ...]
+    failures: tuple[Escape, ...]
+    converged: int
+    at_rest: int
+    T: float
+    dt: float
+    acceptance: float
+    seconds: float
+    interrupted: bool = False
+
+    def summary(self) -> str:
+        head = (f"{self.system} ({self.kind}): {'PASSED' if self.passed else 'FAILED'} — "
+                f"{self.simulated}/{self.n} trajectories of {self.T:g} s from {self.sampled}"
+                f"{' (interrupted)' if self.interrupted else ''}")
+        lines = [head,
+                 f"  worst V = {self.worst_V:.6g} (level {self.level:g} + tol {self.tol:g}); "
+                 f"{len(self.escapes)} escapes, {len(self.failures)} failed steps; "
+                 f"{self.converged} converged, {self.at_rest} at rest before T; "
+                 f"{self.seconds:.1f} s (sampling acceptance {self.acceptance:.3g})"]
+        for e in (self.escapes + self.failures)[:10]:
+            lines.append(f"  #{e.index}: {e.reason} at t = {e.t:g} s from q0 = "
+                         f"{np.round(e.q0, 6).tolist()}, v0 = {np.round(e.v0, 6).tolist()}")
+        return "\n".join(lines)
+
+    def as_dict(self) -> dict:
+        out = {k: getattr(self, k) for k in (
+            "system", "kind", "sampled", "level", "tol", "n", "simulated", "passed",
+            "worst_V", "worst_index", "converged", "at_rest", "T", "dt", "acceptance",
+            "seconds", "interrupted")}
+        out["escapes"] = [vars(e) | {"q0": list(e.q0), "v0": list(e.v0)} for e in self.escapes]
+        out["failures"] = [vars(e) | {"q0": list(e.q0), "v0": list(e.v0)}
+                           for e in self.failures]
+        return out
+
+
+def certificate_system(data: dict) -> ContactSystem:
+    """The built-in example a certificate file's dict names, with its recorded parameters
+    (CertificateError for another system or model)."""
+    from .examples import EXAMPLES
+    name = data["system"]["name"]
+    makers = {fn().name: fn for fn in EXAMPLES.values()}
+    if name not in makers:
+        raise CertificateError(f"the certificate is for {name!r}, not a built-in example; "
+                               "pass its ContactSystem from Python")
+    system = makers[name](**data["system"].get("parameters", {}))
+    _check_fingerprint(system, data["system"].get("fingerprint"), name)
+    return system
+
+
+def _check_fingerprint(system, fingerprint, name):
+    if fingerprint != system.fingerprint:
+        raise CertificateError(f"the certificate is for model {name!r} (hash {fingerprint}), "
+                               f"not {system.name!r} (hash {system.fingerprint}): parameters "
+                               "or dynamics differ.")
+
+
+def certificate_result(system: ContactSystem, certificate) -> Result:
+    """A Result, or a certificate file's dict turned into one (V, g_I, g_O, ρ)."""
+    if isinstance(certificate, Result):
+        _check_fingerprint(system, certificate.system.fingerprint, certificate.system.name)
+        if certificate.V is None:
+            raise ContactSOSError(f"the result has no V ({certificate.reason}): nothing to "
+                                  "validate")
+        return certificate
+    if not isinstance(certificate, dict):
+        raise ContactSOSError(f"expected a Result or a certificate dict (certificate.load), "
+                              f"got {type(certificate).__name__}")
+    try:
+        _check_fingerprint(system, certificate["system"].get("fingerprint"),
+                           certificate["system"].get("name"))
+        if not certificate["V"]:
+            raise CertificateError("the certificate holds no V: nothing to validate")
+        x = system.poly.x
+        shapes = {k: polynomial_from_json(certificate[k], x) if certificate.get(k) else None
+                  for k in ("g_I", "g_O")}
+        return Result(certificate["kind"], system, bool(certificate["verified"]),
+                      Status(certificate["status"]), certificate.get("reason", ""),
+                      polynomial_from_json(certificate["V"], x), rho=certificate.get("rho"),
+                      **shapes)
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        if isinstance(exc, CertificateError):
+            raise
+        raise CertificateError(f"malformed certificate ({type(exc).__name__}: {exc}); use "
+                               "the dict returned by contactsos.certificate.load") from None
+
+
+def _unsafe_tests(system, unsafe) -> list[Callable]:
+    """Unsafe sets → tests f(Q, V) -> bool per row. A set is a callable f(Q, V) (rows of
+    q and v) or expressions u_k in q, v: X_u = {u_k ≥ 0 for every k} (34)."""
+    tests = []
+    for j, item in enumerate(unsafe or ()):
+        if callable(item) and not isinstance(item, (Expression, Variable)):
+            tests.append(item)
+            continue
+        exprs = list(item) if isinstance(item, (list, tuple)) else [item]
+        f = compile_function(system, exprs)
+        tests.append(lambda Q, V, f=f: np.all(f(Q, V) >= 0, axis=1))
+    return tests
+
+
+def _box_sampler(system, inside, rng, bounds):
+    """A box in the coordinates [q (not ignored), v] around the rest that contains the set
+    {inside}: an axis search from the rest, then sides grown while accepted samples come
+    within 20 % of a face (angles capped at ±π). `bounds` ({Variable: (lo, hi)}) fixes
+    sides. Returns draw(count) -> uniform states in the box (rows of [q, v])."""
+    every = system.q + system.v
+    ignored = {x.get_id() for x in system.ignore}
+    angle = np.array([x.get_id() in {y.get_id() for y in system.angles} for x in every])
+    center = np.concatenate([system.q0, np.zeros(system.n)])
+    coords = np.array([j for j, x in enumerate(every) if x.get_id() not in ignored])
+    cap = np.where(angle[coords], np.pi, 1e3)
+    if not inside(center[None])[0]:
+        raise ContactSOSError("the rest state is not in the set to sample; pass bounds=")
+    ladder = 2.0 ** (-np.arange(80)[::-1] / 2)          # 1e-12 … 1, increasing
+    reach = np.zeros((2, len(coords)))                  # rows: below, above the rest
+    for c, j in enumerate(coords):
+        for side, sign in enumerate((-1.0, 1.0)):
+            pts = np.tile(center, (ladder.size, 1))
+            pts[:, j] += sign * cap[c] * ladder
+            ok = inside(pts)
+            count = ladder.size if ok.all() else int(np.argmin(ok))   # inside from 0 out
+            reach[side, c] = cap[c] * ladder[count - 1] if count else 0.0
+    lo = np.maximum.reduce([1.5 * reach[0], 0.25 * reach[1], 1e-9 * cap])
+    hi = np.maximum.reduce([1.5 * reach[1], 0.25 * reach[0], 1e-9 * cap])
+    pinned = np.zeros(len(coords), dtype=bool)
+    for var, (a, b) in (bounds or {}).items():
+        hit = np.flatnonzero(coords == _index(system, var))
+        if not hit.size or not a < b:
+            raise ContactSOSError(f"bounds for {var}: need a sampled coordinate and lo < hi")
+        c = hit[0]
+        lo[c], hi[c], pinned[c] = center[coords[c]] - a, b - center[coords[c]], True
+
+    def draw(count):
+        S = np.tile(center, (count, 1))
+        S[:, coords] = center[coords] - lo + rng.random((count, len(coords))) * (lo + hi)
+        return S
+
+    for _ in range(40):
+        S = draw(20_000)
+        off = S[inside(S)][:, coords] - center[coords]
+        grow_lo = (off < -0.8 * lo).any(axis=0) & ~pinned
+        grow_hi = (off > 0.8 * hi).any(axis=0) & ~pinned
+        if not (grow_lo.any() or grow_hi.any()):
+            return draw
+        lo[grow_lo] *= 1.5
+        hi[grow_hi] *= 1.5
+        unbounded = (np.maximum(lo, hi) > cap) & ~angle[coords]
+        if unbounded.any():
+            names = [every[coords[c]].get_name() for c in np.flatnonzero(unbounded)]
+            raise ContactSOSError(f"the set to sample seems unbounded along {names} (beyond "
+                                  "±1e3); pass bounds={Variable: (lo, hi)}")
+        lo, hi = np.minimum(lo, cap), np.minimum(hi, cap)
+    return draw
+
+
+def _sample(system, inside, n, rng, bounds):
+    """n states uniform (in q, v) in {inside}, by rejection from `_box_sampler`'s box."""
+    draw = _box_sampler(system, inside, rng, bounds)
+    kept, drawn, accepted = [], 0, 0
+    while accepted < n:
+        if drawn >= 20_000_000:
+            raise ContactSOSError(f"only {accepted} of {drawn} draws fell in the set to "
+                                  "sample: it is too thin for rejection sampling")
+        S = draw(min(50_000, max(1000, 4 * n)))
+        drawn += len(S)
+        kept.append(S[inside(S)])
+        accepted += len(kept[-1])
+    S = np.concatenate(kept)[:n]
+    return S[:, :system.n], S[:, system.n:], accepted / drawn
+
+
+def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
+                           T: float = 3.0, seed: int = 0, progress=None, workers: int = 2, *,
+                           dt: float = 1e-3, tol: float = 1e-3, level: float | None = None,
+                           unsafe=None, controller: Callable | None = None, bounds=None,
+                           rest_tol: float | None = 1e-9, batch: int = 125
+                           ) -> SimulationReport:
+    """Simulate n trajectories from random states in the certified set and check the
+    certificate along them (module docstring).
+
+    certificate: a `Result`, or the dict of a certificate file (`certificate.load(path)`).
+    Sampled set: G_I ∩ A ∩ Ω₁ (`Result.inner_contains`) when the certificate has g_I; else
+    {V ≤ level} ∩ A (level default 1). Checked at every sample: V ≤ level + tol (tol: the
+    integration tolerance; the worst V is reported), g_O ≤ 1 + tol when there is a G_O,
+    φ ≥ −PENETRATION_TOL, and outside every `unsafe` set — callables f(Q, V) -> bool per
+    row, or expressions u_k in q, v for X_u = {u_k ≥ 0} (required for safety results).
+    controller: u(q, v) for a closed-loop certificate (required for kind "control").
+    Uniform initial states by rejection from a box (`bounds` fixes its sides)."""
+    start = time.perf_counter()
+    result = certificate_result(system, certificate)
+    if result.kind == "safety" and not unsafe:
+        raise ContactSOSError("a safety certificate promises to avoid unsafe sets: pass "
+                              "them as unsafe=[...]")
+    if result.kind == "control" and controller is None:
+        raise ContactSOSError("a control certificate holds for the closed loop: pass "
+                              "controller=u(q, v)")
+    if not (isinstance(n, int) and n >= 1 and tol >= 0):
+        raise ContactSOSError(f"need an integer n ≥ 1 and tol ≥ 0; got n = {n!r}, tol = {tol}")
+    if result.g_I is not None:
+        if level not in (None, 1, 1.0):
+            raise ContactSOSError("a regional certificate certifies Ω₁: level must be 1")
+        lvl, sampled = 1.0, "G_I ∩ A ∩ Ω₁"
+        inside = lambda S: result.inner_contains(S[:, :system.n], S[:, system.n:])  # noqa
+    else:
+        lvl = 1.0 if level is None else float(level)
+        if not (np.isfinite(lvl) and lvl > 0):
+            raise ContactSOSError(f"level must be a finite number > 0, got {level}")
+        sampled = f"{{V ≤ {lvl:g}}} ∩ A"
+        inside = lambda S: (result.admissible(S[:, :system.n], S[:, system.n:])  # noqa
+                            & (result.value(S[:, :system.n], S[:, system.n:]) <= lvl))
+    tests = _unsafe_tests(system, unsafe)
+    rng = np.random.default_rng(seed)
+    Q0, V0, acceptance = _sample(system, inside, n, rng, bounds)
+    x = system.poly.x
+
+    def summarize(trajs, Q, V):
+        out = []
+        for tr in trajs:
+            X = system.poly.states(tr.q, tr.v)
+            values = evaluate(result.V, x, X)
+            checks = [(values > lvl + tol, f"V > {lvl:g} + {tol:g}")]
+            if result.g_O is not None:
+                checks.append((evaluate(result.g_O, x, X) > 1 + tol, "left G_O"))
+            for i, phi in enumerate(system.poly.phi):
+                checks.append((evaluate(phi, x, X) < -PENETRATION_TOL,
+                               f"penetrated {system.contact_names[i]}"))
+            for j, test in enumerate(tests):
+                checks.append((np.asarray(test(tr.q, tr.v), dtype=bool).reshape(-1),
+                               f"entered unsafe set {j}"))
+            first = [(int(np.argmax(m)), why) for m, why in checks if m.any()]
+            k, why = min(first) if first else (None, None)
+            out.append((float(values.max()), None if k is None else float(tr.t[k]), why,
+                        _converged(system, tr.q[-1], tr.v[-1], 1e-3), tr.status.value,
+                        tr.message, float(tr.t[-1])))
+        return out
+
+    kwargs = dict(T=T, dt=dt, controller=controller, chatter_window=None, rest_tol=rest_tol)
+    rows: list = [None] * n
+    say = _say(progress)
+    interrupted, done = False, 0
+    runs = _chunks(system, Q0, V0, kwargs, summarize, workers, batch)
+    try:
+        for first, chunk in runs:
+            rows[first:first + len(chunk)] = chunk
+            done += len(chunk)
+            seen = [r for r in rows if r is not None]
+            say(f"validate-sim: {done}/{n} trajectories, "
+                f"{sum(r[2] is not None for r in seen)} escapes, worst V "
+                f"{max(r[0] for r in seen):.6g} ({time.perf_counter() - start:.1f} s)")
+    except KeyboardInterrupt:
+        interrupted = True
+        say(f"interrupted after {done}/{n} trajectories: reporting those")
+    finally:
+        runs.close()            # stops the worker processes
+    return _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance,
+                   time.perf_counter() - start, interrupted)
+
+
+def _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance, seconds,
+            interrupted) -> SimulationReport:
+    done = [(i, r) for i, r in enumerate(rows) if r is not None]
+    escapes, failures = [], []
+    for i, (worst, t, why, _, status, message, end) in done:
+        if why is not None:
+            escapes.append(Escape(i, tuple(Q0[i]), tuple(V0[i]), t, why, worst))
+        elif status == SimStatus.STEP_FAILED.value:
+            failures.append(Escape(i, tuple(Q0[i]), tuple(V0[i]), end, message, worst))
+    worst_index = max(done, key=lambda ir: ir[1][0])[0] if done else None
+    passed = not interrupted and len(done) == len(rows) and not escapes and not failures
+    return SimulationReport(
+        system=system.name, kind=result.kind, sampled=sampled, level=lvl, tol=tol,
+        n=len(rows), simulated=len(done), passed=passed,
+        worst_V=rows[worst_index][0] if done else float("nan"), worst_index=worst_index,
+        escapes=tuple(escapes), failures=tuple(failures),
+        converged=sum(r[3] for _, r in done),
+        at_rest=sum(r[4] == SimStatus.AT_REST.value for _, r in done), T=T, dt=dt,
+        acceptance=acceptance, seconds=seconds, interrupted=interrupted)
