@@ -51,8 +51,9 @@ def taylor_system(system: ContactSystem, order: int = 3,
                   name: str | None = None) -> ContactSystem:
     """`system` with every term replaced by its Taylor polynomial about the rest (module
     docstring). Angles become ordinary coordinates (no sin/cos substitution is needed);
-    ignored coordinates stay ignored. `parameters["taylor_order"]` records the order; the
-    name defaults to the system's with a `_taylor{order}` suffix."""
+    ignored coordinates stay ignored, and so does a declared mirror (an expansion about a
+    mirror-symmetric rest is mirror-symmetric). `parameters["taylor_order"]` records the
+    order; the name defaults to the system's with a `_taylor{order}` suffix."""
     point = _rest(system)
 
     def expand(arr, k=order):
@@ -73,7 +74,7 @@ def taylor_system(system: ContactSystem, order: int = 3,
     return ContactSystem(
         system.q, system.v, expand(system.H), expand(system.C), contacts,
         B=expand(system.B) if system.u else None, u=system.u or None,
-        ignore=system.ignore, equilibrium=system.q0,
+        ignore=system.ignore, equilibrium=system.q0, mirror=system.mirror,
         energy=None if system.energy is None else taylor_expand(system.energy, point, order),
         name=name or f"{system.name}_taylor{order}",
         parameters=dict(system.parameters, taylor_order=order), shapes=shapes)

@@ -39,7 +39,8 @@ def balancing_robot(m_base: float = 1.0, I_base: float = 0.1, l: float = 1.0,
       toppling stiffness, so the closed loop with the base held has stiffness kp − m g l > 0),
       kd = 1.0 N m s (damping ratio ≈ 0.45 about the hip with the base held).
     The rest is double support with the torso upright, z = l cos α + ε, θ = β = 0; it needs
-    no torque (u = 0) but is unstable without control.
+    no torque (u = 0) but is unstable without control. The reflection (x, θ, β) → −(x, θ, β)
+    swaps the feet (`mirror`).
 
     taylor_order: None keeps the exact sin/cos model (H⁻¹ is constant here, so nothing is hard
     about it). An integer k returns the paper's form instead: φ and the tangents replaced by
@@ -85,6 +86,7 @@ def balancing_robot(m_base: float = 1.0, I_base: float = 0.1, l: float = 1.0,
         H=[[M, 0, 0, 0], [0, M, 0, 0], [0, 0, I_base, 0], [0, 0, 0, I_beta]],
         C=[0, M * g, 0, 0], B=[[0], [0], [-1], [1]], u=[u], contacts=feet,
         angles=[th, be], ignore=[x], equilibrium={x: 0.0, z: z0, th: 0.0, be: 0.0},
+        mirror=[x, th, be],
         energy=kinetic + M * g * z, name="balancing_robot",
         shapes={"inner": Q / (E_star / 4), "outer": Q / E_star},
         parameters={"m_base": m_base, "I_base": I_base, "l": l, "alpha": alpha,

@@ -12,12 +12,13 @@ def bean_bag_3d(m: float = 1.0, g: float = 9.81, mu: float = 0.5) -> ContactSyst
     m ẍ = λ_T,x, m ÿ = λ_T,y, m z̈ = −m g + λ_N.
 
     Parameters as the planar bean bag's (m = 1 kg, g = 9.81 m/s², μ = 0.5; energy verifies for
-    any m, g > 0, μ ≥ 0). x and y are cyclic and ignored: the state is (z, ẋ, ẏ, ż)."""
+    any m, g > 0, μ ≥ 0). x and y are cyclic and ignored: the state is (z, ẋ, ẏ, ż). The
+    half-turn (x, y) → (−x, −y) maps the bag to itself (`mirror`)."""
     x, y, z = Variable("x"), Variable("y"), Variable("z")
     xd, yd, zd = Variable("xd"), Variable("yd"), Variable("zd")
     return ContactSystem(
         q=[x, y, z], v=[xd, yd, zd], H=[[m, 0, 0], [0, m, 0], [0, 0, m]], C=[0, 0, m * g],
         contacts=[Contact(phi=z, tangent=[x, y], mu=mu, name="ground")],
-        ignore=[x, y], equilibrium={x: 0.0, y: 0.0, z: 0.0},
+        ignore=[x, y], equilibrium={x: 0.0, y: 0.0, z: 0.0}, mirror=[x, y],
         energy=0.5 * m * (xd ** 2 + yd ** 2 + zd ** 2) + m * g * z,
         name="bean_bag_3d", parameters={"m": m, "g": g, "mu": mu})

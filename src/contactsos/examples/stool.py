@@ -32,6 +32,7 @@ def stool(m: float = 2.0, h: float = 0.36, r: float = 0.2, I_h: float = 0.04,
     θ = φ = 0; x, y are cyclic and ignored: 8 states, 10 polynomial variables
     (z̃, s_θ, w_θ, s_φ, w_φ, ẋ, ẏ, ż, θ̇, φ̇). The cheapest way over is tipping about an edge
     between two feet (at the inradius r/2 from the centre): E* = m g (√(h² + r²/4) − h).
+    The reflection (y, φ) → −(y, φ) fixes foot 0 and swaps feet 1 and 2 (`mirror`).
 
     Shapes: the sublevel sets Q ≤ E*/4 ("inner") and Q ≤ E* ("outer") of
     Q = T + E*[(z̃/z*)² + (δ²(θ) + δ²(φ))/t*²], δ²(a) = 2(1 − cos a) ≈ a², which approximates
@@ -57,5 +58,6 @@ def stool(m: float = 2.0, h: float = 0.36, r: float = 0.2, I_h: float = 0.04,
     return from_lagrangian(
         [x, y, z, th, ph], [xd, yd, zd, thd, phd], kinetic, m * g * z, feet,
         angles=[th, ph], ignore=[x, y], equilibrium={x: 0.0, y: 0.0, z: h, th: 0.0, ph: 0.0},
+        mirror=[y, ph],
         name="stool", shapes={"inner": Q / (E_star / 4), "outer": Q / E_star},
         parameters={"m": m, "h": h, "r": r, "I_h": I_h, "I_z": I_z, "g": g, "mu": mu})
