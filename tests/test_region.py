@@ -74,3 +74,31 @@ def test_unstable_single_support_not_verified():
     r = cs.verify_region(upright, degree=2, max_iters=3)
     assert not r.verified
     assert r.history and not any(h["verified"] for h in r.history)
+
+
+@pytest.fixture(scope="module")
+def wheel_alternation():
+    return cs.verify_region(rimless_wheel(), degree=2, method="alternation", max_iters=2)
+
+
+def test_alternation_cost_history_is_monotone_and_improves(wheel_alternation):
+    r = wheel_alternation
+    assert r.verified, r.reason
+    steps = [h for h in r.history if h["step"] != "final" and "trace_GI" in h]
+    traces = [h["trace_GI"] for h in steps]
+    assert steps[0]["step"] == "initialize" and len(steps) >= 3
+    assert all(b <= a * (1 + 1e-6) for a, b in zip(traces, traces[1:]))
+    assert r.stats["trace_GI"] == pytest.approx(traces[-1]) and traces[-1] < 0.5 * traces[0]
+
+
+def test_alternation_region_stays_below_single_support(wheel_alternation):
+    """A quadratic V cannot certify past the single-support saddle, searched shapes or not."""
+    from contactsos.analysis.metrics import region_metrics
+    r = wheel_alternation
+    p = r.system.parameters
+    E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))
+    m = region_metrics(r, n=200_000)
+    assert m["inside"] > 1000 and m["max_energy"] <= E_star
+    assert r.inner_contains(dict(zip(r.system.q, r.system.q0)))
+    assert not r.inner_contains({**dict(zip(r.system.q, r.system.q0)),
+                                 r.system.q[2]: r.system.parameters["alpha"]})

@@ -11,7 +11,7 @@ Conditions produced (paper numbering):
   contact i     −∂V/∂v H⁻¹(J_iᵀ + J_f,iᵀ λ_T,i) ≥ 0 on D_i           (19) on (20)–(25)
   boundary      V − 1 ≥ 0 on A ∩ {g_O = 1}                            (33)
   inner         1 − V ≥ 0 on A ∩ G_I (INITIALIZE of Algorithm 1), or
-                g_I − 1 ≥ 0 on A ∖ Ω₁                                 (33)
+                g_I − 1 ≥ 0 on A ∩ G_O ∖ Ω₁                           (33)
   unsafe j      V − 1 ≥ 0 on A ∩ X_u,j                                (34)
 
 Friction enters (19) affinely in λ_T, so for a planar contact the default `friction="edges"`
@@ -197,14 +197,18 @@ def inner_condition(system: ContactSystem, V: Polynomial, g_I: Polynomial) -> Co
                      tuple(l + ["g_I ≤ 1"]), (), "Alg. 1")
 
 
-def inner_containment_condition(system: ContactSystem, V: Polynomial,
-                                g_I: Polynomial) -> Condition:
-    """g_I ≥ 1 on A ∖ Ω₁ (33); the inequality V − 1 ≥ 0 needs a fixed multiplier or a fixed V."""
+def inner_containment_condition(system: ContactSystem, V: Polynomial, g_I: Polynomial,
+                                region: Polynomial = None) -> Condition:
+    """g_I ≥ 1 on A ∖ Ω₁ (33), on A ∩ G_O ∖ Ω₁ when `region` = g_O is given — the compact
+    form a quartic V needs (a quadratic g_I cannot dominate σ·(V − 1) at infinity), which
+    certifies G_I ∩ G_O ∩ A ⊆ Ω₁. The inequality V − 1 ≥ 0 needs a fixed multiplier or a
+    fixed V (bilinear otherwise)."""
     pm = system.poly
     g, l = _admissible(system)
+    g_reg, l_reg = _region(region)
     return Condition("g_I ≥ 1 outside Ω₁", "inner", pm.ideal.reduce(g_I - 1),
-                     tuple(g + [pm.ideal.reduce(V - 1)]), (), tuple(pm.x), pm.ideal,
-                     tuple(l + ["V ≥ 1"]), (), "(33)")
+                     tuple(g + [pm.ideal.reduce(V - 1)] + g_reg), (), tuple(pm.x), pm.ideal,
+                     tuple(l + ["V ≥ 1"] + l_reg), (), "(33)")
 
 
 def unsafe_condition(system: ContactSystem, V: Polynomial, unsafe, name: str) -> Condition:

@@ -6,8 +6,11 @@ side and is a convex program (cost Trace G_I, the paper's volume proxy −Trace 
 
   INITIALIZE  G_O and a small G_I fixed: the conditions on G_O with V ≤ 1 on A ∩ G_I
               (Algorithm 1's modification of (33)) → V and the G_O multipliers.
-  G-step      V and the G_O multipliers fixed → G_O, G_I and σ_Ω.
+  G-step      V and the G_O multipliers fixed → G_O, G_I and σ_Ω (G_O is kept in the
+              first iteration, before a V-step has given multipliers for every condition).
   V-step      G_O and σ_Ω fixed → V, G_I and the G_O multipliers.
+
+Containment is imposed on A ∩ G_O ∖ Ω₁, so the certified inner set is G_I ∩ G_O ∩ A.
 
 The previous half-step's solution is feasible for the next, so Trace G_I cannot increase
 except by solver tolerance; each solve is regularised and projected (Appendix C; see
@@ -41,6 +44,7 @@ __all__ = ["alternate_region"]
 OUTER = "g_O ≤ 1"          # labels of the G_O constraints in the conditions
 BOUNDARY = "g_O = 1"
 OMEGA = "V ≥ 1"
+CONTAINMENT = "g_I ≥ 1 outside Ω₁"
 
 
 def _shape_matrix(name, n, mirror_signs):
@@ -80,7 +84,8 @@ def _still(mirror, *polys):
 
 def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, outer=None,
                      solver: str = "clarabel", max_iters: int = 10, tol: float = 0.01,
-                     init_scale: float = 0.25, eps: float = 1e-3, friction: str = "edges",
+                     init_scale: float = 0.25, search_outer: bool = True, eps: float = 1e-3,
+                     friction: str = "edges",
                      options: CompileOptions | None = None, solver_options: dict | None = None,
                      n_samples: int = 20_000, progress=None) -> Result:
     """Alternate on (33) from G_O = `outer` and G_I = {inner ≤ init_scale·ρ_max} (small, as
@@ -154,35 +159,38 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
             "cost": float(_weighted_trace(G_I0, weights)), "sol": init, "verdict": verdict,
             "step": "initialize", "initial_cost": float(_weighted_trace(G_I0, weights))}
     history[-1]["trace_GI"] = best["cost"]
-    last_v_sol, status, stop = init, Status.UNKNOWN, ""
+    last_v_sol, status, stop = None, Status.UNKNOWN, ""
     iteration_start_cost = best["cost"]
     try:
         for it in range(1, max_iters + 1):
-            # G-step: V and the G_O multipliers fixed
-            Vn = best["V"]
-            GO, GO_blocks, GO_vars = _shape_matrix("GO", n, signs)
-            GI, GI_blocks, GI_vars = _shape_matrix("GI", n, signs)
-            g_O = quadratic_form(GO, x)
-            conds = outer_conditions(system, Vn, g_O, eps, friction)
-            certs = outer_fixed(conds, last_v_sol)
-            conds.append(inner_containment_condition(system, Vn, quadratic_form(GI, x)))
+            # G-step: V fixed; G_O searched with its multipliers fixed (from iteration 2,
+            # when the previous V-step provides them for every condition), else kept
+            Vn, GI, GI_blocks, GI_vars = best["V"], *_shape_matrix("GI", n, signs)
+            if search_outer and last_v_sol is not None:
+                GO, GO_blocks, GO_vars = _shape_matrix("GO", n, signs)
+                g_O = quadratic_form(GO, x)
+                conds = outer_conditions(system, Vn, g_O, eps, friction)
+            else:   # V fixed: the conditions on G_O hold already; G_I and σ_Ω move
+                GO, GO_blocks, GO_vars, conds = best["G_O"], [], [], []
+                g_O = quadratic_form(GO, x)
+            conds.append(inner_containment_condition(system, Vn, quadratic_form(GI, x), g_O))
+            certs = outer_fixed(conds, last_v_sol) if GO_vars else {}
             problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
-                                 cost=_weighted_trace(GI, weights),
-                                 mirror=_still(mirror, Vn))
+                                 cost=_weighted_trace(GI, weights), mirror=_still(mirror, Vn))
             sol, verdict, stats, entry = solve(problem, f"G {it}")
             if not _accept(verdict, sol, GI, weights, best, entry, say, it, "G"):
                 stop = f"G-step {it} not accepted ({entry.get('why')})"
                 break
-            best.update(G_I=_value(GI, sol), G_O=_value(GO, sol), cost=entry["trace_GI"],
-                        sol=sol, verdict=verdict, step=f"G {it}")
-            sigma_omega = multiplier_polynomials(sol, "g_I ≥ 1 outside Ω₁")[OMEGA]
+            best.update(G_I=_value(GI, sol), G_O=_value(GO, sol) if GO_vars else GO,
+                        cost=entry["trace_GI"], sol=sol, verdict=verdict, step=f"G {it}")
+            sigma_omega = multiplier_polynomials(sol, CONTAINMENT)[OMEGA]
 
             # V-step: G_O and σ_Ω fixed
             g_On = quadratic_form(best["G_O"], x)
             GI, GI_blocks, GI_vars = _shape_matrix("GI", n, signs)
             conds = outer_conditions(system, V, g_On, eps, friction)
-            conds.append(inner_containment_condition(system, V, quadratic_form(GI, x)))
-            certs = {"g_I ≥ 1 outside Ω₁": Putinar(fixed=((OMEGA, sigma_omega),))}
+            conds.append(inner_containment_condition(system, V, quadratic_form(GI, x), g_On))
+            certs = {CONTAINMENT: Putinar(fixed=((OMEGA, sigma_omega),))}
             problem = SOSProblem(conds, v_dec + GI_vars, certs, GI_blocks,
                                  cost=_weighted_trace(GI, weights),
                                  mirror=_still(mirror, g_On))
@@ -231,7 +239,7 @@ def _final(system, best, history, stop, status, eps, friction, options, widths, 
     x = list(system.poly.x)
     g_O, g_I = quadratic_form(best["G_O"], x), quadratic_form(best["G_I"], x)
     conds = outer_conditions(system, best["V"], g_O, eps, friction)
-    conds.append(inner_containment_condition(system, best["V"], g_I))
+    conds.append(inner_containment_condition(system, best["V"], g_I, g_O))
     sol, verdict, stats = solve_certified(
         SOSProblem(conds, [], mirror=_still(mirror, best["V"], g_O, g_I)),
         solver, options, solver_options, n_samples, widths)

@@ -77,8 +77,9 @@ class Result:
         return self._scalar(ok, q)
 
     def inner_contains(self, q, v=None):
-        """Membership of the certified inner set G_I ∩ A ∩ Ω₁ (G_I ∩ A lies in the verified
-        component C when G_I ∩ A is connected, e.g. for a convex A-slice; Theorem 2)."""
+        """Membership of the certified inner set G_I ∩ G_O ∩ A ∩ Ω₁: it lies in the verified
+        component C of Ω₁ ∩ A (Theorem 2) when G_I ∩ G_O ∩ A is connected — so for
+        ellipsoids G_I, G_O and gaps φ_i linear in x, as for the examples' flat ground."""
         if self.g_I is None:
             raise ValueError("this result has no inner set g_I (a global result certifies "
                              "every sublevel set of V on A instead)")
@@ -86,6 +87,8 @@ class Result:
         x = self.system.poly.x
         ok = evaluate(self.g_I, x, X) <= 1
         ok &= evaluate(self.V, x, X) < 1
+        if self.g_O is not None:
+            ok &= evaluate(self.g_O, x, X) <= 1
         for phi in self.system.poly.phi:
             ok &= evaluate(phi, x, X) >= 0
         return self._scalar(ok, q)

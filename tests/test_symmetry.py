@@ -1,0 +1,87 @@
+"""Mirror symmetry: exact orbit matching, parity-split Gram blocks, and no loss of soundness
+when a declared mirror is wrong."""
+
+import dataclasses
+
+import pytest
+from pydrake.symbolic import Polynomial, Variable
+
+import contactsos as cs
+from contactsos.analysis.common import candidate, problem_mirror
+from contactsos.analysis.region import region_program, region_setup
+from contactsos.examples import bean_bag, rimless_wheel
+from contactsos.sos import CompileOptions, compile_problem
+from contactsos.sos.symmetry import Mirror, orbits
+
+
+def _program(system, degree=2, symmetry=True):
+    shape, g_O, options, _, mirror = region_setup(system, None, None,
+                                                  CompileOptions(symmetry=symmetry))
+    V, dec = candidate(system, degree, mirror=mirror)
+    return compile_problem(region_program(system, V, dec, g_O, shape, 0.5, mirror=mirror),
+                           options)
+
+
+def _images(program):
+    return [r.name for r in program.records if r.trivial.startswith("the mirror image")]
+
+
+def test_mirror_acts_on_monomials_and_polynomials():
+    a, b = Variable("a"), Variable("b")
+    T = Mirror(frozenset({a.get_id()}))
+    p = Polynomial(a * a * b + a * b + b)
+    assert T.sign(list(Polynomial(a * b).monomial_to_coefficient_map())[0]) == -1
+    assert not T.invariant(p)
+    assert T.invariant(Polynomial(a * a * b + b))
+    assert T.apply(T.apply(p)).EqualTo(p)
+
+
+def test_wheel_feet_are_proved_once_with_smaller_blocks():
+    w = rimless_wheel()
+    sym, naive = _program(w), _program(w, symmetry=False)
+    assert sorted(_images(sym)) == ["impact at foot_left, slip +", "impact at foot_left, slip −"]
+    assert not _images(naive)
+    assert sym.size.largest_block < naive.size.largest_block
+    assert sym.size.decision_variables < naive.size.decision_variables
+    parts = {m.part for r in sym.records for m in r.multipliers}
+    assert {"even", "odd"} <= parts          # split blocks of self-mirrored conditions
+    assert any(p.startswith("mirror image") for p in parts)   # σ_left tied to σ_right
+
+
+def test_bean_bag_slip_directions_are_mirror_images():
+    r = cs.verify_global(bean_bag(), "energy")
+    assert r.verified
+    images = [x for x in r.solution.program.records if x.trivial.startswith("the mirror")]
+    assert len(images) == 1 and images[0].name.startswith("impact at ground, slip")
+    # the dropped condition is still sampled by the independent check
+    assert images[0].name in {row["condition"] for row in r.report() if "samples" in row}
+
+
+def test_searched_V_is_mirror_invariant():
+    w = rimless_wheel()
+    mirror = problem_mirror(w, None, w.poly.energy)
+    V, _ = candidate(w, 4, mirror=mirror)
+    assert mirror is not None and mirror.invariant(V)
+
+
+def test_wrong_mirror_declaration_drops_nothing_it_should_not():
+    """Feet with different friction are not mirror images: both are compiled."""
+    w = rimless_wheel()
+    feet = [w.contacts[0], dataclasses.replace(w.contacts[1], mu=0.3)]
+    lopsided = cs.ContactSystem(w.q, w.v, w.H, w.C, feet, angles=w.angles, ignore=w.ignore,
+                                equilibrium=dict(zip(w.q, w.q0)), energy=w.energy,
+                                shapes=w.shapes, mirror=w.mirror, name="lopsided")
+    prog = _program(lopsided)
+    assert _images(prog) == []
+    names = [r.name for r in prog.records if not r.trivial]
+    assert sum(n.startswith("impact at foot_left") for n in names) == 2
+    conds = [r.condition for r in prog.records]
+    roles = orbits(conds, Mirror.from_signs(lopsided.poly.mirror))
+    assert roles[1].invariant          # the continuous condition is still self-mirrored
+
+
+def test_mirror_must_fix_the_rest():
+    w = rimless_wheel()
+    with pytest.raises(cs.ModelError, match="reflection"):
+        cs.ContactSystem(w.q, w.v, w.H, w.C, w.contacts, angles=w.angles, ignore=w.ignore,
+                         equilibrium=dict(zip(w.q, w.q0)), mirror=[w.q[1]])
