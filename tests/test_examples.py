@@ -65,6 +65,62 @@ def test_bad_parameters_raise_model_error(make, kwargs, match):
         make(**kwargs)
 
 
+def _kinetic_from_geometry(system, q, v, bodies, h=1e-6):
+    """Σ ½m‖ṙ‖² + ½ωᵀIω over `bodies` = [(m, I, position(q), rotation(q))] (numpy functions
+    of q; rotation a 2D angle or a 3×3 matrix), velocities by central differences."""
+    total = 0.0
+    for m, I, pos, rot in bodies:
+        rdot = (pos(q + h * v) - pos(q - h * v)) / (2 * h)
+        total += 0.5 * m * rdot @ rdot
+        if np.ndim(rot(q)) == 0:
+            total += 0.5 * I * ((rot(q + h * v) - rot(q - h * v)) / (2 * h)) ** 2
+        else:
+            R = rot(q)
+            W = (rot(q + h * v) - rot(q - h * v)) / (2 * h) @ R.T       # [ω]× in the world
+            w_body = R.T @ np.array([W[2, 1], W[0, 2], W[1, 0]])
+            total += 0.5 * w_body @ I @ w_body
+    return total
+
+
+def _rot(axis, a):
+    c, s = math.cos(a), math.sin(a)
+    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+            "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])}[axis]
+
+
+def _bodies(name, p):
+    if name == "perching-glider":
+        leg = lambda q: np.array([math.sin(q[0]), -math.cos(q[0])])
+        boom = lambda q: np.array([math.sin(q[0] + q[1]), -math.cos(q[0] + q[1])])
+        return [(p["m_leg"], p["I_leg"], lambda q: 0.5 * p["l_leg"] * leg(q), lambda q: q[0]),
+                (p["m_body"], p["I_body"], lambda q: p["l_leg"] * leg(q) - p["c_body"] * boom(q),
+                 lambda q: q[0] + q[1])]
+    if name == "balancing-robot":
+        eps = p["m_torso"] * p["l_torso"] / (p["m_base"] + p["m_torso"])
+        hub = lambda q: np.array([q[0] + eps * math.sin(q[3]), q[1] - eps * math.cos(q[3])])
+        torso = lambda q: hub(q) + p["l_torso"] * np.array([-math.sin(q[3]), math.cos(q[3])])
+        return [(p["m_base"], p["I_base"], hub, lambda q: q[2]),
+                (p["m_torso"], p["I_torso"], torso, lambda q: q[3])]
+    I = np.diag([p["I_h"], p["I_h"], p["I_z"]])                             # the stool
+    return [(p["m"], I, lambda q: q[:3], lambda q: _rot("y", q[3]) @ _rot("x", q[4]))]
+
+
+@pytest.mark.parametrize("name, kwargs", [("perching-glider", {}),
+                                          ("balancing-robot", {"I_torso": 0.02}),
+                                          ("stool", {"I_z": 0.03})])
+def test_inertia_matches_the_documented_geometry(name, kwargs):
+    """½vᵀH(q)v equals the kinetic energy of the bodies placed as the docstring says."""
+    system = EXAMPLES[name](**kwargs)
+    H = compile_function(system, system.H)
+    bodies = _bodies(name, system.parameters)
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = system.q0 + rng.uniform(-0.7, 0.7, system.n)
+        v = rng.uniform(-2, 2, system.n)
+        assert 0.5 * v @ H(q, v) @ v == pytest.approx(
+            _kinetic_from_geometry(system, q, v, bodies), rel=1e-7)
+
+
 # ------------------------------------------------------------------ perching glider
 def _tail_force_at_rest(glider):
     env = {x: val for x, val in zip(glider.q, glider.q0)} | {x: 0.0 for x in glider.v}
