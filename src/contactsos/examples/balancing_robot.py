@@ -33,8 +33,9 @@ def balancing_robot(m_base: float = 1.0, I_base: float = 0.1, l: float = 1.0,
     Parameters (the paper gives none):
     - base as the rimless wheel's: m_base = 1 kg, I_base = 0.1 kg m², l = 1 m, α = π/8,
       μ = 1.0 (rubber feet), g = 9.81 m/s²;
-    - torso: a point mass m_torso = 1 kg (I_torso = 0) at l_torso = 0.5 m above the hip, heavy
-      enough that a torso held still on a fixed base is an inverted pendulum (m g l = 4.9 N m);
+    - torso: a point mass m_torso = 1 kg (I_torso = 0) at l_torso = 0.5 m above the hip, as
+      heavy as the base, so that on a held base it is an inverted pendulum of toppling
+      stiffness m_torso g l_torso = 4.9 N m that the hip must actively hold up;
     - PD gains on ψ (`pd_controller`): kp = 2 m_torso g l_torso (default; twice the torso's
       toppling stiffness, so the closed loop with the base held has stiffness kp − m g l > 0),
       kd = 1.0 N m s (damping ratio ≈ 0.45 about the hip with the base held).

@@ -52,15 +52,17 @@ def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0
       an isosceles triangle when the tail touches the wall and the rest has θ̂₂ = −2 θ̂₁: with
       rest_angle = 0.2604 the rest is (0.2604, −0.5208), the paper's offsets
       (θ₁ = θ̂₁ − 0.2604, θ₂ = θ̂₂ + 0.5207) to rounding; l_nose = 0.35 m;
-    - spring k = 1.0 N m/rad, damper b = 0.05 N m s/rad: a soft suspension (≈ 1 Hz). The spring
+    - spring k = 1.0 N m/rad, damper b = 0.05 N m s/rad: a soft suspension (≈ 1.4 Hz about the hip). The spring
       potential is k(1 − cos(θ̂₂ − θ̂₂*)), which is ½k(θ̂₂ − θ̂₂*)² within 0.5 % for
       |θ̂₂ − θ̂₂*| < 0.25 and stays polynomial in sin/cos; its free angle θ̂₂* is the preload
       that makes `rest_angle` the frictionless rest (computed, ≈ 6° of preload);
     - μ = 0.4: a plastic tail skid on a painted wall;
     - foot_force_limit = 4.5 N (`foot_overload`): the load at rest is 3.96 N (weight 3.92 N
       and the 0.56 N pull that balances the tail), so the spines tolerate ≈ 14 % dynamic
-      overload; then both failure modes bound G_I: it first meets the nose set at ρ ≈ 0.18 and
-      the force set at ρ ≈ 0.25 (the paper's model: 0.327).
+      overload. Both failure modes then matter (constrained minimisation over A): G_I(ρ)
+      first meets the nose set at ρ = 0.179 and the force set at ρ = 0.246 (the paper's
+      model: 0.327); the energy reaches the force set 0.076 J and the nose set 0.142 J above
+      the rest.
     With μ > 0 the rests form an arc of the contact curve (the tail may stick anywhere it
     does not need more friction than μ), so the glider is posed as a safety problem (34),
     where V need not be positive definite. State: 4 (two angles, two rates); polynomial
@@ -70,7 +72,7 @@ def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0
     G_O = ℝ⁴ (no "outer")."""
     p = {"l_leg": l_leg, "l_tail": l_tail, "l_nose": l_nose, "c_body": c_body,
          "m_leg": m_leg, "m_body": m_body, "I_leg": I_leg, "I_body": I_body, "k": k, "b": b,
-         "mu": mu, "foot_force_limit": foot_force_limit, "g": g}
+         "rest_angle": rest_angle, "mu": mu, "foot_force_limit": foot_force_limit, "g": g}
     if not math.isclose(l_leg, l_tail):
         raise ModelError(f"l_tail = {l_tail} must equal l_leg = {l_leg}: the rest is placed "
                          "by the isosceles foot–hip–tail triangle (θ̂₂ = −2θ̂₁)")
@@ -89,7 +91,6 @@ def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0
         raise ModelError(f"no frictionless rest at θ̂₁ = {rest_angle}: tail force "
                          f"{lam_N:.3g} N, spring would need sin(preload) = {preload:.3g}")
     t2_free = rest[t2] - math.asin(preload)
-    p["rest_angle"] = rest_angle
 
     # T in closed form (|ṙ_body|² = l²θ̂₁˙² + c²ω² − 2lcθ̂₁˙ω cos θ̂₂, ω = θ̂₁˙ + θ̂₂˙): H then
     # depends on cos θ̂₂ alone, with no sin²+cos² left for the circle reduction to cancel
