@@ -19,14 +19,14 @@ def wall_pendulum(m: float = 1.0, l: float = 1.0, lean: float = 0.1, mu: float =
     wall), leaning with its tip on a vertical wall at distance l sin(lean); a hinge torque u
     (B = 1). Tip at (l sin θ, l cos θ): φ = l sin(lean) − l sin θ, tangent the tip's height,
     Coulomb friction at the wall. H = m l²/3, C = −m g (l/2) sin θ. State (s, w, θ̇): three
-    polynomial variables, so SOS programs on it take well under a second.
+    polynomial variables, with a frictional impact and an input: small enough for `make test`.
 
     Parameters: m = 1 kg, l = 1 m, g = 9.81 m/s²; lean = 0.1 rad, so the passive rest is
     stable only up to E* = m g (l/2)(1 − cos lean) = 0.0245 J (the upright, where it would fall
     away from the wall): a region a controller can enlarge a lot; μ = 0.3 (wood on plaster).
-    PD gains (`pd_controller`): kp = m g l (default, twice the gravity stiffness m g l/2, so
-    the closed-loop potential rises all the way round to the hanging position), kd = 1 N m s
-    (damping ratio ≈ 0.4).
+    PD gains (`pd_controller`): kp = m g l (default: twice gravity's toppling stiffness
+    m g l/2, leaving the closed loop k_cl = 4.93 N m/rad at the rest), kd = 1 N m s (damping
+    ratio ≈ 0.4).
 
     Shapes: Q = ½ I θ̇² + ½ k_cl δ²(θ̃), δ²(a) = 2(1 − cos a) ≈ a², the closed loop's energy
     to second order about the rest, k_cl = kp − m g (l/2) cos(lean) its stiffness (gravity's
