@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.symbolic import Variable, atan2, exp, sqrt, tanh
+from pydrake.symbolic import Variable, atan2, cos, exp, sin, sqrt, tanh
 from pydrake.symbolic import abs as sym_abs, max as sym_max, min as sym_min
 
-from contactsos import Contact, ContactSystem
+from contactsos import Contact, ContactSystem, from_lagrangian
 from contactsos.errors import ModelError
 from contactsos.examples import bean_bag, rimless_wheel
 from contactsos.simulate import (
@@ -186,6 +186,24 @@ def test_progress_is_reported():
     calls = []
     simulate(bean_bag(), [0, 1.0], [0, 0], 1.0, progress=lambda k, n: calls.append((k, n)))
     assert calls[-1] == (1000, 1000) and 10 <= len(calls) <= 21
+
+
+def test_configuration_dependent_inertia_polar_point_mass():
+    """The bean bag in polar coordinates (H = diag(m, m r²) depends on q) follows the
+    Cartesian one: thrown at 1 m/s from (1, 0.5), it lands, slides and stops alike."""
+    r, th, rd, thd = Variable("r"), Variable("th"), Variable("rd"), Variable("thd")
+    polar = from_lagrangian([r, th], [rd, thd], 0.5 * (rd ** 2 + r ** 2 * thd ** 2),
+                            G * r * sin(th), [Contact(phi=r * sin(th), tangent=r * cos(th),
+                                                      mu=0.5, name="ground")],
+                            angles=[th], equilibrium={r: 1.0, th: 0.0}, name="polar_mass")
+    R, TH = math.hypot(1.0, 0.5), math.atan2(0.5, 1.0)
+    traj = simulate(polar, [R, TH], [math.cos(TH), -math.sin(TH) / R], 1.0)
+    xz = np.column_stack([traj.q[:, 0] * np.cos(traj.q[:, 1]),
+                          traj.q[:, 0] * np.sin(traj.q[:, 1])])
+    cartesian = simulate(bean_bag(), [1.0, 0.5], [1.0, 0.0], 1.0)
+    assert traj.status is Status.HORIZON
+    assert np.abs(xz - cartesian.q).max() < 1e-3                # O(dt): different linearisations
+    assert np.abs(traj.v[-1]).max() < 1e-12 and abs(xz[-1, 1]) < 1e-12
 
 
 @pytest.mark.parametrize("q0, v0", [(left_support(0.1), [0, 0, 0]),         # tilted, falls

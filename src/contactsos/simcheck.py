@@ -44,6 +44,8 @@ LABELS = {CONVERGED: "converged", NOT_CONVERGED: "not converged", FAILED: "step 
           INADMISSIBLE: "inadmissible", NOT_RUN: "not run (interrupted)"}
 PENETRATION_TOL = 1e-6
 """A sample with φ_i < −PENETRATION_TOL has left the admissible set A."""
+CONVERGENCE_TOL = 1e-3
+"""A final analysis state x with ‖x‖∞ ≤ CONVERGENCE_TOL has reached the equilibrium set."""
 
 
 # ------------------------------------------------------------------- batched runner
@@ -53,7 +55,7 @@ _JOB = None     # (system, simulate_many keywords, summarize) read by forked wor
 def _run_chunk(chunk):
     start, Q, V = chunk
     system, kwargs, summarize = _JOB
-    return start, summarize(simulate_many(system, Q, V, **kwargs), Q, V)
+    return start, summarize(simulate_many(system, Q, V, **kwargs))
 
 
 def _ignore_sigint():
@@ -62,7 +64,7 @@ def _ignore_sigint():
 
 def _chunks(system, Q, V, kwargs, summarize, workers: int, batch: int):
     """Simulate the rows of Q, V in batches of `batch` on `workers` forked processes;
-    yields (first row, summarize(trajectories, Q, V)) per batch as batches finish."""
+    yields (first row, summarize(trajectories)) per batch as batches finish."""
     global _JOB
     if not (isinstance(workers, int) and workers >= 1 and isinstance(batch, int)
             and batch >= 1):
@@ -130,11 +132,12 @@ def slice_states(system: ContactSystem, axes, fixed=None, n=21):
     return X1, X2, S[:, :system.n], S[:, system.n:]
 
 
-def _admissible(system, Q, V, tol=0.0):
+def _admissible(system, Q, V):
+    """φ_i ≥ 0 for every contact, per row of Q, V (as `plot.slice_grid`)."""
     X = system.poly.states(Q, V)
     ok = np.ones(len(Q), dtype=bool)
     for phi in system.poly.phi:
-        ok &= evaluate(phi, system.poly.x, X) >= -tol
+        ok &= evaluate(phi, system.poly.x, X) >= 0
     return ok
 
 
@@ -149,7 +152,7 @@ class EmpiricalRegion:
     """Which initial states of a slice converge to the equilibrium set.
 
     axes, fixed: the slice (as `plot.slice_grid`); X1, X2: its grid (meshgrids);
-    label:       per grid point one of LABELS (read-only int array);
+    label:       per grid point one of LABELS (an int array; all arrays are read-only);
     T, dt, tol:  horizon, step, and the convergence test ‖x(T)‖∞ ≤ tol on the analysis
                  state; interrupted: stopped by KeyboardInterrupt (points NOT_RUN)."""
     system: ContactSystem
@@ -174,7 +177,8 @@ class EmpiricalRegion:
 
 def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float = 5.0,
                      controller: Callable | None = None, *, dt: float = 1e-3,
-                     tol: float = 1e-3, rest_tol: float | None = 1e-9, workers: int = 2,
+                     tol: float = CONVERGENCE_TOL, rest_tol: float | None = 1e-9,
+                     workers: int = 2,
                      batch: int = 125, progress=None) -> EmpiricalRegion:
     """Simulate from every admissible point of a slice (`slice_states`) for T seconds and
     label it CONVERGED when the final state is within `tol` of the equilibrium set (the
@@ -187,7 +191,7 @@ def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float 
     label[ok] = NOT_RUN
     say = _say(progress)
 
-    def summarize(trajs, *_):
+    def summarize(trajs):
         return [FAILED if tr.status is SimStatus.STEP_FAILED else
                 CONVERGED if _converged(system, tr.q[-1], tr.v[-1], tol) else NOT_CONVERGED
                 for tr in trajs]
@@ -208,7 +212,8 @@ def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float 
     finally:
         runs.close()            # stops the worker processes
     label = label.reshape(X1.shape)
-    label.flags.writeable = False
+    for arr in (X1, X2, label):
+        arr.flags.writeable = False
     return EmpiricalRegion(system, tuple(axes), dict(fixed or {}), X1, X2, label, T, dt, tol,
                            time.perf_counter() - start, interrupted)
 
@@ -281,7 +286,8 @@ class SimulationReport:
     worst_V:   the largest V(x(t)) over all samples of all trajectories (worst_index: which).
     escapes:   trajectories that exceeded level + tol, left G_O or A, or entered an unsafe
                set, with their initial states; failures: trajectories whose step failed.
-    converged: trajectories ending within 1e-3 of the equilibrium set (informative)."""
+    converged: trajectories ending within CONVERGENCE_TOL of the equilibrium set
+               (informative: an invariance certificate does not promise convergence)."""
     system: str
     kind: str
     sampled: str
@@ -371,9 +377,9 @@ def certificate_result(system: ContactSystem, certificate) -> Result:
                       Status(certificate["status"]), certificate.get("reason", ""),
                       polynomial_from_json(certificate["V"], x), rho=certificate.get("rho"),
                       **shapes)
+    except CertificateError:
+        raise
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        if isinstance(exc, CertificateError):
-            raise
         raise CertificateError(f"malformed certificate ({type(exc).__name__}: {exc}); use "
                                "the dict returned by contactsos.certificate.load") from None
 
@@ -382,7 +388,7 @@ def _unsafe_tests(system, unsafe) -> list[Callable]:
     """Unsafe sets → tests f(Q, V) -> bool per row. A set is a callable f(Q, V) (rows of
     q and v) or expressions u_k in q, v: X_u = {u_k ≥ 0 for every k} (34)."""
     tests = []
-    for j, item in enumerate(unsafe or ()):
+    for item in unsafe or ():
         if callable(item) and not isinstance(item, (Expression, Variable)):
             tests.append(item)
             continue
@@ -404,7 +410,8 @@ def _box_sampler(system, inside, rng, bounds):
     coords = np.array([j for j, x in enumerate(every) if x.get_id() not in ignored])
     cap = np.where(angle[coords], np.pi, 1e3)
     if not inside(center[None])[0]:
-        raise ContactSOSError("the rest state is not in the set to sample; pass bounds=")
+        raise ContactSOSError("the rest state is not in the set to sample (need V(0) < 1, "
+                              "g_I(0) ≤ 1, resp. V(0) ≤ level): nothing certified around it")
     ladder = 2.0 ** (-np.arange(80)[::-1] / 2)          # 1e-12 … 1, increasing
     reach = np.zeros((2, len(coords)))                  # rows: below, above the rest
     for c, j in enumerate(coords):
@@ -494,20 +501,23 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
         if level not in (None, 1, 1.0):
             raise ContactSOSError("a regional certificate certifies Ω₁: level must be 1")
         lvl, sampled = 1.0, "G_I ∩ A ∩ Ω₁"
-        inside = lambda S: result.inner_contains(S[:, :system.n], S[:, system.n:])  # noqa
     else:
         lvl = 1.0 if level is None else float(level)
         if not (np.isfinite(lvl) and lvl > 0):
             raise ContactSOSError(f"level must be a finite number > 0, got {level}")
         sampled = f"{{V ≤ {lvl:g}}} ∩ A"
-        inside = lambda S: (result.admissible(S[:, :system.n], S[:, system.n:])  # noqa
-                            & (result.value(S[:, :system.n], S[:, system.n:]) <= lvl))
+
+    def inside(S):
+        Q, V = S[:, :system.n], S[:, system.n:]
+        if result.g_I is not None:
+            return result.inner_contains(Q, V)
+        return result.admissible(Q, V) & (result.value(Q, V) <= lvl)
     tests = _unsafe_tests(system, unsafe)
     rng = np.random.default_rng(seed)
     Q0, V0, acceptance = _sample(system, inside, n, rng, bounds)
     x = system.poly.x
 
-    def summarize(trajs, Q, V):
+    def summarize(trajs):
         out = []
         for tr in trajs:
             X = system.poly.states(tr.q, tr.v)
@@ -524,7 +534,8 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
             first = [(int(np.argmax(m)), why) for m, why in checks if m.any()]
             k, why = min(first) if first else (None, None)
             out.append((float(values.max()), None if k is None else float(tr.t[k]), why,
-                        _converged(system, tr.q[-1], tr.v[-1], 1e-3), tr.status.value,
+                        _converged(system, tr.q[-1], tr.v[-1], CONVERGENCE_TOL),
+                        tr.status.value,
                         tr.message, float(tr.t[-1])))
         return out
 
