@@ -7,6 +7,7 @@ import pytest
 from pydrake.symbolic import Variable, atan2, cos, exp, sin, sqrt, tanh
 from pydrake.symbolic import abs as sym_abs, max as sym_max, min as sym_min
 
+import contactsos as cs
 from contactsos import Contact, ContactSystem, from_lagrangian
 from contactsos.errors import ModelError
 from contactsos.examples import bean_bag, rimless_wheel
@@ -424,6 +425,33 @@ def test_routh_simultaneous_impacts_follow_the_weights():
         assert np.all(np.diff([kinetic(H, x) for x in path.velocities]) <= 1e-12)
         results.append(path.v_plus)
     assert np.allclose(results[0], results[1]) and not np.allclose(results[0], results[2])
+
+
+def v_along_routh_paths(system, V, states):
+    """V at the vertices and midpoints of Routh's path from each pre-impact state."""
+    out = []
+    for q, v in states:
+        vs = routh_impact(system, q, v).velocities
+        pts = np.empty((2 * len(vs) - 1, system.n))
+        pts[0::2], pts[1::2] = vs, 0.5 * (vs[1:] + vs[:-1])
+        out.append(compile_function(system, V)(np.tile(q, (len(pts), 1)), pts))
+    return out
+
+
+def test_condition_19_along_routh_paths():
+    """Condition (19) in action: along Routh's path from any pre-impact state, a certified V
+    (the bean bag's energy, verified by program (30)) never increases; V = (ẏ + ż)², which
+    is no certificate, does."""
+    bag = bean_bag()
+    assert cs.verify_global(bag, "energy").verified
+    rng = np.random.default_rng(4)
+    states = [([0.0, 0.0], [rng.normal(), -abs(rng.normal())]) for _ in range(40)]
+    for values in v_along_routh_paths(bag, bag.energy, states):
+        assert np.all(np.diff(values) <= 1e-12)
+    yd, zd = bag.v
+    rises = [np.max(np.diff(values)) > 1e-3
+             for values in v_along_routh_paths(bag, (yd + zd) ** 2, states)]
+    assert sum(rises) >= 5
 
 
 def test_no_impact_leaves_the_velocity_unchanged():

@@ -44,6 +44,8 @@ LABELS = {CONVERGED: "converged", NOT_CONVERGED: "not converged", FAILED: "step 
           INADMISSIBLE: "inadmissible", NOT_RUN: "not run (interrupted)"}
 PENETRATION_TOL = 1e-6
 """A sample with φ_i < −PENETRATION_TOL has left the admissible set A."""
+REST_TOL = 1e-9
+"""|v| ≤ REST_TOL before and after a step stops a trajectory at rest (Status.AT_REST)."""
 CONVERGENCE_TOL = 1e-3
 """A final analysis state x with ‖x‖∞ ≤ CONVERGENCE_TOL has reached the equilibrium set."""
 
@@ -177,9 +179,8 @@ class EmpiricalRegion:
 
 def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float = 5.0,
                      controller: Callable | None = None, *, dt: float = 1e-3,
-                     tol: float = CONVERGENCE_TOL, rest_tol: float | None = 1e-9,
-                     workers: int = 2,
-                     batch: int = 125, progress=None) -> EmpiricalRegion:
+                     tol: float = CONVERGENCE_TOL, rest_tol: float | None = REST_TOL,
+                     workers: int = 2, batch: int = 125, progress=None) -> EmpiricalRegion:
     """Simulate from every admissible point of a slice (`slice_states`) for T seconds and
     label it CONVERGED when the final state is within `tol` of the equilibrium set (the
     rest, any value of ignored coordinates), NOT_CONVERGED, FAILED (the step solver
@@ -474,7 +475,7 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
                            T: float = 3.0, seed: int = 0, progress=None, workers: int = 2, *,
                            dt: float = 1e-3, tol: float = 1e-3, level: float | None = None,
                            unsafe=None, controller: Callable | None = None, bounds=None,
-                           rest_tol: float | None = 1e-9, batch: int = 125
+                           rest_tol: float | None = REST_TOL, batch: int = 125
                            ) -> SimulationReport:
     """Simulate n trajectories from random states in the certified set and check the
     certificate along them (module docstring).

@@ -16,8 +16,9 @@ J_f,iᵀ [cos θ_k; sin θ_k], θ_k = θ₀ + 2πk/N, turned each step so that i
 the contact's slip J_f,i v⁺: the LCP is solved from the slip of v*, and again from the slip
 of the result while that moved (≤ `ALIGN_ITERATIONS` solves; one for a point mass). A
 sliding contact so gets the exact Coulomb force −μ Λ_N ŝ (maximal dissipation over the exact
-disk), keeping its slip direction; a sticking one the pyramid, which reaches cos(π/8) ≈ 0.92
-of μ Λ_N between edges (it starts sliding up to 8 % early). The LCP matrix is copositive-
+disk), keeping its slip direction; a sticking one the pyramid, with an edge against the
+slip of v* (for a point mass exactly the needed direction, so it sticks up to μ; in general
+at least cos(π/8) ≈ 0.92 of μ Λ_N is available). The LCP matrix is copositive-
 plus, so Lemke's algorithm (`lemke`, lexicographic ratio test against cycling on the
 degenerate sticking/resting LCPs) finds a solution. Each step first tries the support of the
 trajectory's previous solution for the same closed contacts (one linear solve, accepted when
