@@ -14,10 +14,12 @@ Containment is imposed on A ∩ G_O ∖ Ω₁, so the certified inner set is G_I
 
 The previous half-step's solution is feasible for the next, so Trace G_I cannot increase
 except by solver tolerance; each solve is regularised and projected (Appendix C; see
-`common.solve_certified`). A half-step that is not SOLVED and checked, or that increases the
-cost, ends the alternation at the best iterate. The certificate reported comes from a final
-program with V, G_I, G_O numeric and every multiplier free, checked independently: nothing
-certified rests on multipliers carried across half-steps.
+`common.solve_certified`). A half-step counts when its certificate passes the independent
+check — an "AlmostSolved" iterate may, since only the final program below is reported —
+and Trace G_I did not grow; otherwise the alternation ends at the best iterate. The
+certificate reported comes from a final program with V, G_I, G_O numeric and every
+multiplier free, SOLVED and checked independently: nothing certified rests on multipliers
+carried across half-steps.
 
 Trace G_I is measured in the frame where the initial G_O is the unit ball (each coordinate
 divided by G_O's half-width), so no unit dominates the cost."""
@@ -32,6 +34,7 @@ from pydrake.symbolic import Polynomial, Variable
 from ..conditions import inner_condition, inner_containment_condition, quadratic_form
 from ..errors import ModelError
 from ..model import ContactSystem
+from ..poly import as_expression
 from ..sos import CompileOptions, Putinar, SOSProblem, Status
 from .certify import numeric_solution_env
 from .common import candidate, multiplier_polynomials, numeric, solve_certified
@@ -71,10 +74,20 @@ def _weighted_trace(G, weights):
 
 
 def _value(M, solution):
-    """A matrix of Variables (and zeros) at the projected solution."""
+    """A matrix of affine expressions in decision variables at the projected solution."""
     env = numeric_solution_env(solution)
-    return np.vectorize(lambda e: 0.0 if isinstance(e, (int, float)) else env[e.get_id()],
-                        otypes=[float])(M)
+
+    def one(e):
+        e = as_expression(e)
+        return e.Evaluate({v: env[v.get_id()] for v in e.GetVariables()})
+    return np.vectorize(one, otypes=[float])(M)
+
+
+def _inner_within(GO, name, n, signs):
+    """G_I = G_O + D with D ⪰ 0: then {g_I ≤ 1} ⊆ {g_O ≤ 1}, so Trace G_I measures the
+    inner set G_I ∩ A itself (containment is proved on G_O)."""
+    D, blocks, variables = _shape_matrix(name, n, signs)
+    return GO + D, blocks, variables
 
 
 def _still(mirror, *polys):
@@ -107,8 +120,8 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
 
     def solve(problem, step):
         sol, verdict, stats = solve_certified(problem, solver, options, solver_options,
-                                              n_samples, widths)
-        entry = {"step": step, "status": sol.status.value, "verified": verdict.verified,
+                                              n_samples, widths, iterate=True)
+        entry = {"step": step, "status": sol.status.value, "checked": verdict.verified,
                  "solve_seconds": stats["solve_seconds_total"],
                  "largest_block": stats["largest_block"]}
         history.append(entry)
@@ -138,7 +151,7 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
                                            "initialize")
         entry.update(rho0=rho0)
         say(f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
-            f"{'feasible' if verdict.verified else 'not verified'} "
+            f"{'feasible' if verdict.verified else 'failed'} "
             f"({sol.status.value}, {entry['solve_seconds']:.2f} s)")
         if verdict.verified:
             init = sol
@@ -165,7 +178,7 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
         for it in range(1, max_iters + 1):
             # G-step: V fixed; G_O searched with its multipliers fixed (from iteration 2,
             # when the previous V-step provides them for every condition), else kept
-            Vn, GI, GI_blocks, GI_vars = best["V"], *_shape_matrix("GI", n, signs)
+            Vn = best["V"]
             if search_outer and last_v_sol is not None:
                 GO, GO_blocks, GO_vars = _shape_matrix("GO", n, signs)
                 g_O = quadratic_form(GO, x)
@@ -173,6 +186,7 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
             else:   # V fixed: the conditions on G_O hold already; G_I and σ_Ω move
                 GO, GO_blocks, GO_vars, conds = best["G_O"], [], [], []
                 g_O = quadratic_form(GO, x)
+            GI, GI_blocks, GI_vars = _inner_within(GO, "DI", n, signs)
             conds.append(inner_containment_condition(system, Vn, quadratic_form(GI, x), g_O))
             certs = outer_fixed(conds, last_v_sol) if GO_vars else {}
             problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
@@ -187,7 +201,7 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
 
             # V-step: G_O and σ_Ω fixed
             g_On = quadratic_form(best["G_O"], x)
-            GI, GI_blocks, GI_vars = _shape_matrix("GI", n, signs)
+            GI, GI_blocks, GI_vars = _inner_within(best["G_O"], "DI", n, signs)
             conds = outer_conditions(system, V, g_On, eps, friction)
             conds.append(inner_containment_condition(system, V, quadratic_form(GI, x), g_On))
             certs = {CONTAINMENT: Putinar(fixed=((OMEGA, sigma_omega),))}

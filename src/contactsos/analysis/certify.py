@@ -52,9 +52,12 @@ def numeric_solution_env(solution: Solution) -> dict:
 
 
 def certify(solution: Solution, n_samples: int = 20_000, half_widths=None,
-            seed: int = 0) -> Verdict:
-    """Apply the three tests above to a solved program."""
-    if solution.status is not Status.SOLVED:
+            seed: int = 0, allow_inaccurate: bool = False) -> Verdict:
+    """Apply the three tests above to a solved program. `allow_inaccurate` lets an
+    "inaccurate" solve through to tests 2–3: for the intermediate iterates of an
+    alternation only, never for a reported certificate."""
+    accepted = (Status.SOLVED, Status.INACCURATE) if allow_inaccurate else (Status.SOLVED,)
+    if solution.status not in accepted:
         return Verdict(False, f"solver {solution.solver} reported {solution.status.value} "
                        f"({solution.raw_status}): not verified", None, ())
     check = check_solution(solution)

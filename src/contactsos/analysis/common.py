@@ -72,19 +72,22 @@ REGULARIZATIONS = (0.0, 1e-4, 1e-2, 1e-3)
 
 def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | None,
                     solver_options=None, n_samples: int = 20_000, half_widths=None,
-                    regularizations=REGULARIZATIONS):
+                    regularizations=REGULARIZATIONS, iterate: bool = False):
     """Compile, solve, and certify; returns (solution, verdict, stats).
 
     Degenerate SOS programs (no strictly feasible point, e.g. dV/dt ≡ 0 in free flight for
     an energy-like V) often end as Clarabel "AlmostSolved". Each weight in
     `regularizations` is tried in turn (the trace regularisation of Appendix C) until one
-    gives a SOLVED and independently checked certificate; every attempt is in stats."""
+    gives a SOLVED and independently checked certificate; every attempt is in stats.
+    iterate: an alternation's intermediate step, for which an "inaccurate" solve whose
+    certificate passes the independent check is good enough to continue from."""
     options = options or CompileOptions()
     attempts = []
     for weight in regularizations:
         program = compile_problem(problem, dataclasses.replace(options, regularize=weight))
         solution = program.solve(solver, solver_options)
-        verdict = certify(solution, n_samples=n_samples, half_widths=half_widths)
+        verdict = certify(solution, n_samples=n_samples, half_widths=half_widths,
+                          allow_inaccurate=iterate)
         attempts.append({"regularize": weight, "status": solution.status.value,
                          "verified": verdict.verified,
                          "solve_seconds": solution.solve_seconds})
