@@ -15,9 +15,9 @@ from contactsos.analysis.result import Result  # noqa: E402
 from contactsos.certificate import load, save  # noqa: E402
 from contactsos.cli import main  # noqa: E402
 from contactsos.examples import bean_bag, rimless_wheel  # noqa: E402
-from contactsos.plot import plot_slice, slice_grid  # noqa: E402
+from contactsos.plot import plot_slice, slice_grid, slice_states  # noqa: E402
 from contactsos.simcheck import (  # noqa: E402
-    CONVERGED, INADMISSIBLE, NOT_CONVERGED, empirical_region, overlay_region, slice_states,
+    CONVERGED, INADMISSIBLE, NOT_CONVERGED, empirical_region, overlay_region,
     validate_by_simulation,
 )
 from contactsos.sos import Status  # noqa: E402

@@ -5,11 +5,53 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.symbolic import Variable
 from scipy import ndimage
 
+from .errors import ContactSOSError
 from .poly import evaluate
 
-__all__ = ["slice_grid", "plot_slice", "save_slice"]
+__all__ = ["slice_states", "slice_grid", "plot_slice", "save_slice", "coordinate_index"]
+
+
+def coordinate_index(system, var) -> int:
+    """Column of `var` in the state [q, v]."""
+    if isinstance(var, Variable):
+        for j, x in enumerate(system.q + system.v):
+            if x.get_id() == var.get_id():
+                return j
+    raise ContactSOSError(f"{var!r} is not a coordinate of {system.name}: use one of "
+                          f"{[x.get_name() for x in system.q + system.v]}")
+
+
+def slice_states(system, axes, fixed=None, n=21):
+    """The states of a 2-D slice (the grid of `slice_grid`).
+
+    axes:  two (coordinate Variable of q or v, (lo, hi)) pairs;
+    fixed: {Variable: value} for other coordinates (default: the rest q₀, zero velocity);
+    n:     grid points per axis (an int or a pair).
+    Returns X1, X2 (meshgrids, n2 × n1) and Q, V (rows in the meshgrid's order)."""
+    if len(axes) != 2:
+        raise ContactSOSError(f"a slice needs two axes, got {len(axes)}")
+    n1, n2 = (n, n) if np.ndim(n) == 0 else n
+    if min(n1, n2) < 2:
+        raise ContactSOSError(f"a slice grid needs ≥ 2 points per axis, got {n}")
+    base = np.concatenate([system.q0, np.zeros(system.n)])
+    for var, val in (fixed or {}).items():
+        base[coordinate_index(system, var)] = float(val)
+    lines = []
+    for var, (lo, hi) in axes:
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise ContactSOSError(f"the range of {var} must be finite with lo < hi, got "
+                                  f"({lo}, {hi})")
+        lines.append((coordinate_index(system, var), np.linspace(lo, hi, n1 if not lines else n2)))
+    if lines[0][0] == lines[1][0]:
+        raise ContactSOSError("the two slice axes are the same coordinate")
+    X1, X2 = np.meshgrid(lines[0][1], lines[1][1])
+    S = np.tile(base, (X1.size, 1))
+    S[:, lines[0][0]], S[:, lines[1][0]] = X1.ravel(), X2.ravel()
+    return X1, X2, S[:, :system.n], S[:, system.n:]
+
 
 
 def slice_grid(result, axes, fixed=None, n=201, limits=None):
@@ -19,22 +61,10 @@ def slice_grid(result, axes, fixed=None, n=201, limits=None):
     fixed:  {Variable: value} for the other coordinates (default: the rest, zero velocity)."""
     sys = result.system
     (a1, r1), (a2, r2) = axes
-    g1, g2 = np.linspace(*r1, n), np.linspace(*r2, n)
-    G1, G2 = np.meshgrid(g1, g2)
-    base = {x.get_id(): val for x, val in zip(sys.q, sys.q0)}
-    base.update({x.get_id(): 0.0 for x in sys.v})
-    rest = dict(base)
-    for var, val in (fixed or {}).items():
-        base[var.get_id()] = float(val)
-    Q = np.tile([base[x.get_id()] for x in sys.q], (G1.size, 1))
-    Vv = np.tile([base[x.get_id()] for x in sys.v], (G1.size, 1))
-    for var, grid in ((a1, G1), (a2, G2)):
-        for j, x in enumerate(sys.q):
-            if x.get_id() == var.get_id():
-                Q[:, j] = grid.ravel()
-        for j, x in enumerate(sys.v):
-            if x.get_id() == var.get_id():
-                Vv[:, j] = grid.ravel()
+    G1, G2, Q, Vv = slice_states(sys, axes, fixed, n)
+    g1, g2 = G1[0], G2[:, 0]
+    rest = {x.get_id(): val for x, val in zip(sys.q, sys.q0)}
+    rest.update({x.get_id(): 0.0 for x in sys.v})
     X = sys.poly.states(Q, Vv)
     xs = sys.poly.x
     out = {"X1": G1, "X2": G2, "admissible": np.ones(G1.shape, bool)}

@@ -30,12 +30,13 @@ from .analysis.result import Result
 from .certificate import polynomial_from_json
 from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
+from .plot import coordinate_index, slice_states
 from .poly import evaluate
 from .simulate import Status as SimStatus, compile_function, simulate_many
 from .sos import Status
 
 __all__ = ["CONVERGED", "NOT_CONVERGED", "FAILED", "INADMISSIBLE", "NOT_RUN", "LABELS",
-           "EmpiricalRegion", "Escape", "SimulationReport", "slice_states",
+           "EmpiricalRegion", "Escape", "SimulationReport",
            "empirical_region", "overlay_region", "plot_trajectory",
            "validate_by_simulation", "certificate_system", "certificate_result"]
 
@@ -95,45 +96,6 @@ def _say(progress):
 
 
 # ------------------------------------------------------------------------- slices
-def _index(system: ContactSystem, var) -> int:
-    """Column of `var` in the state [q, v]."""
-    if isinstance(var, Variable):
-        for j, x in enumerate(system.q + system.v):
-            if x.get_id() == var.get_id():
-                return j
-    raise ContactSOSError(f"{var!r} is not a coordinate of {system.name}: use one of "
-                          f"{[x.get_name() for x in system.q + system.v]}")
-
-
-def slice_states(system: ContactSystem, axes, fixed=None, n=21):
-    """The states of a 2-D slice, with the conventions of `plot.slice_grid`.
-
-    axes:  two (coordinate Variable of q or v, (lo, hi)) pairs;
-    fixed: {Variable: value} for other coordinates (default: the rest q₀, zero velocity);
-    n:     grid points per axis (an int or a pair).
-    Returns X1, X2 (meshgrids, n2 × n1) and Q, V (rows in the meshgrid's order)."""
-    if len(axes) != 2:
-        raise ContactSOSError(f"a slice needs two axes, got {len(axes)}")
-    n1, n2 = (n, n) if np.ndim(n) == 0 else n
-    if min(n1, n2) < 2:
-        raise ContactSOSError(f"a slice grid needs ≥ 2 points per axis, got {n}")
-    base = np.concatenate([system.q0, np.zeros(system.n)])
-    for var, val in (fixed or {}).items():
-        base[_index(system, var)] = float(val)
-    lines = []
-    for var, (lo, hi) in axes:
-        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
-            raise ContactSOSError(f"the range of {var} must be finite with lo < hi, got "
-                                  f"({lo}, {hi})")
-        lines.append((_index(system, var), np.linspace(lo, hi, n1 if not lines else n2)))
-    if lines[0][0] == lines[1][0]:
-        raise ContactSOSError("the two slice axes are the same coordinate")
-    X1, X2 = np.meshgrid(lines[0][1], lines[1][1])
-    S = np.tile(base, (X1.size, 1))
-    S[:, lines[0][0]], S[:, lines[1][0]] = X1.ravel(), X2.ravel()
-    return X1, X2, S[:, :system.n], S[:, system.n:]
-
-
 def _admissible(system, Q, V):
     """φ_i ≥ 0 for every contact, per row of Q, V (as `plot.slice_grid`)."""
     X = system.poly.states(Q, V)
@@ -426,7 +388,7 @@ def _box_sampler(system, inside, rng, bounds):
     hi = np.maximum.reduce([1.5 * reach[1], 0.25 * reach[0], 1e-9 * cap])
     pinned = np.zeros(len(coords), dtype=bool)
     for var, (a, b) in (bounds or {}).items():
-        hit = np.flatnonzero(coords == _index(system, var))
+        hit = np.flatnonzero(coords == coordinate_index(system, var))
         if not hit.size or not a < b:
             raise ContactSOSError(f"bounds for {var}: need a sampled coordinate and lo < hi")
         c = hit[0]
