@@ -12,6 +12,7 @@ Clarabel's NumericalError near the boundary is never a success."""
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 from pydrake.symbolic import Polynomial
 
@@ -22,7 +23,8 @@ from .common import candidate, numeric, problem_mirror, solve_certified
 from .result import Result
 from .shapes import containment_limit, sampling_widths, shape_polynomial
 
-__all__ = ["verify_region", "region_program", "outer_conditions", "region_setup"]
+__all__ = ["verify_region", "region_program", "outer_conditions", "region_setup", "bisect_rho",
+           "Bisection"]
 
 
 def outer_conditions(system, V, g_O, eps=1e-3, friction="edges"):
@@ -105,20 +107,57 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
     shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options)
     hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
     V, decision = candidate(system, degree, mirror=mirror)
+    found = bisect_rho(lambda rho: region_program(system, V, decision, g_O, shape, rho, eps,
+                                                  friction, mirror),
+                       hi, solver, options, solver_options, n_samples, widths, max_iters, tol,
+                       progress)
+    return found.result("region", system, V, shape, g_O)
+
+
+@dataclass(frozen=True)
+class Bisection:
+    """What `bisect_rho` found: the bracket [lo, hi], the best verified solve, history."""
+    lo: float
+    hi: float
+    best: tuple | None          # (solution, verdict, stats) at lo
+    history: tuple
+    status: Status
+    seconds: float
+
+    def result(self, kind, system, V, shape, g_O, **extra) -> Result:
+        lo, hi = self.lo, self.hi
+        if self.best is None:
+            last = self.history[-1]["reason"] if self.history else ""
+            reason = "not verified: no trial ρ was verified" + (f" (last: {last})" if last
+                                                                 else "")
+            status = self.status if self.history else Status.INTERRUPTED
+            return Result(kind, system, False, status, reason, None,
+                          {"total_seconds": self.seconds, **extra}, None, None, None,
+                          (lo, hi), None, g_O, self.history)
+        solution, verdict, stats = self.best
+        stats = dict(stats, total_seconds=self.seconds, iterations=len(self.history), **extra)
+        status = solution.status if self.status is Status.UNKNOWN else self.status
+        return Result(kind, system, True, status,
+                      f"verified for rho = {lo:.5g} (bracket [{lo:.5g}, {hi:.5g}])",
+                      numeric(solution, V), stats, verdict, solution, lo, (lo, hi),
+                      (1.0 / lo) * shape, g_O, self.history)
+
+
+def bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
+               max_iters, tol, progress) -> Bisection:
+    """Bisect on ρ ∈ (0, hi]: problem_at(ρ) → SOSProblem. A ρ counts as verified only when
+    SOLVED and independently checked; Ctrl-C returns the bracket reached so far."""
     say = progress or (lambda *_: None)
     lo, best, history = 0.0, None, []
     total = time.perf_counter()
-    rho = hi
-    status = Status.UNKNOWN
+    rho, status = hi, Status.UNKNOWN
     try:
         for it in range(max_iters):
-            problem = region_program(system, V, decision, g_O, shape, rho, eps, friction,
-                                     mirror)
-            solution, verdict, stats = solve_certified(problem, solver, options,
+            solution, verdict, stats = solve_certified(problem_at(rho), solver, options,
                                                        solver_options, n_samples, widths)
             ok = verdict.verified
             history.append({"step": it, "rho": rho, "status": solution.status.value,
-                            "verified": ok, "solve_seconds": stats["solve_seconds"],
+                            "verified": ok, "solve_seconds": stats["solve_seconds_total"],
                             "reason": "" if ok else verdict.reason})
             say(f"bisection {it + 1}/{max_iters}: rho = {rho:.5g} "
                 f"{'verified' if ok else 'not verified'} ({solution.status.value}, "
@@ -128,22 +167,9 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
             else:
                 hi = rho
             if hi - lo <= tol * hi:
-                break   # also when the containment limit itself verified
+                break   # also when the upper limit itself verified
             rho = 0.5 * (lo + hi)
     except KeyboardInterrupt:
         status = Status.INTERRUPTED
         say("interrupted: returning the largest rho verified so far")
-    seconds = time.perf_counter() - total
-    if best is None:
-        reason = ("not verified: no trial ρ was verified"
-                  + (f" (last: {history[-1]['reason']})" if history else ""))
-        return Result("region", system, False, status if history else Status.INTERRUPTED,
-                      reason, None, {"total_seconds": seconds}, None, None, None, (lo, hi),
-                      None, g_O, tuple(history))
-    solution, verdict, stats = best
-    stats = dict(stats, total_seconds=seconds, iterations=len(history))
-    Vnum = numeric(solution, V)
-    return Result("region", system, True, solution.status if status is Status.UNKNOWN
-                  else status, f"verified for rho = {lo:.5g} (bracket [{lo:.5g}, {hi:.5g}])",
-                  Vnum, stats, verdict, solution, lo, (lo, hi), (1.0 / lo) * shape, g_O,
-                  tuple(history))
+    return Bisection(lo, hi, best, tuple(history), status, time.perf_counter() - total)
