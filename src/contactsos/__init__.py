@@ -5,9 +5,9 @@ and Friction" (IEEE TAC 2016). Layers, data flowing one way:
 model → conditions → sos → analysis → validate / simulate / plot / cli."""
 from .errors import CertificateError, ContactSOSError, ModelError, SolverError
 from .model import Contact, ContactSystem, from_lagrangian
-from .analysis import Result, verify_global, verify_region
+from .analysis import Result, design_controller, verify_global, verify_region, verify_safety
 from .sos import Status
 
-__all__ = ["Contact", "ContactSystem", "from_lagrangian", "verify_global", "verify_region", "Result",
-           "Status", "ModelError", "SolverError", "CertificateError", "ContactSOSError"]
+__all__ = ["Contact", "ContactSystem", "from_lagrangian", "verify_global", "verify_region",
+           "verify_safety", "design_controller", "Result", "Status", "ModelError", "SolverError", "CertificateError", "ContactSOSError"]
 __version__ = "0.1.0"

@@ -374,7 +374,7 @@ class PolynomialModel:
         for t, c, (s, w) in self._c_vars.values():
             e = Substitute(e, {t: SinCos(s, c)})
             e = e.Substitute({c: 1 - w})
-        return self.ideal.reduce(to_polynomial(e, self.x, what))
+        return _prune(self.ideal.reduce(to_polynomial(e, self.x, what)))
 
     def _vector(self, arr, what) -> np.ndarray:
         return np.array([self.convert(e, f"{what}[{i}]") for i, e in enumerate(arr)],
@@ -475,6 +475,18 @@ class PolynomialModel:
     def index(self) -> dict:
         """Variable id → column of x."""
         return {x.get_id(): i for i, x in enumerate(self.x)}
+
+
+PRUNE = 1e-13
+
+
+def _prune(p: Polynomial) -> Polynomial:
+    """Drop the rounding residue of symbolic float arithmetic (e.g. sin² + cos² − 1 left as
+    1e-21 after reduction): coefficients below PRUNE × the largest. Such terms would raise
+    the polynomial's degree and every Gram basis built on it."""
+    items = [(m, c.Evaluate()) for m, c in p.monomial_to_coefficient_map().items()]
+    top = max([abs(c) for _, c in items] + [0.0])
+    return Polynomial({m: Expression(c) for m, c in items if abs(c) > PRUNE * top})
 
 
 def _adjugate(H, ideal):

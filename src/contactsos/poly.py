@@ -16,6 +16,7 @@ from .errors import ModelError
 
 __all__ = [
     "as_expression",
+    "compile_polynomial",
     "is_constant",
     "CircleIdeal",
     "find_nonpolynomial",
@@ -170,18 +171,35 @@ def substitute(p: Polynomial, subs) -> Polynomial:
     return Polynomial({m: as_expression(c) for m, c in out.items()})
 
 
-def evaluate(p: Polynomial, variables, points: np.ndarray) -> np.ndarray:
-    """Evaluate a numeric polynomial at many points (rows of `points`, columns ordered as
-    `variables`). Vectorised over points: exponent table times log-free power products."""
-    points = np.atleast_2d(np.asarray(points, dtype=float))
+def compile_polynomial(p: Polynomial, variables):
+    """A fast numpy function of a numeric polynomial: rows of points (columns ordered as
+    `variables`) → values, through an exponent table (one pass over p's terms, here)."""
     variables = list(variables)
     index = {v.get_id(): i for i, v in enumerate(variables)}
-    total = np.zeros(points.shape[0])
-    for mono, coeff in p.monomial_to_coefficient_map().items():
-        term = np.full(points.shape[0], float(coeff.Evaluate()))
+    terms = list(p.monomial_to_coefficient_map().items())
+    E = np.zeros((len(terms), len(variables)), dtype=int)
+    c = np.empty(len(terms))
+    for t, (mono, coeff) in enumerate(terms):
+        c[t] = float(coeff.Evaluate())
         for var, k in mono.get_powers().items():
             if var.get_id() not in index:
                 raise ModelError(f"cannot evaluate: variable {var} has no value")
-            term = term * points[:, index[var.get_id()]] ** k
-        total += term
-    return total
+            E[t, index[var.get_id()]] = k
+    used = np.flatnonzero(E.any(axis=0))
+    E = E[:, used]
+
+    chunk = max(1, 2_000_000 // max(1, E.size))
+
+    def f(points: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(points, dtype=float))[:, used]
+        out = np.zeros(X.shape[0])
+        for a in range(0, X.shape[0], chunk):
+            out[a:a + chunk] = (X[a:a + chunk, None, :] ** E[None, :, :]).prod(axis=2) @ c
+        return out
+    return f
+
+
+def evaluate(p: Polynomial, variables, points: np.ndarray) -> np.ndarray:
+    """Evaluate a numeric polynomial at many points (rows of `points`, columns ordered as
+    `variables`)."""
+    return compile_polynomial(p, variables)(points)
