@@ -68,6 +68,7 @@ class CompileOptions:
     min_degree: int = 4           # a quadratic identity has only constant multipliers for
                                   # linear φ_i, too weak near the rest's corner of A
     symmetry: bool = True         # use the problem's mirror (when it has one)
+    newton: bool = True           # prune bases along gradings (`_prune_by_gradings`)
 
 
 @dataclass
@@ -270,6 +271,82 @@ def _value_at_rest(p: Polynomial) -> float | None:
     return c.Evaluate() if is_constant(c) else None
 
 
+@dataclass
+class _Term:
+    """One planned term of a certificate identity: an SOS multiplier ("sos"), a free one
+    ("free"), a fixed one ("fixed") or the mirror image of the SOS term `partner` ("tied")."""
+    kind: str
+    label: str
+    g: Polynomial
+    basis: tuple = ()
+    split: bool = False
+    fixed: Polynomial = None
+    partner: int = -1
+
+
+def _grade(p: Polynomial, weights: dict) -> float:
+    """Largest weighted degree of p's monomials with a nonzero coefficient."""
+    return max((sum(weights.get(v.get_id(), 0) * k for v, k in m.get_powers().items())
+                for m, c in p.monomial_to_coefficient_map().items() if not _is_zero(c)),
+               default=-np.inf)
+
+
+def _prune_by_gradings(p: Polynomial, plan: list, graded_vars) -> None:
+    """Drop basis monomials that cannot occur (a Newton-polytope argument along gradings).
+
+    For a grading ω (a weight per variable; angle variables get none, so the reduction
+    modulo s² + w² − 2w preserves it), every term of p = Σ σ·g + Σ τ·h reaches some top
+    ω-degree. If one SOS term σ·g alone exceeds p and every other term, its top part
+    (b_topᵀ Q_top b_top)·g_top must vanish, so Q_top = 0 (Q ⪰ 0): the top monomials leave
+    the basis. The same holds for a free τ·h (τ_top·h_top = 0 in an integral domain), and
+    when the terms at the top are all SOS terms whose g has a positive constant top part
+    (they cannot cancel). Repeated until nothing changes, for each variable and for all of
+    them together."""
+    ids = [v.get_id() for v in graded_vars]
+    gradings = [{i: 1} for i in ids] + ([{i: 1 for i in ids}] if len(ids) > 1 else [])
+    for weights in gradings:
+        changed = True
+        while changed:
+            changed = False
+            reach = []
+            for t in plan:
+                if t.kind == "fixed":
+                    reach.append(_grade(t.fixed * t.g, weights))
+                    continue
+                basis = plan[t.partner].basis if t.kind == "tied" else t.basis
+                if not basis:
+                    reach.append(-np.inf)
+                    continue
+                top_b = max(_grade(Polynomial({m: Expression(1.0)}), weights) for m in basis)
+                factor = 1 if t.kind == "free" else 2
+                reach.append(factor * top_b + _grade(t.g, weights))
+            top = max(reach + [_grade(p, weights)])
+            at_top = [i for i, r in enumerate(reach) if r == top]
+            if not at_top or _grade(p, weights) >= top:
+                continue
+            positive = all(plan[i].kind == "sos" and _top_is_positive_constant(plan[i].g,
+                                                                                weights)
+                           for i in at_top)
+            if len(at_top) == 1 or positive:
+                for i in at_top:
+                    t = plan[i]
+                    if t.kind not in ("sos", "free"):
+                        continue
+                    half = (top - _grade(t.g, weights)) / (1 if t.kind == "free" else 2)
+                    keep = tuple(m for m in t.basis
+                                 if _grade(Polynomial({m: Expression(1.0)}), weights) < half)
+                    if len(keep) < len(t.basis):
+                        t.basis, changed = keep, True
+
+
+def _top_is_positive_constant(g: Polynomial, weights: dict) -> bool:
+    """g's top ω-part is a positive number (g = 1 for σ₀): such terms cannot cancel."""
+    top = [(m, c) for m, c in g.monomial_to_coefficient_map().items() if not _is_zero(c)
+           and _grade(Polynomial({m: Expression(1.0)}), weights) == _grade(g, weights)]
+    return (len(top) == 1 and top[0][0].total_degree() == 0 and is_constant(top[0][1])
+            and top[0][1].Evaluate() > 0)
+
+
 class CompiledProgram:
     """A MathematicalProgram with every certificate recorded; inspect `size` first."""
 
@@ -385,49 +462,63 @@ class CompiledProgram:
         h0 = [_value_at_rest(h) for h in hs]
         at_rest = at_rest and all(v is not None and v >= 0 for v in g0) and all(
             v is not None and v == 0 for v in h0)
-        identity = pre.p
-        sigma0_basis = _basis(variables, deg // 2, ideal, drop_constant=at_rest)
-        sigmas = {}
+        # plan every multiplier's basis, prune by gradings, then create the Gram blocks
+        plan = [_Term("sos", "σ₀", Polynomial(1.0),
+                      _basis(variables, deg // 2, ideal, drop_constant=at_rest),
+                      split=role.invariant)]
         for k, (g, lab) in enumerate(zip(gs, pre.labels)):
             fixed = cert.fixed_multiplier(lab)
             partner = role.ineq_perm[k] if role.invariant else k
-            if fixed is None and partner in sigmas:
-                # g_k = g_j∘T: σ_k = σ_j∘T is SOS whenever σ_j is (no new Gram block)
-                fixed = self.mirror.apply(sigmas[partner][0])
-                rec.multipliers.append(Multiplier(
-                    lab, g, fixed=fixed, part=f"mirror image of the {sigmas[partner][1]} "
-                                              "multiplier"))
-                identity = identity - reduce(fixed * g)
-                continue
-            if fixed is not None:
-                rec.multipliers.append(Multiplier(lab, g, fixed=fixed))
-                identity = identity - fixed * g
-                continue
-            half = (deg - g.TotalDegree()) // 2
-            basis = _basis(variables, half, ideal, drop_constant=at_rest and g0[k] > 0)
-            if not basis:
-                continue
-            sigma, mults = self._new_sos_blocks(lab, g, basis, role.fixes_inequality(k))
-            sigmas[k] = (sigma, lab)
-            rec.multipliers += mults
-            identity = identity - reduce(sigma * g)
+            if fixed is None and partner < k and plan[partner + 1].kind == "sos":
+                plan.append(_Term("tied", lab, g, partner=partner + 1))
+            elif fixed is not None:
+                plan.append(_Term("fixed", lab, g, fixed=fixed))
+            else:
+                half = (deg - g.TotalDegree()) // 2
+                plan.append(_Term("sos", lab, g, _basis(variables, half, ideal,
+                                                        drop_constant=at_rest and g0[k] > 0),
+                                  split=role.fixes_inequality(k)))
         for l, (h, lab) in enumerate(zip(hs, pre.eq_labels)):
             fixed = cert.fixed_multiplier(lab)
             if fixed is not None:
-                rec.multipliers.append(Multiplier(lab, h, fixed=fixed))
-                identity = identity - fixed * h
+                plan.append(_Term("fixed", lab, h, fixed=fixed))
                 continue
-            d = deg - h.TotalDegree()
-            basis = _basis(variables, d, ideal, drop_constant=False)
+            basis = _basis(variables, deg - h.TotalDegree(), ideal, drop_constant=False)
             if role.fixes_equality(l):
                 basis = tuple(m for m in basis if self.mirror.sign(m) > 0)
-            coeffs = self.prog.NewContinuousVariables(len(basis), "tau")
-            tau = Polynomial({m: as_expression(c) for m, c in zip(basis, coeffs)})
-            rec.multipliers.append(Multiplier(lab, h, basis, coeffs, free=True))
-            identity = identity - reduce(tau * h)
-        if sigma0_basis:
-            sigma0, mults = self._new_sos_blocks("σ₀", Polynomial(1.0), sigma0_basis,
-                                                 role.invariant)
+            plan.append(_Term("free", lab, h, basis))
+        if opts.newton:
+            angle_ids = {v.get_id() for pair in pre.ideal.pairs for v in pair}
+            _prune_by_gradings(pre.p, plan, [v for v in variables
+                                             if v.get_id() not in angle_ids])
+        identity = pre.p
+        sigmas = {}
+        for t_index, term in enumerate(plan[1:], start=1):
+            if term.kind == "tied" and term.partner in sigmas:
+                # g_k = g_j∘T: σ_k = σ_j∘T is SOS whenever σ_j is (no new Gram block)
+                sigma_j, lab_j = sigmas[term.partner]
+                fixed = self.mirror.apply(sigma_j)
+                rec.multipliers.append(Multiplier(
+                    term.label, term.g, fixed=fixed,
+                    part=f"mirror image of the {lab_j} multiplier"))
+                identity = identity - reduce(fixed * term.g)
+            elif term.kind == "fixed":
+                rec.multipliers.append(Multiplier(term.label, term.g, fixed=term.fixed))
+                identity = identity - term.fixed * term.g
+            elif term.kind == "free" and term.basis:
+                coeffs = self.prog.NewContinuousVariables(len(term.basis), "tau")
+                tau = Polynomial({m: as_expression(c) for m, c in zip(term.basis, coeffs)})
+                rec.multipliers.append(Multiplier(term.label, term.g, term.basis, coeffs,
+                                                  free=True))
+                identity = identity - reduce(tau * term.g)
+            elif term.kind == "sos" and term.basis:
+                sigma, mults = self._new_sos_blocks(term.label, term.g, term.basis, term.split)
+                sigmas[t_index] = (sigma, term.label)
+                rec.multipliers += mults
+                identity = identity - reduce(sigma * term.g)
+        if plan[0].basis:
+            sigma0, mults = self._new_sos_blocks("σ₀", Polynomial(1.0), plan[0].basis,
+                                                 plan[0].split)
             rec.sigma0 = mults[0]        # further parity blocks of σ₀ join the multipliers
             rec.multipliers += mults[1:]
             identity = identity - reduce(sigma0)
