@@ -185,16 +185,23 @@ def compile_polynomial(p: Polynomial, variables):
             if var.get_id() not in index:
                 raise ModelError(f"cannot evaluate: variable {var} has no value")
             E[t, index[var.get_id()]] = k
-    used = np.flatnonzero(E.any(axis=0))
-    E = E[:, used]
-
-    chunk = max(1, 2_000_000 // max(1, E.size))
+    nonzero = [np.flatnonzero(row) for row in E]
+    top = E.max(axis=0) if len(terms) else np.zeros(len(variables), dtype=int)
 
     def f(points: np.ndarray) -> np.ndarray:
-        X = np.atleast_2d(np.asarray(points, dtype=float))[:, used]
+        X = np.atleast_2d(np.asarray(points, dtype=float))
+        powers = {}
+        for j in np.flatnonzero(top):
+            col = [np.ones(X.shape[0]), X[:, j]]
+            for _ in range(2, top[j] + 1):
+                col.append(col[-1] * X[:, j])
+            powers[j] = col
         out = np.zeros(X.shape[0])
-        for a in range(0, X.shape[0], chunk):
-            out[a:a + chunk] = (X[a:a + chunk, None, :] ** E[None, :, :]).prod(axis=2) @ c
+        for t in range(len(c)):
+            term = np.full(X.shape[0], c[t])
+            for j in nonzero[t]:
+                term *= powers[j][E[t, j]]
+            out += term
         return out
     return f
 

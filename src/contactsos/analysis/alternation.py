@@ -26,6 +26,7 @@ divided by G_O's half-width), so no unit dominates the cost."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -48,6 +49,7 @@ OUTER = "g_O ≤ 1"          # labels of the G_O constraints in the conditions
 BOUNDARY = "g_O = 1"
 OMEGA = "V ≥ 1"
 CONTAINMENT = "g_I ≥ 1 outside Ω₁"
+TARGETS = (0.8, 0.95)      # sufficient-decrease fallbacks of a half-step (see `improve`)
 
 
 def _shape_matrix(name, n, mirror_signs):
@@ -127,6 +129,22 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
         history.append(entry)
         return sol, verdict, stats, entry
 
+    def improve(problem, GI, step):
+        """min Trace G_I; when that optimum is too degenerate to solve and check, ask for a
+        sufficient decrease instead (Trace G_I ≤ f·best, a feasibility problem with an
+        interior), f in TARGETS — each still a monotone step."""
+        trace = _weighted_trace(GI, weights)
+        out = solve(dataclasses.replace(problem, cost=trace), step)
+        for f in TARGETS:
+            if out[1].verified:
+                break
+            slack = Variable("trace_slack")
+            target = dataclasses.replace(
+                problem, decision_variables=problem.decision_variables + [slack],
+                equalities=[trace + slack - f * best["cost"]], bounds=[(slack, 0.0, np.inf)])
+            out = solve(target, f"{step} (Trace G_I ≤ {f:g}·best)")
+        return out
+
     def outer_fixed(conds, sol):
         """Certificates holding each condition's G_O multipliers at `sol`'s values."""
         certs = {}
@@ -190,8 +208,8 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
             conds.append(inner_containment_condition(system, Vn, quadratic_form(GI, x), g_O))
             certs = outer_fixed(conds, last_v_sol) if GO_vars else {}
             problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
-                                 cost=_weighted_trace(GI, weights), mirror=_still(mirror, Vn))
-            sol, verdict, stats, entry = solve(problem, f"G {it}")
+                                 mirror=_still(mirror, Vn))
+            sol, verdict, stats, entry = improve(problem, GI, f"G {it}")
             if not _accept(verdict, sol, GI, weights, best, entry, say, it, "G"):
                 stop = f"G-step {it} not accepted ({entry.get('why')})"
                 break
@@ -206,9 +224,8 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
             conds.append(inner_containment_condition(system, V, quadratic_form(GI, x), g_On))
             certs = {CONTAINMENT: Putinar(fixed=((OMEGA, sigma_omega),))}
             problem = SOSProblem(conds, v_dec + GI_vars, certs, GI_blocks,
-                                 cost=_weighted_trace(GI, weights),
                                  mirror=_still(mirror, g_On))
-            sol, verdict, stats, entry = solve(problem, f"V {it}")
+            sol, verdict, stats, entry = improve(problem, GI, f"V {it}")
             if not _accept(verdict, sol, GI, weights, best, entry, say, it, "V"):
                 stop = f"V-step {it} not accepted ({entry.get('why')})"
                 break
