@@ -168,3 +168,19 @@ def test_rimless_wheel_model():
     assert all(abs(float(p.Evaluate({v: val for v, val in zip(pm.x, x0)}))) < 1e-12
                for p in pm.phi)
     assert not cs.verify_global(w, "energy").verified  # energy is not positive on all of A
+
+
+def test_multiplier_degree_override_raises_the_identity_degree():
+    from contactsos.sos import Putinar
+    bag = bean_bag()
+    auto = cs.verify_global(bag, "energy")
+    bumped = cs.verify_global(bag, "energy",
+                              certificates={"impact at ground, slip +": Putinar(degree=6)})
+    assert auto.verified and bumped.verified
+    size = {r.name: len(r.sigma0.basis) for r in bumped.solution.program.records
+            if r.sigma0 is not None}
+    size0 = {r.name: len(r.sigma0.basis) for r in auto.solution.program.records
+             if r.sigma0 is not None}
+    assert size["impact at ground, slip +"] > size0["impact at ground, slip +"]
+    with pytest.raises(ValueError, match="no condition"):
+        cs.verify_global(bag, "energy", certificates={"continuous": Putinar(degree=6)})
