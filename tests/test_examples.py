@@ -399,12 +399,28 @@ def test_3d_conditions_reduce_to_the_planar_ones():
     assert reduced(c3.equalities) == planar(c2.equalities)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "sampling.sample_condition imposes equalities by rejection (|h| ≤ 1e-9); the 3D friction "
-    "equalities (28)–(29) are never met by box samples, so a 3D contact condition is "
-    "reported 'not sampled' and passes the independent check vacuously. Fix: sample D_i "
-    "constructively (λ_T = −μ J_f v/‖J_f v‖ for slip, J_f v = 0 with λ_T in the disc for stick)"))
 def test_3d_contact_condition_is_sampled():
+    """(28)–(29) hold at the samples: λ_T is solved for at each sampled sliding state."""
     r = cs.verify_global(bean_bag_3d(), "energy")
     row = next(row for row in r.report() if row["condition"] == "impact at ground")
-    assert row["samples"] > 0
+    assert row["samples"] > 1000 and row["sample_passed"]
+
+
+def test_3d_contact_sampling_rejects_a_wrong_V():
+    """Negative control: a V that rises when friction acts fails the sampled (19) check."""
+    from contactsos.sampling import sample_condition
+    from contactsos.sos import CompileOptions
+    from contactsos.sos.program import presolve
+    bag = bean_bag_3d()
+    pm = bag.poly
+    m, g = bag.parameters["m"], bag.parameters["g"]
+    vx, vy, vz = [Polynomial(v) for v in pm.velocities]
+    z = Polynomial(pm.positions[0])
+    wrong = 0.5 * m * (-1 * vx * vx - vy * vy + vz * vz) + m * g * z
+    cond = next(c for c in lyapunov_conditions(bag, wrong, positivity=None)
+                if c.name == "impact at ground")
+    pre, _, _ = presolve(cond, CompileOptions())
+    check = sample_condition(cond.name, pre.p, pre.inequalities, pre.equalities,
+                             pre.indeterminates, pre.ideal.pairs, n=5000,
+                             auxiliary=pre.auxiliary)
+    assert check.samples > 100 and not check.passed

@@ -50,6 +50,7 @@ class Condition:
     labels: tuple = ()                # readable names of the inequalities
     eq_labels: tuple = ()
     equation: str = ""                # the paper's equation numbers
+    auxiliary: tuple = ()             # indeterminates that are not state (λ_T of (26)–(29))
 
     def __repr__(self):
         return (f"Condition({self.name!r}, deg p={self.p.TotalDegree()}, "
@@ -175,7 +176,8 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
                 hl.append("λ_T ∥ −J_f v")
             out.append(Condition(f"impact at {name}", "contact", contact_p(L), tuple(g),
                                  tuple(h), tuple(x) + tuple(lam), ideal, tuple(lab),
-                                 tuple(hl), "(19)–(25)" if c.dim == 1 else "(19)–(21), (25)–(29)"))
+                                 tuple(hl), "(19)–(25)" if c.dim == 1 else "(19)–(21), (25)–(29)",
+                                 auxiliary=tuple(lam)))
     return out
 
 

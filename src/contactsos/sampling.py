@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .poly import evaluate
+from .poly import compile_polynomial, evaluate
 
 __all__ = ["SampleCheck", "sample_condition"]
 
@@ -53,18 +53,47 @@ def _draw(variables, pairs, half_widths, n, rng):
     return np.column_stack([cols[v.get_id()] for v in variables])
 
 
+def _solve_auxiliary(X, cols, hs, iters=30):
+    """Gauss–Newton on the equalities over the auxiliary columns (λ_T), sample by sample
+    (vectorised), from the random start in X: puts samples on (28)–(29)."""
+    fs = hs
+    eps = 1e-7
+    for _ in range(iters):
+        r = np.column_stack([f(X) for f in fs])                   # n × m
+        if np.max(np.abs(r)) < 1e-13:
+            break
+        J = np.empty((X.shape[0], r.shape[1], len(cols)))
+        for a, c in enumerate(cols):
+            Xp = X.copy()
+            Xp[:, c] += eps
+            J[:, :, a] = (np.column_stack([f(Xp) for f in fs]) - r) / eps
+        JtJ = np.einsum("nma,nmb->nab", J, J) + 1e-12 * np.eye(len(cols))
+        step = np.linalg.solve(JtJ, -np.einsum("nma,nm->na", J, r)[..., None])[..., 0]
+        X[:, cols] += step
+    return X
+
+
 def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_000,
-                     half_widths=None, tol=1e-7, seed=0, batches=20) -> SampleCheck:
+                     half_widths=None, tol=1e-7, seed=0, batches=20,
+                     auxiliary=()) -> SampleCheck:
     """Check p ≥ −tol·max(1, max|p|) on ≥ n admissible samples (rejection from a box).
 
     p, inequalities, equalities: numeric Polynomials in `variables`;
-    half_widths: {variable id: half-width of the sampling box} (default 1; θ ≤ π)."""
+    half_widths: {variable id: half-width of the sampling box} (default 1; θ ≤ π);
+    auxiliary: variables (λ_T of (26)–(29)) solved for from the equalities at each sampled
+    state instead of drawn: a sliding contact's λ_T = −μ J_f v/‖J_f v‖ is found this way
+    (sticking states, J_f v = 0, have measure zero and are not sampled)."""
     rng = np.random.default_rng(seed)
     half_widths = half_widths or {}
     variables = list(variables)
+    aux = [i for i, v in enumerate(variables)
+           if v.get_id() in {a.get_id() for a in auxiliary}]
+    hfuns = [compile_polynomial(h, variables) for h in equalities] if aux else []
     kept, worst, worst_pt, scale = 0, np.inf, (), 1.0
     for _ in range(batches):
         X = _draw(variables, pairs, half_widths, n, rng)
+        if aux:
+            X = _solve_auxiliary(X, aux, hfuns)
         mask = np.ones(n, dtype=bool)
         for g in inequalities:
             mask &= evaluate(g, variables, X) >= 0

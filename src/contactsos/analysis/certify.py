@@ -70,7 +70,8 @@ def certify(solution: Solution, n_samples: int = 20_000, half_widths=None,
         samples.append(sample_condition(
             rec.name, _numeric(cond.p, env), [_numeric(g, env) for g in cond.inequalities],
             [_numeric(h, env) for h in cond.equalities], cond.indeterminates,
-            cond.ideal.pairs, n=n_samples, half_widths=half_widths, seed=seed))
+            cond.ideal.pairs, n=n_samples, half_widths=half_widths, seed=seed,
+            auxiliary=cond.auxiliary))
     bad_sos = check.failed()
     bad_samples = [s for s in samples if not s.passed]
     if bad_sos or bad_samples or not check.passed:

@@ -246,7 +246,7 @@ def presolve(cond: Condition, options: CompileOptions):
         reason = "p is a nonnegative constant"
     out = Condition(cond.name, cond.kind, p, tuple(keep_g), tuple(keep_h),
                     cond.indeterminates, cond.ideal if ideal else type(cond.ideal)(),
-                    tuple(keep_l), tuple(keep_hl), cond.equation)
+                    tuple(keep_l), tuple(keep_hl), cond.equation, cond.auxiliary)
     return out, tuple(eliminated), reason
 
 
