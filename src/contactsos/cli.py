@@ -82,14 +82,49 @@ def cmd_verify(args):
 
 def cmd_check(args):
     from .validate import check_file
-    report = check_file(args.file)
-    print(json.dumps(report, indent=1, ensure_ascii=False))
-    return 0 if report.get("verified") else EXIT_NOT_VERIFIED
+    validation = check_file(args.file, n_samples=args.samples,
+                            exact={"auto": None, "yes": True, "no": False}[args.exact])
+    print(validation.summary())
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(validation.as_dict(), fh, indent=1, ensure_ascii=False)
+        print(f"  wrote {args.json}")
+    return 0 if validation.verified else EXIT_NOT_VERIFIED
+
+
+def cmd_report(args):
+    from .report import write_report
+    for path in write_report(args.file, args.out, n_samples=args.samples):
+        print(f"wrote {path}")
+    return 0
 
 
 def cmd_demo(args):
     from .demo import run_demo
-    return 0 if run_demo(args.out, progress=print) else EXIT_NOT_VERIFIED
+    return 0 if run_demo(args.out, progress=print, quartic=args.quartic) else EXIT_NOT_VERIFIED
+
+
+def cmd_verify_safety(args):
+    from .analysis import verify_safety
+    from .examples import UNSAFE_SETS
+    system = _system(args.example)
+    if args.example not in UNSAFE_SETS:
+        raise ContactSOSError(f"{args.example!r} has no unsafe sets; examples with them: "
+                              f"{sorted(UNSAFE_SETS)}")
+    sets = UNSAFE_SETS[args.example](system)
+    if args.unsafe:
+        wanted = [n.strip() for n in args.unsafe.split(",")]
+        missing = [n for n in wanted if n not in sets]
+        if missing:
+            raise ContactSOSError(f"unknown unsafe sets {missing}; {args.example} has "
+                                  f"{sorted(sets)}")
+        sets = {n: sets[n] for n in wanted}
+    result = verify_safety(system, sets, degree=args.degree, solver=args.solver,
+                           max_iters=args.max_iters, progress=print)
+    _print_result(result, args.out, f"{system.name}_safety")
+    print(f"  first contact of G_I(ρ) with each unsafe set: {result.stats.get('first_contact')}"
+          f"; tightest: {result.stats.get('tightest')}")
+    return 0 if result.verified else EXIT_NOT_VERIFIED
 
 
 def _initial_state(system, text):
@@ -182,17 +217,38 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("verify", help="program (33): regional certificate")
     r.add_argument("example")
     r.add_argument("--degree", type=int, default=2)
-    r.add_argument("--method", default="bisection", choices=["bisection"])
+    r.add_argument("--method", default="bisection", choices=["bisection", "alternation"])
     r.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     r.add_argument("--max-iters", type=int, default=20)
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
     c = sub.add_parser("check", help="re-validate a certificate file (no solver run)")
     c.add_argument("file")
+    c.add_argument("--samples", type=int, default=100_000,
+                   help="admissible samples per condition")
+    c.add_argument("--exact", default="auto", choices=["auto", "yes", "no"],
+                   help="exact rational certificate: where Löfberg's test fails (auto)")
+    c.add_argument("--json", default=None, help="also write the report as JSON here")
     c.set_defaults(fn=cmd_check)
+    rp = sub.add_parser("report", help="slice figures and a one-page Markdown summary")
+    rp.add_argument("file")
+    rp.add_argument("--out", default="out")
+    rp.add_argument("--samples", type=int, default=100_000)
+    rp.set_defaults(fn=cmd_report)
     d = sub.add_parser("demo", help="the flagship job: bean bag and rimless wheel")
     d.add_argument("--out", default="out")
+    d.add_argument("--quartic", action="store_true",
+                   help="also the quartic-V alternation on the rimless wheel (minutes)")
     d.set_defaults(fn=cmd_demo)
+    sf = sub.add_parser("verify-safety", help="program (34): safe set of initial states")
+    sf.add_argument("example", help="an example with unsafe sets (perching-glider)")
+    sf.add_argument("--degree", type=int, default=2)
+    sf.add_argument("--unsafe", default=None,
+                    help="comma-separated names of the example's unsafe sets (default all)")
+    sf.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
+    sf.add_argument("--max-iters", type=int, default=10)
+    sf.add_argument("--out", default=None)
+    sf.set_defaults(fn=cmd_verify_safety)
     s = sub.add_parser("simulate", help="time-step an example, plot its trajectory")
     s.add_argument("example")
     s.add_argument("--x0", required=True,

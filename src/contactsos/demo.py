@@ -1,18 +1,30 @@
 """The flagship job (`make demo`): bean bag (global, §V-A) and rimless wheel (regional,
-§V-B), with JSON certificates, a slice figure and a Markdown report under `out/`."""
+§V-B: bisection and alternation), with JSON certificates, slice figures and a Markdown
+report under `out/`. `quartic=True` adds the quartic-V alternation (minutes)."""
 
 from __future__ import annotations
 
+import math
 import os
 import time
 
 from .analysis import verify_global, verify_region
+from .analysis.metrics import region_metrics
 from .certificate import save
 from .examples import bean_bag, rimless_wheel
 from .plot import save_slice
 
 
-def run_demo(out: str = "out", progress=print) -> bool:
+def _region_row(label, r, E_star):
+    m = region_metrics(r) if r.verified else {}
+    return ("rimless wheel", label, r.verified, f"{r.rho:.4g}" if r.rho else "—",
+            f"{m['trace_GI']:.3g}" if "trace_GI" in m else "—",
+            f"{m['volume']:.3g}" if "volume" in m else "—",
+            f"{m['max_energy'] / E_star:.3f}" if "max_energy" in m else "—",
+            r.stats.get("largest_block"), r.stats.get("total_seconds", 0.0))
+
+
+def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
     os.makedirs(out, exist_ok=True)
     rows, ok = [], True
     t = time.perf_counter()
@@ -21,25 +33,40 @@ def run_demo(out: str = "out", progress=print) -> bool:
         r = verify_global(bag, **kwargs)
         progress(f"bean bag, {label}: {r.reason}")
         save(r, os.path.join(out, f"bean_bag_{label.split()[0]}.json"))
-        rows.append(("bean bag", f"global (30), {label}", r.verified, "—",
+        rows.append(("bean bag", f"global (30), {label}", r.verified, "—", "—", "—", "—",
                      r.stats.get("largest_block"), r.stats.get("solve_seconds", 0.0)))
         ok &= r.verified
     wheel = rimless_wheel()
-    r = verify_region(wheel, degree=2, progress=progress)
-    save(r, os.path.join(out, "rimless_wheel.json"))
-    save_slice(r, os.path.join(out, "rimless_wheel_slice.png"))
-    rows.append(("rimless wheel", "region (33), quadratic V, bisection", r.verified,
-                 f"{r.rho:.4g}" if r.rho else "—", r.stats.get("largest_block"),
-                 r.stats.get("total_seconds", 0.0)))
-    ok &= r.verified
+    p = wheel.parameters
+    E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))
+    runs = [("rimless_wheel", "region (33), quadratic V, bisection",
+             dict(degree=2)),
+            ("rimless_wheel_alternation", "region (33), quadratic V, alternation",
+             dict(degree=2, method="alternation", max_iters=4))]
+    if quartic:
+        runs.append(("rimless_wheel_quartic", "region (33), quartic V, alternation",
+                     dict(degree=4, method="alternation", max_iters=4)))
+    for stem, label, kwargs in runs:
+        progress(f"rimless wheel, {label}")
+        r = verify_region(wheel, progress=progress, **kwargs)
+        progress(f"  {r.reason}")
+        save(r, os.path.join(out, f"{stem}.json"))
+        if r.verified:
+            save_slice(r, os.path.join(out, f"{stem}_slice.png"))
+        rows.append(_region_row(label, r, E_star))
+        ok &= r.verified
     lines = ["# contactsos demo", "",
-             "| system | program | verified | ρ | largest Gram block | seconds |",
-             "|---|---|---|---|---|---|"]
-    lines += [f"| {a} | {b} | {'yes' if c else 'NO'} | {d} | {e} | {f:.2f} |"
-              for a, b, c, d, e, f in rows]
-    lines += ["", f"Total {time.perf_counter() - t:.1f} s. Figure: rimless_wheel_slice.png "
-              "(velocities zero; blue = verified component of Ω₁ ∩ A, black = G_I, "
-              "magenta = G_O)."]
+             "| system | program | verified | ρ | Trace G_I | sampled volume | "
+             "max E / E* | largest Gram block | seconds |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {a} | {b} | {'yes' if c else 'NO'} | {d} | {e} | {f} | {g} | {h} | "
+              f"{s:.2f} |" for a, b, c, d, e, f, g, h, s in rows]
+    lines += ["", f"Total {time.perf_counter() - t:.1f} s. E* = m g l (1 − cos α), the "
+              "single-support equilibrium's energy above the rest. Trace G_I in the frame "
+              "where the default G_O is the unit ball (smaller = larger G_I); volume: "
+              "Monte Carlo volume of the certified inner set in (z, θ, ẋ, ż, θ̇). Figures: "
+              "*_slice.png (velocities zero; blue = verified component of Ω₁ ∩ A, black = "
+              "G_I, magenta = G_O)."]
     with open(os.path.join(out, "report.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     progress(f"wrote {out}/report.md")

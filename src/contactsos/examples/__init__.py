@@ -3,7 +3,7 @@ constructors only."""
 from .balancing_robot import balancing_robot
 from .bean_bag import bean_bag
 from .bean_bag_3d import bean_bag_3d
-from .perching_glider import perching_glider
+from .perching_glider import perching_glider, unsafe_sets as glider_unsafe_sets
 from .rimless_wheel import rimless_wheel
 from .stool import stool
 from .wall_pendulum import wall_pendulum
@@ -11,6 +11,7 @@ from .wall_pendulum import wall_pendulum
 EXAMPLES = {"bean-bag": bean_bag, "rimless-wheel": rimless_wheel,
             "perching-glider": perching_glider, "balancing-robot": balancing_robot,
             "wall-pendulum": wall_pendulum, "bean-bag-3d": bean_bag_3d, "stool": stool}
+UNSAFE_SETS = {"perching-glider": glider_unsafe_sets}   # example → (system → {name: [u ≥ 0]})
 
 __all__ = ["balancing_robot", "bean_bag", "bean_bag_3d", "perching_glider", "rimless_wheel",
-           "stool", "wall_pendulum", "EXAMPLES"]
+           "stool", "wall_pendulum", "EXAMPLES", "UNSAFE_SETS"]

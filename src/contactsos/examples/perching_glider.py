@@ -158,6 +158,7 @@ def foot_overload(glider: ContactSystem, limit: float | None = None) -> tuple[Ex
 
 def unsafe_sets(glider: ContactSystem, limit: float | None = None) -> dict[str, list]:
     """The two failure modes of §V-C as basic semialgebraic sets X_u = {u_k ≥ 0}, expressions
-    in q, v (sin/cos of the angles), the rational force cleared by its positive denominator:
-    {"nose": [−nose_gap], "foot force": [numerator of foot_overload]}."""
-    return {"nose": [-nose_gap(glider)], "foot force": [foot_overload(glider, limit)[0]]}
+    in q, v (sin/cos of the angles): {"nose": [−nose_gap], "foot force": [N/D]} with the
+    rational overload N/D of `foot_overload`; `verify_safety` clears D after checking D > 0."""
+    num, den = foot_overload(glider, limit)
+    return {"nose": [-nose_gap(glider)], "foot force": [num / den]}
