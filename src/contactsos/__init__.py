@@ -7,7 +7,9 @@ from .errors import CertificateError, ContactSOSError, ModelError, SolverError
 from .model import Contact, ContactSystem, from_lagrangian
 from .analysis import Result, design_controller, verify_global, verify_region, verify_safety
 from .sos import Status
+from .certificate import load
 
 __all__ = ["Contact", "ContactSystem", "from_lagrangian", "verify_global", "verify_region",
-           "verify_safety", "design_controller", "Result", "Status", "ModelError", "SolverError", "CertificateError", "ContactSOSError"]
+           "verify_safety", "design_controller", "Result", "Status", "ModelError", "SolverError", "CertificateError", "ContactSOSError",
+           "load"]
 __version__ = "0.1.0"

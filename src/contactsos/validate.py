@@ -1,52 +1,270 @@
-"""Re-validation from a certificate file alone (no solver run): `contactsos check FILE`.
+"""Validation of a result or a certificate file, condition by condition, without trusting
+the solver.
 
-The file's V is re-checked against the model it names: every condition of Theorem 4 (and,
-for regional results, the boundary and inner conditions of (33)) is sampled on admissible
-points. A SOS re-proof needs the Gram matrices, which the file's report summarises."""
+For every condition of Theorem 4 (and (33)'s boundary and inner conditions):
+
+1. *Margin and residual* (`sos.check`): the certificate is projected onto the
+   coefficient-matching equalities; λ_min of σ₀'s Gram matrix Q₀ (the margin), the smallest
+   λ_min of the multipliers' Gram matrices, and ε = max |coefficient| of
+   p − Σ σ_k g_k − Σ τ_l h_l − σ₀ recomputed from the polynomials (mod the circle ideal).
+2. *Sufficient criterion* (Löfberg, "Pre- and post-processing sum-of-squares programs in
+   practice", IEEE TAC 54(5):1007–1011, 2009): if every multiplier Gram matrix has
+   λ_min ≥ δ_k, every monomial of the residual is a product b_i b_j of σ₀'s N₀ basis
+   monomials, and
+
+       λ_min(Q₀) ≥ N₀·ε + δ₀,      δ = N·u·‖Q‖_F  (u the unit round-off),
+
+   then the residual is bᵀEb with ‖E‖₂ ≤ N₀ε and Q₀ + E ⪰ 0 is an exact Gram matrix:
+   the condition holds. Where it fails (a solution on a degenerate face, margin ≈ 0), the
+   identity can still be proved exactly: `sos.exact` rounds to rationals and projects
+   (Peyrl & Parrilo, TCS 2008). A condition's identity is *proved* by either.
+3. *Samples*: p ≥ −10⁻⁷·max(1, max|p|) on ≥ 10⁵ admissible points (`sampling`); on the
+   contact conditions φ_i = 0 holds exactly, the presolve having eliminated the translation
+   it fixes, so the samples lie on the boundary of A. A set with no admissible sample by
+   rejection (an equality such as g_O = 1 that is not eliminated) is reported not sampled.
+
+A condition passes when the tolerance test of step 1 passes, its identity is proved, and no
+sample is negative; the result is verified when the solver reported success and every
+condition passes. `check_file` does the same from a certificate file alone: the conditions are
+re-expanded from the model the file names, with the file's V, g_O, g_I and Gram matrices."""
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
 from .certificate import load, polynomial_from_json
-from .conditions import boundary_condition, lyapunov_conditions
+from .conditions import (FRICTION_MODES, boundary_condition, inner_condition,
+                         inner_containment_condition, lyapunov_conditions)
 from .errors import CertificateError
-from .sampling import sample_condition
+from .sampling import SampleCheck, sample_condition
+from .sos import Status
+from .sos.check import (Identity, check_identity, identities, numeric_polynomial,
+                        problem_psd_min)
+from .sos.exact import ExactReport, exact_identities
+from .sos.program import presolve
 
-__all__ = ["check_file", "sampled_conditions"]
+__all__ = ["ConditionValidation", "Validation", "validate", "check_file"]
+
+N_SAMPLES = 100_000
+BATCHES = 60                 # at most BATCHES·n candidate points per condition
 
 
-def sampled_conditions(system, V, g_O=None, n=20_000, widths=None):
-    """Sample every condition for a numeric V (and G_O when regional)."""
-    conds = lyapunov_conditions(system, V, region=g_O,
-                                positivity="global" if g_O is None else "local")
+@dataclass(frozen=True)
+class ConditionValidation:
+    """One condition's report. `exact` is None when no exact certificate was attempted;
+    `sampled` is None when the set had no admissible sample."""
+    name: str
+    margin: float
+    bound: float               # N₀·ε + δ₀, what the margin must cover (Löfberg)
+    residual: float
+    multiplier_min_eig: float
+    lofberg: bool
+    exact: bool | None
+    samples: int
+    worst_sample: float
+    sampled: bool | None
+    passed: bool
+    note: str = ""
+
+    @property
+    def proved(self) -> bool:
+        return self.lofberg or bool(self.exact)
+
+    def as_dict(self) -> dict:
+        return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
+                for k, v in self.__dict__.items()}
+
+
+@dataclass(frozen=True)
+class Validation:
+    verified: bool
+    reason: str
+    conditions: tuple          # tuple[ConditionValidation]
+    exact: ExactReport | None
+    seconds: float
+    source: str = ""           # "result" or the file checked
+
+    def failed(self) -> list:
+        return [c for c in self.conditions if not c.passed]
+
+    def report(self) -> list[dict]:
+        return [c.as_dict() for c in self.conditions]
+
+    def as_dict(self) -> dict:
+        return {"verified": self.verified, "reason": self.reason, "seconds": self.seconds,
+                "source": self.source, "conditions": self.report(),
+                "exact": self.exact.as_dict() if self.exact is not None else None}
+
+    def summary(self) -> str:
+        """A table for the terminal."""
+        lines = [f"{self.source}: {'VERIFIED' if self.verified else 'NOT VERIFIED'} — "
+                 f"{self.reason} ({self.seconds:.2f} s)",
+                 f"  {'condition':34s} {'margin':>10s} {'N₀ε+δ':>9s} {'residual':>9s} "
+                 f"{'Löfberg':>7s} {'exact':>5s} {'samples':>8s} {'worst':>10s}"]
+        for c in self.conditions:
+            exact = "—" if c.exact is None else ("yes" if c.exact else "NO")
+            lines.append(
+                f"  [{'ok ' if c.passed else 'FAIL'}] {c.name[:28]:28s} {c.margin:10.3g} "
+                f"{c.bound:9.2g} {c.residual:9.2g} {'yes' if c.lofberg else 'no':>7s} "
+                f"{exact:>5s} {c.samples:8d} {c.worst_sample:10.3g}"
+                + (f"  {c.note}" if c.note else ""))
+        if self.exact is not None:
+            lines.append(f"  exact certificate: {'passed' if self.exact.passed else 'FAILED'} "
+                         f"in {self.exact.seconds:.2f} s ({self.exact.rows} rows, "
+                         f"{self.exact.unknowns} unknowns; V moved by "
+                         f"{self.exact.shared_change:.2g})"
+                         + (f" — {self.exact.note}" if not self.exact.passed else ""))
+        return "\n".join(lines)
+
+
+def _widths(system, cond, g_O, g_I, options) -> dict:
+    """The sampling box of a condition: G_I's for the inner conditions, else G_O's (θ through
+    its bound), divided by the program's scaling of each variable."""
+    from .analysis.shapes import sampling_widths
+    shape = g_I if g_I is not None and "g_I ≤ 1" in cond.labels else g_O
+    widths = sampling_widths(system, shape)
+    scale = dict(options.scale) if options is not None else {}
+    return {vid: (w / scale[vid] if vid in scale else w) for vid, w in widths.items()}
+
+
+def _sample(ident: Identity, env, widths, n) -> SampleCheck | None:
+    cond = ident.condition
+    if ident.trivial.startswith("the set is empty"):
+        return None
+    num = lambda p: numeric_polynomial(p, env)
+    return sample_condition(ident.name, num(cond.p), [num(g) for g in cond.inequalities],
+                            [num(h) for h in cond.equalities], cond.indeterminates,
+                            cond.ideal.pairs, n=n, half_widths=widths, batches=BATCHES)
+
+
+def _validate(idents, env, samples, problem=None, exact=None, psd_min=np.inf, status_note="",
+              source="result", t0=None) -> Validation:
+    """Combine the identity checks, the samples and (when asked or needed) the exact
+    certificate into one Validation."""
+    checks = [check_identity(i, env) for i in idents]
+    need = any(not c.strict for c in checks)
+    report = None
+    if exact or (exact is None and need):
+        report = exact_identities(idents, env, problem)
+    rows = []
+    for ident, c, s in zip(idents, checks, samples):
+        ex = None if report is None or ident.trivial else report.record(ident.name).passed
+        notes = [c.note] if c.note else []
+        sampled = None if s is None or s.samples == 0 else s.passed
+        if s is not None:
+            if s.note:
+                notes.append(s.note)
+            elif s.samples < N_SAMPLES and s.samples:
+                notes.append(f"only {s.samples} admissible samples")
+        if not (c.strict or ex):
+            notes.append("identity not proved: margin below N₀ε + δ"
+                         + ("" if ex is None else f"; exact: {report.record(ident.name).note}"))
+        passed = c.passed and (c.strict or bool(ex)) and sampled is not False
+        rows.append(ConditionValidation(
+            ident.name, c.margin, c.bound, c.residual, c.multiplier_min_eig, c.strict, ex,
+            s.samples if s else 0, s.worst if s else float("nan"), sampled, passed,
+            "; ".join(notes)))
+    bad = [r for r in rows if not r.passed]
+    parts = [f"{r.name}: {r.note}" for r in bad]
+    if psd_min < 0:
+        parts.append(f"a problem PSD matrix has λ_min = {psd_min:.3g}")
+    if status_note:
+        parts.insert(0, status_note)
+    ok = not parts
+    reason = "every condition proved and sampled" if ok else "not verified: " + "; ".join(parts)
+    return Validation(ok, reason, tuple(rows), report,
+                      time.perf_counter() - (t0 or time.perf_counter()), source)
+
+
+def validate(result, n_samples: int = N_SAMPLES, exact: bool | None = None) -> Validation:
+    """Validate a Result (see the module docstring). exact: True always computes the exact
+    certificate, False never, None (default) when some condition fails Löfberg's test."""
+    t0 = time.perf_counter()
+    solution = result.solution
+    if solution is None or not solution.has_values:
+        return Validation(False, f"not verified: no solved certificate ({result.reason})", (),
+                          None, time.perf_counter() - t0)
+    status_note = ("" if solution.status is Status.SOLVED else
+                   f"solver {solution.solver} reported {solution.status.value}")
+    idents, env = identities(solution)
+    program = solution.program
+    samples = [_sample(i, env, _widths(result.system, i.condition, result.g_O, result.g_I,
+                                       program.options), n_samples) for i in idents]
+    return _validate(idents, env, samples, program.problem, exact,
+                     problem_psd_min(program, env), status_note, "result", t0)
+
+
+def _model_conditions(cert, system, V, g_O, g_I, names) -> dict:
+    """The conditions the file names, re-expanded from the model (by name)."""
+    positivity = "global" if cert["kind"] == "global" else "local"
+    eps = float((cert.get("stats") or {}).get("eps", 1e-3))
+    controller = ([polynomial_from_json(u, system.poly.x) for u in cert["controller"]]
+                  if cert.get("controller") else None)
+    out = {}
+    for friction in FRICTION_MODES:
+        conds = lyapunov_conditions(system, V, region=g_O, controller=controller, eps=eps,
+                                    positivity=positivity, friction=friction)
+        for c in conds:
+            out.setdefault(c.name, c)
+        if names <= set(out) | {"V ≥ 1 on ∂G_O", "V ≤ 1 on G_I", "g_I ≥ 1 outside Ω₁"}:
+            break
     if g_O is not None:
-        conds.append(boundary_condition(system, V, g_O))
-    from .sos.program import CompileOptions, presolve
-    out = []
-    for cond in conds:
-        pre, _, trivial = presolve(cond, CompileOptions())
-        if pre is None:
-            continue
-        out.append(sample_condition(cond.name, pre.p, pre.inequalities, pre.equalities,
-                                    pre.indeterminates, pre.ideal.pairs, n=n,
-                                    half_widths=widths))
+        c = boundary_condition(system, V, g_O)
+        out[c.name] = c
+    if g_I is not None:
+        for c in (inner_condition(system, V, g_I), inner_containment_condition(system, V, g_I)):
+            out[c.name] = c
     return out
 
 
-def check_file(path, n: int = 20_000) -> dict:
-    from .examples import EXAMPLES
-    data = load(path)
-    name = data["system"]["name"]
-    makers = {fn().name: fn for fn in EXAMPLES.values()}
-    if name not in makers:
-        raise CertificateError(f"{path} certifies {name!r}, which is not a built-in example; "
-                               "re-check it from Python with your ContactSystem")
-    system = makers[name](**data["system"].get("parameters", {}))
-    load(path, system)  # refuse a mismatched model
-    V = polynomial_from_json(data["V"], system.poly.x)
-    g_O = polynomial_from_json(data["g_O"], system.poly.x) if data.get("g_O") else None
-    from .analysis.shapes import sampling_widths
-    rows = sampled_conditions(system, V, g_O, n=n, widths=sampling_widths(system, g_O))
-    ok = bool(data["verified"]) and all(r.passed for r in rows)
-    return {"file": str(path), "system": name, "kind": data["kind"],
-            "recorded_verified": data["verified"], "verified": ok,
-            "conditions": [r.as_dict() for r in rows], "rho": data.get("rho")}
+def _same(a, b, tol=1e-9) -> bool:
+    diff = (a - b).monomial_to_coefficient_map().values()
+    scale = max([1.0] + [abs(c.Evaluate()) for c in a.monomial_to_coefficient_map().values()])
+    return all(abs(c.Evaluate()) <= tol * scale for c in diff)
+
+
+def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
+               system=None) -> Validation:
+    """Re-validate a certificate file without a solver: conditions re-expanded from the
+    model, identities re-proved from the file's Gram matrices, fresh samples. exact: as in
+    `validate`; the file's V is kept as written (not adjusted), so a V that violates a
+    condition by rounding-level amounts has no exact certificate here."""
+    t0 = time.perf_counter()
+    cert = load(path, system)
+    system = system or cert.system()
+    x = system.poly.x
+    V, g_O, g_I = (cert.polynomial(k, x) for k in ("V", "g_O", "g_I"))
+    if not cert.conditions:
+        raise CertificateError(f"{path} holds no certificate (the analysis did not solve): "
+                               "nothing to re-prove")
+    names = {e["name"] for e in cert.conditions}
+    model = _model_conditions(cert, system, V, g_O, g_I, names)
+    missing = sorted(names - set(model))
+    if missing:
+        raise CertificateError(f"{path} certifies conditions {missing} that the model does not "
+                               f"produce for a {cert['kind']!r} result: a mismatched file")
+    options = cert.compile_options(x)
+    idents, samples = [], []
+    for entry in cert.conditions:
+        pre, _, trivial = presolve(model[entry["name"]], options)
+        if entry.get("trivial"):
+            if not trivial:
+                raise CertificateError(f"{path} calls {entry['name']!r} trivial "
+                                       f"({entry['trivial']}), but the model's condition is "
+                                       "not: a mismatched or edited file")
+            ident = Identity(entry["name"], pre, (), trivial)
+        else:
+            recorded = entry.get("p")
+            if recorded is None or not _same(pre.p, polynomial_from_json(recorded,
+                                                                         pre.indeterminates)):
+                raise CertificateError(
+                    f"{path}: condition {entry['name']!r} re-expanded from the model differs "
+                    "from the one certified (another ε, friction model or compile options?); "
+                    "re-run the analysis and save it again")
+            ident = Identity(entry["name"], pre, cert.blocks(entry, pre))
+        idents.append(ident)
+        samples.append(_sample(ident, {}, _widths(system, pre, g_O, g_I, options), n_samples))
+    return _validate(idents, {}, samples, None, exact, np.inf, "", str(path), t0)

@@ -112,3 +112,8 @@ class Result:
 
     def report(self) -> list[dict]:
         return self.verdict.report() if self.verdict else []
+
+    def save(self, path, validation=None) -> str:
+        """Write this result as a certificate file (`contactsos.certificate.save`)."""
+        from ..certificate import save
+        return save(self, path, validation)

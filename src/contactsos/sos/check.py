@@ -4,16 +4,27 @@
    nearest point that satisfies every coefficient-matching equality (least-norm correction).
 2. Each certificate identity p − Σ σ_k g_k − Σ τ_l h_l − σ₀ ≡ 0 (mod I) is recomputed from the
    polynomials themselves (not from the compiled constraint matrix); its largest coefficient
-   is the *residual*.
+   is the *residual* ε.
 3. Every Gram matrix's smallest eigenvalue is the *margin*.
 
-A condition passes when every multiplier Gram matrix and every problem PSD matrix has
-λ_min ≥ −psd_tol·max(1, ‖Q‖_max) and the residual is ≤ res_tol·max(1, ‖p‖_max).
-It is *strict* (Löfberg, "Pre- and post-processing sum-of-squares programs in practice",
-IEEE TAC 54(5), 2009, §IV) when the multipliers are PSD and λ_min(Q₀) ≥ N₀·residual with every
-residual monomial a product of two basis monomials: then the residual r = mᵀEm with
-‖E‖₂ ≤ N₀‖r‖_∞, so Q₀ + E ⪰ 0 is an exact Gram matrix of p − Σσg − Στh (up to the rounding of
-this float computation). Exact rational certificates are a separate, stronger step."""
+An identity is held as an `Identity` (the presolved condition plus numeric `Block`s), built
+from a compiled record (`identity`) or read back from a certificate file, so both are checked
+by the same `check_identity`.
+
+Tolerance test (`passed`): every multiplier Gram matrix and every problem PSD matrix has
+λ_min ≥ −psd_tol·max(1, ‖Q‖_max) and ε ≤ res_tol·max(1, ‖p‖_max).
+
+Sufficient test (`strict`; Löfberg, "Pre- and post-processing sum-of-squares programs in
+practice", IEEE TAC 54(5), 2009, §IV): with σ₀ = bᵀQ₀b over N₀ basis monomials (all Gram
+blocks that multiply 1, block-diagonally), if every residual monomial is a product b_i b_j
+(in normal form), then r = bᵀEb with |E_ij| ≤ ε, so ‖E‖₂ ≤ ‖E‖_F ≤ N₀ε and
+
+    λ_min(Q_k) ≥ δ_k for every multiplier  and  λ_min(Q₀) ≥ N₀·ε + δ₀
+
+make Q₀ + E ⪰ 0 an exact Gram matrix of p − Σσ_k g_k − Στ_l h_l: p is certified. δ = N·u·‖Q‖_F
+(u the unit round-off) covers the error of the computed eigenvalue (Weyl's inequality and the
+backward stability of `eigvalsh`); ε itself is computed in floating point. `sos.exact` proves
+the identity in rational arithmetic instead."""
 
 from __future__ import annotations
 
@@ -21,27 +32,32 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg import block_diag
 from scipy.sparse.linalg import lsqr
-from pydrake.symbolic import Expression, Polynomial
+from pydrake.symbolic import Polynomial
 
 from ..poly import as_expression
+from .symmetry import equal
 
-__all__ = ["ConditionCheck", "ProgramCheck", "check_solution", "project", "numeric_polynomial",
-           "gram_polynomial"]
+__all__ = ["ConditionCheck", "ProgramCheck", "Block", "Identity", "identity", "identities", "mirrored",
+           "check_identity", "check_record", "check_solution", "project", "numeric_polynomial",
+           "gram_polynomial", "decision_values", "least_norm_correction", "problem_psd_min"]
 
 PSD_TOL = 1e-7
 RES_TOL = 1e-7
+UNIT_ROUNDOFF = np.finfo(float).eps / 2
 
 
 @dataclass(frozen=True)
 class ConditionCheck:
     name: str
     margin: float               # λ_min of σ₀'s Gram matrix (inf when σ₀ is absent)
-    multiplier_min_eig: float   # smallest λ_min over the multipliers' Gram matrices
-    residual: float             # max |coefficient| of the recomputed identity
-    strict: bool
-    passed: bool
+    multiplier_min_eig: float   # smallest λ_min / max(1, ‖Q‖_max) over the multipliers
+    residual: float             # ε = max |coefficient| of the recomputed identity
+    strict: bool                # Löfberg's sufficient test holds
+    passed: bool                # the tolerance test holds
     note: str = ""
+    bound: float = 0.0          # N₀·ε + δ₀: what the margin must cover for `strict`
 
     def as_dict(self) -> dict:
         return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
@@ -57,6 +73,47 @@ class ProgramCheck:
 
     def failed(self) -> list:
         return [c for c in self.conditions if not c.passed]
+
+
+@dataclass(frozen=True, eq=False)
+class Block:
+    """One multiplier of an identity with its numeric value.
+
+    kind "sos": value is the Gram matrix over `basis` (g ≡ 1: a block of σ₀);
+    kind "free": value is the coefficient vector over `basis`;
+    kind "fixed": value is the multiplier polynomial itself (alternation)."""
+    label: str
+    g: Polynomial
+    kind: str
+    basis: tuple = ()
+    value: object = None
+
+    @property
+    def is_sigma0(self) -> bool:
+        return self.kind == "sos" and _is_one(self.g)
+
+    def polynomial(self) -> Polynomial:
+        if self.kind == "sos":
+            return gram_polynomial(self.basis, self.value)
+        if self.kind == "free":
+            return Polynomial({b: as_expression(c) for b, c in zip(self.basis, self.value)})
+        return self.value
+
+
+@dataclass(frozen=True, eq=False)
+class Identity:
+    """p ≡ Σ_blocks multiplier·g (mod I) for one condition; `condition` is presolved and its
+    p, g may still hold the program's shared decision variables (V's coefficients)."""
+    name: str
+    condition: object
+    blocks: tuple = ()
+    trivial: str = ""           # why no certificate is needed ("" otherwise)
+
+
+def _is_one(p: Polynomial) -> bool:
+    items = list(p.monomial_to_coefficient_map().items())
+    return (len(items) == 1 and items[0][0].total_degree() == 0
+            and items[0][1].GetVariables().size() == 0 and items[0][1].Evaluate() == 1.0)
 
 
 def _equality_system(prog):
@@ -76,14 +133,17 @@ def _equality_system(prog):
     return A, np.array(b)
 
 
+def least_norm_correction(A, r: np.ndarray) -> np.ndarray:
+    """The least-norm d with A d ≈ r (sparse A)."""
+    return lsqr(A, r, atol=1e-15, btol=1e-15, iter_lim=20 * A.shape[1])[0]
+
+
 def project(prog, x: np.ndarray) -> np.ndarray:
     """Least-norm correction of x onto {A x = b} of prog's linear equalities."""
     A, b = _equality_system(prog)
     if A.shape[0] == 0:
         return x.copy()
-    r = b - A @ x
-    d = lsqr(A, r, atol=1e-15, btol=1e-15, iter_lim=20 * A.shape[1])[0]
-    return x + d
+    return x + least_norm_correction(A, b - A @ x)
 
 
 def numeric_polynomial(p: Polynomial, env) -> Polynomial:
@@ -103,9 +163,76 @@ def gram_polynomial(basis, Q) -> Polynomial:
     return out
 
 
+def decision_values(solution, do_project=True) -> dict:
+    """{decision-variable id: value} of a solution (projected onto the equalities)."""
+    x = solution.projected() if do_project else solution.x
+    return {v.get_id(): val for v, val in zip(solution.program.prog.decision_variables(), x)}
+
+
+def identity(rec, env) -> Identity:
+    """A compiled CertificateRecord with its multipliers evaluated at env."""
+    if rec.trivial:
+        return Identity(rec.name, rec.condition, (), rec.trivial)
+    value = np.vectorize(lambda v: env[v.get_id()], otypes=[float])
+    blocks = []
+    for m in rec.multipliers + ([rec.sigma0] if rec.sigma0 is not None else []):
+        if m.fixed is not None:
+            blocks.append(Block(m.label, m.g, "fixed", (), numeric_polynomial(m.fixed, env)))
+        else:
+            blocks.append(Block(m.label, m.g, "free" if m.free else "sos", tuple(m.basis),
+                                value(np.asarray(m.gram, dtype=object))))
+    return Identity(rec.name, rec.condition, tuple(blocks))
+
+
+def mirrored(ident: Identity, name: str, target, mirror) -> Identity | None:
+    """ident's certificate carried by the reflection T to `target` (a presolved condition):
+    σ∘T multiplies g∘T, with Gram matrix D Q D (D = diag of the basis monomials' signs under
+    T) and τ's coefficients signed alike. None unless p∘T ≡ target.p and each g∘T is one of
+    target's constraints — so the image is re-proved by `check_identity`, not assumed."""
+    if ident.trivial or not equal(mirror.apply(ident.condition.p), target.p):
+        return None
+    blocks = []
+    for b in ident.blocks:
+        D = np.array([mirror.sign(m) for m in b.basis], dtype=float)
+        if b.is_sigma0:
+            label, g = b.label, b.g
+        else:
+            pool = (zip(target.eq_labels, target.equalities) if b.kind == "free"
+                    else zip(target.labels, target.inequalities))
+            image = mirror.apply(b.g)
+            label, g = next(((lab, h) for lab, h in pool if equal(image, h)), (None, None))
+            if g is None:
+                return None
+        value = (D[:, None] * b.value * D[None, :] if b.kind == "sos" else
+                 D * b.value if b.kind == "free" else mirror.apply(b.value))
+        blocks.append(Block(label, g, b.kind, b.basis, value))
+    return Identity(name, target, tuple(blocks))
+
+
+def identities(solution, do_project=True) -> tuple:
+    """Every record of a solved program as an Identity, and the decision values used. A
+    record left out of the SDP as the mirror image of another gets that certificate carried
+    over (`mirrored`), so it is checked like every other."""
+    env = decision_values(solution, do_project)
+    program = solution.program
+    out = [identity(rec, env) for rec in program.records]
+    mirror = getattr(program, "mirror", None)
+    if mirror is not None:
+        for k, rec in enumerate(program.records):
+            if rec.trivial:
+                out[k] = next((m for m in (mirrored(i, rec.name, rec.condition, mirror)
+                                           for i in out if not i.trivial) if m), out[k])
+    return tuple(out), env
+
+
 def _min_eig(Q) -> float:
     Q = np.asarray(Q, dtype=float)
     return float(np.linalg.eigvalsh((Q + Q.T) / 2)[0]) if Q.size else np.inf
+
+
+def _eig_error(Q) -> float:
+    """Bound on the error of a computed eigenvalue of Q: N·u·‖Q‖_F."""
+    return len(Q) * UNIT_ROUNDOFF * float(np.linalg.norm(Q)) if len(Q) else 0.0
 
 
 def _covered(mono_set, basis, ideal) -> bool:
@@ -114,47 +241,43 @@ def _covered(mono_set, basis, ideal) -> bool:
     return all(str(m) in products for m in mono_set)
 
 
-def check_record(rec, env, psd_tol=PSD_TOL, res_tol=RES_TOL) -> ConditionCheck:
-    """Recompute one certificate identity at the (projected) values in env."""
-    if rec.trivial:
-        return ConditionCheck(rec.name, np.inf, np.inf, 0.0, True, True, rec.trivial)
-    cond = rec.condition
+def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL
+                   ) -> ConditionCheck:
+    """Recompute one identity at the decision values env ({variable id: value})."""
+    if ident.trivial:
+        return ConditionCheck(ident.name, np.inf, np.inf, 0.0, True, True, ident.trivial)
+    env = env or {}
+    cond = ident.condition
     ideal = cond.ideal if cond.ideal else None
     reduce = ideal.reduce if ideal else (lambda p: p)
     p = numeric_polynomial(cond.p, env)
     scale = max([1.0] + [abs(c.Evaluate()) for c in p.monomial_to_coefficient_map().values()])
-    identity = p
-    min_mult = np.inf
-    for m in rec.multipliers:
-        g = numeric_polynomial(m.g, env)
-        if m.fixed is not None:
-            identity = identity - numeric_polynomial(m.fixed, env) * g
-        elif m.free:
-            coeffs = [env[c.get_id()] for c in m.gram]
-            tau = Polynomial({b: as_expression(c) for b, c in zip(m.basis, coeffs)})
-            identity = identity - reduce(tau * g)
-        else:
-            Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(m.gram)
-            min_mult = min(min_mult, _min_eig(Q) / max(1.0, np.max(np.abs(Q))))
-            identity = identity - reduce(gram_polynomial(m.basis, Q) * g)
-    margin = np.inf
-    Q0 = None
-    if rec.sigma0 is not None:
-        Q0 = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(rec.sigma0.gram)
-        margin = _min_eig(Q0)
-        identity = identity - reduce(gram_polynomial(rec.sigma0.basis, Q0))
-    identity = reduce(identity)
-    coeffs = {m: c.Evaluate() for m, c in identity.monomial_to_coefficient_map().items()}
+    residual_poly = p
+    min_mult, mult_strict = np.inf, True
+    sigma0 = [b for b in ident.blocks if b.is_sigma0]
+    for b in ident.blocks:
+        if b.kind == "sos" and not b.is_sigma0:
+            Q = np.asarray(b.value, dtype=float)
+            lam = _min_eig(Q)
+            min_mult = min(min_mult, lam / max(1.0, np.max(np.abs(Q))))
+            mult_strict = mult_strict and lam >= _eig_error(Q)
+        residual_poly = residual_poly - reduce(b.polynomial() * numeric_polynomial(b.g, env))
+    residual_poly = reduce(residual_poly)
+    coeffs = {m: c.Evaluate() for m, c in residual_poly.monomial_to_coefficient_map().items()}
     residual = max([0.0] + [abs(c) for c in coeffs.values()])
-    q0_scale = max(1.0, np.max(np.abs(Q0))) if Q0 is not None else 1.0
+    margin, bound, q0_scale, strict = np.inf, 0.0, 1.0, False
+    if sigma0:
+        Q0 = block_diag(*[np.asarray(b.value, dtype=float) for b in sigma0])
+        basis0 = [m for b in sigma0 for m in b.basis]
+        margin = _min_eig(Q0)
+        q0_scale = max(1.0, np.max(np.abs(Q0)))
+        bound = len(basis0) * residual + _eig_error(Q0)
+        strict = bool(mult_strict and margin >= bound and _covered(
+            [m for m, c in coeffs.items() if c != 0], basis0, ideal))
+    elif mult_strict and residual == 0.0:
+        strict = True
     passed = (min_mult >= -psd_tol and margin >= -psd_tol * q0_scale
               and residual <= res_tol * scale)
-    strict = bool(min_mult >= 0 and rec.sigma0 is not None
-                  and margin >= len(rec.sigma0.basis) * residual
-                  and _covered([m for m, c in coeffs.items() if c != 0], rec.sigma0.basis,
-                               ideal))
-    if rec.sigma0 is None and min_mult >= 0 and residual == 0.0:
-        strict = True
     note = ""
     if not passed:
         parts = []
@@ -165,22 +288,31 @@ def check_record(rec, env, psd_tol=PSD_TOL, res_tol=RES_TOL) -> ConditionCheck:
         if residual > res_tol * scale:
             parts.append(f"identity residual {residual:.3g}")
         note = "; ".join(parts)
-    return ConditionCheck(rec.name, margin, min_mult, residual, strict, passed, note)
+    return ConditionCheck(ident.name, margin, min_mult, residual, strict, passed, note, bound)
+
+
+def check_record(rec, env, psd_tol=PSD_TOL, res_tol=RES_TOL) -> ConditionCheck:
+    """Recompute one compiled certificate identity at the values in env."""
+    return check_identity(identity(rec, env), env, psd_tol, res_tol)
+
+
+def problem_psd_min(program, env) -> float:
+    """Smallest λ_min / max(1, ‖M‖_max) over the problem's own PSD matrices (G_I, G_O)."""
+    psd_min = np.inf
+    for M in program.problem.psd:
+        Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(np.asarray(M, dtype=object))
+        psd_min = min(psd_min, _min_eig(Q) / max(1.0, np.max(np.abs(Q))))
+    return psd_min
 
 
 def check_solution(solution, psd_tol=PSD_TOL, res_tol=RES_TOL, do_project=True
                    ) -> ProgramCheck:
     """Project `solution` onto the equalities and check every certificate."""
     program = solution.program
-    prog = program.prog
     if not solution.has_values:
         return ProgramCheck((), -np.inf, False, False)
-    x = solution.projected() if do_project else solution.x
-    env = {v.get_id(): val for v, val in zip(prog.decision_variables(), x)}
-    checks = tuple(check_record(rec, env, psd_tol, res_tol) for rec in program.records)
-    psd_min = np.inf
-    for M in program.problem.psd:
-        Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(np.asarray(M, dtype=object))
-        psd_min = min(psd_min, _min_eig(Q) / max(1.0, np.max(np.abs(Q))))
+    idents, env = identities(solution, do_project)
+    checks = tuple(check_identity(i, env, psd_tol, res_tol) for i in idents)
+    psd_min = problem_psd_min(program, env)
     passed = all(c.passed for c in checks) and psd_min >= -psd_tol
     return ProgramCheck(checks, psd_min, do_project, passed)

@@ -1,0 +1,102 @@
+"""One-page reports of certificate files: `contactsos report FILE --out DIR`.
+
+The file is re-validated from itself alone (`validate.check_file`: conditions re-expanded from
+the model, identities re-proved from the Gram matrices, fresh samples), then written out as
+slice figures (`plot.save_slice`, Figs. 3 and 5 of the paper: the verified component of
+Ω₁ ∩ A, G_I, G_O) and a Markdown summary with the SDP sizes, timings, ρ and the per-condition
+validation margins."""
+
+from __future__ import annotations
+
+import os
+
+from .certificate import load
+from .validate import N_SAMPLES, check_file
+
+__all__ = ["write_report"]
+
+
+def _slices(system, g_O):
+    """Slice axes: the default position slice when two positions are kept, and a phase
+    slice (first kept position against its velocity)."""
+    from .analysis.shapes import sampling_widths
+    ignored = {y.get_id() for y in system.ignore}
+    kept = [(j, x) for j, x in enumerate(system.q) if x.get_id() not in ignored]
+    out = []
+    if len(kept) >= 2:
+        out.append(("positions", None))
+    j, q = kept[-1]
+    v = system.v[j]
+    reach = sampling_widths(system, g_O).get(v.get_id(), 2.0)
+    lo = system.q0[j] - (0.1 if q.get_id() not in {a.get_id() for a in system.angles} else 1.0)
+    out.append((f"{q.get_name()}_{v.get_name()}",
+                [(q, (lo, system.q0[j] + 1.0)), (v, (-reach, reach))]))
+    return out
+
+
+def _fmt(x, spec=".3g") -> str:
+    return "—" if x is None else format(x, spec)
+
+
+def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
+    """Re-validate the certificate file at `path` and write `<stem>_report.md` and its
+    slice figures into out_dir; returns the written paths."""
+    from .plot import save_slice
+    from .simcheck import certificate_result
+    cert = load(path)
+    system = cert.system()
+    validation = check_file(path, n_samples=n_samples)
+    result = certificate_result(system, cert)
+    os.makedirs(out_dir, exist_ok=True)
+    stem = os.path.splitext(os.path.basename(os.fspath(path)))[0]
+    written = []
+    figures = []
+    for label, axes in _slices(system, result.g_O):
+        fig = os.path.join(out_dir, f"{stem}_slice_{label}.png")
+        save_slice(result, fig, axes=axes)
+        written.append(fig)
+        figures.append(os.path.basename(fig))
+    st = cert.get("stats") or {}
+    blocks = st.get("psd_blocks") or []
+    lines = [f"# {system.name}: {cert['kind']} certificate", "",
+             f"- file: `{os.fspath(path)}` (schema {cert['schema']}, model hash "
+             f"`{system.fingerprint}`), parameters "
+             + ", ".join(f"{k} = {v:.6g}" for k, v in system.parameters.items()),
+             f"- recorded: **{'verified' if cert['verified'] else 'not verified'}** — "
+             f"{cert.get('reason', '')}",
+             f"- re-checked from the file alone: **{'verified' if validation.verified else 'NOT verified'}**"
+             f" — {validation.reason} ({validation.seconds:.1f} s)",
+             f"- ρ = {_fmt(cert.get('rho'), '.6g')}"
+             + (f", bracket [{cert['bracket'][0]:.6g}, {cert['bracket'][1]:.6g}]"
+                if cert.get("bracket") else ""),
+             f"- SDP: {len(blocks)} PSD blocks (largest {st.get('largest_block', '—')}), "
+             f"{st.get('decision_variables', '—')} variables, "
+             f"{st.get('equality_rows', '—')} equality rows; solver {st.get('solver', '—')} "
+             f"({st.get('raw', '—')})",
+             f"- time: build {_fmt(st.get('build_seconds'), '.2f')} s, solve "
+             f"{_fmt(st.get('solve_seconds'), '.2f')} s"
+             + (f", all attempts {st['solve_seconds_total']:.2f} s"
+                if "solve_seconds_total" in st else "")
+             + (f", whole analysis {st['total_seconds']:.1f} s"
+                if "total_seconds" in st else ""),
+             "", "## Validation", "",
+             "Margin: λ_min of σ₀'s Gram matrix; N₀ε+δ: what it must cover for Löfberg's "
+             "sufficient test (IEEE TAC 2009); residual ε: largest coefficient of the "
+             "recomputed identity; samples: admissible points, worst: smallest p there.", "",
+             "| condition | margin | N₀ε+δ | residual | Löfberg | samples | worst | pass |",
+             "|---|---|---|---|---|---|---|---|"]
+    for c in validation.conditions:
+        lines.append(f"| {c.name} | {c.margin:.3g} | {c.bound:.2g} | {c.residual:.2g} | "
+                     f"{'yes' if c.lofberg else 'no'} | {c.samples} | {c.worst_sample:.3g} | "
+                     f"{'yes' if c.passed else '**no**'} |")
+    notes = [f"- {c.name}: {c.note}" for c in validation.conditions if c.note]
+    if notes:
+        lines += ["", "Notes:", ""] + notes
+    lines += ["", "## Slices", ""]
+    lines += [f"![{f}]({f})" for f in figures]
+    lines += ["", "Velocities zero unless on an axis; blue: the verified component of "
+              "Ω₁ ∩ A containing the rest; red: inadmissible; black: ∂G_I; magenta: ∂G_O."]
+    md = os.path.join(out_dir, f"{stem}_report.md")
+    with open(md, "w", encoding="utf-8") as fh:
+        fh.write("\n".join(lines) + "\n")
+    return [md] + written

@@ -1,0 +1,104 @@
+"""Exact rational certificates (Peyrl & Parrilo): LDLᵀ, the bean bag, false certificates."""
+
+import dataclasses
+from fractions import Fraction
+
+import pytest
+from pydrake.symbolic import Polynomial
+
+import contactsos as cs
+from contactsos.examples import bean_bag, rimless_wheel
+from contactsos.sos.check import identities
+from contactsos.sos.exact import exact_certificate, exact_identities, ldl_pivots
+
+
+@pytest.fixture(scope="module")
+def energy():
+    r = cs.verify_global(bean_bag(), "energy")
+    assert r.verified
+    return r
+
+
+def test_ldl_decides_psd_exactly():
+    F = Fraction
+    assert ldl_pivots([[2, 1], [1, 2]]) == [2, F(3, 2)]
+    assert ldl_pivots([[1, 0], [0, 0]]) == [1, 0]                 # PSD, singular
+    assert ldl_pivots([[1, 1], [1, 1]]) == [1, 0]
+    assert ldl_pivots([[1, 2], [2, 1]]) is None                   # indefinite
+    assert ldl_pivots([[0, 1], [1, 5]]) is None                   # zero pivot, nonzero column
+    eps = F(1, 10 ** 30)                                          # below any float resolution
+    assert ldl_pivots([[1, 1], [1, 1 - eps]]) is None
+
+
+def _expand(block):
+    """Σ over the block of value·monomials as {frozenset of (name, power): Fraction}."""
+    out = {}
+    def add(mono, c):
+        key = frozenset((v.get_name(), k) for v, k in mono.get_powers().items())
+        out[key] = out.get(key, 0) + c
+    if block.kind == "free":
+        for m, c in zip(block.basis, block.value):
+            add(m, c)
+    else:
+        for i, a in enumerate(block.basis):
+            for j, b in enumerate(block.basis):
+                add(a * b, block.value[i][j])
+    return out
+
+
+def _times(a: dict, p: Polynomial) -> dict:
+    out = {}
+    for ka, ca in a.items():
+        for m, c in p.monomial_to_coefficient_map().items():
+            powers = dict(ka)
+            for v, k in m.get_powers().items():
+                powers[v.get_name()] = powers.get(v.get_name(), 0) + k
+            key = frozenset(powers.items())
+            out[key] = out.get(key, 0) + ca * Fraction(c.Evaluate())
+    return out
+
+
+def test_bean_bag_energy_is_proved_in_exact_arithmetic(energy):
+    rep = exact_certificate(energy)
+    assert rep.passed and not rep.failed()
+    idents, _ = identities(energy.solution)
+    for ident in idents:
+        rec = rep.record(ident.name)
+        if ident.trivial:
+            continue
+        assert rec.passed and rec.min_pivot > 0 and rec.denominator_bits < 200
+        # independent re-expansion: p − Σ σ·g ≡ 0 with exact coefficients (no angles here)
+        labels = dict(zip(ident.condition.labels, ident.condition.inequalities))
+        total = _times({frozenset(): Fraction(1)}, ident.condition.p)
+        for blk in rec.blocks:
+            assert ldl_pivots(blk.value) is not None
+            g = Polynomial(1.0) if blk.label == "σ₀" else labels[blk.label]
+            for key, c in _times(_expand(blk), g).items():
+                total[key] = total.get(key, 0) - c
+        assert all(c == 0 for c in total.values()), ident.name
+
+
+def test_false_condition_has_no_exact_certificate(energy):
+    """p − 1/20 at the impact is negative at the rest: rounding must fail, and say where."""
+    idents, env = identities(energy.solution)
+    k = next(i for i, ident in enumerate(idents) if ident.name.startswith("impact"))
+    bad = dataclasses.replace(idents[k], condition=dataclasses.replace(
+        idents[k].condition, p=idents[k].condition.p - Polynomial(0.05)))
+    rep = exact_identities(idents[:k] + (bad,) + idents[k + 1:], env)
+    assert not rep.passed
+    assert [r.name for r in rep.failed()] and rep.note
+    assert not rep.record(bad.name).passed and rep.record(bad.name).note
+
+
+def test_exact_needs_values(energy):
+    empty = dataclasses.replace(energy.solution, x=None)
+    with pytest.raises(ValueError, match="needs a solved program"):
+        exact_certificate(empty)
+
+
+@pytest.mark.slow
+def test_quadratic_rimless_wheel_is_proved_exactly():
+    r = cs.verify_region(rimless_wheel(), degree=2)
+    rep = exact_certificate(r)
+    assert rep.passed, rep.note
+    assert rep.shared_change < 1e-3
