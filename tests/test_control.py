@@ -1,0 +1,200 @@
+"""Issue 7: control design by Algorithm 1 (§IV-D, (35)) on the wall pendulum, with a
+closed-loop simulation of the designed controller and the negative cases."""
+
+import json
+
+import numpy as np
+import pytest
+from pydrake.symbolic import Polynomial
+
+import contactsos as cs
+from contactsos.analysis.control import (
+    certify_controller, controller_function, controller_polynomials, input_parities,
+    load_checkpoint,
+)
+from contactsos.examples import balancing_robot, bean_bag, wall_pendulum
+from contactsos.examples.balancing_robot import pd_controller as robot_pd
+from contactsos.examples.wall_pendulum import pd_controller
+from contactsos.poly import evaluate
+from contactsos.simcheck import validate_by_simulation
+from contactsos.simulate import simulate
+from contactsos.sos import Status
+from contactsos.sos.symmetry import Mirror
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    return wall_pendulum()
+
+
+@pytest.fixture(scope="module")
+def designed(pendulum):
+    lines = []
+    result = cs.design_controller(pendulum, initial=pd_controller(pendulum), max_iters=3,
+                                  progress=lines.append)
+    return result, lines
+
+
+def _traces(result):
+    return [h["trace_GI"] for h in result.history
+            if h["step"] in ("initialize", "iteration") and "trace_GI" in h]
+
+
+def test_design_is_verified_by_a_final_program_with_free_multipliers(designed, pendulum):
+    r, lines = designed
+    assert r.verified and r.kind == "control" and r.status is Status.SOLVED, r.reason
+    problem = r.solution.program.problem
+    assert problem.certificates == {} and problem.decision_variables == []
+    assert r.verdict.verified and r.history[-1]["step"] == "final"
+    # the certificate is for the closed loop: (35) names u
+    assert any(c.equation == "(35)" for c in problem.conditions)
+    assert len(r.controller) == 1 and isinstance(r.controller[0], Polynomial)
+    ids = {x.get_id() for x in pendulum.poly.x}
+    assert {v.get_id() for v in r.controller[0].indeterminates()} <= ids
+    assert 1 <= r.controller[0].TotalDegree() <= 3
+
+
+def test_trace_GI_is_monotone_and_the_region_grows(designed):
+    r, lines = designed
+    traces = _traces(r)
+    assert len(traces) == 4 and r.stats["iterations"] == 3
+    assert all(b <= a * (1 + 1e-6) for a, b in zip(traces, traces[1:]))
+    assert traces[-1] < 0.2 * traces[0] and r.stats["trace_GI"] == pytest.approx(traces[-1])
+    assert [ln.split(":")[0] for ln in lines if ln.startswith("iteration") and "step" not in
+            ln.split(":")[0]] == ["iteration 1", "iteration 2", "iteration 3"]
+    assert r.stats["gammas"][0] > 1 and len(r.stats["iteration_seconds"]) == 3
+
+
+def test_controller_changed_and_keeps_the_rest(designed, pendulum):
+    r, _ = designed
+    (u,) = r.controller
+    (pd,) = controller_polynomials(pendulum, pd_controller(pendulum))
+    assert abs(u.EvaluatePartial({x: 0.0 for x in pendulum.poly.x}).ToExpression()
+               .Evaluate()) < 1e-12
+    assert not (u - pd).CoefficientsAlmostEqual(Polynomial(), 1e-3)
+
+
+def test_closed_loop_from_inside_G_I_stays_in_omega(designed, pendulum):
+    r, _ = designed
+    u = controller_function(pendulum, r.controller)
+    report = validate_by_simulation(pendulum, r, n=40, T=3.0, controller=u, workers=1)
+    assert report.passed, report.summary()
+    assert report.converged == 40 and report.worst_V <= 1
+    # far beyond the upright (θ = 0), where the passive pendulum falls away from the wall
+    th, thd = pendulum.q[0], pendulum.v[0]
+    start = {th: -0.5, thd: 0.0}
+    assert r.inner_contains(start)
+    kept = simulate(pendulum, start, None, 3.0, controller=u)
+    passive = simulate(pendulum, start, None, 1.0)
+    X = pendulum.poly.states(kept.q, kept.v)
+    assert evaluate(r.V, pendulum.poly.x, X).max() < 1 and abs(kept.q[-1, 0] - 0.1) < 1e-3
+    assert passive.q[-1, 0] < -1.0
+
+
+def test_certificate_needs_the_designed_controller(designed, pendulum):
+    r, _ = designed
+    again = certify_controller(pendulum, r.controller, r.V, r.g_I, r.g_O)
+    assert again.verified, again.reason
+    for other in (None, [-1 * r.controller[0]]):
+        bad = certify_controller(pendulum, other, r.V, r.g_I, r.g_O)
+        assert not bad.verified and bad.kind == "control"
+    report = validate_by_simulation(pendulum, r, n=20, T=3.0, workers=1,
+                                    controller=lambda q, v: np.zeros(1))
+    assert not report.passed and report.escapes
+
+
+def test_input_removed_is_not_verified(pendulum):
+    p = pendulum
+    no_input = cs.ContactSystem(p.q, p.v, p.H, p.C, p.contacts, B=[[0.0]], u=p.u,
+                                angles=p.angles, equilibrium=p.q0, shapes=p.shapes,
+                                name="wall_pendulum_no_input")
+    r = cs.design_controller(no_input, initial=pd_controller(p), max_iters=2)
+    assert not r.verified and r.V is None and "INITIALIZE" in r.reason
+
+
+def test_destabilising_initial_controller_is_not_verified(pendulum):
+    push = [-1 * e for e in pd_controller(pendulum)]
+    r = cs.design_controller(pendulum, initial=push, max_iters=2)
+    assert not r.verified and "INITIALIZE" in r.reason
+    assert [h["step"] for h in r.history] == ["initialize"] * 4
+
+
+def test_checkpoint_resume_continues_where_it_stopped(tmp_path, pendulum, designed):
+    path = tmp_path / "design.json"
+    pd = pd_controller(pendulum)
+    first = cs.design_controller(pendulum, initial=pd, max_iters=1, checkpoint=path)
+    assert first.verified and json.loads(path.read_text())["iteration"] == 1
+    lines = []
+    second = cs.design_controller(pendulum, initial=pd, max_iters=2, checkpoint=path,
+                                  progress=lines.append)
+    assert second.verified and second.stats["resumed"] and lines[0].startswith("resumed")
+    assert not any(ln.startswith("initialize") for ln in lines)
+    assert [h["step"] for h in second.history].count("initialize") == 1
+    assert second.stats["iterations"] == 2 and json.loads(path.read_text())["iteration"] == 2
+    # the resumed run reproduces the uninterrupted one
+    assert _traces(second) == pytest.approx(_traces(designed[0])[:3], rel=1e-4)
+
+
+def test_checkpoint_of_other_settings_or_model_or_corrupted_is_refused(tmp_path, pendulum):
+    path = tmp_path / "design.json"
+    pd = pd_controller(pendulum)
+    cs.design_controller(pendulum, initial=pd, max_iters=0, checkpoint=path)
+    with pytest.raises(cs.CertificateError, match="other design settings.*u_degree"):
+        cs.design_controller(pendulum, u_degree=2, initial=pd, checkpoint=path)
+    other = wall_pendulum(mu=0.5)
+    with pytest.raises(cs.CertificateError, match="not 'wall_pendulum'|hash"):
+        cs.design_controller(other, initial=pd_controller(other), checkpoint=path)
+    data = json.loads(path.read_text())
+    data["cost"] *= 0.5
+    path.write_text(json.dumps(data))
+    with pytest.raises(cs.CertificateError, match="checksum"):
+        load_checkpoint(path, pendulum, data["settings"])
+    path.write_text(path.read_text()[:100])
+    with pytest.raises(cs.CertificateError, match="corrupted"):
+        cs.design_controller(pendulum, initial=pd, checkpoint=path)
+
+
+def test_interrupt_certifies_the_best_iterate(pendulum):
+    def progress(line):
+        if line.startswith("iteration 2 A-step"):
+            raise KeyboardInterrupt
+
+    r = cs.design_controller(pendulum, initial=pd_controller(pendulum), max_iters=5,
+                             progress=progress)
+    assert r.status is Status.INTERRUPTED and r.verified, r.reason
+    assert r.stats["iterations"] == 1 and r.stats["stopped"] == "interrupted"
+
+
+def test_controller_errors(pendulum):
+    th, thd = pendulum.q[0], pendulum.v[0]
+    with pytest.raises(cs.ModelError, match="at the rest"):
+        cs.design_controller(pendulum, initial=[-thd - 1.0])
+    with pytest.raises(cs.ModelError, match="2 entries"):
+        cs.design_controller(pendulum, initial=[-thd, -thd])
+    with pytest.raises(cs.ModelError, match="raise u_degree"):
+        cs.design_controller(pendulum, u_degree=1, initial=[-thd ** 3])
+    with pytest.raises(cs.ModelError, match="no inputs"):
+        cs.design_controller(bean_bag())
+    with pytest.raises(ValueError, match="eps"):
+        cs.design_controller(pendulum, eps=-1)
+
+
+def test_controller_function_evaluates_the_polynomials(designed, pendulum):
+    r, _ = designed
+    u = controller_function(pendulum, r.controller)
+    rng = np.random.default_rng(0)
+    Q = 0.1 + rng.uniform(-1, 0, (50, 1))
+    Vel = rng.uniform(-3, 3, (50, 1))
+    ref = evaluate(r.controller[0], pendulum.poly.x, pendulum.poly.states(Q, Vel))
+    assert np.allclose([u(q, v)[0] for q, v in zip(Q, Vel)], ref, rtol=1e-12, atol=1e-12)
+
+
+def test_input_parity_under_the_mirror():
+    """The robot's hip torque flips with the reflection (x, θ, β) → −(x, θ, β): the searched
+    controller is odd, as the PD one is; the pendulum has no mirror."""
+    robot = balancing_robot(taylor_order=3)
+    mirror = Mirror.from_signs(robot.poly.mirror)
+    assert input_parities(robot, mirror) == [-1]
+    (pd,) = controller_polynomials(robot, robot_pd(robot))
+    assert (mirror.apply(pd) + pd).CoefficientsAlmostEqual(Polynomial(), 1e-12)
+    assert input_parities(wall_pendulum(), None) is None
