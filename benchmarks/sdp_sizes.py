@@ -17,12 +17,15 @@ from contactsos.sos.symmetry import Mirror
 
 TIME_LIMIT = 600.0
 VARIANTS = {
-    "naive (free ideal multipliers, no elimination, no forced-zero drop, no symmetry)":
-        CompileOptions(eliminate=False, quotient=False, drop_forced=False, symmetry=False),
+    "naive (free ideal multipliers, no elimination, no forced-zero drop, no pruning, no "
+    "symmetry)":
+        CompileOptions(eliminate=False, quotient=False, drop_forced=False, symmetry=False,
+                       newton=False),
     "+ quotient ring s²+c²=1":
-        CompileOptions(eliminate=False, drop_forced=False, symmetry=False),
-    "+ eliminate φ_i = 0": CompileOptions(drop_forced=False, symmetry=False),
-    "+ drop monomials forced zero": CompileOptions(symmetry=False),
+        CompileOptions(eliminate=False, drop_forced=False, symmetry=False, newton=False),
+    "+ eliminate φ_i = 0": CompileOptions(drop_forced=False, symmetry=False, newton=False),
+    "+ drop monomials forced zero": CompileOptions(symmetry=False, newton=False),
+    "+ Newton pruning along gradings": CompileOptions(symmetry=False),
     "+ mirror symmetry (all levers)": CompileOptions(),
 }
 
@@ -44,13 +47,14 @@ def run(label, make_problem, skip_naive=False):
             print(f"| {name} | {len(size.psd_blocks)} | {size.largest_block} | "
                   f"{size.decision_variables} | {size.equality_rows} | {build:.3f} | "
                   f"not run (> {TIME_LIMIT:.0f} s) | — |", flush=True)
-            base = base or TIME_LIMIT
+            base = base or -TIME_LIMIT          # a lower bound: ratios print as "≥"
             continue
         sol = prog.solve("clarabel", {"time_limit": TIME_LIMIT})
         base = base or sol.solve_seconds
+        ratio = abs(base) / max(sol.solve_seconds, 1e-9)
         print(f"| {name} | {len(size.psd_blocks)} | {size.largest_block} | "
               f"{size.decision_variables} | {size.equality_rows} | {build:.3f} | "
-              f"{sol.solve_seconds:.3f} ({base / max(sol.solve_seconds, 1e-9):.1f}×) | "
+              f"{sol.solve_seconds:.3f} ({'≥ ' if base < 0 else ''}{ratio:.1f}×) | "
               f"{sol.status.value} |", flush=True)
 
 

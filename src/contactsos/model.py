@@ -520,7 +520,8 @@ def from_lagrangian(q, v, kinetic, potential, contacts, **kwargs) -> ContactSyst
     T, U = as_expression(kinetic), as_expression(potential)
     dT = Jacobian([T], v)[0]
     H = Jacobian(dT, v)
-    Hv = H @ np.array(v, dtype=object)
-    C = (Jacobian(Hv, q) @ np.array(v, dtype=object) - Jacobian([T], q)[0]
-         + Jacobian([U], q)[0])
+    with np.errstate(invalid="ignore"):   # object arrays of Expressions: no float flags
+        Hv = H @ np.array(v, dtype=object)
+        C = (Jacobian(Hv, q) @ np.array(v, dtype=object) - Jacobian([T], q)[0]
+             + Jacobian([U], q)[0])
     return ContactSystem(q, v, H, C, contacts, energy=T + U, **kwargs)

@@ -89,7 +89,8 @@ def _inner_within(GO, name, n, signs):
     """G_I = G_O + D with D ⪰ 0: then {g_I ≤ 1} ⊆ {g_O ≤ 1}, so Trace G_I measures the
     inner set G_I ∩ A itself (containment is proved on G_O)."""
     D, blocks, variables = _shape_matrix(name, n, signs)
-    return GO + D, blocks, variables
+    with np.errstate(invalid="ignore"):   # object arrays of Expressions: no float flags
+        return GO + D, blocks, variables
 
 
 def _still(mirror, *polys):

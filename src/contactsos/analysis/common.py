@@ -68,6 +68,7 @@ def _in_state(P: Polynomial, pm) -> bool:
 
 
 REGULARIZATIONS = (0.0, 1e-4, 1e-2, 1e-3)
+ITERATE_REGULARIZATIONS = (0.0, 1e-3)     # an alternation's half-step has fallbacks of its own
 
 
 def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | None,
@@ -83,6 +84,8 @@ def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | 
     certificate passes the independent check is good enough to continue from."""
     options = options or CompileOptions()
     attempts = []
+    if iterate:
+        regularizations = ITERATE_REGULARIZATIONS
     for weight in regularizations:
         program = compile_problem(problem, dataclasses.replace(options, regularize=weight))
         solution = program.solve(solver, solver_options)
