@@ -19,6 +19,8 @@ from ..sos.program import Solution
 
 __all__ = ["Verdict", "certify", "numeric_solution_env"]
 
+ITERATE_TOL = 1e-5        # Gram margin / residual accepted for an alternation's iterate
+
 
 @dataclass(frozen=True)
 class Verdict:
@@ -54,13 +56,16 @@ def numeric_solution_env(solution: Solution) -> dict:
 def certify(solution: Solution, n_samples: int = 20_000, half_widths=None,
             seed: int = 0, allow_inaccurate: bool = False) -> Verdict:
     """Apply the three tests above to a solved program. `allow_inaccurate` lets an
-    "inaccurate" solve through to tests 2–3: for the intermediate iterates of an
-    alternation only, never for a reported certificate."""
+    "inaccurate" solve through to tests 2–3, checked to ITERATE_TOL: for the intermediate
+    iterates of an alternation only (the next half-step re-solves every multiplier but the
+    one it holds fixed, and the reported certificate is re-proved from scratch), never for
+    a reported certificate."""
     accepted = (Status.SOLVED, Status.INACCURATE) if allow_inaccurate else (Status.SOLVED,)
+    tol = ITERATE_TOL if allow_inaccurate else None
     if solution.status not in accepted:
         return Verdict(False, f"solver {solution.solver} reported {solution.status.value} "
                        f"({solution.raw_status}): not verified", None, ())
-    check = check_solution(solution)
+    check = check_solution(solution) if tol is None else check_solution(solution, tol, tol)
     env = numeric_solution_env(solution)
     samples = []
     for rec in solution.program.records:
@@ -71,7 +76,7 @@ def certify(solution: Solution, n_samples: int = 20_000, half_widths=None,
             rec.name, _numeric(cond.p, env), [_numeric(g, env) for g in cond.inequalities],
             [_numeric(h, env) for h in cond.equalities], cond.indeterminates,
             cond.ideal.pairs, n=n_samples, half_widths=half_widths, seed=seed,
-            auxiliary=cond.auxiliary))
+            auxiliary=cond.auxiliary, **({} if tol is None else {"tol": tol})))
     bad_sos = check.failed()
     bad_samples = [s for s in samples if not s.passed]
     if bad_sos or bad_samples or not check.passed:
