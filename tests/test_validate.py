@@ -18,7 +18,7 @@ def energy():
 
 def test_bean_bag_validates_condition_by_condition(energy):
     v = validate(energy)
-    assert v.verified, v.reason
+    assert v.verified and v.proved, v.reason
     rows = {r["name"]: r for r in v.report()}
     assert set(rows) == {r["condition"] for r in energy.report()}
     for c in v.conditions:

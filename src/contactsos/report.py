@@ -34,6 +34,11 @@ def _slices(system, g_O):
     return out
 
 
+def _level(validation) -> str:
+    return ("proved" if validation.proved else "verified" if validation.verified
+            else "NOT verified")
+
+
 def _fmt(x, spec=".3g") -> str:
     return "—" if x is None else format(x, spec)
 
@@ -64,8 +69,8 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
              + ", ".join(f"{k} = {v:.6g}" for k, v in system.parameters.items()),
              f"- recorded: **{'verified' if cert['verified'] else 'not verified'}** — "
              f"{cert.get('reason', '')}",
-             f"- re-checked from the file alone: **{'verified' if validation.verified else 'NOT verified'}**"
-             f" — {validation.reason} ({validation.seconds:.1f} s)",
+             f"- re-checked from the file alone: **{_level(validation)}** — "
+             f"{validation.reason} ({validation.seconds:.1f} s)",
              f"- ρ = {_fmt(cert.get('rho'), '.6g')}"
              + (f", bracket [{cert['bracket'][0]:.6g}, {cert['bracket'][1]:.6g}]"
                 if cert.get("bracket") else ""),
@@ -82,13 +87,23 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
              "", "## Validation", "",
              "Margin: λ_min of σ₀'s Gram matrix; N₀ε+δ: what it must cover for Löfberg's "
              "sufficient test (IEEE TAC 2009); residual ε: largest coefficient of the "
-             "recomputed identity; samples: admissible points, worst: smallest p there.", "",
-             "| condition | margin | N₀ε+δ | residual | Löfberg | samples | worst | pass |",
-             "|---|---|---|---|---|---|---|---|"]
+             "recomputed identity; exact: rational certificate (Peyrl & Parrilo 2008); "
+             "samples: admissible points, worst: smallest p there. Passes: tolerance test "
+             "and samples; proved: Löfberg's test or exact.", "",
+             "| condition | margin | N₀ε+δ | residual | Löfberg | exact | samples | worst "
+             "| passes | proved |", "|---|---|---|---|---|---|---|---|---|---|"]
+    yes = lambda b: "—" if b is None else "yes" if b else "**no**"
     for c in validation.conditions:
         lines.append(f"| {c.name} | {c.margin:.3g} | {c.bound:.2g} | {c.residual:.2g} | "
-                     f"{'yes' if c.lofberg else 'no'} | {c.samples} | {c.worst_sample:.3g} | "
-                     f"{'yes' if c.passed else '**no**'} |")
+                     f"{yes(c.lofberg)} | {yes(c.exact)} | {c.samples} | "
+                     f"{c.worst_sample:.3g} | {yes(c.passed)} | {yes(c.proved)} |")
+    if validation.exact is not None:
+        ex = validation.exact
+        lines += ["", f"Exact certificate: {'passed' if ex.passed else 'failed'} in "
+                  f"{ex.seconds:.2f} s ({ex.rows} coefficient equations, {ex.unknowns} "
+                  "unknowns; largest denominator "
+                  f"{max([r.denominator_bits for r in ex.records] + [0])} bits)"
+                  + ("" if ex.passed else f": {ex.note}")]
     notes = [f"- {c.name}: {c.note}" for c in validation.conditions if c.note]
     if notes:
         lines += ["", "Notes:", ""] + notes

@@ -23,10 +23,12 @@ For every condition of Theorem 4 (and (33)'s boundary and inner conditions):
    it fixes, so the samples lie on the boundary of A. A set with no admissible sample by
    rejection (an equality such as g_O = 1 that is not eliminated) is reported not sampled.
 
-A condition passes when the tolerance test of step 1 passes, its identity is proved, and no
-sample is negative; the result is verified when the solver reported success and every
-condition passes. `check_file` does the same from a certificate file alone: the conditions are
-re-expanded from the model the file names, with the file's V, g_O, g_I and Gram matrices."""
+A condition *passes* when the tolerance test of step 1 passes and no sample is negative (the
+standard of the analyses' `verified`); it is *proved* when, in addition, its identity is
+proved by Löfberg's test or exactly. The result is verified when the solver reported success
+and every condition passes, and proved when every condition is. `check_file` does the same
+from a certificate file alone: the conditions are re-expanded from the model the file names,
+with the file's V, g_O, g_I and Gram matrices."""
 
 from __future__ import annotations
 
@@ -49,13 +51,14 @@ from .sos.program import presolve
 __all__ = ["ConditionValidation", "Validation", "validate", "check_file"]
 
 N_SAMPLES = 100_000
-BATCHES = 60                 # at most BATCHES·n candidate points per condition
+BATCHES = 120                # at most BATCHES·n candidate points per condition
 
 
 @dataclass(frozen=True)
 class ConditionValidation:
-    """One condition's report. `exact` is None when no exact certificate was attempted;
-    `sampled` is None when the set had no admissible sample."""
+    """One condition's report. `passed`: tolerance test and samples; `proved`: its identity
+    also proved (Löfberg's test or exactly). `exact` is None when no exact certificate was
+    attempted; `sampled` is None when the set had no admissible sample."""
     name: str
     margin: float
     bound: float               # N₀·ε + δ₀, what the margin must cover (Löfberg)
@@ -80,7 +83,8 @@ class ConditionValidation:
 
 @dataclass(frozen=True)
 class Validation:
-    verified: bool
+    verified: bool             # solver success, tolerance tests and samples
+    proved: bool               # and every identity proved (Löfberg's test or exact)
     reason: str
     conditions: tuple          # tuple[ConditionValidation]
     exact: ExactReport | None
@@ -94,23 +98,28 @@ class Validation:
         return [c.as_dict() for c in self.conditions]
 
     def as_dict(self) -> dict:
-        return {"verified": self.verified, "reason": self.reason, "seconds": self.seconds,
+        return {"verified": self.verified, "proved": self.proved, "reason": self.reason,
+                "seconds": self.seconds,
                 "source": self.source, "conditions": self.report(),
                 "exact": self.exact.as_dict() if self.exact is not None else None}
 
     def summary(self) -> str:
         """A table for the terminal."""
-        lines = [f"{self.source}: {'VERIFIED' if self.verified else 'NOT VERIFIED'} — "
-                 f"{self.reason} ({self.seconds:.2f} s)",
+        level = ("VERIFIED AND PROVED" if self.proved else "VERIFIED, NOT PROVED"
+                 if self.verified else "NOT VERIFIED")
+        lines = [f"{self.source}: {level} — {self.reason} ({self.seconds:.2f} s)",
                  f"  {'condition':34s} {'margin':>10s} {'N₀ε+δ':>9s} {'residual':>9s} "
                  f"{'Löfberg':>7s} {'exact':>5s} {'samples':>8s} {'worst':>10s}"]
         for c in self.conditions:
             exact = "—" if c.exact is None else ("yes" if c.exact else "NO")
             lines.append(
-                f"  [{'ok ' if c.passed else 'FAIL'}] {c.name[:28]:28s} {c.margin:10.3g} "
+                f"  [{'ok ' if c.passed else 'FAIL'}{'*' if c.passed and not c.proved else ' '}] "
+                f"{c.name[:27]:27s} {c.margin:10.3g} "
                 f"{c.bound:9.2g} {c.residual:9.2g} {'yes' if c.lofberg else 'no':>7s} "
                 f"{exact:>5s} {c.samples:8d} {c.worst_sample:10.3g}"
                 + (f"  {c.note}" if c.note else ""))
+        if self.verified and not self.proved:
+            lines.append("  * passes the tolerance test and the samples; identity not proved")
         if self.exact is not None:
             lines.append(f"  exact certificate: {'passed' if self.exact.passed else 'FAILED'} "
                          f"in {self.exact.seconds:.2f} s ({self.exact.rows} rows, "
@@ -160,22 +169,28 @@ def _validate(idents, env, samples, problem=None, exact=None, psd_min=np.inf, st
             elif s.samples < N_SAMPLES and s.samples:
                 notes.append(f"only {s.samples} admissible samples")
         if not (c.strict or ex):
-            notes.append("identity not proved: margin below N₀ε + δ"
-                         + ("" if ex is None else f"; exact: {report.record(ident.name).note}"))
-        passed = c.passed and (c.strict or bool(ex)) and sampled is not False
+            notes.append("identity not proved: " + (
+                "margin below N₀ε + δ" if c.margin < c.bound else "Löfberg's test fails")
+                + ("" if ex is None else f"; exact: {report.record(ident.name).note}"))
         rows.append(ConditionValidation(
             ident.name, c.margin, c.bound, c.residual, c.multiplier_min_eig, c.strict, ex,
-            s.samples if s else 0, s.worst if s else float("nan"), sampled, passed,
-            "; ".join(notes)))
-    bad = [r for r in rows if not r.passed]
-    parts = [f"{r.name}: {r.note}" for r in bad]
+            s.samples if s else 0, s.worst if s else float("nan"), sampled,
+            c.passed and sampled is not False, "; ".join(notes)))
+    parts = [f"{r.name}: {r.note}" for r in rows if not r.passed]
     if psd_min < 0:
         parts.append(f"a problem PSD matrix has λ_min = {psd_min:.3g}")
     if status_note:
         parts.insert(0, status_note)
+    unproved = [r.name for r in rows if r.passed and not r.proved]
     ok = not parts
-    reason = "every condition proved and sampled" if ok else "not verified: " + "; ".join(parts)
-    return Validation(ok, reason, tuple(rows), report,
+    if not ok:
+        reason = "not verified: " + "; ".join(parts)
+    elif unproved:
+        reason = (f"every condition within tolerance and sampled; {len(unproved)} of "
+                  f"{len(rows)} not proved ({', '.join(unproved)})")
+    else:
+        reason = "every condition proved and sampled"
+    return Validation(ok, ok and not unproved, reason, tuple(rows), report,
                       time.perf_counter() - (t0 or time.perf_counter()), source)
 
 
@@ -185,8 +200,8 @@ def validate(result, n_samples: int = N_SAMPLES, exact: bool | None = None) -> V
     t0 = time.perf_counter()
     solution = result.solution
     if solution is None or not solution.has_values:
-        return Validation(False, f"not verified: no solved certificate ({result.reason})", (),
-                          None, time.perf_counter() - t0)
+        return Validation(False, False, f"not verified: no solved certificate ({result.reason})",
+                          (), None, time.perf_counter() - t0)
     status_note = ("" if solution.status is Status.SOLVED else
                    f"solver {solution.solver} reported {solution.status.value}")
     idents, env = identities(solution)

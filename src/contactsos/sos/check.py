@@ -23,8 +23,11 @@ blocks that multiply 1, block-diagonally), if every residual monomial is a produ
 
 make Q₀ + E ⪰ 0 an exact Gram matrix of p − Σσ_k g_k − Στ_l h_l: p is certified. δ = N·u·‖Q‖_F
 (u the unit round-off) covers the error of the computed eigenvalue (Weyl's inequality and the
-backward stability of `eigvalsh`); ε itself is computed in floating point. `sos.exact` proves
-the identity in rational arithmetic instead."""
+backward stability of `eigvalsh`). The test is a floating-point one: ε is computed in floats,
+and residual coefficients at the rounding level of the expansion (≤ 8·u·Σ|terms|) count in ε
+but not in the coverage condition (a monomial σ₀ cannot produce, e.g. a linear one when the
+rest forces σ₀(0) = 0, carries only rounding noise). `sos.exact` proves the identity in
+rational arithmetic instead."""
 
 from __future__ import annotations
 
@@ -39,13 +42,14 @@ from pydrake.symbolic import Polynomial
 from ..poly import as_expression
 from .symmetry import equal
 
-__all__ = ["ConditionCheck", "ProgramCheck", "Block", "Identity", "identity", "identities", "mirrored",
-           "check_identity", "check_record", "check_solution", "project", "numeric_polynomial",
+__all__ = ["ConditionCheck", "ProgramCheck", "Block", "Identity", "identity", "identities",
+           "mirrored", "check_identity", "check_record", "check_solution", "project", "numeric_polynomial",
            "gram_polynomial", "decision_values", "least_norm_correction", "problem_psd_min"]
 
 PSD_TOL = 1e-7
 RES_TOL = 1e-7
 UNIT_ROUNDOFF = np.finfo(float).eps / 2
+ROUNDING = 8                 # residual coefficients ≤ ROUNDING·u·Σ|terms| are rounding noise
 
 
 @dataclass(frozen=True)
@@ -235,6 +239,10 @@ def _eig_error(Q) -> float:
     return len(Q) * UNIT_ROUNDOFF * float(np.linalg.norm(Q)) if len(Q) else 0.0
 
 
+def _l1(p: Polynomial) -> float:
+    return sum(abs(c.Evaluate()) for c in p.monomial_to_coefficient_map().values())
+
+
 def _covered(mono_set, basis, ideal) -> bool:
     products = {str(a * b) for a in basis for b in basis
                 if not ideal or ideal.is_standard(a * b)}
@@ -253,6 +261,7 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL
     p = numeric_polynomial(cond.p, env)
     scale = max([1.0] + [abs(c.Evaluate()) for c in p.monomial_to_coefficient_map().values()])
     residual_poly = p
+    magnitude = _l1(p)               # Σ |terms| of the expansion, for its rounding level
     min_mult, mult_strict = np.inf, True
     sigma0 = [b for b in ident.blocks if b.is_sigma0]
     for b in ident.blocks:
@@ -261,7 +270,10 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL
             lam = _min_eig(Q)
             min_mult = min(min_mult, lam / max(1.0, np.max(np.abs(Q))))
             mult_strict = mult_strict and lam >= _eig_error(Q)
-        residual_poly = residual_poly - reduce(b.polynomial() * numeric_polynomial(b.g, env))
+        g = numeric_polynomial(b.g, env)
+        term = b.polynomial()
+        magnitude += _l1(term) * _l1(g)
+        residual_poly = residual_poly - reduce(term * g)
     residual_poly = reduce(residual_poly)
     coeffs = {m: c.Evaluate() for m, c in residual_poly.monomial_to_coefficient_map().items()}
     residual = max([0.0] + [abs(c) for c in coeffs.values()])
@@ -272,8 +284,9 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL
         margin = _min_eig(Q0)
         q0_scale = max(1.0, np.max(np.abs(Q0)))
         bound = len(basis0) * residual + _eig_error(Q0)
+        noise = ROUNDING * UNIT_ROUNDOFF * magnitude
         strict = bool(mult_strict and margin >= bound and _covered(
-            [m for m, c in coeffs.items() if c != 0], basis0, ideal))
+            [m for m, c in coeffs.items() if abs(c) > noise], basis0, ideal))
     elif mult_strict and residual == 0.0:
         strict = True
     passed = (min_mult >= -psd_tol and margin >= -psd_tol * q0_scale

@@ -31,8 +31,10 @@ face makes the exact system inconsistent. A wrong face is reported the same way.
 
 Projection. The rounded point is projected onto the affine space in two steps: the
 least-norm (orthogonal, as in Peyrl & Parrilo) correction computed in floating point and
-rounded, then an exact correction of the remaining residual (~1e-15) on pivot unknowns of
-a sparse exact elimination (Markowitz order; τ and Gram entries before V's coefficients)."""
+rounded to the 2^-BITS grid, then an exact correction of the remaining residual: a Gram entry
+that occurs in one coefficient equation only (σ₀'s entries b_i b_j of a standard monomial)
+takes its equation's residual by Peyrl & Parrilo's closed form, the other equations are
+solved by sparse exact elimination (Markowitz order; τ and Gram entries before V)."""
 
 from __future__ import annotations
 
@@ -47,7 +49,8 @@ from pydrake.symbolic import DecomposeAffineExpression
 from ..poly import CircleIdeal, as_expression
 from .check import identities, least_norm_correction
 
-__all__ = ["ExactBlock", "ExactRecord", "ExactReport", "exact_certificate", "exact_identities", "ldl_pivots"]
+__all__ = ["ExactBlock", "ExactRecord", "ExactReport", "exact_certificate", "exact_identities",
+           "ldl_pivots"]
 
 DIAG_TOL = 1e-7      # a Gram diagonal ≤ DIAG_TOL·max(1, max diag) is on the face's kernel
 BITS = 48            # rounding grid 2^-BITS for the free unknowns
@@ -453,6 +456,12 @@ def _correct(rows: list, rhs: list, built) -> dict:
     return d
 
 
+def _final(c, n_shared: int):
+    """Final index of a column: shared ones first, then the others (negative while built);
+    None (the constant key) stays None."""
+    return c if c is None or c >= 0 else n_shared - c - 1
+
+
 @dataclass
 class _Built:
     """The joint exact system for one choice of faces."""
@@ -467,7 +476,7 @@ class _Built:
     seconds: dict             # identity index → seconds to build its rows
 
     def col(self, c: int) -> int:
-        return c if c >= 0 else self.n_shared + (-c - 1)
+        return _final(c, self.n_shared)
 
     def matrix(self):
         ijv = [(i, c, float(v)) for i, row in enumerate(self.rows) for c, v in row.items()
@@ -498,9 +507,9 @@ def _build(idents, env, problem, faces=None) -> _Built:
         _identity_rows(system, k, ident, rings[k], shared, faces or {})
         seconds[k] = time.perf_counter() - t
     n_sh = len(shared.col)
-    fix = lambda c: c if c is None or c >= 0 else n_sh + (-c - 1)
     keys = list(system.rows) + [None] * len(eq_rows)
-    rows = [{fix(c): v for c, v in lin.items()} for lin in list(system.rows.values()) + eq_rows]
+    rows = [{_final(c, n_sh): v for c, v in lin.items()}
+            for lin in list(system.rows.values()) + eq_rows]
     start = np.array([env[shared.vars[c].get_id()] for c in range(n_sh)] + system.start)
     return _Built(tuple(idents), shared, system, rings, keys, rows, n_sh, start, seconds)
 
@@ -618,7 +627,7 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
     Round 1 rounds the given certificate on faces read from it. When that fails, the program
     is re-solved on those faces for the largest common margin t (`_recentre`): t > MARGIN
     gives a strictly feasible point, which is rounded (last round); t ≥ −INFEASIBLE: some
-    faces are still too large, and every block loses its directions forced to 0 (`_shrunk`)
+    faces are still too large, and every block drops the monomials forced to 0 (`_shrunk`)
     at the re-centred point (iterated facial reduction); t < −INFEASIBLE: no certificate on
     these faces near the numeric one."""
     t0 = time.perf_counter()
@@ -654,9 +663,10 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
             built = _build(idents, env, problem, faces)
             u, note = _attempt(built, built.start, bits, numeric_env)
         records, passed, why = _outcome(built, u, note, problem)
+        repeated = notes[-1].endswith(why)
         notes.append(f"round {rnd} (re-centred, margin {t:.3g}): " +
                      ("passed" if passed else why))
-        if t > MARGIN:
+        if t > MARGIN or (repeated and not passed):
             break
     n_sh = built.n_shared
     shared_vals = tuple((built.shared.vars[c].get_name(), u[c]) for c in range(n_sh)) if u \
