@@ -23,7 +23,8 @@ test-slow: install
 	$(BIN)/python -m pytest -q -m slow
 
 bench: install
-	$(BIN)/python benchmarks/sdp_sizes.py
+	$(BIN)/python benchmarks/sdp_sizes.py --quartic
+	$(BIN)/python benchmarks/simulate_bench.py
 
 clean:
 	rm -rf out .pytest_cache
