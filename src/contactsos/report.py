@@ -18,19 +18,18 @@ __all__ = ["write_report"]
 
 def _slices(system, g_O):
     """Slice axes: the default position slice when two positions are kept, and a phase
-    slice (first kept position against its velocity)."""
+    slice (a kept translation, else angle, against its velocity; the rest elsewhere)."""
     from .analysis.shapes import sampling_widths
     ignored = {y.get_id() for y in system.ignore}
+    angles = {a.get_id() for a in system.angles}
     kept = [(j, x) for j, x in enumerate(system.q) if x.get_id() not in ignored]
-    out = []
-    if len(kept) >= 2:
-        out.append(("positions", None))
-    j, q = kept[-1]
+    out = [("positions", None)] if len(kept) >= 2 else []
+    j, q = min(kept, key=lambda item: item[1].get_id() in angles)
     v = system.v[j]
     reach = sampling_widths(system, g_O).get(v.get_id(), 2.0)
-    lo = system.q0[j] - (0.1 if q.get_id() not in {a.get_id() for a in system.angles} else 1.0)
+    lo, hi = (-1.0, 1.0) if q.get_id() in angles else (-0.1, 0.3)
     out.append((f"{q.get_name()}_{v.get_name()}",
-                [(q, (lo, system.q0[j] + 1.0)), (v, (-reach, reach))]))
+                [(q, (system.q0[j] + lo, system.q0[j] + hi)), (v, (-reach, reach))]))
     return out
 
 

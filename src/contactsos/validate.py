@@ -149,8 +149,12 @@ def _sample(ident: Identity, env, widths, n) -> SampleCheck | None:
                             cond.ideal.pairs, n=n, half_widths=widths, batches=BATCHES)
 
 
-def _validate(idents, env, samples, problem=None, exact=None, psd_min=np.inf, status_note="",
-              source="result", t0=None) -> Validation:
+def _exact_note(report: ExactReport, name: str) -> str:
+    return report.record(name).note or "no exact certificate"
+
+
+def _validate(idents, env, samples, n_samples, problem=None, exact=None, psd_min=np.inf,
+              status_note="", source="result", t0=None) -> Validation:
     """Combine the identity checks, the samples and (when asked or needed) the exact
     certificate into one Validation."""
     checks = [check_identity(i, env) for i in idents]
@@ -166,12 +170,12 @@ def _validate(idents, env, samples, problem=None, exact=None, psd_min=np.inf, st
         if s is not None:
             if s.note:
                 notes.append(s.note)
-            elif s.samples < N_SAMPLES and s.samples:
+            elif s.samples < n_samples and s.samples:
                 notes.append(f"only {s.samples} admissible samples")
         if not (c.strict or ex):
             notes.append("identity not proved: " + (
                 "margin below N₀ε + δ" if c.margin < c.bound else "Löfberg's test fails")
-                + ("" if ex is None else f"; exact: {report.record(ident.name).note}"))
+                + ("" if ex is None else "; exact: " + _exact_note(report, ident.name)))
         rows.append(ConditionValidation(
             ident.name, c.margin, c.bound, c.residual, c.multiplier_min_eig, c.strict, ex,
             s.samples if s else 0, s.worst if s else float("nan"), sampled,
@@ -208,30 +212,28 @@ def validate(result, n_samples: int = N_SAMPLES, exact: bool | None = None) -> V
     program = solution.program
     samples = [_sample(i, env, _widths(result.system, i.condition, result.g_O, result.g_I,
                                        program.options), n_samples) for i in idents]
-    return _validate(idents, env, samples, program.problem, exact,
+    return _validate(idents, env, samples, n_samples, program.problem, exact,
                      problem_psd_min(program, env), status_note, "result", t0)
 
 
 def _model_conditions(cert, system, V, g_O, g_I, names) -> dict:
     """The conditions the file names, re-expanded from the model (by name)."""
-    positivity = "global" if cert["kind"] == "global" else "local"
+    positivity = {"global": "global", "safety": None}.get(cert["kind"], "local")
     eps = float((cert.get("stats") or {}).get("eps", 1e-3))
     controller = ([polynomial_from_json(u, system.poly.x) for u in cert["controller"]]
                   if cert.get("controller") else None)
     out = {}
-    for friction in FRICTION_MODES:
-        conds = lyapunov_conditions(system, V, region=g_O, controller=controller, eps=eps,
-                                    positivity=positivity, friction=friction)
-        for c in conds:
-            out.setdefault(c.name, c)
-        if names <= set(out) | {"V ≥ 1 on ∂G_O", "V ≤ 1 on G_I", "g_I ≥ 1 outside Ω₁"}:
-            break
-    if g_O is not None:
-        c = boundary_condition(system, V, g_O)
+    shaped = ([boundary_condition(system, V, g_O)] if g_O is not None else []) + (
+        [inner_condition(system, V, g_I), inner_containment_condition(system, V, g_I, g_O)]
+        if g_I is not None else [])
+    for c in shaped:
         out[c.name] = c
-    if g_I is not None:
-        for c in (inner_condition(system, V, g_I), inner_containment_condition(system, V, g_I)):
-            out[c.name] = c
+    for friction in FRICTION_MODES:       # the names tell the friction model apart
+        for c in lyapunov_conditions(system, V, region=g_O, controller=controller, eps=eps,
+                                     positivity=positivity, friction=friction):
+            out.setdefault(c.name, c)
+        if names <= set(out):
+            break
     return out
 
 
@@ -259,8 +261,11 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
     model = _model_conditions(cert, system, V, g_O, g_I, names)
     missing = sorted(names - set(model))
     if missing:
+        why = ("its unsafe sets are not recorded in the file; validate the Result from Python"
+               if any(m.startswith("V ≥ 1 on unsafe set") for m in missing) else
+               "a mismatched file")
         raise CertificateError(f"{path} certifies conditions {missing} that the model does not "
-                               f"produce for a {cert['kind']!r} result: a mismatched file")
+                               f"produce for a {cert['kind']!r} result: {why}")
     options = cert.compile_options(x)
     idents, samples = [], []
     for entry in cert.conditions:
@@ -282,4 +287,4 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
             ident = Identity(entry["name"], pre, cert.blocks(entry, pre))
         idents.append(ident)
         samples.append(_sample(ident, {}, _widths(system, pre, g_O, g_I, options), n_samples))
-    return _validate(idents, {}, samples, None, exact, np.inf, "", str(path), t0)
+    return _validate(idents, {}, samples, n_samples, None, exact, np.inf, "", str(path), t0)

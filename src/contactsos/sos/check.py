@@ -43,8 +43,9 @@ from ..poly import as_expression
 from .symmetry import equal
 
 __all__ = ["ConditionCheck", "ProgramCheck", "Block", "Identity", "identity", "identities",
-           "mirrored", "check_identity", "check_record", "check_solution", "project", "numeric_polynomial",
-           "gram_polynomial", "decision_values", "least_norm_correction", "problem_psd_min"]
+           "mirrored", "check_identity", "check_record", "check_solution", "project",
+           "numeric_polynomial", "gram_polynomial", "decision_values", "least_norm_correction",
+           "problem_psd_min"]
 
 PSD_TOL = 1e-7
 RES_TOL = 1e-7

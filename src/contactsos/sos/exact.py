@@ -633,6 +633,14 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
     t0 = time.perf_counter()
     numeric_env = env
     built = _build(idents, env, problem)
+    if built.n_shared == 0 and sum(not i.trivial for i in idents) > 1:
+        # nothing shared (V fixed): the identities are independent, one failure stays local
+        parts = [exact_identities((i,), env, problem, bits, solver, rounds) for i in idents]
+        return ExactReport(tuple(r for part in parts for r in part.records),
+                           all(part.passed for part in parts), time.perf_counter() - t0,
+                           sum(part.rows for part in parts), sum(part.unknowns for part in parts),
+                           note="; ".join(f"{part.records[0].name}: {part.note}"
+                                          for part in parts if part.note))
     u, note = _attempt(built, built.start, bits, numeric_env)
     records, passed, why = _outcome(built, u, note, problem)
     notes = [] if passed else [f"round 1: {why}"]
