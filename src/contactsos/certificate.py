@@ -171,7 +171,7 @@ class Certificate(dict):
             raise CertificateError(f"the certificate is for {name!r}, which is not a built-in "
                                    "example; load it with load(path, system) from Python")
         system = makers[name](**self["system"].get("parameters", {}))
-        _check_model(self, system, getattr(self, "path", "the certificate"))
+        check_model(self, system, getattr(self, "path", "the certificate"))
         return system
 
     def polynomial(self, key: str, variables) -> Polynomial | None:
@@ -225,7 +225,7 @@ class Certificate(dict):
         return tuple(out)
 
 
-def _check_model(data: dict, system, path):
+def check_model(data: dict, system, path):
     if data["system"].get("fingerprint") != system.fingerprint:
         raise CertificateError(
             f"{path} certifies model {data['system'].get('name')!r} (hash "
@@ -259,7 +259,7 @@ def load(path, system=None) -> Certificate:
         raise CertificateError(f"{path} does not match its checksum: the file was corrupted "
                                "or edited after it was written. Re-run the analysis.")
     if system is not None:
-        _check_model(data, system, path)
+        check_model(data, system, path)
     cert = Certificate(data)
     cert.path = os.fspath(path)
     return cert

@@ -185,9 +185,9 @@ def cmd_simulate(args):
 
 def cmd_validate_sim(args):
     from .certificate import load
-    from .simcheck import certificate_system, validate_by_simulation
+    from .simcheck import validate_by_simulation
     data = load(args.file)
-    system = certificate_system(data)
+    system = data.system()
     report = validate_by_simulation(
         system, data, n=args.n, T=args.T, seed=args.seed, workers=args.workers, dt=args.dt,
         tol=args.tol, level=args.level,

@@ -27,7 +27,7 @@ import numpy as np
 from pydrake.symbolic import Expression, Variable
 
 from .analysis.result import Result
-from .certificate import polynomial_from_json
+from .certificate import check_model, polynomial_from_json
 from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
 from .plot import coordinate_index, slice_states
@@ -38,7 +38,7 @@ from .sos import Status
 __all__ = ["CONVERGED", "NOT_CONVERGED", "FAILED", "INADMISSIBLE", "NOT_RUN", "LABELS",
            "EmpiricalRegion", "Escape", "SimulationReport",
            "empirical_region", "overlay_region", "plot_trajectory",
-           "validate_by_simulation", "certificate_system", "certificate_result"]
+           "validate_by_simulation", "certificate_result"]
 
 CONVERGED, NOT_CONVERGED, FAILED, INADMISSIBLE, NOT_RUN = 1, 0, -1, -2, -3
 LABELS = {CONVERGED: "converged", NOT_CONVERGED: "not converged", FAILED: "step failed",
@@ -296,25 +296,9 @@ class SimulationReport:
         return out
 
 
-def certificate_system(data: dict) -> ContactSystem:
-    """The built-in example a certificate file's dict names, with its recorded parameters
-    (CertificateError for another system or model)."""
-    from .examples import EXAMPLES
-    name = data["system"]["name"]
-    makers = {fn().name: fn for fn in EXAMPLES.values()}
-    if name not in makers:
-        raise CertificateError(f"the certificate is for {name!r}, not a built-in example; "
-                               "pass its ContactSystem from Python")
-    system = makers[name](**data["system"].get("parameters", {}))
-    _check_fingerprint(system, data["system"].get("fingerprint"), name)
-    return system
-
-
 def _check_fingerprint(system, fingerprint, name):
-    if fingerprint != system.fingerprint:
-        raise CertificateError(f"the certificate is for model {name!r} (hash {fingerprint}), "
-                               f"not {system.name!r} (hash {system.fingerprint}): parameters "
-                               "or dynamics differ.")
+    check_model({"system": {"fingerprint": fingerprint, "name": name}}, system,
+                 "the certificate")
 
 
 def certificate_result(system: ContactSystem, certificate) -> Result:
