@@ -84,7 +84,8 @@ def wheel_alternation():
 def test_alternation_cost_history_is_monotone_and_improves(wheel_alternation):
     r = wheel_alternation
     assert r.verified, r.reason
-    steps = [h for h in r.history if h["step"] != "final" and "trace_GI" in h]
+    steps = [h for h in r.history if not h["step"].startswith("final") and "trace_GI" in h
+             and h.get("accepted", True)]
     traces = [h["trace_GI"] for h in steps]
     assert steps[0]["step"] == "initialize" and len(steps) >= 3
     assert all(b <= a * (1 + 1e-6) for a, b in zip(traces, traces[1:]))

@@ -50,6 +50,7 @@ BOUNDARY = "g_O = 1"
 OMEGA = "V ≥ 1"
 CONTAINMENT = "g_I ≥ 1 outside Ω₁"
 TARGETS = (0.8, 0.95)      # sufficient-decrease fallbacks of a half-step (see `improve`)
+FINAL_TRIES = 3            # accepted iterates tried, best first, for the final certificate
 
 
 def _shape_matrix(name, n, mirror_signs):
@@ -191,6 +192,7 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
             "cost": float(_weighted_trace(G_I0, weights)), "sol": init, "verdict": verdict,
             "step": "initialize", "initial_cost": float(_weighted_trace(G_I0, weights))}
     history[-1]["trace_GI"] = best["cost"]
+    trail = [dict(best)]             # every accepted iterate, for the final certificate
     last_v_sol, status, stop = None, Status.UNKNOWN, ""
     iteration_start_cost = best["cost"]
     try:
@@ -216,6 +218,7 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
                 break
             best.update(G_I=_value(GI, sol), G_O=_value(GO, sol) if GO_vars else GO,
                         cost=entry["trace_GI"], sol=sol, verdict=verdict, step=f"G {it}")
+            trail.append(dict(best))
             sigma_omega = multiplier_polynomials(sol, CONTAINMENT)[OMEGA]
 
             # V-step: G_O and σ_Ω fixed
@@ -232,6 +235,7 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
                 break
             best.update(V=numeric(sol, V), G_I=_value(GI, sol), cost=entry["trace_GI"],
                         sol=sol, verdict=verdict, step=f"V {it}")
+            trail.append(dict(best))
             last_v_sol = sol
             gain = (iteration_start_cost - best["cost"]) / max(abs(iteration_start_cost), 1e-12)
             iteration_start_cost = best["cost"]
@@ -244,7 +248,7 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
         status, stop = Status.INTERRUPTED, "interrupted"
         say("interrupted: certifying the best iterate so far")
     say(f"alternation stopped: {stop}")
-    return _final(system, best, history, stop, status, eps, friction, options, widths,
+    return _final(system, trail, best, history, stop, status, eps, friction, options, widths,
                   mirror, solver, solver_options, n_samples, weights, t_start, say)
 
 
@@ -265,28 +269,35 @@ def _accept(verdict, sol, GI, weights, best, entry, say, it, step) -> bool:
     return entry["accepted"]
 
 
-def _final(system, best, history, stop, status, eps, friction, options, widths, mirror,
+def _final(system, trail, best, history, stop, status, eps, friction, options, widths, mirror,
            solver, solver_options, n_samples, weights, t_start, say) -> Result:
-    """Certify the best (V, G_I, G_O) with every multiplier free."""
+    """Certify the best (V, G_I, G_O) with every multiplier free; when that program is not
+    SOLVED and checked (the iterate was accepted at ITERATE_TOL), walk back through the
+    accepted iterates, at most FINAL_TRIES of them."""
     x = list(system.poly.x)
-    g_O, g_I = quadratic_form(best["G_O"], x), quadratic_form(best["G_I"], x)
-    conds = outer_conditions(system, best["V"], g_O, eps, friction)
-    conds.append(inner_containment_condition(system, best["V"], g_I, g_O))
-    sol, verdict, stats = solve_certified(
-        SOSProblem(conds, [], mirror=_still(mirror, best["V"], g_O, g_I)),
-        solver, options, solver_options, n_samples, widths)
-    say(f"final certificate: {'verified' if verdict.verified else 'not verified'} "
-        f"({sol.status.value}, {stats['solve_seconds_total']:.2f} s)")
-    history.append({"step": "final", "status": sol.status.value,
-                    "verified": verdict.verified, "solve_seconds": stats["solve_seconds_total"],
-                    "trace_GI": best["cost"]})
+    for it in list(reversed(trail))[:FINAL_TRIES]:
+        g_O, g_I = quadratic_form(it["G_O"], x), quadratic_form(it["G_I"], x)
+        conds = outer_conditions(system, it["V"], g_O, eps, friction)
+        conds.append(inner_containment_condition(system, it["V"], g_I, g_O))
+        sol, verdict, stats = solve_certified(
+            SOSProblem(conds, [], mirror=_still(mirror, it["V"], g_O, g_I)),
+            solver, options, solver_options, n_samples, widths)
+        say(f"final certificate of {it['step']} (Trace G_I = {it['cost']:.5g}): "
+            f"{'verified' if verdict.verified else 'not verified'} "
+            f"({sol.status.value}, {stats['solve_seconds_total']:.2f} s)")
+        history.append({"step": f"final ({it['step']})", "status": sol.status.value,
+                        "verified": verdict.verified,
+                        "solve_seconds": stats["solve_seconds_total"], "trace_GI": it["cost"]})
+        if verdict.verified:
+            break
     stats = dict(stats, total_seconds=time.perf_counter() - t_start,
                  iterations=sum(1 for h in history if str(h["step"]).startswith("V ")),
-                 trace_GI=best["cost"], volume_proxy=-best["cost"], stopped=stop,
-                 G_I=best["G_I"].tolist(), G_O=best["G_O"].tolist())
-    reason = (f"verified: alternation ({stop}); Trace G_I = {best['cost']:.5g} from "
-              f"{best['initial_cost']:.5g}" if verdict.verified
+                 trace_GI=it["cost"], volume_proxy=-it["cost"], stopped=stop,
+                 certified_iterate=it["step"], G_I=it["G_I"].tolist(), G_O=it["G_O"].tolist(),
+                 eps=eps, friction=friction)
+    reason = (f"verified: alternation ({stop}); Trace G_I = {it['cost']:.5g} from "
+              f"{best['initial_cost']:.5g} (iterate {it['step']})" if verdict.verified
               else f"{verdict.reason} (alternation: {stop})")
     return Result("region", system, verdict.verified,
-                  status if status is Status.INTERRUPTED else sol.status, reason, best["V"],
+                  status if status is Status.INTERRUPTED else sol.status, reason, it["V"],
                   stats, verdict, sol, g_I=g_I, g_O=g_O, history=tuple(history))
