@@ -37,7 +37,7 @@ from ..errors import ModelError
 from ..model import ContactSystem
 from ..poly import as_expression
 from ..sos import CompileOptions, Putinar, SOSProblem, Status
-from .certify import numeric_solution_env
+from .certify import N_SAMPLES, numeric_solution_env
 from .common import candidate, multiplier_polynomials, numeric, solve_certified
 from .region import outer_conditions, region_setup
 from .result import Result
@@ -104,7 +104,7 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
                      init_scale: float = 0.25, search_outer: bool = True, eps: float = 1e-3,
                      friction: str = "edges",
                      options: CompileOptions | None = None, solver_options: dict | None = None,
-                     n_samples: int = 20_000, progress=None) -> Result:
+                     n_samples: int = N_SAMPLES, progress=None) -> Result:
     """Alternate on (33) from G_O = `outer` and G_I = {inner ≤ init_scale·ρ_max} (small, as
     the paper starts, so as not to bias toward energy), until Trace G_I improves by less
     than `tol` (relative) over an iteration or after `max_iters` iterations (G + V steps).

@@ -17,9 +17,10 @@ from ..sos import ProgramCheck, Status, check_solution
 from ..sos.check import numeric_polynomial as _numeric
 from ..sos.program import Solution
 
-__all__ = ["Verdict", "certify", "numeric_solution_env"]
+__all__ = ["Verdict", "certify", "numeric_solution_env", "N_SAMPLES"]
 
 ITERATE_TOL = 1e-5        # Gram margin / residual accepted for an alternation's iterate
+N_SAMPLES = 100_000       # admissible samples per condition behind every `verified`
 
 
 @dataclass(frozen=True)
@@ -53,7 +54,7 @@ def numeric_solution_env(solution: Solution) -> dict:
     return {v.get_id(): val for v, val in zip(prog.decision_variables(), x)}
 
 
-def certify(solution: Solution, n_samples: int = 20_000, half_widths=None,
+def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
             seed: int = 0, allow_inaccurate: bool = False) -> Verdict:
     """Apply the three tests above to a solved program. `allow_inaccurate` lets an
     "inaccurate" solve through to tests 2–3, checked to ITERATE_TOL: for the intermediate

@@ -12,7 +12,7 @@ from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status, compile_problem
 from ..sos.check import gram_polynomial, numeric_polynomial
 from ..sos.symmetry import Mirror
-from .certify import certify, numeric_solution_env
+from .certify import N_SAMPLES, certify, numeric_solution_env
 
 __all__ = ["candidate", "fixed_polynomial", "solve_certified", "numeric", "problem_mirror",
            "multiplier_polynomials"]
@@ -72,7 +72,7 @@ ITERATE_REGULARIZATIONS = (0.0, 1e-3)     # an alternation's half-step has fallb
 
 
 def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | None,
-                    solver_options=None, n_samples: int = 20_000, half_widths=None,
+                    solver_options=None, n_samples: int = N_SAMPLES, half_widths=None,
                     regularizations=REGULARIZATIONS, iterate: bool = False):
     """Compile, solve, and certify; returns (solution, verdict, stats).
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from ..conditions import lyapunov_conditions
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
+from .certify import N_SAMPLES
 from .common import candidate, fixed_polynomial, numeric, problem_mirror, solve_certified
 from .result import Result
 
@@ -23,7 +24,7 @@ def _certificates(conds, certificates) -> dict:
 def verify_global(system: ContactSystem, V=None, *, degree: int = 2,
                   solver: str = "clarabel", eps: float = 1e-3, friction: str = "edges",
                   options: CompileOptions | None = None, solver_options: dict | None = None,
-                  n_samples: int = 20_000, certificates: dict | None = None) -> Result:
+                  n_samples: int = N_SAMPLES, certificates: dict | None = None) -> Result:
     """Program (30): check a given V (an expression in q, v, or "energy"), or search a V of
     `degree` with V(0) = 0 and V ≥ α(‖x‖), α(r) = ε r²/(1 + r²), on A; the continuous
     condition (9) on A; and (19) on every D_i (Theorem 4).
@@ -45,6 +46,7 @@ def verify_global(system: ContactSystem, V=None, *, degree: int = 2,
     problem = SOSProblem(conds, decision, _certificates(conds, certificates), mirror=mirror)
     solution, verdict, stats = solve_certified(problem, solver, options, solver_options,
                                                n_samples)
+    stats = dict(stats, eps=eps, friction=friction)
     if V is not None and solution.status is not Status.SOLVED:
         failing = []
         for cond in conds:

@@ -19,6 +19,7 @@ from pydrake.symbolic import Polynomial
 from ..conditions import boundary_condition, inner_condition, lyapunov_conditions
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
+from .certify import N_SAMPLES
 from .common import candidate, numeric, problem_mirror, solve_certified
 from .result import Result
 from .shapes import containment_limit, sampling_widths, shape_polynomial
@@ -84,7 +85,7 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
                   inner=None, outer=None, solver: str = "clarabel", max_iters: int = 12,
                   tol: float = 0.01, rho_max: float | None = None, eps: float = 1e-3,
                   friction: str = "edges", options: CompileOptions | None = None,
-                  solver_options: dict | None = None, n_samples: int = 20_000,
+                  solver_options: dict | None = None, n_samples: int = N_SAMPLES,
                   progress=None) -> Result:
     """Largest verified inner set for a V of `degree` (program (33)).
 
@@ -111,7 +112,7 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
                                                   friction, mirror),
                        hi, solver, options, solver_options, n_samples, widths, max_iters, tol,
                        progress)
-    return found.result("region", system, V, shape, g_O)
+    return found.result("region", system, V, shape, g_O, eps=eps, friction=friction)
 
 
 @dataclass(frozen=True)

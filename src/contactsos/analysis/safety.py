@@ -23,6 +23,7 @@ from ..errors import ModelError
 from ..model import ContactSystem
 from ..poly import as_expression, compile_polynomial, evaluate
 from ..sos import CompileOptions, SOSProblem
+from .certify import N_SAMPLES
 from .common import candidate, problem_mirror
 from .region import _scaled, _scaled_widths, bisect_rho, default_shapes
 from .result import Result
@@ -116,7 +117,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
                   method: str = "bisection", solver: str = "clarabel", max_iters: int = 10,
                   tol: float = 0.01, rho_max: float | None = None, friction: str = "edges",
                   options: CompileOptions | None = None, solver_options: dict | None = None,
-                  n_samples: int = 20_000, progress=None) -> Result:
+                  n_samples: int = N_SAMPLES, progress=None) -> Result:
     """Program (34): the largest {inner < ρ} ∩ A from which no trajectory reaches an unsafe
     set, for a V of `degree`. `unsafe`: {name: [u_k, ...]} with X_u = {u_k ≥ 0} (see the
     module docstring for rational u_k). outer=None means G_O = ℝⁿ (the glider's choice).
@@ -152,4 +153,4 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     found = bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
                        max_iters, tol, progress)
     return found.result("safety", system, V, shape, g_O, first_contact=bounds,
-                        tightest=tightest)
+                        tightest=tightest, friction=friction)
