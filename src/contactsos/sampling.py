@@ -53,28 +53,38 @@ def _draw(variables, pairs, half_widths, n, rng):
     return np.column_stack([cols[v.get_id()] for v in variables])
 
 
-def _solve_auxiliary(X, cols, hs, iters=30):
-    """Gauss–Newton on the equalities over the auxiliary columns (λ_T), sample by sample
-    (vectorised), from the random start in X: puts samples on (28)–(29)."""
-    fs = hs
+def _solve_auxiliary(X, cols, hs, iters=20):
+    """Gauss–Newton (least-norm steps) on the equalities over the columns `cols`, sample by
+    sample (vectorised, converged rows frozen), from the random start in X: puts samples on
+    the equalities."""
     eps = 1e-7
+    active = np.arange(X.shape[0])
     for _ in range(iters):
-        r = np.column_stack([f(X) for f in fs])                   # n × m
-        if np.max(np.abs(r)) < 1e-13:
+        Xa = X[active]
+        r = np.column_stack([f(Xa) for f in hs])                  # n × m
+        moving = np.max(np.abs(r), axis=1) > 1e-13
+        active, Xa, r = active[moving], Xa[moving], r[moving]
+        if not len(active):
             break
-        J = np.empty((X.shape[0], r.shape[1], len(cols)))
+        J = np.empty((len(active), r.shape[1], len(cols)))
         for a, c in enumerate(cols):
-            Xp = X.copy()
+            Xp = Xa.copy()
             Xp[:, c] += eps
-            J[:, :, a] = (np.column_stack([f(Xp) for f in fs]) - r) / eps
-        JtJ = np.einsum("nma,nmb->nab", J, J) + 1e-12 * np.eye(len(cols))
-        step = np.linalg.solve(JtJ, -np.einsum("nma,nm->na", J, r)[..., None])[..., 0]
-        X[:, cols] += step
+            J[:, :, a] = (np.column_stack([f(Xp) for f in hs]) - r) / eps
+        m, k = r.shape[1], len(cols)
+        reg = 1e-12 * np.eye(min(m, k))
+        if m <= k:       # underdetermined: δ = −Jᵀ (J Jᵀ)⁻¹ r
+            y = np.linalg.solve(np.einsum("nma,nba->nmb", J, J) + reg, r[..., None])[..., 0]
+            step = -np.einsum("nma,nm->na", J, y)
+        else:            # overdetermined: δ = −(JᵀJ)⁻¹ Jᵀ r
+            step = -np.linalg.solve(np.einsum("nma,nmb->nab", J, J) + reg,
+                                    np.einsum("nma,nm->na", J, r)[..., None])[..., 0]
+        X[np.ix_(active, cols)] += step
     return X
 
 
 def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_000,
-                     half_widths=None, tol=1e-7, seed=0, batches=20,
+                     half_widths=None, tol=1e-7, seed=0, batches=60,
                      auxiliary=()) -> SampleCheck:
     """Check p ≥ −tol·max(1, max|p|) on ≥ n admissible samples (rejection from a box).
 
@@ -82,12 +92,17 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
     half_widths: {variable id: half-width of the sampling box} (default 1; θ ≤ π);
     auxiliary: variables (λ_T of (26)–(29)) solved for from the equalities at each sampled
     state instead of drawn: a sliding contact's λ_T = −μ J_f v/‖J_f v‖ is found this way
-    (sticking states, J_f v = 0, have measure zero and are not sampled)."""
+    (sticking states, J_f v = 0, have measure zero and are not sampled). Without them, the
+    non-angle coordinates are moved onto the equalities (∂G_O = {g_O = 1}) from each draw;
+    samples that do not reach them (|h| > 1e-9) are rejected."""
     rng = np.random.default_rng(seed)
     half_widths = half_widths or {}
     variables = list(variables)
     aux = [i for i, v in enumerate(variables)
            if v.get_id() in {a.get_id() for a in auxiliary}]
+    if equalities and not aux:       # e.g. g_O = 1: move the non-angle coordinates onto it
+        angle_ids = {v.get_id() for pair in pairs for v in pair}
+        aux = [i for i, v in enumerate(variables) if v.get_id() not in angle_ids]
     hfuns = [compile_polynomial(h, variables) for h in equalities] if aux else []
     kept, worst, worst_pt, scale = 0, np.inf, (), 1.0
     for _ in range(batches):
