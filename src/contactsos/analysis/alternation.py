@@ -51,6 +51,7 @@ OMEGA = "V ≥ 1"
 CONTAINMENT = "g_I ≥ 1 outside Ω₁"
 TARGETS = (0.8, 0.95)      # sufficient-decrease fallbacks of a half-step (see `improve`)
 FINAL_TRIES = 3            # accepted iterates tried, best first, for the final certificate
+POLISH_STEPS = 6           # bisection steps on the best iterate's G_I when none certifies
 
 
 def _shape_matrix(name, n, mirror_signs):
@@ -290,6 +291,9 @@ def _final(system, trail, best, history, stop, status, eps, friction, options, w
                         "solve_seconds": stats["solve_seconds_total"], "trace_GI": it["cost"]})
         if verdict.verified:
             break
+    else:
+        return _polish(system, best, history, stop, eps, friction, options, solver,
+                       solver_options, n_samples, t_start, say)
     stats = dict(stats, total_seconds=time.perf_counter() - t_start,
                  iterations=sum(1 for h in history if str(h["step"]).startswith("V ")),
                  trace_GI=it["cost"], volume_proxy=-it["cost"], stopped=stop,
@@ -301,3 +305,26 @@ def _final(system, trail, best, history, stop, status, eps, friction, options, w
     return Result("region", system, verdict.verified,
                   status if status is Status.INTERRUPTED else sol.status, reason, it["V"],
                   stats, verdict, sol, g_I=g_I, g_O=g_O, history=tuple(history))
+
+
+def _polish(system, best, history, stop, eps, friction, options, solver, solver_options,
+            n_samples, t_start, say) -> Result:
+    """No accepted iterate is strictly certifiable: keep the best iterate's shapes and
+    bisect on the scale of G_I with V searched afresh (program (33) with V ≤ 1 on G_I, the
+    better-conditioned form of §IV-B) — a certificate for {g_I ≤ ρ} ∩ A, ρ ≤ 1."""
+    from .region import verify_region
+    say("final certificates not verified: bisecting on the scale of the best iterate's G_I")
+    degree = max(m.total_degree() for m in best["V"].monomial_to_coefficient_map())
+    r = verify_region(system, degree, inner=best["G_I"], outer=best["G_O"], solver=solver,
+                      rho_max=1.0, max_iters=POLISH_STEPS, tol=0.02, eps=eps,
+                      friction=friction, options=options, solver_options=solver_options,
+                      n_samples=n_samples, progress=say)
+    trace = best["cost"] / r.rho if r.verified else None
+    stats = dict(r.stats, total_seconds=time.perf_counter() - t_start, stopped=stop,
+                 trace_GI=trace, volume_proxy=-trace if trace else None,
+                 certified_iterate=f"{best['step']} scaled by ρ", eps=eps, friction=friction)
+    reason = (f"verified: alternation ({stop}), then bisection on its G_I: ρ = {r.rho:.4g}, "
+              f"Trace G_I = {trace:.5g}" if r.verified else
+              f"{r.reason} (alternation: {stop}; bisection on its shapes failed too)")
+    return Result("region", system, r.verified, r.status, reason, r.V, stats, r.verdict,
+                  r.solution, r.rho, r.bracket, r.g_I, r.g_O, tuple(history) + r.history)
