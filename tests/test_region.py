@@ -103,3 +103,15 @@ def test_alternation_region_stays_below_single_support(wheel_alternation):
     assert r.inner_contains(dict(zip(r.system.q, r.system.q0)))
     assert not r.inner_contains({**dict(zip(r.system.q, r.system.q0)),
                                  r.system.q[2]: r.system.parameters["alpha"]})
+
+
+def test_alternation_rescales_its_best_iterate_when_none_certifies(monkeypatch):
+    """With no iterate tried for the strict final certificate, the alternation falls back to
+    bisection on the best iterate's G_I: a certificate for {g_I ≤ ρ} ∩ A with ρ ≤ 1."""
+    from contactsos.analysis import alternation
+    monkeypatch.setattr(alternation, "FINAL_TRIES", 0)
+    r = cs.verify_region(rimless_wheel(), degree=2, method="alternation", max_iters=1)
+    assert r.verified and "bisection on its G_I" in r.reason
+    assert 0 < r.rho <= 1 and r.bracket[0] == r.rho
+    best = [h for h in r.history if h.get("accepted")][-1]["trace_GI"]
+    assert r.stats["trace_GI"] == pytest.approx(best / r.rho)
