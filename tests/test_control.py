@@ -1,5 +1,7 @@
 """Issue 7: control design by Algorithm 1 (§IV-D, (35)) on the wall pendulum, with a
-closed-loop simulation of the designed controller and the negative cases."""
+closed-loop simulation of the designed controller and the negative cases. Certificates here
+rest on SAMPLES sampled points per condition (the library's default is N_SAMPLES), to keep
+the file fast."""
 
 import json
 
@@ -21,6 +23,9 @@ from contactsos.simulate import simulate
 from contactsos.sos import Status
 from contactsos.sos.symmetry import Mirror
 
+SAMPLES = 5_000
+FAST = {"n_samples": SAMPLES, "iterate_samples": SAMPLES}
+
 
 @pytest.fixture(scope="module")
 def pendulum():
@@ -31,7 +36,7 @@ def pendulum():
 def designed(pendulum):
     lines = []
     result = cs.design_controller(pendulum, initial=pd_controller(pendulum), max_iters=3,
-                                  progress=lines.append)
+                                  progress=lines.append, **FAST)
     return result, lines
 
 
@@ -93,10 +98,10 @@ def test_closed_loop_from_inside_G_I_stays_in_omega(designed, pendulum):
 
 def test_certificate_needs_the_designed_controller(designed, pendulum):
     r, _ = designed
-    again = certify_controller(pendulum, r.controller, r.V, r.g_I, r.g_O)
+    again = certify_controller(pendulum, r.controller, r.V, r.g_I, r.g_O, n_samples=SAMPLES)
     assert again.verified, again.reason
     for other in (None, [-1 * r.controller[0]]):
-        bad = certify_controller(pendulum, other, r.V, r.g_I, r.g_O)
+        bad = certify_controller(pendulum, other, r.V, r.g_I, r.g_O, n_samples=SAMPLES)
         assert not bad.verified and bad.kind == "control"
     report = validate_by_simulation(pendulum, r, n=20, T=3.0, workers=1,
                                     controller=lambda q, v: np.zeros(1))
@@ -108,13 +113,13 @@ def test_input_removed_is_not_verified(pendulum):
     no_input = cs.ContactSystem(p.q, p.v, p.H, p.C, p.contacts, B=[[0.0]], u=p.u,
                                 angles=p.angles, equilibrium=p.q0, shapes=p.shapes,
                                 name="wall_pendulum_no_input")
-    r = cs.design_controller(no_input, initial=pd_controller(p), max_iters=2)
+    r = cs.design_controller(no_input, initial=pd_controller(p), max_iters=2, **FAST)
     assert not r.verified and r.V is None and "INITIALIZE" in r.reason
 
 
 def test_destabilising_initial_controller_is_not_verified(pendulum):
     push = [-1 * e for e in pd_controller(pendulum)]
-    r = cs.design_controller(pendulum, initial=push, max_iters=2)
+    r = cs.design_controller(pendulum, initial=push, max_iters=2, **FAST)
     assert not r.verified and "INITIALIZE" in r.reason
     assert [h["step"] for h in r.history] == ["initialize"] * 4
 
@@ -122,11 +127,11 @@ def test_destabilising_initial_controller_is_not_verified(pendulum):
 def test_checkpoint_resume_continues_where_it_stopped(tmp_path, pendulum, designed):
     path = tmp_path / "design.json"
     pd = pd_controller(pendulum)
-    first = cs.design_controller(pendulum, initial=pd, max_iters=1, checkpoint=path)
+    first = cs.design_controller(pendulum, initial=pd, max_iters=1, checkpoint=path, **FAST)
     assert first.verified and json.loads(path.read_text())["iteration"] == 1
     lines = []
     second = cs.design_controller(pendulum, initial=pd, max_iters=2, checkpoint=path,
-                                  progress=lines.append)
+                                  progress=lines.append, **FAST)
     assert second.verified and second.stats["resumed"] and lines[0].startswith("resumed")
     assert not any(ln.startswith("initialize") for ln in lines)
     assert [h["step"] for h in second.history].count("initialize") == 1
@@ -138,7 +143,7 @@ def test_checkpoint_resume_continues_where_it_stopped(tmp_path, pendulum, design
 def test_checkpoint_of_other_settings_or_model_or_corrupted_is_refused(tmp_path, pendulum):
     path = tmp_path / "design.json"
     pd = pd_controller(pendulum)
-    cs.design_controller(pendulum, initial=pd, max_iters=0, checkpoint=path)
+    cs.design_controller(pendulum, initial=pd, max_iters=0, checkpoint=path, **FAST)
     with pytest.raises(cs.CertificateError, match="other design settings.*u_degree"):
         cs.design_controller(pendulum, u_degree=2, initial=pd, checkpoint=path)
     other = wall_pendulum(mu=0.5)
@@ -160,7 +165,7 @@ def test_interrupt_certifies_the_best_iterate(pendulum):
             raise KeyboardInterrupt
 
     r = cs.design_controller(pendulum, initial=pd_controller(pendulum), max_iters=5,
-                             progress=progress)
+                             progress=progress, **FAST)
     assert r.status is Status.INTERRUPTED and r.verified, r.reason
     assert r.stats["iterations"] == 1 and r.stats["stopped"] == "interrupted"
 

@@ -63,8 +63,9 @@ from ..errors import CertificateError, ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, Putinar, SOSProblem, Status
 from ..sos.symmetry import Mirror, equal
-from .alternation import (BOUNDARY, OUTER, _accept, _inner_within, _shape_matrix, _value,
-                          _weighted_trace)
+from .alternation import (BOUNDARY, FINAL_TRIES, OUTER, TARGETS, _accept, _inner_within,
+                          _shape_matrix, _value, _weighted_trace)
+from .certify import N_SAMPLES
 from .common import (candidate, fixed_polynomial, multiplier_polynomials, numeric,
                      solve_certified)
 from .region import region_setup
@@ -239,7 +240,7 @@ def _control_mirror(system, mirror, controller, *fixed):
 def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
                        solver: str = "clarabel", eps: float = 1e-3, friction: str = "edges",
                        options: CompileOptions | None = None, solver_options=None,
-                       n_samples: int = 20_000, history=(), stats=None,
+                       n_samples: int = N_SAMPLES, history=(), stats=None,
                        reason: str = "") -> Result:
     """The closed-loop certificate (33) with (35) for a given u, V, G_I, G_O — every
     multiplier free — solved and checked independently. Verified means the closed loop
@@ -284,7 +285,8 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
                       checkpoint=None, init_scale: float = 0.25,
                       positivity_eps: float = 1e-3, friction: str = "edges",
                       options: CompileOptions | None = None, solver_options: dict | None = None,
-                      n_samples: int = 20_000) -> Result:
+                      n_samples: int = N_SAMPLES, iterate_samples: int = N_SAMPLES // 10
+                      ) -> Result:
     """Algorithm 1 (module docstring): a feedback u(x) of degree `u_degree` (u(0) = 0) and a
     V of degree `V_degree` certifying the closed loop on G_I ∩ G_O ∩ A.
 
@@ -295,6 +297,8 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
     eps: Algorithm 1's termination ε on the relative decrease of Trace G_I per iteration.
     checkpoint: a JSON file written after every iteration; when it exists, the design
         resumes from it (same model and settings, else CertificateError).
+    n_samples, iterate_samples: sampled points per condition behind the reported
+        certificate, resp. behind an intermediate iterate (its Gram check is the same).
     Returns Result(kind="control") with `controller` (Polynomials in system.poly.x), V,
     g_I, g_O; `history` holds every step, `stats["iterations"]` the iterations run."""
     if not (eps >= 0 and 0 < init_scale <= 1 and max_iters >= 0):
@@ -326,7 +330,7 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
 
     def solve(problem, step, it):
         sol, verdict, stats = solve_certified(problem, solver, options, solver_options,
-                                              n_samples, widths, iterate=True)
+                                              iterate_samples, widths, iterate=True)
         entry = {"iteration": it, "step": step, "status": sol.status.value,
                  "checked": verdict.verified, "solve_seconds": stats["solve_seconds_total"],
                  "build_seconds": stats["build_seconds"],
@@ -337,7 +341,7 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
         return sol, verdict, entry
 
     resumed = checkpoint is not None and os.path.exists(checkpoint)
-    best, status, stop = None, Status.UNKNOWN, ""
+    best, trail, status, stop = None, [], Status.UNKNOWN, ""
     try:
         if resumed:
             best = load_checkpoint(checkpoint, system, settings)
@@ -357,11 +361,14 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
             best["history"] = history
             if checkpoint is not None:
                 _save_checkpoint(checkpoint, system, settings, best)
+        trail = [dict(best)]           # every accepted complete iterate, for the final step
         for it in range(best["iteration"] + 1, max_iters + 1):
             t_it, start_cost = time.perf_counter(), best["cost"]
             step = _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror,
                               positivity_eps, friction, solve, say)
-            best.update(step["best"])
+            for state in step["states"]:
+                best.update(state)
+                trail.append(dict(best))
             if step["stop"]:
                 stop = step["stop"]
                 break
@@ -391,26 +398,41 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
     iterations = [h for h in history if h["step"] == "iteration"]
     stats = {"iterations": len(iterations), "resumed": resumed, "stopped": stop,
              "termination_eps": eps,
-             "trace_GI": best["cost"], "initial_trace_GI": best["initial_cost"],
-             "volume_proxy": -best["cost"], "gammas": [h["gamma"] for h in iterations],
-             "iteration_seconds": [h["seconds"] for h in iterations],
-             "G_I": best["G_I"].tolist(), "G_O": best["G_O"].tolist()}
-    final = certify_controller(
-        system, best["u"], best["V"], quadratic_form(best["G_I"], x),
-        quadratic_form(best["G_O"], x), solver=solver, eps=positivity_eps, friction=friction,
-        options=options, solver_options=solver_options, n_samples=n_samples, stats=stats,
-        reason=f"Algorithm 1 ({stop}); Trace G_I = {best['cost']:.5g} from "
-               f"{best['initial_cost']:.5g}")
-    say(f"final certificate: {'verified' if final.verified else 'not verified'} "
-        f"({final.status.value}, {final.stats['solve_seconds_total']:.2f} s)")
-    history.append({"step": "final", "status": final.status.value,
-                    "verified": final.verified,
-                    "solve_seconds": final.stats["solve_seconds_total"],
-                    "trace_GI": best["cost"]})
+             "initial_trace_GI": best["initial_cost"], "gammas": [h["gamma"] for h in iterations],
+             "iteration_seconds": [h["seconds"] for h in iterations]}
+    solve_kw = dict(solver=solver, eps=positivity_eps, friction=friction, options=options,
+                    solver_options=solver_options, n_samples=n_samples)
+    final = _final(system, trail or [best], stats, stop, solve_kw, say, history)
     return dataclasses.replace(
         final, status=Status.INTERRUPTED if status is Status.INTERRUPTED else final.status,
         history=tuple(history),
         stats=dict(final.stats, total_seconds=time.perf_counter() - t_start))
+
+
+def _final(system, trail, stats, stop, solve_kw, say, history) -> Result:
+    """`certify_controller` on the best iterate; when that program is not SOLVED and checked
+    (iterates are accepted when merely "AlmostSolved"), on the accepted iterates before it,
+    at most FINAL_TRIES of them."""
+    x = list(system.poly.x)
+    for state in list(reversed(trail))[:FINAL_TRIES]:
+        label = state["step"]
+        final = certify_controller(
+            system, state["u"], state["V"], quadratic_form(state["G_I"], x),
+            quadratic_form(state["G_O"], x), **solve_kw,
+            stats=dict(stats, trace_GI=state["cost"], volume_proxy=-state["cost"],
+                       certified_iterate=label, G_I=state["G_I"].tolist(),
+                       G_O=state["G_O"].tolist()),
+            reason=f"Algorithm 1 ({stop}); Trace G_I = {state['cost']:.5g} from "
+                   f"{state['initial_cost']:.5g} ({label})")
+        say(f"final certificate of {label}: "
+            f"{'verified' if final.verified else 'not verified'} "
+            f"({final.status.value}, {final.stats['solve_seconds_total']:.2f} s)")
+        history.append({"step": "final", "iterate": label, "status": final.status.value,
+                        "verified": final.verified, "trace_GI": state["cost"],
+                        "solve_seconds": final.stats["solve_seconds_total"]})
+        if final.verified:
+            break
+    return final
 
 
 def _initialize(system, V, v_dec, u0, shape, g_O0, weights, init_scale, eps, friction,
@@ -436,15 +458,15 @@ def _initialize(system, V, v_dec, u0, shape, g_O0, weights, init_scale, eps, fri
     G_I = quadratic_matrix(system, shape) / rho0
     cost = float(_weighted_trace(G_I, weights))
     entry["trace_GI"] = cost
-    return {"iteration": 0, "V": numeric(sol, V), "u": list(u0), "G_I": G_I,
-            "G_O": quadratic_matrix(system, g_O0), "outer": outer_multiplier_table(sol),
+    return {"iteration": 0, "step": "initialize", "V": numeric(sol, V), "u": list(u0),
+            "G_I": G_I, "G_O": quadratic_matrix(system, g_O0), "outer": outer_multiplier_table(sol),
             "cost": cost, "initial_cost": cost}
 
 
 def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps, friction,
                solve, say) -> dict:
-    """ITERATIONA then ITERATIONB. Returns the updates of the state ("best"), the γ found,
-    and why to stop ("" to go on)."""
+    """ITERATIONA then ITERATIONB. Returns the accepted iterates ("states", updates of the
+    state), the γ found, and why to stop ("" to go on)."""
     x = list(system.poly.x)
     n = len(x)
     Vb, G_I = best["V"], best["G_I"]
@@ -460,6 +482,9 @@ def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps
                          fixed_outer_multipliers(conds, best["outer"]), GO_blocks, ties,
                          cost=-gamma, mirror=mirror)
     sol, verdict, entry = solve(problem, "A", it)
+    if not verdict.verified:    # the max-γ face too degenerate: any feasible γ, u, G_O
+        sol, verdict, entry = solve(dataclasses.replace(problem, cost=None),
+                                    "A (feasibility)", it)
     gam = float(_value(np.array([gamma], dtype=object), sol)[0]) if verdict.verified else 0.0
     entry["gamma"] = gam
     say(f"iteration {it} A-step: " + (f"γ = {gam:.6g}" if verdict.verified else
@@ -467,25 +492,44 @@ def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps
         + f" ({sol.status.value}, {entry['solve_seconds']:.2f} s)")
     if not verdict.verified or gam <= 0:
         why = verdict.reason if not verdict.verified else f"γ = {gam}"
-        return {"best": {}, "gamma": gam, "stop": f"ITERATIONA {it} not accepted ({why})"}
+        return {"states": [], "gamma": gam, "stop": f"ITERATIONA {it} not accepted ({why})"}
     sigma = multiplier_polynomials(sol, INNER)[INNER_LABEL]
     G_O = _value(GO, sol)
     g_O = quadratic_form(G_O, x)
-    state = {"V": Vb * gam, "u": [numeric(sol, P) for P in U], "G_O": G_O}
+    after_a = {"V": Vb * gam, "u": [numeric(sol, P) for P in U], "G_O": G_O, "step": f"A {it}"}
 
     # B: u, G_O and the multiplier σ of g_I ≤ 1 fixed → V, G_I = G_O + D, G_O multipliers
     GI, GI_blocks, GI_vars = _inner_within(G_O, "DI", n, signs)
-    conds = closed_loop_conditions(system, V, g_O, state["u"], eps, friction)
+    conds = closed_loop_conditions(system, V, g_O, after_a["u"], eps, friction)
     conds.append(inner_condition(system, V, quadratic_form(GI, x)))
-    problem = SOSProblem(conds, v_dec + GI_vars, {INNER: Putinar(fixed=((INNER_LABEL, sigma),))},
-                         GI_blocks, cost=_weighted_trace(GI, weights), mirror=mirror)
-    sol, verdict, entry = solve(problem, "B", it)
+    problem = SOSProblem(conds, v_dec + GI_vars,
+                         {INNER: Putinar(fixed=((INNER_LABEL, sigma),))}, GI_blocks,
+                         mirror=mirror)
+    sol, verdict, entry = improve_trace(solve, problem, GI, weights, best["cost"], "B", it)
     if not _accept(verdict, sol, GI, weights, best, entry, say, it, "B"):
-        return {"best": state, "gamma": gam,
+        return {"states": [after_a], "gamma": gam,
                 "stop": f"ITERATIONB {it} not accepted ({entry.get('why')})"}
-    state.update(V=numeric(sol, V), G_I=_value(GI, sol), cost=entry["trace_GI"],
-                 outer=outer_multiplier_table(sol))
-    return {"best": state, "gamma": gam, "stop": ""}
+    after_b = {"V": numeric(sol, V), "G_I": _value(GI, sol), "cost": entry["trace_GI"],
+               "outer": outer_multiplier_table(sol), "step": f"B {it}"}
+    return {"states": [after_a, after_b], "gamma": gam, "stop": ""}
+
+
+def improve_trace(solve, problem, GI, weights, best_cost, step, it):
+    """min Trace G_I; when that optimum is too degenerate to solve and check, a sufficient
+    decrease instead (Trace G_I ≤ f·best for f in TARGETS, a feasibility problem with an
+    interior) — each still a monotone step. (The alternation's `improve`, module-level.)"""
+    trace = _weighted_trace(GI, weights)
+    out = solve(dataclasses.replace(problem, cost=trace), step, it)
+    for f in TARGETS:
+        if out[1].verified:
+            break
+        slack = Variable("trace_slack")
+        out = solve(dataclasses.replace(
+            problem, decision_variables=problem.decision_variables + [slack],
+            equalities=list(problem.equalities) + [trace + slack - f * best_cost],
+            bounds=list(problem.bounds) + [(slack, 0.0, np.inf)]),
+            f"{step} (Trace G_I ≤ {f:g}·best)", it)
+    return out
 
 
 # ------------------------------------------------------------------------ checkpoints
@@ -546,7 +590,8 @@ def load_checkpoint(path, system: ContactSystem, settings: dict) -> dict:
         raise CertificateError(f"checkpoint {path} was written with other design settings "
                                f"({', '.join(diff)}); use the same ones to resume or delete it")
     x = system.poly.x
-    return {"iteration": data["iteration"], "cost": data["cost"],
+    return {"iteration": data["iteration"], "step": f"checkpoint (iteration {data['iteration']})",
+            "cost": data["cost"],
             "initial_cost": data["initial_cost"],
             "V": polynomial_from_json(data["V"], x),
             "u": [polynomial_from_json(t, x) for t in data["controller"]],
