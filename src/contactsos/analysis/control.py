@@ -305,9 +305,7 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
         raise ValueError("need eps ≥ 0, 0 < init_scale ≤ 1 and max_iters ≥ 0")
     t_start = time.perf_counter()
     shape, g_O0, options, widths, mirror = region_setup(system, inner, outer, options)
-    pm = system.poly
-    x = list(pm.x)
-    n = len(x)
+    x = list(system.poly.x)
     u0 = controller_polynomials(system, initial)
     G_O0, S = quadratic_matrix(system, g_O0), quadratic_matrix(system, shape)
     if G_O0 is None or S is None or np.min(np.linalg.eigvalsh(G_O0)) <= 0:
