@@ -1,11 +1,12 @@
 """Control design (Algorithm 1) and contact scaling: SDP sizes, build vs solve seconds.
 
-    python benchmarks/control_bench.py robot [--taylor] [--iterations K]
+    python benchmarks/control_bench.py robot [--taylor] [--iterations K] [--V-degree D]
     python benchmarks/control_bench.py contacts [--max-m 6] [--solve-up-to 3]
 
-robot:    K iterations (default 1) of `design_controller` on the balancing robot (§V-D,
-          exact model; --taylor: the cubic Taylor form, compiled without the elimination of
-          φ_i = 0, which raises the degree there), one row per SOS program.
+robot:    K iterations (default 1) of `design_controller` (cubic u, V of degree D, default 4)
+          on the balancing robot (§V-D, exact model; --taylor: the cubic Taylor form,
+          compiled without the elimination of φ_i = 0, which raises the degree there), one
+          row per SOS program.
 contacts: a planar bench (q = x, z, θ; centre of mass h above m feet spread under it, all
           touching flat ground at the rest) with m = 1…6 feet, program (33) at a fixed inner
           scale with a quadratic V. Theorem 4's formulation — one continuous condition (9) and
@@ -36,7 +37,7 @@ from pydrake.symbolic import Polynomial, Variable, cos, sin
 from contactsos import Contact, ContactSystem
 from contactsos.analysis.common import candidate
 from contactsos.analysis.region import region_program, region_setup
-from contactsos.conditions import Condition, lyapunov_conditions
+from contactsos.conditions import Condition
 from contactsos.sos import CompileOptions, SOSProblem, compile_problem
 
 TIME_LIMIT = 600.0
@@ -44,16 +45,15 @@ NO_SYMMETRY = CompileOptions(symmetry=False)
 
 
 # ------------------------------------------------------------------- balancing robot
-def robot(iterations: int, taylor: bool):
+def robot(iterations: int, taylor: bool, degree: int):
     from contactsos.analysis.control import design_controller
     from contactsos.examples import balancing_robot
     from contactsos.examples.balancing_robot import pd_controller
     system = balancing_robot(taylor_order=3 if taylor else None)
     t0 = time.perf_counter()
-    lines = []
-    r = design_controller(system, initial=pd_controller(system), max_iters=iterations,
-                          options=CompileOptions(eliminate=not taylor),
-                          progress=lambda s: (lines.append(s), print("  " + s, flush=True)))
+    r = design_controller(system, V_degree=degree, initial=pd_controller(system),
+                          max_iters=iterations, options=CompileOptions(eliminate=not taylor),
+                          progress=lambda s: print("  " + s, flush=True))
     total = time.perf_counter() - t0
     print(f"\n## balancing robot ({system.name}, {len(system.poly.x)} polynomial variables), "
           f"{'cubic Taylor form' if taylor else 'exact model'}\n")
@@ -65,11 +65,12 @@ def robot(iterations: int, taylor: bool):
                   f"{h['largest_block']} | {h['variables']} | {h['build_seconds']:.1f} | "
                   f"{h['solve_seconds']:.1f} | {h['status']} |")
     st = r.stats
-    print(f"| final | {len(st['psd_blocks'])} | {st['largest_block']} | "
-          f"{st['decision_variables']} | {st['build_seconds']:.1f} | "
-          f"{st['solve_seconds_total']:.1f} | {st['status']} |")
-    print(f"\n{r.reason}; iterations {st['iterations']}, seconds per iteration "
-          f"{[round(s) for s in st['iteration_seconds']]}, total {total:.0f} s")
+    if "psd_blocks" in st:      # a final program ran (INITIALIZE succeeded)
+        print(f"| final | {len(st['psd_blocks'])} | {st['largest_block']} | "
+              f"{st['decision_variables']} | {st['build_seconds']:.1f} | "
+              f"{st['solve_seconds_total']:.1f} | {st['status']} |")
+    print(f"\n{r.reason}; iterations {st.get('iterations', 0)}, seconds per iteration "
+          f"{[round(s) for s in st.get('iteration_seconds', [])]}, total {total:.0f} s")
 
 
 # ------------------------------------------------------------------------ the bench
@@ -242,12 +243,13 @@ def main():
     ap.add_argument("what", choices=("robot", "contacts"))
     ap.add_argument("--taylor", action="store_true")
     ap.add_argument("--iterations", type=int, default=1)
+    ap.add_argument("--V-degree", type=int, default=4)
     ap.add_argument("--max-m", type=int, default=6)
     ap.add_argument("--solve-up-to", type=int, default=2)
     ap.add_argument("--compile-all", type=int, default=2)
     args = ap.parse_args()
     if args.what == "robot":
-        robot(args.iterations, args.taylor)
+        robot(args.iterations, args.taylor, args.V_degree)
     else:
         contacts(args.max_m, args.solve_up_to, args.compile_all)
 
