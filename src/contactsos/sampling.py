@@ -102,10 +102,13 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
            if v.get_id() in {a.get_id() for a in auxiliary}]
     if equalities and not aux:       # e.g. g_O = 1: move the non-angle coordinates onto it
         angle_ids = {v.get_id() for pair in pairs for v in pair}
-        aux = [i for i, v in enumerate(variables) if v.get_id() not in angle_ids]
+        used = {v.get_id() for h in equalities for m in h.monomial_to_coefficient_map()
+                for v in m.GetVariables()}
+        aux = [i for i, v in enumerate(variables)
+               if v.get_id() not in angle_ids and v.get_id() in used]
     hfuns = [compile_polynomial(h, variables) for h in equalities] if aux else []
     kept, worst, worst_pt, scale = 0, np.inf, (), 1.0
-    for _ in range(batches):
+    for batch in range(batches):
         X = _draw(variables, pairs, half_widths, n, rng)
         if aux:
             X = _solve_auxiliary(X, aux, hfuns)
@@ -115,6 +118,8 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
         for h in equalities:
             mask &= np.abs(evaluate(h, variables, X)) <= 1e-9
         if not mask.any():
+            if kept == 0 and batch >= 2:
+                break            # three empty batches: the set is thin for this sampler
             continue
         X = X[mask]
         vals = evaluate(p, variables, X)
