@@ -140,22 +140,28 @@ def _digest(data: dict) -> str:
                                      separators=(",", ":")).encode()).hexdigest()
 
 
-def save(result, path, validation=None) -> str:
-    """Write atomically (a temporary file renamed into place): nothing half-written."""
-    data = json.dumps(result_to_dict(result, validation), indent=1, ensure_ascii=False)
+def write_atomic(path, text: str) -> str:
+    """Write `text` to `path` through a temporary file renamed into place (mode 0644):
+    never half-written, never leaves the temporary behind."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
     try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(data)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def save(result, path, validation=None) -> str:
+    """Write atomically (a temporary file renamed into place): nothing half-written."""
+    return write_atomic(path, json.dumps(result_to_dict(result, validation), indent=1,
+                                         ensure_ascii=False))
 
 
 class Certificate(dict):

@@ -37,8 +37,7 @@ from a final program with u, V, G_I, G_O numeric and every multiplier free, SOLV
 checked (`certify_controller`). Every completed iteration is written to the `checkpoint`
 file (JSON), from which a later call resumes; Ctrl-C certifies the best iterate so far.
 
-Helpers the lead may move next to their twins: `closed_loop_conditions` (the conditions of
-`region.outer_conditions` with a controller) and `fixed_outer_multipliers` /
+Helpers the lead may move next to their twins: `fixed_outer_multipliers` /
 `outer_multiplier_table` (the alternation's `outer_fixed`, module-level, keyed by variable
 name, with a zero multiplier where a condition had none)."""
 
@@ -48,7 +47,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import tempfile
 import time
 from typing import Callable
 
@@ -56,7 +54,7 @@ import numpy as np
 from pydrake.symbolic import (Expression, MonomialBasis, Polynomial, Variable, Variables, cos,
                               sin)
 
-from ..certificate import polynomial_from_json, polynomial_to_json
+from ..certificate import polynomial_from_json, polynomial_to_json, write_atomic
 from ..conditions import (boundary_condition, inner_condition, lyapunov_conditions,
                           quadratic_form)
 from ..errors import CertificateError, ModelError
@@ -68,11 +66,11 @@ from .alternation import (BOUNDARY, FINAL_TRIES, OUTER, TARGETS, _accept, _inner
 from .certify import N_SAMPLES
 from .common import (candidate, fixed_polynomial, multiplier_polynomials, numeric,
                      solve_certified)
-from .region import region_setup
+from .region import outer_conditions, region_setup
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
 
-__all__ = ["design_controller", "certify_controller", "closed_loop_conditions",
+__all__ = ["design_controller", "certify_controller",
            "controller_candidate", "controller_function", "controller_polynomials",
            "fixed_outer_multipliers", "outer_multiplier_table", "input_parities",
            "load_checkpoint", "CHECKPOINT_SCHEMA"]
@@ -183,16 +181,6 @@ def _in_basis(P: Polynomial, U: Polynomial) -> bool:
 
 
 # ------------------------------------------------------------------------ conditions
-def closed_loop_conditions(system: ContactSystem, V, g_O, controller, eps=1e-3,
-                           friction="edges") -> list:
-    """(33)'s conditions on G_O for the closed loop: V − ε‖x‖² ≥ 0, (35) and (19)–(25) on
-    A ∩ G_O, and V ≥ 1 on A ∩ {g_O = 1}."""
-    conds = lyapunov_conditions(system, V, region=g_O, controller=controller, eps=eps,
-                                positivity="local", friction=friction)
-    conds.append(boundary_condition(system, V, g_O))
-    return conds
-
-
 def outer_multiplier_table(solution) -> dict:
     """{condition name: {label: multiplier as JSON terms}} of the G_O constraints ("g_O ≤ 1",
     "g_O = 1") in a solved program — keyed by variable name, so it survives a checkpoint and
@@ -249,7 +237,7 @@ def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
     u = controller_polynomials(system, controller)
     V = fixed_polynomial(system, V, "V", shift=False)
     shape, g_On, options, widths, mirror = region_setup(system, g_I, g_O, options)
-    conds = closed_loop_conditions(system, V, g_On, u, eps, friction)
+    conds = outer_conditions(system, V, g_On, eps, friction, controller=u)
     conds.append(inner_condition(system, V, shape))
     mirror, _ = _control_mirror(system, mirror, u, V)
     sol, verdict, st = solve_certified(SOSProblem(conds, [], mirror=mirror), solver, options,
@@ -439,7 +427,7 @@ def _initialize(system, V, v_dec, u0, shape, g_O0, weights, init_scale, eps, fri
     (ρ₀ halved up to three times when infeasible). The state the iterations start from."""
     rho0 = init_scale * containment_limit(system, shape, g_O0)
     for _ in range(4):
-        conds = closed_loop_conditions(system, V, g_O0, u0, eps, friction)
+        conds = outer_conditions(system, V, g_O0, eps, friction, controller=u0)
         conds.append(inner_condition(system, V, (1.0 / rho0) * shape))
         sol, verdict, entry = solve(SOSProblem(conds, v_dec, mirror=mirror), "initialize", 0)
         entry["rho0"] = rho0
@@ -473,8 +461,8 @@ def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps
     gamma = Variable("gamma")
     GO, GO_blocks, GO_vars, ties = _outer_around(G_I, "GO", n, signs)
     conds = [_shifted(c, gamma, Vb, system.poly.ideal) if c.kind in ("positivity", "boundary")
-             else c for c in closed_loop_conditions(system, Vb, quadratic_form(GO, x), U, eps,
-                                                    friction)]
+             else c for c in outer_conditions(system, Vb, quadratic_form(GO, x), eps,
+                                              friction, controller=U)]
     conds.append(inner_condition(system, Vb * gamma, quadratic_form(G_I, x)))
     problem = SOSProblem(conds, [gamma] + u_dec + GO_vars,
                          fixed_outer_multipliers(conds, best["outer"]), GO_blocks, ties,
@@ -498,7 +486,7 @@ def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps
 
     # B: u, G_O and the multiplier σ of g_I ≤ 1 fixed → V, G_I = G_O + D, G_O multipliers
     GI, GI_blocks, GI_vars = _inner_within(G_O, "DI", n, signs)
-    conds = closed_loop_conditions(system, V, g_O, after_a["u"], eps, friction)
+    conds = outer_conditions(system, V, g_O, eps, friction, controller=after_a["u"])
     conds.append(inner_condition(system, V, quadratic_form(GI, x)))
     problem = SOSProblem(conds, v_dec + GI_vars,
                          {INNER: Putinar(fixed=((INNER_LABEL, sigma),))}, GI_blocks,
@@ -550,17 +538,7 @@ def _save_checkpoint(path, system, settings, state) -> None:
             "outer_multipliers": state["outer"],
             "history": state["history"]}
     body["sha256"] = _digest(body)
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(body, fh, ensure_ascii=False)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_atomic(path, json.dumps(body, ensure_ascii=False))
 
 
 def load_checkpoint(path, system: ContactSystem, settings: dict) -> dict:

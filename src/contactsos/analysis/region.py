@@ -28,11 +28,11 @@ __all__ = ["verify_region", "region_program", "outer_conditions", "region_setup"
            "Bisection"]
 
 
-def outer_conditions(system, V, g_O, eps=1e-3, friction="edges"):
-    """The conditions of (33) that live on G_O: V − ε‖x‖² ≥ 0, (9) and (19)–(25) on
-    A ∩ G_O, and V ≥ 1 on A ∩ {g_O = 1}."""
-    conds = lyapunov_conditions(system, V, region=g_O, eps=eps, positivity="local",
-                                friction=friction)
+def outer_conditions(system, V, g_O, eps=1e-3, friction="edges", controller=None):
+    """The conditions of (33) that live on G_O: V − ε‖x‖² ≥ 0, (9) — or (35) with a
+    controller u(x) — and (19)–(25) on A ∩ G_O, and V ≥ 1 on A ∩ {g_O = 1}."""
+    conds = lyapunov_conditions(system, V, region=g_O, controller=controller, eps=eps,
+                                positivity="local", friction=friction)
     conds.append(boundary_condition(system, V, g_O))
     return conds
 
