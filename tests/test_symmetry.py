@@ -85,3 +85,13 @@ def test_mirror_must_fix_the_rest():
     with pytest.raises(cs.ModelError, match="reflection"):
         cs.ContactSystem(w.q, w.v, w.H, w.C, w.contacts, angles=w.angles, ignore=w.ignore,
                          equilibrium=dict(zip(w.q, w.q0)), mirror=[w.q[1]])
+
+
+def test_newton_pruning_shrinks_the_program_and_keeps_the_answer():
+    """Pruning along gradings only drops monomials that cannot occur: the quartic search
+    verifies with and without it, with fewer variables with it."""
+    bag = bean_bag()
+    full = cs.verify_global(bag, degree=4, options=CompileOptions(newton=False))
+    pruned = cs.verify_global(bag, degree=4)
+    assert full.verified and pruned.verified
+    assert pruned.stats["decision_variables"] < full.stats["decision_variables"]

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..sampling import SampleCheck, sample_condition
 from ..sos import ProgramCheck, Status, check_solution
-from ..sos.check import numeric_polynomial as _numeric
+from ..sos.check import decision_values, numeric_polynomial as _numeric
 from ..sos.program import Solution
 
 __all__ = ["Verdict", "certify", "numeric_solution_env", "N_SAMPLES"]
@@ -49,9 +49,7 @@ class Verdict:
 
 def numeric_solution_env(solution: Solution) -> dict:
     """{decision-variable id: value} after projection onto the equalities."""
-    prog = solution.program.prog
-    x = solution.projected()
-    return {v.get_id(): val for v, val in zip(prog.decision_variables(), x)}
+    return decision_values(solution)
 
 
 def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
