@@ -8,8 +8,9 @@ from pydrake.symbolic import Polynomial
 
 import contactsos as cs
 from contactsos.examples import bean_bag, rimless_wheel
-from contactsos.sos.check import identities
+from contactsos.sos.check import Block, identities
 from contactsos.sos.exact import exact_certificate, exact_identities, ldl_pivots
+from contactsos.sos.symmetry import Mirror
 
 
 @pytest.fixture(scope="module")
@@ -96,10 +97,27 @@ def test_exact_needs_values(energy):
         exact_certificate(empty)
 
 
+def test_a_fixed_multiplier_is_proved_only_through_its_own_gram_matrix(energy):
+    """Half of an impact multiplier held as a fixed polynomial (as `sos.program` holds a
+    multiplier tied to a mirror image): not proved while fixed, proved once `untie` gives it
+    a Gram matrix (here under the reflection that flips nothing)."""
+    idents, _ = identities(energy.solution)
+    ident = next(i for i in idents if i.name.startswith("impact") and not i.trivial)
+    b = ident.blocks[0]
+    half = dataclasses.replace(b, value=b.value / 2)
+    tied = Block(b.label, b.g, "fixed", (), half.polynomial())
+    split = dataclasses.replace(ident, blocks=(half, tied) + ident.blocks[1:])
+    rep = exact_identities((split,), {})
+    assert not rep.passed and "not proved SOS" in rep.record(split.name).note
+    assert exact_identities((split,), {}, mirror=Mirror(frozenset())).passed
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(reason="the wheel's continuous and impact certificates have forced kernels "
-                          "along combinations of monomials (not coordinate faces), which "
-                          "sos.exact reports instead of reducing", strict=True)
+@pytest.mark.xfail(reason="the compiled conditions of the energy-like V are tight (V̇ ≡ 0 in "
+                          "flight, no loss in a pivoting impact) and their float coefficients "
+                          "are consistent only up to rounding: in exact arithmetic the "
+                          "continuous and both slip modes' equations leave only V = 0 "
+                          "(docs/exact_rimless_wheel.md)", strict=True)
 def test_quadratic_rimless_wheel_is_proved_exactly():
     r = cs.verify_region(rimless_wheel(), degree=2)
     rep = exact_certificate(r)

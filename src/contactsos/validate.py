@@ -47,6 +47,7 @@ from .sos.check import (Identity, check_identity, identities, numeric_polynomial
                         problem_psd_min)
 from .sos.exact import ExactReport, exact_identities
 from .sos.program import presolve
+from .sos.symmetry import Mirror
 
 __all__ = ["ConditionValidation", "Validation", "validate", "check_file"]
 
@@ -154,14 +155,14 @@ def _exact_note(report: ExactReport, name: str) -> str:
 
 
 def _validate(idents, env, samples, n_samples, problem=None, exact=None, psd_min=np.inf,
-              status_note="", source="result", t0=None) -> Validation:
+              status_note="", source="result", t0=None, mirror=None) -> Validation:
     """Combine the identity checks, the samples and (when asked or needed) the exact
     certificate into one Validation."""
     checks = [check_identity(i, env) for i in idents]
     need = any(not c.strict for c in checks)
     report = None
     if exact or (exact is None and need):
-        report = exact_identities(idents, env, problem)
+        report = exact_identities(idents, env, problem, mirror=mirror)
     rows = []
     for ident, c, s in zip(idents, checks, samples):
         ex = None if report is None or ident.trivial else report.record(ident.name).passed
@@ -213,7 +214,8 @@ def validate(result, n_samples: int = N_SAMPLES, exact: bool | None = None) -> V
     samples = [_sample(i, env, _widths(result.system, i.condition, result.g_O, result.g_I,
                                        program.options), n_samples) for i in idents]
     return _validate(idents, env, samples, n_samples, program.problem, exact,
-                     problem_psd_min(program, env), status_note, "result", t0)
+                     problem_psd_min(program, env), status_note, "result", t0,
+                     getattr(program, "mirror", None))
 
 
 def _model_conditions(cert, system, V, g_O, g_I, names) -> dict:
@@ -287,4 +289,7 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
             ident = Identity(entry["name"], pre, cert.blocks(entry, pre))
         idents.append(ident)
         samples.append(_sample(ident, {}, _widths(system, pre, g_O, g_I, options), n_samples))
-    return _validate(idents, {}, samples, n_samples, None, exact, np.inf, "", str(path), t0)
+    # a multiplier tied to a mirror image is stored as "fixed": the system's reflection
+    # lets the exact certificate give it a Gram matrix of its own (`sos.exact.untie`)
+    return _validate(idents, {}, samples, n_samples, None, exact, np.inf, "", str(path), t0,
+                     Mirror.from_signs(system.poly.mirror))

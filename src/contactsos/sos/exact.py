@@ -22,12 +22,19 @@ Faces. A degenerate program has no strictly feasible point: Gram matrices of the
 singular (σ₀ ≡ 0 where p is a combination of the g_k, monomials whose square cannot appear),
 and rounding makes them indefinite. Each block is restricted to a coordinate face (Permenter
 & Parrilo, "Partial facial reduction", Math. Program. 171, 2018, in its simplest a posteriori
-form): basis monomials whose diagonal entry is ≈ 0 are dropped. When rounding still fails,
-the program is re-solved on the faces for the largest common margin (`_recentre`): a margin
-> MARGIN is a strictly feasible point, which rounds; a margin ≈ 0 marks the directions every
-feasible point leaves at 0, whose monomials are dropped in turn. A forced kernel along a
-combination of monomials (not a coordinate face) is reported, not guessed: an approximate
-face makes the exact system inconsistent. A wrong face is reported the same way.
+form): basis monomials whose diagonal entry is ≈ 0 are dropped. Round 1 reads the faces from
+the numeric solution. When rounding fails, the program is re-solved on the whole bases for
+the largest common margin (`_resolve`): a margin > MARGIN is a strictly feasible point, which
+rounds; a margin ≈ 0 marks the records that bind it, which move to their sparsest
+certificate (trace heuristic, the others kept strictly feasible) and drop the monomials that
+vanish there — a forced coordinate kernel, or a sparser face that still holds a certificate
+(an impact p = c₁g₁ + c₂g₂ with constant multipliers). A forced kernel along a combination of
+monomials is reported, not guessed: an approximate face makes the exact system inconsistent.
+
+Mirror ties. A multiplier the compiler tied to the mirror image of another (`sos.program`)
+reaches `sos.check` as a fixed polynomial; `untie` gives it its own Gram block, so it is
+proved SOS like the others. A fixed multiplier of an inequality that is no mirror image (the
+bilinear alternation's) is not proved SOS here, and its record is not counted as proved.
 
 Projection. The rounded point is projected onto the affine space in two steps: the
 least-norm (orthogonal, as in Peyrl & Parrilo) correction computed in floating point and
@@ -47,7 +54,8 @@ import scipy.sparse as sp
 from pydrake.symbolic import DecomposeAffineExpression
 
 from ..poly import CircleIdeal, as_expression
-from .check import identities, least_norm_correction
+from .check import Block, identities, least_norm_correction
+from .symmetry import equal
 
 __all__ = ["ExactBlock", "ExactRecord", "ExactReport", "exact_certificate", "exact_identities",
            "ldl_pivots"]
@@ -57,7 +65,8 @@ BITS = 48            # rounding grid 2^-BITS for the free unknowns
 DENSE = 4_000_000    # least-norm corrections by dense SVD up to this many matrix entries
 MARGIN = 1e-7        # a re-centred margin above this is strictly feasible (≫ solver accuracy)
 INFEASIBLE = 1e-5    # a re-centred margin below −INFEASIBLE: no PSD point on these faces
-SHRINK = 1e-7       # at a re-centred point, an eigenvalue ≤ t + SHRINK·scale is forced to 0
+SHRINK = 1e-7        # at the sparsest point, a diagonal ≤ SHRINK·scale is 0
+BINDING = 10         # a record whose margin is this close to the common one binds it (`_binding`)
 RECENTRE_OPTIONS = {"clarabel": {"tol_feas": 1e-12, "tol_gap_abs": 1e-12,
                                  "tol_gap_rel": 1e-12, "max_iter": 400}}
 SHARED_WEIGHT = 1e4  # in the least-norm correction, V's coefficients cost this much more
@@ -248,6 +257,32 @@ class _Shared:
         return self.col[vid]
 
 
+# ------------------------------------------------------------------ mirror-tied multipliers
+def untie(ident, mirror):
+    """ident with each multiplier tied to the mirror image σ_j∘T of an SOS multiplier of its
+    own (a "fixed" block multiplying g with g ≡ g_j∘T, `sos.program`) replaced by SOS blocks of
+    its own, started at the image's Gram matrices D Q D (D: the basis monomials' signs under
+    T). The tie saves the solver a block; an exact certificate needs σ_j∘T to be SOS in exact
+    arithmetic, and rounding σ_j leaves the float image behind, so the image gets its own
+    exact Gram matrix. A fixed multiplier that is no such image stays fixed (`_verify` then
+    does not count it as proved)."""
+    if mirror is None or ident.trivial:
+        return ident
+    import dataclasses
+    blocks = []
+    for b in ident.blocks:
+        images = [] if b.kind != "fixed" else [
+            o for o in ident.blocks if o.kind == "sos" and not o.is_sigma0
+            and equal(mirror.apply(o.g), b.g)]
+        if not images:
+            blocks.append(b)
+            continue
+        for o in images:
+            D = np.array([mirror.sign(m) for m in o.basis], dtype=float)
+            blocks.append(Block(b.label, b.g, "sos", o.basis, D[:, None] * o.value * D))
+    return dataclasses.replace(ident, blocks=tuple(blocks))
+
+
 # ------------------------------------------------------------------ faces
 def _rational(x: float, bits: int = BITS) -> Fraction:
     return Fraction(round(float(x) * 2 ** bits), 2 ** bits)
@@ -259,6 +294,14 @@ def face(Q: np.ndarray, floor: float) -> list:
     cannot appear in the identity) takes its whole row and column with it (Q ⪰ 0)."""
     keep = [i for i in range(len(Q)) if Q[i, i] > floor]
     return [[Fraction(int(i == j)) for j in keep] for i in range(len(Q))]
+
+
+def _full_faces(idents) -> dict:
+    """Every Gram block on its whole basis (W = I)."""
+    return {(k, jb): [[Fraction(int(i == j)) for j in range(len(b.basis))]
+                      for i in range(len(b.basis))]
+            for k, ident in enumerate(idents) if not ident.trivial
+            for jb, b in enumerate(ident.blocks) if b.kind == "sos"}
 
 
 def _initial_face(Q: np.ndarray):
@@ -550,23 +593,31 @@ def _attempt(built: _Built, x: np.ndarray, bits: int, anchor: dict):
         v0 = anchor[var.get_id()]
         if abs(float(u[c]) - v0) > SHARED_BOX * max(1.0, abs(v0)):
             return None, (f"the exact correction moves {var.get_name()} from {v0:.6g} to "
-                          f"{float(u[c]):.6g}, beyond the trust box: the faces do not fit "
-                          "a certificate near the numeric one")
+                          f"{float(u[c]):.6g}, beyond the trust box: on these faces the exact "
+                          "equations admit no V near the numeric one (faces too small, or "
+                          "tight conditions whose float coefficients agree only up to "
+                          "rounding)")
     return u, ""
 
 
-def _recentre(built: _Built, solver: str, anchor: dict):
-    """Re-solve on the chosen faces for the largest common margin t: every face block
-    S ⪰ t·I (t ≤ 1) subject to the coefficient matching, the shared values (V) kept within
-    SHARED_BOX of their values in `anchor` ({id: value}). Returns (x, t) or (None, why)."""
+def _resolve(built: _Built, solver: str, anchor: dict, floors: dict | None = None):
+    """Re-solve the system on its faces in floats, the shared values (V) within SHARED_BOX of
+    their values in `anchor` ({id: value}).
+
+    floors None: the largest common margin t, every face block S ⪰ t·I (t ≤ 1); returns
+    (x, t). Else the sparsest point by the trace heuristic (Fazel, Hindi & Boyd, ACC 2001):
+    minimise Σ trace S over the blocks of the records not in `floors` ({record: floor}),
+    every block of a record in `floors` kept ⪰ floor·I; returns (x, None). (None, why)
+    when the solver fails."""
     from pydrake.solvers import MathematicalProgram
     from .solvers import Status, run_solver
     prog = MathematicalProgram()
     n = len(built.start)
     u = prog.NewContinuousVariables(n, "u")
-    t = prog.NewContinuousVariables(1, "t")[0]
+    t = prog.NewContinuousVariables(1, "t")[0] if floors is None else None
     A, b = built.matrix()
     prog.AddLinearEqualityConstraint(A, b, u)
+    trace = 0.0
     for blk in built.system.blocks:
         if blk.kind != "sos" or not blk.cols:
             continue
@@ -574,22 +625,29 @@ def _recentre(built: _Built, solver: str, anchor: dict):
         S = np.empty((r, r), dtype=object)
         for (a, c), col in blk.cols.items():
             S[a, c] = S[c, a] = 1.0 * u[built.col(col)]
+        if floors is not None and blk.ident not in floors:
+            trace = trace + sum(S[a, a] for a in range(r))
+        shift = t if floors is None else floors.get(blk.ident, 0.0)
         for a in range(r):
-            S[a, a] = S[a, a] - t
+            S[a, a] = S[a, a] - shift
         if r == 1:
             prog.AddLinearConstraint(S[0, 0] >= 0)
         else:
             prog.AddPositiveSemidefiniteConstraint(S)
-    prog.AddBoundingBoxConstraint(-np.inf, 1.0, t)
     for c in range(built.n_shared):
         v = anchor[built.shared.vars[c].get_id()]
         box = SHARED_BOX * max(1.0, abs(v))
         prog.AddBoundingBoxConstraint(v - box, v + box, u[c])
-    prog.AddLinearCost(-t)
+    if floors is None:
+        prog.AddBoundingBoxConstraint(-np.inf, 1.0, t)
+        prog.AddLinearCost(-t)
+    else:
+        prog.AddLinearCost(trace)
     status, raw, x, _, _ = run_solver(prog, solver, RECENTRE_OPTIONS.get(solver))
     if status not in (Status.SOLVED, Status.INACCURATE):   # only a start: the check is exact
-        return None, f"the re-centring SDP on the faces ended {status.value} ({raw})"
-    return x[:n], float(x[n])
+        what = "re-centring" if floors is None else "sparsest-certificate"
+        return None, f"the {what} SDP on the faces ended {status.value} ({raw})"
+    return x[:n], (float(x[n]) if floors is None else None)
 
 
 def _lift(built: _Built, x: np.ndarray):
@@ -619,19 +677,20 @@ def _lift(built: _Built, x: np.ndarray):
 
 
 def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = "clarabel",
-                     rounds: int = 6) -> ExactReport:
+                     rounds: int = 6, mirror=None) -> ExactReport:
     """Exact certificate of `idents` (sos.check.Identity) whose conditions may hold shared
     decision variables (start values env, {id: value}); problem: the SOSProblem whose own
     equalities, PSD matrices and bounds the shared values must also satisfy.
 
     Round 1 rounds the given certificate on faces read from it. When that fails, the program
-    is re-solved on those faces for the largest common margin t (`_recentre`): t > MARGIN
-    gives a strictly feasible point, which is rounded (last round); t ≥ −INFEASIBLE: some
-    faces are still too large, and every block drops the monomials forced to 0 (`_shrunk`)
-    at the re-centred point (iterated facial reduction); t < −INFEASIBLE: no certificate on
-    these faces near the numeric one."""
+    is re-solved on the whole bases for the largest common margin t (`_resolve`): t > MARGIN
+    gives a strictly feasible point, which is rounded (last round); t ≥ −INFEASIBLE: the
+    records that bind t move to their sparsest faces (`_binding`, `_sparsified`) and the next
+    round re-centres there; t < −INFEASIBLE: no certificate on these faces near the numeric
+    one. mirror: the program's reflection, to untie mirror-image multipliers (`untie`)."""
     t0 = time.perf_counter()
     numeric_env = env
+    idents = tuple(untie(i, mirror) for i in idents)
     built = _build(idents, env, problem)
     if built.n_shared == 0 and sum(not i.trivial for i in idents) > 1:
         # nothing shared (V fixed): the identities are independent, one failure stays local
@@ -644,10 +703,12 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
     u, note = _attempt(built, built.start, bits, numeric_env)
     records, passed, why = _outcome(built, u, note, problem)
     notes = [] if passed else [f"round 1: {why}"]
+    if not passed:              # faces read from a degenerate solution are unreliable
+        built = _build(idents, env, problem, _full_faces(idents))
     for rnd in range(2, rounds + 1):
         if passed:
             break
-        x, t = _recentre(built, solver, numeric_env)
+        x, t = _resolve(built, solver, numeric_env)
         if x is None:
             notes.append(t)
             break
@@ -658,8 +719,13 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
                          f"box (largest common margin {t:.3g}): a face is too small or the "
                          "numeric certificate is not near an exact one")
             break
-        else:                   # t ≈ 0: some faces are too large; shrink the binding ones
-            faces, oblique = _shrunk(built, x, t)
+        else:                   # t ≈ 0: the binding records move to their sparsest faces
+            floors = _binding(built, x, t)
+            y, why = _resolve(built, solver, numeric_env, floors)
+            if y is None:
+                notes.append(why)
+                break
+            faces, oblique = _sparsified(built, y, floors)
             if faces is None:
                 notes.append(
                     f"round {rnd}: margin {t:.3g} ≈ 0 and no basis monomial left to drop: "
@@ -667,7 +733,7 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
                     f"of monomials ({'; '.join(oblique[:4])}{'…' if len(oblique) > 4 else ''}),"
                     " whose exact face this implementation does not find")
                 break
-            idents, env = _lift(built, x)
+            idents, env = _lift(built, y)
             built = _build(idents, env, problem, faces)
             u, note = _attempt(built, built.start, bits, numeric_env)
         records, passed, why = _outcome(built, u, note, problem)
@@ -686,20 +752,35 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
                        "; ".join(notes))
 
 
-def _shrunk(built: _Built, x: np.ndarray, t: float):
-    """Faces of the re-centred point x (margin t ≈ 0): the interior-point solution lies near
-    the analytic centre of the feasible faces, so a direction every feasible point must leave
-    at 0 has λ ≤ max(t, 0) + SHRINK·max(1, λ_max). Each block drops the basis monomials whose
-    diagonal entry is that small. Returns (faces or None when nothing shrinks, the blocks
-    that keep such a direction along a combination of monomials: no coordinate face)."""
+def _binding(built: _Built, x: np.ndarray, t: float) -> dict:
+    """At the re-centred point x (common margin t ≈ 0): {record: floor} for the records that
+    do not bind t, floor half their smallest Gram eigenvalue. A record binds when that
+    eigenvalue is within BINDING·max(|t|, MARGIN/BINDING) of t: its program has no strictly
+    feasible point near the numeric one (a forced kernel)."""
+    low = {}
+    for blk in built.system.blocks:
+        if blk.kind == "sos" and blk.cols:
+            lam = float(np.linalg.eigvalsh(_block_matrix(built, blk, x))[0])
+            low[blk.ident] = min(low.get(blk.ident, np.inf), lam)
+    near = BINDING * max(abs(t), MARGIN / BINDING)
+    return {k: lam / 2 for k, lam in low.items() if lam > t + near}
+
+
+def _sparsified(built: _Built, y: np.ndarray, floors: dict):
+    """Faces of the sparsest point y (`_resolve` with floors): each block of a binding record
+    drops the basis monomials whose diagonal entry is ≤ SHRINK·max(1, λ_max) there (a forced
+    kernel that is a coordinate face, e.g. σ ≡ 0, is one such set; so is any sparser face
+    holding a certificate, e.g. constant multipliers). Returns (faces or None when nothing
+    shrinks, the binding blocks still singular at y: a kernel along a combination of
+    monomials)."""
     faces, changed, oblique = {}, False, []
     for blk in built.system.blocks:
         if blk.kind != "sos":
             continue
-        S = _block_matrix(built, blk, x)
+        S = _block_matrix(built, blk, y)
         W = blk.W
-        if len(S):
-            floor = max(t, 0.0) + SHRINK * max(1.0, float(np.linalg.eigvalsh(S)[-1]))
+        if len(S) and blk.ident not in floors:
+            floor = SHRINK * max(1.0, float(np.linalg.eigvalsh(S)[-1]))
             W = _refine(blk.W, _lifted(blk, S), floor)
             r = len(W[0]) if W else 0
             changed |= r < len(S)
@@ -791,6 +872,8 @@ def _verify(k, ident, built: _Built, u) -> ExactRecord:
             pivots += [p for p in piv if p > 0]
     for b in ident.blocks:
         if b.kind == "fixed":
+            if b.label not in ident.condition.eq_labels:
+                bad.append(f"the fixed multiplier of {b.label} is not proved SOS here")
             fixed = _evaluate(ring.times(ring.polynomial(b.g, shared),
                                          _numeric(ring.polynomial(b.value, shared))), value)
             for e, c in fixed.items():
@@ -844,4 +927,5 @@ def exact_certificate(solved, bits: int = BITS) -> ExactReport:
         raise ValueError("exact_certificate needs a solved program with values; this result "
                          "has none (the solver failed)")
     idents, env = identities(solution)
-    return exact_identities(idents, env, solution.program.problem, bits)
+    return exact_identities(idents, env, solution.program.problem, bits,
+                            mirror=getattr(solution.program, "mirror", None))
