@@ -171,7 +171,7 @@ def test_interrupt_certifies_the_best_iterate(pendulum):
 
 
 def test_controller_errors(pendulum):
-    th, thd = pendulum.q[0], pendulum.v[0]
+    thd = pendulum.v[0]
     with pytest.raises(cs.ModelError, match="at the rest"):
         cs.design_controller(pendulum, initial=[-thd - 1.0])
     with pytest.raises(cs.ModelError, match="2 entries"):

@@ -8,7 +8,7 @@ from pydrake.symbolic import Polynomial
 
 import contactsos as cs
 from contactsos.examples import bean_bag, rimless_wheel
-from contactsos.sos.check import Block, identities
+from contactsos.sos.check import Block, check_identity, identities, untie
 from contactsos.sos.exact import exact_certificate, exact_identities, ldl_pivots
 from contactsos.sos.symmetry import Mirror
 
@@ -109,7 +109,8 @@ def test_a_fixed_multiplier_is_proved_only_through_its_own_gram_matrix(energy):
     split = dataclasses.replace(ident, blocks=(half, tied) + ident.blocks[1:])
     rep = exact_identities((split,), {})
     assert not rep.passed and "not proved SOS" in rep.record(split.name).note
-    assert exact_identities((split,), {}, mirror=Mirror(frozenset())).passed
+    assert not check_identity(split).passed            # nor by the numeric check
+    assert exact_identities((untie(split, Mirror(frozenset())),), {}).passed
 
 
 @pytest.mark.slow

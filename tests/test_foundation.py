@@ -1,7 +1,5 @@
 """Issue 2: model, conditions, SOS layer, global verification on the bean bag."""
 
-import math
-
 import numpy as np
 import pytest
 from pydrake.symbolic import Polynomial, Variable, cos, sqrt

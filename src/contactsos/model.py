@@ -14,12 +14,12 @@ rest state is the origin, and s² + w² − 2w = 0 is kept as an exact quotient-
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 from pydrake.symbolic import (
-    Expression, Jacobian, Polynomial, SinCos, Substitute, Variable, Variables,
+    Expression, Jacobian, Polynomial, SinCos, Substitute, Variable,
 )
 from scipy.optimize import linprog
 

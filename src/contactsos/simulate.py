@@ -122,7 +122,7 @@ def _compile(system: ContactSystem, exprs, what: str) -> Callable:
     outs = [emit(as_expression(e)) for e in exprs]
     qs = ", ".join(f"q{i}" for i in range(system.n))
     vs = ", ".join(f"v{i}" for i in range(system.n))
-    src = "\n".join([f"def f(Q, V, out):", f"    {qs}, = Q.T", f"    {vs}, = V.T",
+    src = "\n".join(["def f(Q, V, out):", f"    {qs}, = Q.T", f"    {vs}, = V.T",
                      *emit.lines, *(f"    out[{i}] = {o}" for i, o in enumerate(outs))])
     namespace = dict(_NAMESPACE)
     exec(compile(src, f"<contactsos {what}>", "exec"), namespace)

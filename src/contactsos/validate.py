@@ -44,7 +44,7 @@ from .errors import CertificateError
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
 from .sos.check import (Identity, check_identity, identities, numeric_polynomial,
-                        problem_psd_min)
+                        problem_psd_min, untie)
 from .sos.exact import ExactReport, exact_identities
 from .sos.program import presolve
 from .sos.symmetry import Mirror
@@ -157,12 +157,14 @@ def _exact_note(report: ExactReport, name: str) -> str:
 def _validate(idents, env, samples, n_samples, problem=None, exact=None, psd_min=np.inf,
               status_note="", source="result", t0=None, mirror=None) -> Validation:
     """Combine the identity checks, the samples and (when asked or needed) the exact
-    certificate into one Validation."""
+    certificate into one Validation. A multiplier tied to a mirror image (stored "fixed")
+    gets a Gram matrix of its own first (`sos.check.untie`)."""
+    idents = [untie(i, mirror) for i in idents]
     checks = [check_identity(i, env) for i in idents]
     need = any(not c.strict for c in checks)
     report = None
     if exact or (exact is None and need):
-        report = exact_identities(idents, env, problem, mirror=mirror)
+        report = exact_identities(idents, env, problem)
     rows = []
     for ident, c, s in zip(idents, checks, samples):
         ex = None if report is None or ident.trivial else report.record(ident.name).passed
@@ -289,7 +291,5 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
             ident = Identity(entry["name"], pre, cert.blocks(entry, pre))
         idents.append(ident)
         samples.append(_sample(ident, {}, _widths(system, pre, g_O, g_I, options), n_samples))
-    # a multiplier tied to a mirror image is stored as "fixed": the system's reflection
-    # lets the exact certificate give it a Gram matrix of its own (`sos.exact.untie`)
     return _validate(idents, {}, samples, n_samples, None, exact, np.inf, "", str(path), t0,
                      Mirror.from_signs(system.poly.mirror))

@@ -30,7 +30,7 @@ import dataclasses
 import time
 
 import numpy as np
-from pydrake.symbolic import Polynomial, Variable
+from pydrake.symbolic import Variable
 
 from ..conditions import inner_condition, inner_containment_condition, quadratic_form
 from ..errors import ModelError
@@ -103,154 +103,263 @@ def _still(mirror, *polys):
 def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, outer=None,
                      solver: str = "clarabel", max_iters: int = 10, tol: float = 0.01,
                      init_scale: float = 0.25, search_outer: bool = True, eps: float = 1e-3,
-                     friction: str = "edges",
+                     friction: str = "edges", initial: Result | None = None,
                      options: CompileOptions | None = None, solver_options: dict | None = None,
                      n_samples: int = N_SAMPLES, progress=None) -> Result:
     """Alternate on (33) from G_O = `outer` and G_I = {inner ≤ init_scale·ρ_max} (small, as
     the paper starts, so as not to bias toward energy), until Trace G_I improves by less
     than `tol` (relative) over an iteration or after `max_iters` iterations (G + V steps).
+    initial: a verified region result (e.g. a quadratic V's) to start from instead of
+    INITIALIZE; its (V, G_I, G_O) stays feasible for the first steps, so the alternation
+    can only improve on it — how a quartic V is made to beat a quadratic one.
     `result.history` holds every half-step: cost, status, seconds."""
-    shape, g_O0, options, widths, mirror = region_setup(system, inner, outer, options)
-    pm = system.poly
-    x = list(pm.x)
-    n = len(x)
-    G_O0 = quadratic_matrix(system, g_O0)
-    if G_O0 is None or np.min(np.linalg.eigvalsh(G_O0)) <= 0:
-        raise ModelError("the alternation searches quadratic shapes: `outer` must be a "
-                         "positive definite quadratic form in the analysis state")
-    weights = np.sqrt(np.diag(np.linalg.inv(G_O0)))
-    signs = [-1 if mirror and x_i.get_id() in mirror.flip else 1 for x_i in x]
-    say = progress or (lambda *_: None)
-    history, t_start = [], time.perf_counter()
+    run = _Alternation(system, degree, inner, outer, solver, eps, friction, options,
+                       solver_options, n_samples, progress)
+    best = run.initialize(init_scale) if initial is None else run.start_from(initial)
+    if isinstance(best, Result):
+        return best
+    return run.iterate(best, max_iters, tol, search_outer)
 
-    def solve(problem, step):
-        sol, verdict, stats = solve_certified(problem, solver, options, solver_options,
-                                              n_samples, widths, iterate=True)
+
+class _Alternation:
+    """One run of the alternation: the problem's fixed data and its history."""
+
+    def __init__(self, system, degree, inner, outer, solver, eps, friction, options,
+                 solver_options, n_samples, progress):
+        self.shape, self.g_O0, self.options, self.widths, mirror = region_setup(
+            system, inner, outer, options)
+        self.system, self.solver, self.eps, self.friction = system, solver, eps, friction
+        self.solver_options, self.n_samples, self.mirror = solver_options, n_samples, mirror
+        self.x = list(system.poly.x)
+        self.G_O0 = quadratic_matrix(system, self.g_O0)
+        if self.G_O0 is None or np.min(np.linalg.eigvalsh(self.G_O0)) <= 0:
+            raise ModelError("the alternation searches quadratic shapes: `outer` must be a "
+                             "positive definite quadratic form in the analysis state")
+        self.weights = np.sqrt(np.diag(np.linalg.inv(self.G_O0)))
+        self.signs = [-1 if mirror and x_i.get_id() in mirror.flip else 1 for x_i in self.x]
+        self.V, self.v_dec = candidate(system, degree, mirror=mirror)
+        self.say = progress or (lambda *_: None)
+        self.history, self.t_start = [], time.perf_counter()
+
+    def solve(self, problem, step):
+        sol, verdict, stats = solve_certified(problem, self.solver, self.options,
+                                              self.solver_options, self.n_samples,
+                                              self.widths, iterate=True)
         entry = {"step": step, "status": sol.status.value, "checked": verdict.verified,
                  "solve_seconds": stats["solve_seconds_total"],
                  "largest_block": stats["largest_block"]}
-        history.append(entry)
+        self.history.append(entry)
         return sol, verdict, stats, entry
 
-    def improve(problem, GI, step):
+    def improve(self, problem, GI, step, best_cost):
         """min Trace G_I; when that optimum is too degenerate to solve and check, ask for a
         sufficient decrease instead (Trace G_I ≤ f·best, a feasibility problem with an
         interior), f in TARGETS — each still a monotone step."""
-        trace = _weighted_trace(GI, weights)
-        out = solve(dataclasses.replace(problem, cost=trace), step)
+        trace = _weighted_trace(GI, self.weights)
+        out = self.solve(dataclasses.replace(problem, cost=trace), step)
         for f in TARGETS:
             if out[1].verified:
                 break
             slack = Variable("trace_slack")
             target = dataclasses.replace(
                 problem, decision_variables=problem.decision_variables + [slack],
-                equalities=[trace + slack - f * best["cost"]], bounds=[(slack, 0.0, np.inf)])
-            out = solve(target, f"{step} (Trace G_I ≤ {f:g}·best)")
+                equalities=[trace + slack - f * best_cost], bounds=[(slack, 0.0, np.inf)])
+            out = self.solve(target, f"{step} (Trace G_I ≤ {f:g}·best)")
         return out
 
-    def outer_fixed(conds, sol):
-        """Certificates holding each condition's G_O multipliers at `sol`'s values."""
-        certs = {}
-        for cond in conds:
-            rec = next(r for r in sol.program.records if r.name == cond.name)
-            if rec.trivial:
-                continue
-            mults = multiplier_polynomials(sol, cond.name)
-            fixed = tuple((lab, mults[lab]) for lab in (OUTER, BOUNDARY) if lab in mults)
-            if fixed:
-                certs[cond.name] = Putinar(fixed=fixed)
-        return certs
-
-    # INITIALIZE ------------------------------------------------------------------------
-    V, v_dec = candidate(system, degree, mirror=mirror)
-    rho0 = init_scale * containment_limit(system, shape, g_O0)
-    init = None
-    for attempt in range(4):
-        conds = outer_conditions(system, V, g_O0, eps, friction)
-        conds.append(inner_condition(system, V, (1.0 / rho0) * shape))
-        sol, verdict, stats, entry = solve(SOSProblem(conds, v_dec, mirror=mirror),
-                                           "initialize")
-        entry.update(rho0=rho0)
-        say(f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
-            f"{'feasible' if verdict.verified else 'failed'} "
-            f"({sol.status.value}, {entry['solve_seconds']:.2f} s)")
-        if verdict.verified:
-            init = sol
-            break
-        rho0 *= 0.5
-    if init is None:
-        return Result("region", system, False, sol.status,
-                      f"not verified: no V found even for a small G_I ({verdict.reason})",
-                      None, {"total_seconds": time.perf_counter() - t_start}, verdict, sol,
-                      g_O=g_O0, history=tuple(history))
-
-    G_I0 = quadratic_matrix(system, shape)
-    if G_I0 is None:
-        raise ModelError("the alternation searches quadratic shapes: `inner` must be a "
-                         "quadratic form in the analysis state")
-    G_I0 = G_I0 / rho0
-    best = {"V": numeric(init, V), "G_I": G_I0, "G_O": G_O0,
-            "cost": float(_weighted_trace(G_I0, weights)), "sol": init, "verdict": verdict,
-            "step": "initialize", "initial_cost": float(_weighted_trace(G_I0, weights))}
-    history[-1]["trace_GI"] = best["cost"]
-    trail = [dict(best)]             # every accepted iterate, for the final certificate
-    last_v_sol, status, stop = None, Status.UNKNOWN, ""
-    iteration_start_cost = best["cost"]
-    try:
-        for it in range(1, max_iters + 1):
-            # G-step: V fixed; G_O searched with its multipliers fixed (from iteration 2,
-            # when the previous V-step provides them for every condition), else kept
-            Vn = best["V"]
-            if search_outer and last_v_sol is not None:
-                GO, GO_blocks, GO_vars = _shape_matrix("GO", n, signs)
-                g_O = quadratic_form(GO, x)
-                conds = outer_conditions(system, Vn, g_O, eps, friction)
-            else:   # V fixed: the conditions on G_O hold already; G_I and σ_Ω move
-                GO, GO_blocks, GO_vars, conds = best["G_O"], [], [], []
-                g_O = quadratic_form(GO, x)
-            GI, GI_blocks, GI_vars = _inner_within(GO, "DI", n, signs)
-            conds.append(inner_containment_condition(system, Vn, quadratic_form(GI, x), g_O))
-            certs = outer_fixed(conds, last_v_sol) if GO_vars else {}
-            problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
-                                 mirror=_still(mirror, Vn))
-            sol, verdict, stats, entry = improve(problem, GI, f"G {it}")
-            if not _accept(verdict, sol, GI, weights, best, entry, say, it, "G"):
-                stop = f"G-step {it} not accepted ({entry.get('why')})"
+    def initialize(self, init_scale):
+        """INITIALIZE: G_O and G_I = {inner ≤ ρ₀} fixed, V ≤ 1 on A ∩ G_I; ρ₀ halved up to
+        three times. The starting iterate, or a not-verified Result."""
+        system = self.system
+        rho0 = init_scale * containment_limit(system, self.shape, self.g_O0)
+        for attempt in range(4):
+            conds = outer_conditions(system, self.V, self.g_O0, self.eps, self.friction)
+            conds.append(inner_condition(system, self.V, (1.0 / rho0) * self.shape))
+            sol, verdict, stats, entry = self.solve(
+                SOSProblem(conds, self.v_dec, mirror=self.mirror), "initialize")
+            entry.update(rho0=rho0)
+            self.say(f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
+                     f"{'feasible' if verdict.verified else 'failed'} "
+                     f"({sol.status.value}, {entry['solve_seconds']:.2f} s)")
+            if verdict.verified:
                 break
-            best.update(G_I=_value(GI, sol), G_O=_value(GO, sol) if GO_vars else GO,
-                        cost=entry["trace_GI"], sol=sol, verdict=verdict, step=f"G {it}")
-            trail.append(dict(best))
-            sigma_omega = multiplier_polynomials(sol, CONTAINMENT)[OMEGA]
+            rho0 *= 0.5
+        else:
+            return Result("region", system, False, sol.status,
+                          f"not verified: no V found even for a small G_I ({verdict.reason})",
+                          None, {"total_seconds": time.perf_counter() - self.t_start},
+                          verdict, sol, g_O=self.g_O0, history=tuple(self.history))
+        G_I0 = quadratic_matrix(system, self.shape)
+        if G_I0 is None:
+            raise ModelError("the alternation searches quadratic shapes: `inner` must be a "
+                             "quadratic form in the analysis state")
+        G_I0 = G_I0 / rho0
+        cost = float(_weighted_trace(G_I0, self.weights))
+        entry["trace_GI"] = cost
+        return {"V": numeric(sol, self.V), "G_I": G_I0, "G_O": self.G_O0, "cost": cost,
+                "sol": sol, "verdict": verdict, "step": "initialize", "initial_cost": cost}
 
-            # V-step: G_O and σ_Ω fixed
-            g_On = quadratic_form(best["G_O"], x)
-            GI, GI_blocks, GI_vars = _inner_within(best["G_O"], "DI", n, signs)
-            conds = outer_conditions(system, V, g_On, eps, friction)
-            conds.append(inner_containment_condition(system, V, quadratic_form(GI, x), g_On))
-            certs = {CONTAINMENT: Putinar(fixed=((OMEGA, sigma_omega),))}
-            problem = SOSProblem(conds, v_dec + GI_vars, certs, GI_blocks,
-                                 mirror=_still(mirror, g_On))
-            sol, verdict, stats, entry = improve(problem, GI, f"V {it}")
-            if not _accept(verdict, sol, GI, weights, best, entry, say, it, "V"):
-                stop = f"V-step {it} not accepted ({entry.get('why')})"
-                break
-            best.update(V=numeric(sol, V), G_I=_value(GI, sol), cost=entry["trace_GI"],
-                        sol=sol, verdict=verdict, step=f"V {it}")
-            trail.append(dict(best))
-            last_v_sol = sol
-            gain = (iteration_start_cost - best["cost"]) / max(abs(iteration_start_cost), 1e-12)
-            iteration_start_cost = best["cost"]
-            if gain < tol:
-                stop = f"relative improvement {gain:.3g} < tol = {tol}"
+    def start_from(self, r: Result):
+        """The starting iterate at a verified region result: its V and shapes."""
+        system = self.system
+        if r.kind != "region" or not r.verified or r.g_I is None or r.g_O is None:
+            raise ModelError("initial= must be a verified region result (verify_region) "
+                             f"with inner and outer shapes; got {r!r}")
+        if r.system.name != system.name:
+            raise ModelError(f"initial= certifies {r.system.name}, not {system.name}")
+        G_I, G_O = quadratic_matrix(system, r.g_I), quadratic_matrix(system, r.g_O)
+        if G_I is None or G_O is None:
+            raise ModelError("initial=: its shapes are not quadratic forms in the state")
+        cost = float(_weighted_trace(G_I, self.weights))
+        self.say(f"start from the given result: Trace G_I = {cost:.6g}")
+        return {"V": r.V, "G_I": G_I, "G_O": G_O, "cost": cost, "sol": r.solution,
+                "verdict": r.verdict, "step": "initial", "initial_cost": cost}
+
+    def iterate(self, best, max_iters, tol, search_outer) -> Result:
+        """G- and V-steps from `best` until the gain is below tol; then the final certificate."""
+        system, x, n, signs = self.system, self.x, len(self.x), self.signs
+        trail = [dict(best)]         # every accepted iterate, for the final certificate
+        # G_O multipliers for the first G-step: a given result's certificate of (33)
+        last_v_sol = best["sol"] if _certifies_containment(best["sol"]) else None
+        status, stop = Status.UNKNOWN, ""
+        iteration_start_cost = best["cost"]
+        try:
+            for it in range(1, max_iters + 1):
+                # G-step: V fixed; G_O searched with its multipliers fixed (once a V-step's
+                # certificate provides them for every condition), else kept
+                Vn = best["V"]
+                searched = search_outer and last_v_sol is not None
+                if searched:
+                    GO, GO_blocks, GO_vars = _shape_matrix("GO", n, signs)
+                    g_O = quadratic_form(GO, x)
+                    conds = outer_conditions(system, Vn, g_O, self.eps, self.friction)
+                else:   # V fixed: the conditions on G_O hold already; G_I and σ_Ω move
+                    GO, GO_blocks, GO_vars, conds = best["G_O"], [], [], []
+                    g_O = quadratic_form(GO, x)
+                GI, GI_blocks, GI_vars = _inner_within(GO, "DI", n, signs)
+                conds.append(inner_containment_condition(system, Vn, quadratic_form(GI, x),
+                                                         g_O))
+                certs = _outer_fixed(conds, last_v_sol) if GO_vars else {}
+                problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
+                                     mirror=_still(self.mirror, Vn))
+                sol, verdict, stats, entry = self.improve(problem, GI, f"G {it}", best["cost"])
+                if not _accept(verdict, sol, GI, self.weights, best, entry, self.say, it, "G"):
+                    stop = f"G-step {it} not accepted ({entry.get('why')})"
+                    break
+                best.update(G_I=_value(GI, sol), G_O=_value(GO, sol) if GO_vars else GO,
+                            cost=entry["trace_GI"], sol=sol, verdict=verdict, step=f"G {it}")
+                trail.append(dict(best))
+                sigma_omega = multiplier_polynomials(sol, CONTAINMENT)[OMEGA]
+
+                # V-step: G_O and σ_Ω fixed
+                g_On = quadratic_form(best["G_O"], x)
+                GI, GI_blocks, GI_vars = _inner_within(best["G_O"], "DI", n, signs)
+                conds = outer_conditions(system, self.V, g_On, self.eps, self.friction)
+                conds.append(inner_containment_condition(system, self.V,
+                                                         quadratic_form(GI, x), g_On))
+                certs = {CONTAINMENT: Putinar(fixed=((OMEGA, sigma_omega),))}
+                problem = SOSProblem(conds, self.v_dec + GI_vars, certs, GI_blocks,
+                                     mirror=_still(self.mirror, g_On))
+                sol, verdict, stats, entry = self.improve(problem, GI, f"V {it}", best["cost"])
+                if not _accept(verdict, sol, GI, self.weights, best, entry, self.say, it, "V"):
+                    stop = f"V-step {it} not accepted ({entry.get('why')})"
+                    break
+                best.update(V=numeric(sol, self.V), G_I=_value(GI, sol),
+                            cost=entry["trace_GI"], sol=sol, verdict=verdict, step=f"V {it}")
+                trail.append(dict(best))
+                last_v_sol = sol
+                gain = ((iteration_start_cost - best["cost"])
+                        / max(abs(iteration_start_cost), 1e-12))
+                iteration_start_cost = best["cost"]
+                if gain < tol and (searched or not search_outer):
+                    stop = f"relative improvement {gain:.3g} < tol = {tol}"
+                    break
+            else:
+                stop = f"max_iters = {max_iters} reached"
+        except KeyboardInterrupt:
+            status, stop = Status.INTERRUPTED, "interrupted"
+            self.say("interrupted: certifying the best iterate so far")
+        self.say(f"alternation stopped: {stop}")
+        return self.final(trail, best, stop, status)
+
+    def final(self, trail, best, stop, status) -> Result:
+        """Certify the best (V, G_I, G_O) with every multiplier free; when that program is
+        not SOLVED and checked (the iterate was accepted at ITERATE_TOL), walk back through
+        the accepted iterates, at most FINAL_TRIES of them, then `polish`."""
+        system, x, history = self.system, self.x, self.history
+        for it in list(reversed(trail))[:FINAL_TRIES]:
+            g_O, g_I = quadratic_form(it["G_O"], x), quadratic_form(it["G_I"], x)
+            conds = outer_conditions(system, it["V"], g_O, self.eps, self.friction)
+            conds.append(inner_containment_condition(system, it["V"], g_I, g_O))
+            sol, verdict, stats = solve_certified(
+                SOSProblem(conds, [], mirror=_still(self.mirror, it["V"], g_O, g_I)),
+                self.solver, self.options, self.solver_options, self.n_samples, self.widths)
+            self.say(f"final certificate of {it['step']} (Trace G_I = {it['cost']:.5g}): "
+                     f"{'verified' if verdict.verified else 'not verified'} "
+                     f"({sol.status.value}, {stats['solve_seconds_total']:.2f} s)")
+            history.append({"step": f"final ({it['step']})", "status": sol.status.value,
+                            "verified": verdict.verified,
+                            "solve_seconds": stats["solve_seconds_total"],
+                            "trace_GI": it["cost"]})
+            if verdict.verified:
                 break
         else:
-            stop = f"max_iters = {max_iters} reached"
-    except KeyboardInterrupt:
-        status, stop = Status.INTERRUPTED, "interrupted"
-        say("interrupted: certifying the best iterate so far")
-    say(f"alternation stopped: {stop}")
-    return _final(system, trail, best, history, stop, status, eps, friction, options, widths,
-                  mirror, solver, solver_options, n_samples, weights, t_start, say)
+            return self.polish(best, stop)
+        stats = dict(stats, total_seconds=time.perf_counter() - self.t_start,
+                     iterations=sum(1 for h in history if str(h["step"]).startswith("V ")),
+                     trace_GI=it["cost"], volume_proxy=-it["cost"], stopped=stop,
+                     certified_iterate=it["step"], G_I=it["G_I"].tolist(),
+                     G_O=it["G_O"].tolist(), eps=self.eps, friction=self.friction)
+        reason = (f"verified: alternation ({stop}); Trace G_I = {it['cost']:.5g} from "
+                  f"{best['initial_cost']:.5g} (iterate {it['step']})" if verdict.verified
+                  else f"{verdict.reason} (alternation: {stop})")
+        return Result("region", system, verdict.verified,
+                      status if status is Status.INTERRUPTED else sol.status, reason, it["V"],
+                      stats, verdict, sol, g_I=g_I, g_O=g_O, history=tuple(history))
+
+    def polish(self, best, stop) -> Result:
+        """No accepted iterate is strictly certifiable: keep the best iterate's shapes and
+        bisect on the scale of G_I with V searched afresh (program (33) with V ≤ 1 on G_I,
+        the better-conditioned form of §IV-B) — a certificate for {g_I ≤ ρ} ∩ A, ρ ≤ 1."""
+        from .region import verify_region
+        self.say("final certificates not verified: bisecting on the scale of the best "
+                 "iterate's G_I")
+        degree = max(m.total_degree() for m in best["V"].monomial_to_coefficient_map())
+        r = verify_region(self.system, degree, inner=best["G_I"], outer=best["G_O"],
+                          solver=self.solver, rho_max=1.0, max_iters=POLISH_STEPS, tol=0.02,
+                          eps=self.eps, friction=self.friction, options=self.options,
+                          solver_options=self.solver_options, n_samples=self.n_samples,
+                          progress=self.say)
+        trace = best["cost"] / r.rho if r.verified else None
+        stats = dict(r.stats, total_seconds=time.perf_counter() - self.t_start, stopped=stop,
+                     trace_GI=trace, volume_proxy=-trace if trace else None,
+                     certified_iterate=f"{best['step']} scaled by ρ", eps=self.eps,
+                     friction=self.friction)
+        reason = (f"verified: alternation ({stop}), then bisection on its G_I: "
+                  f"ρ = {r.rho:.4g}, Trace G_I = {trace:.5g}" if r.verified else
+                  f"{r.reason} (alternation: {stop}; bisection on its shapes failed too)")
+        return Result("region", self.system, r.verified, r.status, reason, r.V, stats,
+                      r.verdict, r.solution, r.rho, r.bracket, r.g_I, r.g_O,
+                      tuple(self.history) + r.history)
+
+
+def _certifies_containment(sol) -> bool:
+    """Whether `sol` solved (33) in the alternation's form (containment on A ∩ G_O)."""
+    return sol is not None and any(r.name == CONTAINMENT for r in sol.program.records)
+
+
+def _outer_fixed(conds, sol):
+    """Certificates holding each condition's G_O multipliers at `sol`'s values."""
+    certs = {}
+    for cond in conds:
+        rec = next(r for r in sol.program.records if r.name == cond.name)
+        if rec.trivial:
+            continue
+        mults = multiplier_polynomials(sol, cond.name)
+        fixed = tuple((lab, mults[lab]) for lab in (OUTER, BOUNDARY) if lab in mults)
+        if fixed:
+            certs[cond.name] = Putinar(fixed=fixed)
+    return certs
 
 
 def _accept(verdict, sol, GI, weights, best, entry, say, it, step) -> bool:
@@ -268,63 +377,3 @@ def _accept(verdict, sol, GI, weights, best, entry, say, it, step) -> bool:
            f"not accepted: {entry['why']}")
         + f" ({sol.status.value}, {entry['solve_seconds']:.2f} s)")
     return entry["accepted"]
-
-
-def _final(system, trail, best, history, stop, status, eps, friction, options, widths, mirror,
-           solver, solver_options, n_samples, weights, t_start, say) -> Result:
-    """Certify the best (V, G_I, G_O) with every multiplier free; when that program is not
-    SOLVED and checked (the iterate was accepted at ITERATE_TOL), walk back through the
-    accepted iterates, at most FINAL_TRIES of them."""
-    x = list(system.poly.x)
-    for it in list(reversed(trail))[:FINAL_TRIES]:
-        g_O, g_I = quadratic_form(it["G_O"], x), quadratic_form(it["G_I"], x)
-        conds = outer_conditions(system, it["V"], g_O, eps, friction)
-        conds.append(inner_containment_condition(system, it["V"], g_I, g_O))
-        sol, verdict, stats = solve_certified(
-            SOSProblem(conds, [], mirror=_still(mirror, it["V"], g_O, g_I)),
-            solver, options, solver_options, n_samples, widths)
-        say(f"final certificate of {it['step']} (Trace G_I = {it['cost']:.5g}): "
-            f"{'verified' if verdict.verified else 'not verified'} "
-            f"({sol.status.value}, {stats['solve_seconds_total']:.2f} s)")
-        history.append({"step": f"final ({it['step']})", "status": sol.status.value,
-                        "verified": verdict.verified,
-                        "solve_seconds": stats["solve_seconds_total"], "trace_GI": it["cost"]})
-        if verdict.verified:
-            break
-    else:
-        return _polish(system, best, history, stop, eps, friction, options, solver,
-                       solver_options, n_samples, t_start, say)
-    stats = dict(stats, total_seconds=time.perf_counter() - t_start,
-                 iterations=sum(1 for h in history if str(h["step"]).startswith("V ")),
-                 trace_GI=it["cost"], volume_proxy=-it["cost"], stopped=stop,
-                 certified_iterate=it["step"], G_I=it["G_I"].tolist(), G_O=it["G_O"].tolist(),
-                 eps=eps, friction=friction)
-    reason = (f"verified: alternation ({stop}); Trace G_I = {it['cost']:.5g} from "
-              f"{best['initial_cost']:.5g} (iterate {it['step']})" if verdict.verified
-              else f"{verdict.reason} (alternation: {stop})")
-    return Result("region", system, verdict.verified,
-                  status if status is Status.INTERRUPTED else sol.status, reason, it["V"],
-                  stats, verdict, sol, g_I=g_I, g_O=g_O, history=tuple(history))
-
-
-def _polish(system, best, history, stop, eps, friction, options, solver, solver_options,
-            n_samples, t_start, say) -> Result:
-    """No accepted iterate is strictly certifiable: keep the best iterate's shapes and
-    bisect on the scale of G_I with V searched afresh (program (33) with V ≤ 1 on G_I, the
-    better-conditioned form of §IV-B) — a certificate for {g_I ≤ ρ} ∩ A, ρ ≤ 1."""
-    from .region import verify_region
-    say("final certificates not verified: bisecting on the scale of the best iterate's G_I")
-    degree = max(m.total_degree() for m in best["V"].monomial_to_coefficient_map())
-    r = verify_region(system, degree, inner=best["G_I"], outer=best["G_O"], solver=solver,
-                      rho_max=1.0, max_iters=POLISH_STEPS, tol=0.02, eps=eps,
-                      friction=friction, options=options, solver_options=solver_options,
-                      n_samples=n_samples, progress=say)
-    trace = best["cost"] / r.rho if r.verified else None
-    stats = dict(r.stats, total_seconds=time.perf_counter() - t_start, stopped=stop,
-                 trace_GI=trace, volume_proxy=-trace if trace else None,
-                 certified_iterate=f"{best['step']} scaled by ρ", eps=eps, friction=friction)
-    reason = (f"verified: alternation ({stop}), then bisection on its G_I: ρ = {r.rho:.4g}, "
-              f"Trace G_I = {trace:.5g}" if r.verified else
-              f"{r.reason} (alternation: {stop}; bisection on its shapes failed too)")
-    return Result("region", system, r.verified, r.status, reason, r.V, stats, r.verdict,
-                  r.solution, r.rho, r.bracket, r.g_I, r.g_O, tuple(history) + r.history)

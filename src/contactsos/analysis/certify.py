@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sampling import SampleCheck, sample_condition
+from ..sampling import sample_condition
 from ..sos import ProgramCheck, Status, check_solution
 from ..sos.check import decision_values, numeric_polynomial as _numeric
 from ..sos.program import Solution
@@ -28,7 +28,7 @@ class Verdict:
     verified: bool
     reason: str
     check: ProgramCheck | None
-    samples: tuple            # tuple[SampleCheck]
+    samples: tuple            # tuple[sampling.SampleCheck]
 
     def report(self) -> list[dict]:
         """One row per condition: margin, residual, worst sampled value, pass/fail."""
@@ -64,7 +64,8 @@ def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
     if solution.status not in accepted:
         return Verdict(False, f"solver {solution.solver} reported {solution.status.value} "
                        f"({solution.raw_status}): not verified", None, ())
-    check = check_solution(solution) if tol is None else check_solution(solution, tol, tol)
+    check = (check_solution(solution) if tol is None
+             else check_solution(solution, tol, tol, fixed_ok=True))
     env = numeric_solution_env(solution)
     samples = []
     for rec in solution.program.records:

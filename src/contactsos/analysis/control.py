@@ -55,8 +55,7 @@ from pydrake.symbolic import (Expression, MonomialBasis, Polynomial, Variable, V
                               sin)
 
 from ..certificate import polynomial_from_json, polynomial_to_json, write_atomic
-from ..conditions import (boundary_condition, inner_condition, lyapunov_conditions,
-                          quadratic_form)
+from ..conditions import inner_condition, quadratic_form
 from ..errors import CertificateError, ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, Putinar, SOSProblem, Status

@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.symbolic import Polynomial
 
 from ..model import ContactSystem
-from ..poly import as_expression, evaluate
+from ..poly import evaluate
 from ..sos import Status
 from .certify import Verdict
 from .common import multiplier_polynomials

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.symbolic import Monomial, Polynomial
+from pydrake.symbolic import Polynomial
 
 from ..errors import ModelError
 from ..model import ContactSystem

@@ -31,6 +31,7 @@ rational arithmetic instead."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -214,14 +215,38 @@ def mirrored(ident: Identity, name: str, target, mirror) -> Identity | None:
     return Identity(name, target, tuple(blocks))
 
 
+def untie(ident, mirror):
+    """ident with each multiplier tied to the mirror image σ_j∘T of an SOS multiplier of its
+    own (a "fixed" block multiplying g with g ≡ g_j∘T, `sos.program`) replaced by SOS blocks of
+    its own, started at the image's Gram matrices D Q D (D: the basis monomials' signs under
+    T). The tie saves the solver a block; an exact certificate needs σ_j∘T to be SOS in exact
+    arithmetic, and rounding σ_j leaves the float image behind, so the image gets its own
+    exact Gram matrix. A fixed multiplier that is no such image stays fixed, and
+    `check_identity` does not count it as proved unless told it was proved elsewhere."""
+    if mirror is None or ident.trivial:
+        return ident
+    blocks = []
+    for b in ident.blocks:
+        images = [] if b.kind != "fixed" else [
+            o for o in ident.blocks if o.kind == "sos" and not o.is_sigma0
+            and equal(mirror.apply(o.g), b.g)]
+        if not images:
+            blocks.append(b)
+            continue
+        for o in images:
+            D = np.array([mirror.sign(m) for m in o.basis], dtype=float)
+            blocks.append(Block(b.label, b.g, "sos", o.basis, D[:, None] * o.value * D))
+    return dataclasses.replace(ident, blocks=tuple(blocks))
+
+
 def identities(solution, do_project=True) -> tuple:
     """Every record of a solved program as an Identity, and the decision values used. A
     record left out of the SDP as the mirror image of another gets that certificate carried
     over (`mirrored`), so it is checked like every other."""
     env = decision_values(solution, do_project)
     program = solution.program
-    out = [identity(rec, env) for rec in program.records]
     mirror = getattr(program, "mirror", None)
+    out = [untie(identity(rec, env), mirror) for rec in program.records]
     if mirror is not None:
         for k, rec in enumerate(program.records):
             if rec.trivial:
@@ -250,9 +275,11 @@ def _covered(mono_set, basis, ideal) -> bool:
     return all(str(m) in products for m in mono_set)
 
 
-def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL
-                   ) -> ConditionCheck:
-    """Recompute one identity at the decision values env ({variable id: value})."""
+def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
+                   fixed_ok: bool = False) -> ConditionCheck:
+    """Recompute one identity at the decision values env ({variable id: value}). A fixed
+    multiplier of an inequality (held by an alternation) is not proved SOS here: it fails
+    the check unless `fixed_ok` (its SOS proof is the previous half-step's)."""
     if ident.trivial:
         return ConditionCheck(ident.name, np.inf, np.inf, 0.0, True, True, ident.trivial)
     env = env or {}
@@ -265,6 +292,8 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL
     magnitude = _l1(p)               # Σ |terms| of the expansion, for its rounding level
     min_mult, mult_strict = np.inf, True
     sigma0 = [b for b in ident.blocks if b.is_sigma0]
+    unproved = [b.label for b in ident.blocks
+                if b.kind == "fixed" and b.label in cond.labels and not fixed_ok]
     for b in ident.blocks:
         if b.kind == "sos" and not b.is_sigma0:
             Q = np.asarray(b.value, dtype=float)
@@ -290,11 +319,12 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL
             [m for m, c in coeffs.items() if abs(c) > noise], basis0, ideal))
     elif mult_strict and residual == 0.0:
         strict = True
+    strict = strict and not unproved
     passed = (min_mult >= -psd_tol and margin >= -psd_tol * q0_scale
-              and residual <= res_tol * scale)
+              and residual <= res_tol * scale and not unproved)
     note = ""
     if not passed:
-        parts = []
+        parts = [f"the fixed multiplier of {lab} is not proved SOS" for lab in unproved]
         if min_mult < -psd_tol:
             parts.append(f"a multiplier Gram matrix has λ_min = {min_mult:.3g}")
         if margin < -psd_tol * q0_scale:
@@ -319,14 +349,15 @@ def problem_psd_min(program, env) -> float:
     return psd_min
 
 
-def check_solution(solution, psd_tol=PSD_TOL, res_tol=RES_TOL, do_project=True
-                   ) -> ProgramCheck:
-    """Project `solution` onto the equalities and check every certificate."""
+def check_solution(solution, psd_tol=PSD_TOL, res_tol=RES_TOL, do_project=True,
+                   fixed_ok: bool = False) -> ProgramCheck:
+    """Project `solution` onto the equalities and check every certificate (`fixed_ok`:
+    see `check_identity`)."""
     program = solution.program
     if not solution.has_values:
         return ProgramCheck((), -np.inf, False, False)
     idents, env = identities(solution, do_project)
-    checks = tuple(check_identity(i, env, psd_tol, res_tol) for i in idents)
+    checks = tuple(check_identity(i, env, psd_tol, res_tol, fixed_ok) for i in idents)
     psd_min = problem_psd_min(program, env)
     passed = all(c.passed for c in checks) and psd_min >= -psd_tol
     return ProgramCheck(checks, psd_min, do_project, passed)

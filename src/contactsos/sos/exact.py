@@ -32,8 +32,8 @@ vanish there — a forced coordinate kernel, or a sparser face that still holds 
 monomials is reported, not guessed: an approximate face makes the exact system inconsistent.
 
 Mirror ties. A multiplier the compiler tied to the mirror image of another (`sos.program`)
-reaches `sos.check` as a fixed polynomial; `untie` gives it its own Gram block, so it is
-proved SOS like the others. A fixed multiplier of an inequality that is no mirror image (the
+gets its own Gram block from `sos.check.untie` before it gets here, so it is proved SOS like
+the others. A fixed multiplier of an inequality that is no mirror image (the
 bilinear alternation's) is not proved SOS here, and its record is not counted as proved.
 
 Projection. The rounded point is projected onto the affine space in two steps: the
@@ -54,8 +54,7 @@ import scipy.sparse as sp
 from pydrake.symbolic import DecomposeAffineExpression
 
 from ..poly import CircleIdeal, as_expression
-from .check import Block, identities, least_norm_correction
-from .symmetry import equal
+from .check import identities, least_norm_correction
 
 __all__ = ["ExactBlock", "ExactRecord", "ExactReport", "exact_certificate", "exact_identities",
            "ldl_pivots"]
@@ -255,32 +254,6 @@ class _Shared:
             self.col[vid] = len(self.col)
             self.vars[self.col[vid]] = v
         return self.col[vid]
-
-
-# ------------------------------------------------------------------ mirror-tied multipliers
-def untie(ident, mirror):
-    """ident with each multiplier tied to the mirror image σ_j∘T of an SOS multiplier of its
-    own (a "fixed" block multiplying g with g ≡ g_j∘T, `sos.program`) replaced by SOS blocks of
-    its own, started at the image's Gram matrices D Q D (D: the basis monomials' signs under
-    T). The tie saves the solver a block; an exact certificate needs σ_j∘T to be SOS in exact
-    arithmetic, and rounding σ_j leaves the float image behind, so the image gets its own
-    exact Gram matrix. A fixed multiplier that is no such image stays fixed (`_verify` then
-    does not count it as proved)."""
-    if mirror is None or ident.trivial:
-        return ident
-    import dataclasses
-    blocks = []
-    for b in ident.blocks:
-        images = [] if b.kind != "fixed" else [
-            o for o in ident.blocks if o.kind == "sos" and not o.is_sigma0
-            and equal(mirror.apply(o.g), b.g)]
-        if not images:
-            blocks.append(b)
-            continue
-        for o in images:
-            D = np.array([mirror.sign(m) for m in o.basis], dtype=float)
-            blocks.append(Block(b.label, b.g, "sos", o.basis, D[:, None] * o.value * D))
-    return dataclasses.replace(ident, blocks=tuple(blocks))
 
 
 # ------------------------------------------------------------------ faces
@@ -677,7 +650,7 @@ def _lift(built: _Built, x: np.ndarray):
 
 
 def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = "clarabel",
-                     rounds: int = 6, mirror=None) -> ExactReport:
+                     rounds: int = 6) -> ExactReport:
     """Exact certificate of `idents` (sos.check.Identity) whose conditions may hold shared
     decision variables (start values env, {id: value}); problem: the SOSProblem whose own
     equalities, PSD matrices and bounds the shared values must also satisfy.
@@ -687,10 +660,9 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
     gives a strictly feasible point, which is rounded (last round); t ≥ −INFEASIBLE: the
     records that bind t move to their sparsest faces (`_binding`, `_sparsified`) and the next
     round re-centres there; t < −INFEASIBLE: no certificate on these faces near the numeric
-    one. mirror: the program's reflection, to untie mirror-image multipliers (`untie`)."""
+    one."""
     t0 = time.perf_counter()
     numeric_env = env
-    idents = tuple(untie(i, mirror) for i in idents)
     built = _build(idents, env, problem)
     if built.n_shared == 0 and sum(not i.trivial for i in idents) > 1:
         # nothing shared (V fixed): the identities are independent, one failure stays local
@@ -927,5 +899,4 @@ def exact_certificate(solved, bits: int = BITS) -> ExactReport:
         raise ValueError("exact_certificate needs a solved program with values; this result "
                          "has none (the solver failed)")
     idents, env = identities(solution)
-    return exact_identities(idents, env, solution.program.problem, bits,
-                            mirror=getattr(solution.program, "mirror", None))
+    return exact_identities(idents, env, solution.program.problem, bits)

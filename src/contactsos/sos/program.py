@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.solvers import MathematicalProgram
-from pydrake.symbolic import Expression, Monomial, MonomialBasis, Polynomial, Variable, Variables
+from pydrake.symbolic import Expression, Monomial, MonomialBasis, Polynomial, Variables
 
 from ..conditions import Condition
 from ..poly import as_expression, is_constant

@@ -14,7 +14,7 @@ import traceback
 
 import numpy as np
 from pydrake.solvers import (
-    ClarabelSolver, CsdpSolver, MosekSolver, ScsSolver, SolverOptions, CommonSolverOption,
+    ClarabelSolver, CsdpSolver, MosekSolver, ScsSolver, SolverOptions,
 )
 
 from ..errors import SolverError
