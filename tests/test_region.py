@@ -1,5 +1,6 @@
 """Issue 3 (fast part): regional verification (33) by bisection on the rimless wheel."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -105,6 +106,23 @@ def test_alternation_region_stays_below_single_support(wheel_alternation):
                                  r.system.q[2]: r.system.parameters["alpha"]})
 
 
+def test_alternation_improves_on_a_given_result(wheel_quadratic):
+    """initial=: the alternation starts at a verified result (here the bisection's, whose
+    certificate has no containment multiplier, so the first G-step keeps G_O) and can only
+    improve on it; a result that is not verified is refused."""
+    from contactsos.analysis.metrics import region_metrics
+    w, start = wheel_quadratic
+    r = cs.verify_region(w, 2, method="alternation", initial=start, max_iters=1)
+    assert r.verified, r.reason
+    assert r.history[0]["step"] == "G 1"
+    assert r.stats["trace_GI"] <= region_metrics(start, n=1000)["trace_GI"] * (1 + 1e-6)
+    with pytest.raises(cs.ModelError, match="verified region result"):
+        cs.verify_region(w, 2, method="alternation", initial=dataclasses.replace(
+            start, verified=False))
+    with pytest.raises(ValueError, match="method='alternation'"):
+        cs.verify_region(w, 2, initial=start)
+
+
 def test_alternation_rescales_its_best_iterate_when_none_certifies(monkeypatch):
     """With no iterate tried for the strict final certificate, the alternation falls back to
     bisection on the best iterate's G_I: a certificate for {g_I ≤ ρ} ∩ A with ρ ≤ 1."""
@@ -115,3 +133,17 @@ def test_alternation_rescales_its_best_iterate_when_none_certifies(monkeypatch):
     assert 0 < r.rho <= 1 and r.bracket[0] == r.rho
     best = [h for h in r.history if h.get("accepted")][-1]["trace_GI"]
     assert r.stats["trace_GI"] == pytest.approx(best / r.rho)
+
+
+@pytest.mark.slow
+def test_quartic_beats_quadratic_from_its_certificate():
+    """The quartic alternation started at the converged quadratic certificate verifies a
+    strictly smaller Trace G_I (measured: 8.831 → 8.816, −0.17 %; the energy level below
+    single support caps both, see docs/benchmarks.md)."""
+    w = rimless_wheel()
+    r2 = cs.verify_region(w, 2, method="alternation", max_iters=6)
+    r4 = cs.verify_region(w, 4, method="alternation", initial=r2, max_iters=2, tol=1e-4)
+    assert r2.verified and r4.verified, (r2.reason, r4.reason)
+    assert r4.stats["trace_GI"] < r2.stats["trace_GI"] * (1 - 1e-3)
+    quartic = [m for m in r4.V.monomial_to_coefficient_map() if m.total_degree() == 4]
+    assert quartic

@@ -1,6 +1,7 @@
 """The flagship job (`make demo`): bean bag (global, §V-A) and rimless wheel (regional,
 §V-B: bisection and alternation), with JSON certificates, slice figures and a Markdown
-report under `out/`. `quartic=True` adds the quartic-V alternation (minutes)."""
+report under `out/`. `quartic=True` adds the quartic-V alternation started from the
+quadratic one's certificate (minutes)."""
 
 from __future__ import annotations
 
@@ -44,11 +45,16 @@ def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
             ("rimless_wheel_alternation", "region (33), quadratic V, alternation",
              dict(degree=2, method="alternation", max_iters=4))]
     if quartic:
-        runs.append(("rimless_wheel_quartic", "region (33), quartic V, alternation",
-                     dict(degree=4, method="alternation", max_iters=4)))
+        runs.append(("rimless_wheel_quartic",
+                     "region (33), quartic V, alternation from the quadratic's",
+                     dict(degree=4, method="alternation", max_iters=4, tol=1e-3)))
+    previous = None
     for stem, label, kwargs in runs:
         progress(f"rimless wheel, {label}")
+        if kwargs.get("degree") == 4 and previous is not None and previous.verified:
+            kwargs = dict(kwargs, initial=previous)
         r = verify_region(wheel, progress=progress, **kwargs)
+        previous = r
         progress(f"  {r.reason}")
         save(r, os.path.join(out, f"{stem}.json"))
         if r.verified:

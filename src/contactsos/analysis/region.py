@@ -84,9 +84,9 @@ def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | 
 def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisection", *,
                   inner=None, outer=None, solver: str = "clarabel", max_iters: int = 12,
                   tol: float = 0.01, rho_max: float | None = None, eps: float = 1e-3,
-                  friction: str = "edges", options: CompileOptions | None = None,
-                  solver_options: dict | None = None, n_samples: int = N_SAMPLES,
-                  progress=None) -> Result:
+                  friction: str = "edges", initial: Result | None = None,
+                  options: CompileOptions | None = None, solver_options: dict | None = None,
+                  n_samples: int = N_SAMPLES, progress=None) -> Result:
     """Largest verified inner set for a V of `degree` (program (33)).
 
     inner, outer: shapes (expressions in q, v with sin/cos allowed; Polynomials or matrices
@@ -94,17 +94,20 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
     method: "bisection": fixed shapes, ρ bisected for the largest {inner ≤ ρ} ∩ A; the
     result's bracket [ρ_ok, ρ_fail]: ρ_ok verified, ρ_fail did not (solver status or
     independent check). "alternation": G_I, G_O searched too (Appendix C, see
-    `alternation.alternate_region`), starting from {inner ≤ ρ₀} small and G_O = outer.
+    `alternation.alternate_region`), starting from {inner ≤ ρ₀} small and G_O = outer,
+    or from `initial`, a verified region result (a quadratic V's, to improve on it).
     What is certified is the connected component of Ω₁ ∩ A containing the rest
     (Theorem 2); `Result.inner_contains` tests its inner approximation G_I ∩ G_O ∩ A."""
     if method == "alternation":
         from .alternation import alternate_region
         return alternate_region(system, degree, inner=inner, outer=outer, solver=solver,
                                 max_iters=max_iters, tol=tol, eps=eps, friction=friction,
-                                options=options, solver_options=solver_options,
+                                initial=initial, options=options, solver_options=solver_options,
                                 n_samples=n_samples, progress=progress)
     if method != "bisection":
         raise ValueError(f"method must be 'bisection' or 'alternation', got {method!r}")
+    if initial is not None:
+        raise ValueError("initial= starts an alternation; use method='alternation'")
     shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options)
     hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
     V, decision = candidate(system, degree, mirror=mirror)

@@ -147,6 +147,10 @@ def run_solver(prog, name: str = "clarabel", options: dict | None = None,
         proc.join()
         return (Status.CRASHED, f"solver process died (exit code {proc.exitcode})", None,
                 float("nan"), time.perf_counter() - t)
+    except KeyboardInterrupt:     # Ctrl-C: stop the solver too, then let the caller keep
+        proc.terminate()          # what it has computed so far
+        proc.join()
+        raise
     proc.join()
     if kind == "error":
         return Status.CRASHED, payload, None, float("nan"), time.perf_counter() - t
