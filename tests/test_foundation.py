@@ -182,3 +182,18 @@ def test_multiplier_degree_override_raises_the_identity_degree():
     assert size["impact at ground, slip +"] > size0["impact at ground, slip +"]
     with pytest.raises(ValueError, match="no condition"):
         cs.verify_global(bag, "energy", certificates={"continuous": Putinar(degree=6)})
+
+
+def test_presolve_eliminates_an_equality_only_when_the_degree_does_not_grow():
+    """z = s³ (a Taylor-expanded gap φ = 0) is kept as an equality; z = 2s is substituted."""
+    from contactsos.conditions import Condition
+    from contactsos.sos import CompileOptions
+    from contactsos.sos.program import presolve
+    z, s = Variable("z"), Variable("s")
+    p = Polynomial(z * z + s * s)
+    for rest, kept in ((s ** 3, True), (2 * s, False)):
+        cond = Condition("toy", "test", p, (), (Polynomial(z - rest),), (z, s),
+                         eq_labels=("φ = 0",))
+        pre, eliminated, _ = presolve(cond, CompileOptions())
+        assert (len(pre.equalities) == 1) is kept and bool(eliminated) is not kept
+        assert pre.p.TotalDegree() == 2

@@ -167,6 +167,10 @@ def _variable_ids(p: Polynomial) -> set:
             for v in m.GetVariables()}
 
 
+def _degree(P: Polynomial) -> int:
+    return max((m.total_degree() for m in P.monomial_to_coefficient_map()), default=0)
+
+
 def _linear_elimination(h: Polynomial, candidates: dict):
     """If h = a·y + r with a a nonzero constant and y ∉ r, return (y, −r/a)."""
     for mono, coeff in h.monomial_to_coefficient_map().items():
@@ -198,8 +202,10 @@ def _drop_constants(polys, labels, holds, failure):
 
 
 def presolve(cond: Condition, options: CompileOptions):
-    """Eliminate linear equalities; drop constant inequalities. Returns (condition,
-    eliminated pairs, trivial-reason)."""
+    """Eliminate linear equalities — y = r where h = a·y − a·r — unless substituting r raises
+    the degree of p or of a constraint (a cubic r from a Taylor-expanded φ_i = 0 would turn
+    a degree-5 impact condition into degree 9); drop constant inequalities. Returns
+    (condition, eliminated pairs, trivial-reason)."""
     ideal = cond.ideal if options.quotient else None
     reduce = ideal.reduce if ideal else (lambda p: p)
     p, gs, hs = cond.p, list(cond.inequalities), list(cond.equalities)
@@ -217,8 +223,12 @@ def presolve(cond: Condition, options: CompileOptions):
                     continue
                 y, val = hit
                 sub = [(y, val)]
-                p = reduce(substitute(p, sub))
-                gs = [reduce(substitute(g, sub)) for g in gs]
+                new_p = reduce(substitute(p, sub))
+                new_gs = [reduce(substitute(g, sub)) for g in gs]
+                if _degree(new_p) > _degree(p) or any(
+                        _degree(a) > _degree(b) for a, b in zip(new_gs, gs)):
+                    continue
+                p, gs = new_p, new_gs
                 hs = [reduce(substitute(h2, sub)) for j, h2 in enumerate(hs) if j != l]
                 eq_labels = [e for j, e in enumerate(eq_labels) if j != l]
                 eliminated.append((y, val))
