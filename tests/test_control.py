@@ -203,3 +203,19 @@ def test_input_parity_under_the_mirror():
     (pd,) = controller_polynomials(robot, robot_pd(robot))
     assert (mirror.apply(pd) + pd).CoefficientsAlmostEqual(Polynomial(), 1e-12)
     assert input_parities(wall_pendulum(), None) is None
+
+
+def test_cli_design(tmp_path, capsys):
+    """`contactsos design`: the wall pendulum's PD start, one iteration, a certificate file
+    and a slice; an example without inputs is refused with the examples that have them."""
+    from contactsos.cli import main
+    code = main(["design", "wall-pendulum", "--max-iters", "1", "--samples", str(SAMPLES),
+                 "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "VERIFIED" in out and (tmp_path / "wall_pendulum_controller.json").exists()
+    assert (tmp_path / "wall_pendulum_controller_slice.png").exists()
+    assert main(["check", str(tmp_path / "wall_pendulum_controller.json"),
+                 "--samples", "2000"]) == 0
+    assert main(["design", "bean-bag"]) == 2
+    assert "no inputs" in capsys.readouterr().err

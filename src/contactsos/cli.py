@@ -1,5 +1,5 @@
-"""Command line: `contactsos list | verify-global | verify | check | demo | simulate |
-validate-sim`."""
+"""Command line: `contactsos list | verify-global | verify | design | verify-safety | check |
+report | demo | simulate | validate-sim`."""
 
 from __future__ import annotations
 
@@ -77,6 +77,27 @@ def cmd_verify(args):
     if args.out and result.V is not None:
         from .plot import save_slice
         print(f"  wrote {save_slice(result, os.path.join(args.out, system.name + '_slice.png'))}")
+    return 0 if result.verified else EXIT_NOT_VERIFIED
+
+
+def cmd_design(args):
+    from .analysis import design_controller
+    from .examples import INITIAL_CONTROLLERS
+    system = _system(args.example)
+    if not system.u:
+        raise ContactSOSError(f"{args.example!r} has no inputs (B) to design a controller for; "
+                              f"examples with inputs: {sorted(INITIAL_CONTROLLERS)}")
+    initial = INITIAL_CONTROLLERS.get(args.example, lambda s: None)(system)
+    result = design_controller(system, u_degree=args.u_degree, V_degree=args.V_degree,
+                               initial=initial, eps=args.eps, max_iters=args.max_iters,
+                               solver=args.solver, checkpoint=args.checkpoint,
+                               n_samples=args.samples, iterate_samples=args.samples // 10,
+                               progress=print)
+    _print_result(result, args.out, f"{system.name}_controller")
+    if args.out and result.V is not None:
+        from .plot import save_slice
+        path = os.path.join(args.out, system.name + "_controller_slice.png")
+        print(f"  wrote {save_slice(result, path)}")
     return 0 if result.verified else EXIT_NOT_VERIFIED
 
 
@@ -222,6 +243,20 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--max-iters", type=int, default=20)
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
+    ds = sub.add_parser("design", help="Algorithm 1: a feedback law and its certificate")
+    ds.add_argument("example", help="an example with inputs (wall-pendulum, balancing-robot)")
+    ds.add_argument("--u-degree", type=int, default=3)
+    ds.add_argument("--V-degree", type=int, default=4)
+    ds.add_argument("--eps", type=float, default=0.01,
+                    help="stop when Trace G_I falls by less than this fraction")
+    ds.add_argument("--max-iters", type=int, default=50)
+    ds.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
+    ds.add_argument("--checkpoint", default=None,
+                    help="JSON written after every iteration; resumes when it exists")
+    ds.add_argument("--samples", type=int, default=100_000,
+                    help="admissible samples per condition behind the certificate")
+    ds.add_argument("--out", default=None)
+    ds.set_defaults(fn=cmd_design)
     c = sub.add_parser("check", help="re-validate a certificate file (no solver run)")
     c.add_argument("file")
     c.add_argument("--samples", type=int, default=100_000,

@@ -112,7 +112,8 @@ def plot_slice(result, axes, fixed=None, ax=None, n=201, equilibria=()):
 
 
 def save_slice(result, path, axes=None, fixed=None):
-    """Write the example's default slice (positions, velocities zero) as PNG."""
+    """Write the example's default slice as PNG: two positions with velocities zero (Fig. 3),
+    or, with one kept position, its phase plane (position and velocity)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -122,7 +123,8 @@ def save_slice(result, path, axes=None, fixed=None):
         kept = [(j, x) for j, x in enumerate(sys.q) if x.get_id() not in ignored]
         (j1, x1), (j2, x2) = kept[-1], kept[0]
         axes = [(x1, (sys.q0[j1] - 1.0, sys.q0[j1] + 1.0)),
-                (x2, (sys.q0[j2] - 0.1, sys.q0[j2] + 0.3))]
+                (x2, (sys.q0[j2] - 0.1, sys.q0[j2] + 0.3)) if j2 != j1 else
+                (sys.v[j1], (-2.0, 2.0))]
     fig, ax = plt.subplots(figsize=(6, 4.5))
     plot_slice(result, axes, fixed, ax=ax)
     fig.tight_layout()

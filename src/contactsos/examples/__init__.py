@@ -1,5 +1,6 @@
 """Example systems of the paper (§V) and of its 3D extension (§III-D), built with the public
 constructors only."""
+from . import balancing_robot as _robot, wall_pendulum as _pendulum
 from .balancing_robot import balancing_robot
 from .bean_bag import bean_bag
 from .bean_bag_3d import bean_bag_3d
@@ -12,6 +13,8 @@ EXAMPLES = {"bean-bag": bean_bag, "rimless-wheel": rimless_wheel,
             "perching-glider": perching_glider, "balancing-robot": balancing_robot,
             "wall-pendulum": wall_pendulum, "bean-bag-3d": bean_bag_3d, "stool": stool}
 UNSAFE_SETS = {"perching-glider": glider_unsafe_sets}   # example → (system → {name: [u ≥ 0]})
+INITIAL_CONTROLLERS = {"balancing-robot": _robot.pd_controller,      # Algorithm 1's start
+                       "wall-pendulum": _pendulum.pd_controller}
 
 __all__ = ["balancing_robot", "bean_bag", "bean_bag_3d", "perching_glider", "rimless_wheel",
-           "stool", "wall_pendulum", "EXAMPLES", "UNSAFE_SETS"]
+           "stool", "wall_pendulum", "EXAMPLES", "UNSAFE_SETS", "INITIAL_CONTROLLERS"]
