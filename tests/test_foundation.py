@@ -1,5 +1,7 @@
 """Issue 2: model, conditions, SOS layer, global verification on the bean bag."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.symbolic import Polynomial, Variable, cos, sqrt
@@ -197,3 +199,25 @@ def test_presolve_eliminates_an_equality_only_when_the_degree_does_not_grow():
         pre, eliminated, _ = presolve(cond, CompileOptions())
         assert (len(pre.equalities) == 1) is kept and bool(eliminated) is not kept
         assert pre.p.TotalDegree() == 2
+
+
+def test_facial_reduction_and_centring():
+    """p = x⁴ + x²y² over the basis (x, y, x², xy, y²) (no Newton pruning): the diagonals
+    of x, y, y² are forced to 0 (p has no x², y², y⁴), so the program has no interior.
+    face_of finds them; on the face (x², xy) the centred program has a margin (Q = I) and
+    is SOLVED with a strict check."""
+    from contactsos.sos import CompileOptions
+    from contactsos.sos.program import face_of
+    x, y = Variable("x"), Variable("y")
+    problem = _sos_problem(Polynomial(x ** 4 + x ** 2 * y ** 2), [x, y])
+    plain = CompileOptions(newton=False)
+    sol = compile_problem(problem, plain).solve()
+    zeros = {m for name, label, m in face_of(sol)}
+    assert zeros == {"x", "y", "y^2"}
+    face = dataclasses.replace(plain, face=face_of(sol), center=1e-3)
+    prog = compile_problem(problem, face)
+    assert prog.size.psd_blocks == (2,)
+    centred = prog.solve()
+    check = check_solution(centred)
+    assert centred.status is Status.SOLVED and check.passed
+    assert check.conditions[0].margin >= 1e-3 * (1 - 1e-6)

@@ -300,7 +300,7 @@ class _Alternation:
             history.append({"step": f"final ({it['step']})", "status": sol.status.value,
                             "verified": verdict.verified,
                             "solve_seconds": stats["solve_seconds_total"],
-                            "trace_GI": it["cost"]})
+                            "trace_GI": it["cost"], "attempts": stats["attempts"]})
             if verdict.verified:
                 break
         else:

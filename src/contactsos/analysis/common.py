@@ -10,6 +10,7 @@ from pydrake.symbolic import Expression, MonomialBasis, Polynomial, Variable, Va
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status, compile_problem
+from ..sos.program import face_of
 from ..sos.check import gram_polynomial, numeric_polynomial
 from ..sos.symmetry import Mirror
 from .certify import N_SAMPLES, certify, numeric_solution_env
@@ -69,6 +70,8 @@ def _in_state(P: Polynomial, pm) -> bool:
 
 REGULARIZATIONS = (0.0, 1e-4, 1e-2, 1e-3)
 ITERATE_REGULARIZATIONS = (0.0, 1e-3)     # an alternation's half-step has fallbacks of its own
+FACE_ROUNDS = 3                           # facial-reduction re-solves after "almost solved"
+CENTER = 1e-3                             # their margin bound (`CompileOptions.center`)
 
 
 def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | None,
@@ -77,25 +80,47 @@ def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | 
     """Compile, solve, and certify; returns (solution, verdict, stats).
 
     Degenerate SOS programs (no strictly feasible point, e.g. dV/dt ≡ 0 in free flight for
-    an energy-like V) often end as Clarabel "AlmostSolved". Each weight in
-    `regularizations` is tried in turn (the trace regularisation of Appendix C) until one
-    gives a SOLVED and independently checked certificate; every attempt is in stats.
+    an energy-like V) often end as Clarabel "AlmostSolved". Two remedies, every attempt
+    recorded in stats: after an unregularised "almost solved", the same program on the
+    face that solution sits on (`sos.program.face_of`: Gram monomials with ≈ 0 diagonal
+    left out, a restriction, so its certificate is one of the original); then each weight
+    in `regularizations` in turn (the trace regularisation of Appendix C), until one gives
+    a SOLVED and independently checked certificate.
     iterate: an alternation's intermediate step, for which an "inaccurate" solve whose
     certificate passes the independent check is good enough to continue from."""
     options = options or CompileOptions()
     attempts = []
     if iterate:
         regularizations = ITERATE_REGULARIZATIONS
-    for weight in regularizations:
-        program = compile_problem(problem, dataclasses.replace(options, regularize=weight))
-        solution = program.solve(solver, solver_options)
+
+    def attempt(opts, **tag):
+        solution = compile_problem(problem, opts).solve(solver, solver_options)
         verdict = certify(solution, n_samples=n_samples, half_widths=half_widths,
                           allow_inaccurate=iterate)
-        attempts.append({"regularize": weight, "status": solution.status.value,
-                         "verified": verdict.verified,
-                         "solve_seconds": solution.solve_seconds})
+        attempts.append({**tag, "status": solution.status.value,
+                         "verified": verdict.verified, "solve_seconds": solution.solve_seconds,
+                         **({} if verdict.verified else {"reason": verdict.reason})})
+        return solution, verdict
+
+    for weight in regularizations:
+        solution, verdict = attempt(dataclasses.replace(options, regularize=weight),
+                                    regularize=weight)
         if verdict.verified or solution.status in (Status.INFEASIBLE, Status.CRASHED):
             break
+        if weight == 0.0 and not iterate and solution.status is Status.INACCURATE:
+            face = options.face
+            for _ in range(FACE_ROUNDS):    # each solve on a face may reveal more zeros
+                more = face | face_of(solution)
+                if more == face:
+                    break
+                face = more
+                solution, verdict = attempt(dataclasses.replace(options, face=face,
+                                                                center=CENTER),
+                                            regularize=0.0, face=len(face), center=CENTER)
+                if verdict.verified or not solution.has_values:
+                    break
+            if verdict.verified:
+                break
     stats = dict(solution.stats, attempts=attempts,
                  solve_seconds_total=sum(a["solve_seconds"] for a in attempts))
     return solution, verdict, stats

@@ -33,7 +33,7 @@ from .solvers import Status, run_solver
 from .symmetry import Mirror, Orbit, orbits
 
 __all__ = ["Putinar", "CompileOptions", "SOSProblem", "CompiledProgram", "ProgramSize",
-           "Solution", "compile_problem"]
+           "Solution", "compile_problem", "face_of"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,10 @@ class CompileOptions:
                                   # linear φ_i, too weak near the rest's corner of A
     symmetry: bool = True         # use the problem's mirror (when it has one)
     newton: bool = True           # prune bases along gradings (`_prune_by_gradings`)
+    face: frozenset = frozenset() # (condition, multiplier label, str(monomial)) left out of
+                                  # the Gram bases: a restriction (see `face_of`)
+    center: float = 0.0           # feasibility programs: maximise a common margin
+                                  # t ∈ [0, center], every Gram Q − tI ⪰ 0 (a centred point)
 
 
 @dataclass
@@ -377,6 +381,10 @@ class CompiledProgram:
             for x in cond.indeterminates:
                 indets[x.get_id()] = x
         prog.AddIndeterminates(np.array(list(indets.values()), dtype=object))
+        self._margin = None
+        if options.center and problem.cost is None:
+            self._margin = prog.NewContinuousVariables(1, "margin")[0]
+            prog.AddBoundingBoxConstraint(0.0, options.center, self._margin)
         pres = [presolve(cond, options) for cond in problem.conditions]
         mirror = problem.mirror if options.symmetry else None
         roles = (orbits([pre if pre is not None and not trivial else None
@@ -406,6 +414,8 @@ class CompiledProgram:
         if options.regularize:
             trace = sum(Q[i, i] for Q in self._grams for i in range(Q.shape[0]))
             cost = options.regularize * trace if cost is None else cost + options.regularize * trace
+        if self._margin is not None:
+            cost = -1.0 * self._margin if cost is None else cost - self._margin
         if cost is not None:
             prog.AddLinearCost(cost)
         self.build_seconds = time.perf_counter() - t0
@@ -429,13 +439,17 @@ class CompiledProgram:
     def _new_sos(self, basis):
         prog = self.prog
         N = len(basis)
+        t = self._margin
         if N == 1:
             q = prog.NewContinuousVariables(1, "q")[0]
-            prog.AddBoundingBoxConstraint(0, np.inf, q)
+            if t is None:
+                prog.AddBoundingBoxConstraint(0, np.inf, q)
+            else:
+                prog.AddLinearConstraint(q - t >= 0)
             Q = np.array([[q]], dtype=object)
         else:
             Q = prog.NewSymmetricContinuousVariables(N, "Q")
-            prog.AddPositiveSemidefiniteConstraint(Q)
+            prog.AddPositiveSemidefiniteConstraint(Q if t is None else Q - t * np.eye(N))
         self._blocks.append(N)
         self._grams.append(Q)
         poly = Polynomial()
@@ -501,6 +515,11 @@ class CompiledProgram:
             angle_ids = {v.get_id() for pair in pre.ideal.pairs for v in pair}
             _prune_by_gradings(pre.p, plan, [v for v in variables
                                              if v.get_id() not in angle_ids])
+        if opts.face:
+            for t in plan:
+                if t.kind == "sos":
+                    t.basis = tuple(m for m in t.basis
+                                    if (cond.name, t.label, str(m)) not in opts.face)
         identity = pre.p
         sigmas = {}
         for t_index, term in enumerate(plan[1:], start=1):
@@ -601,6 +620,32 @@ class Solution:
         return {"solver": self.solver, "status": self.status.value, "raw": self.raw_status,
                 "build_seconds": self.build_seconds, "solve_seconds": self.solve_seconds,
                 **self.program.size.as_dict()}
+
+
+FACE_TOL = 1e-7     # a Gram diagonal ≤ FACE_TOL·max(1, max diagonal) lies on the face's kernel
+
+
+def face_of(solution) -> frozenset:
+    """The coordinate face a solution sits on (Permenter & Parrilo, "Partial facial
+    reduction", Math. Program. 171, 2018, a posteriori): every Gram basis monomial whose
+    diagonal entry is ≈ 0. A PSD matrix with a zero diagonal entry has that row and column
+    zero, so at this solution those monomials contribute nothing; leaving them out
+    (`CompileOptions.face`) restricts the program, and a certificate of the restricted
+    program is one of the original. Used when a degenerate program (no strictly feasible
+    point) ends "almost solved": on the face it may have an interior."""
+    env = {v.get_id(): x for v, x in zip(solution.program.prog.decision_variables(),
+                                         solution.x)}
+    out = set()
+    for rec in solution.program.records:
+        mults = rec.multipliers + ([rec.sigma0] if rec.sigma0 is not None else [])
+        for m in mults:
+            if m.fixed is not None or m.free or m.gram is None:
+                continue
+            Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(m.gram)
+            d = np.diag(np.atleast_2d(Q))
+            floor = FACE_TOL * max(1.0, float(np.max(d)))
+            out |= {(rec.name, m.label, str(b)) for b, q in zip(m.basis, d) if q <= floor}
+    return frozenset(out)
 
 
 def compile_problem(problem: SOSProblem, options: CompileOptions | None = None
