@@ -70,8 +70,7 @@ def _in_state(P: Polynomial, pm) -> bool:
 
 REGULARIZATIONS = (0.0, 1e-4, 1e-2, 1e-3)
 ITERATE_REGULARIZATIONS = (0.0, 1e-3)     # an alternation's half-step has fallbacks of its own
-FACE_ROUNDS = 3                           # facial-reduction re-solves after "almost solved"
-CENTER = 1e-3                             # their margin bound (`CompileOptions.center`)
+CENTER = 1e-3           # margin bound of the facial-reduction attempt (`CompileOptions.center`)
 
 
 def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | None,
@@ -108,19 +107,15 @@ def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | 
         if verdict.verified or solution.status in (Status.INFEASIBLE, Status.CRASHED):
             break
         if weight == 0.0 and not iterate and solution.status is Status.INACCURATE:
-            face = options.face
-            for _ in range(FACE_ROUNDS):    # each solve on a face may reveal more zeros
-                more = face | face_of(solution)
-                if more == face:
+            # the face of the unregularised (maximal-rank) solution; a second round would
+            # read zeros off a centred solution on the face's boundary, which are not forced
+            face = face_of(solution)
+            if face:
+                solution, verdict = attempt(
+                    dataclasses.replace(options, face=options.face | face, center=CENTER),
+                    regularize=0.0, face=len(face), center=CENTER)
+                if verdict.verified:
                     break
-                face = more
-                solution, verdict = attempt(dataclasses.replace(options, face=face,
-                                                                center=CENTER),
-                                            regularize=0.0, face=len(face), center=CENTER)
-                if verdict.verified or not solution.has_values:
-                    break
-            if verdict.verified:
-                break
     stats = dict(solution.stats, attempts=attempts,
                  solve_seconds_total=sum(a["solve_seconds"] for a in attempts))
     return solution, verdict, stats

@@ -414,7 +414,8 @@ def _final(system, trail, stats, stop, solve_kw, say, history) -> Result:
             f"({final.status.value}, {final.stats['solve_seconds_total']:.2f} s)")
         history.append({"step": "final", "iterate": label, "status": final.status.value,
                         "verified": final.verified, "trace_GI": state["cost"],
-                        "solve_seconds": final.stats["solve_seconds_total"]})
+                        "solve_seconds": final.stats["solve_seconds_total"],
+                        "attempts": final.stats.get("attempts", [])})
         if final.verified:
             break
     return final
