@@ -449,7 +449,11 @@ class CompiledProgram:
             Q = np.array([[q]], dtype=object)
         else:
             Q = prog.NewSymmetricContinuousVariables(N, "Q")
-            prog.AddPositiveSemidefiniteConstraint(Q if t is None else Q - t * np.eye(N))
+            M = np.array(Q, dtype=object)
+            if t is not None:
+                for i in range(N):
+                    M[i, i] = Q[i, i] - t
+            prog.AddPositiveSemidefiniteConstraint(M)
         self._blocks.append(N)
         self._grams.append(Q)
         poly = Polynomial()
