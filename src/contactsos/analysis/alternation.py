@@ -30,9 +30,10 @@ import dataclasses
 import time
 
 import numpy as np
-from pydrake.symbolic import Variable
+from pydrake.symbolic import Polynomial, Variable
 
 from ..conditions import inner_condition, inner_containment_condition, quadratic_form
+from ..certificate import polynomial_from_json, polynomial_to_json
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..poly import as_expression
@@ -43,7 +44,7 @@ from .region import outer_conditions, region_setup
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
 
-__all__ = ["alternate_region"]
+__all__ = ["alternate_region", "fixed_outer_multipliers", "outer_multiplier_table"]
 
 OUTER = "g_O ≤ 1"          # labels of the G_O constraints in the conditions
 BOUNDARY = "g_O = 1"
@@ -239,7 +240,8 @@ class _Alternation:
                 GI, GI_blocks, GI_vars = _inner_within(GO, "DI", n, signs)
                 conds.append(inner_containment_condition(system, Vn, quadratic_form(GI, x),
                                                          g_O))
-                certs = _outer_fixed(conds, last_v_sol) if GO_vars else {}
+                certs = (fixed_outer_multipliers(conds, outer_multiplier_table(last_v_sol))
+                         if GO_vars else {})
                 problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
                                      mirror=_still(self.mirror, Vn))
                 sol, verdict, stats, entry = self.improve(problem, GI, f"G {it}", best["cost"])
@@ -348,17 +350,35 @@ def _certifies_containment(sol) -> bool:
     return sol is not None and any(r.name == CONTAINMENT for r in sol.program.records)
 
 
-def _outer_fixed(conds, sol):
-    """Certificates holding each condition's G_O multipliers at `sol`'s values."""
-    certs = {}
-    for cond in conds:
-        rec = next(r for r in sol.program.records if r.name == cond.name)
+def outer_multiplier_table(solution) -> dict:
+    """{condition name: {label: multiplier as JSON terms}} of the G_O constraints ("g_O ≤ 1",
+    "g_O = 1") in a solved program — keyed by variable name, so it survives a checkpoint and
+    fits the fresh λ_T variables of a rebuilt condition."""
+    table = {}
+    for rec in solution.program.records:
         if rec.trivial:
             continue
-        mults = multiplier_polynomials(sol, cond.name)
-        fixed = tuple((lab, mults[lab]) for lab in (OUTER, BOUNDARY) if lab in mults)
-        if fixed:
-            certs[cond.name] = Putinar(fixed=fixed)
+        mults = multiplier_polynomials(solution, rec.name)
+        kept = {lab: polynomial_to_json(mults[lab]) for lab in (OUTER, BOUNDARY) if lab in mults}
+        if kept:
+            table[rec.name] = kept
+    return table
+
+
+def fixed_outer_multipliers(conds, table: dict) -> dict:
+    """Certificates holding each condition's G_O multipliers at the values in `table`
+    (`outer_multiplier_table`), for a program that searches G_O. A condition without one
+    there (trivial before, or an empty multiplier basis) gets the zero multiplier — SOS, and
+    it keeps the program linear in G_O."""
+    certs = {}
+    for cond in conds:
+        labels = [lab for lab in (OUTER, BOUNDARY)
+                  if lab in cond.labels or lab in cond.eq_labels]
+        if labels:
+            have = table.get(cond.name, {})
+            certs[cond.name] = Putinar(fixed=tuple(
+                (lab, polynomial_from_json(have[lab], cond.indeterminates) if lab in have
+                 else Polynomial()) for lab in labels))
     return certs
 
 

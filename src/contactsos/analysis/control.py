@@ -35,11 +35,7 @@ from. The loop stops (Algorithm 1, line 9) when an iteration improves Trace G_I 
 `eps` (relative), when a step is not accepted, or after `max_iters`. What is reported comes
 from a final program with u, V, G_I, G_O numeric and every multiplier free, SOLVED and
 checked (`certify_controller`). Every completed iteration is written to the `checkpoint`
-file (JSON), from which a later call resumes; Ctrl-C certifies the best iterate so far.
-
-Helpers the lead may move next to their twins: `fixed_outer_multipliers` /
-`outer_multiplier_table` (the alternation's `outer_fixed`, module-level, keyed by variable
-name, with a zero multiplier where a condition had none)."""
+file (JSON), from which a later call resumes; Ctrl-C certifies the best iterate so far."""
 
 from __future__ import annotations
 
@@ -60,8 +56,8 @@ from ..errors import CertificateError, ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, Putinar, SOSProblem, Status
 from ..sos.symmetry import Mirror, equal
-from .alternation import (BOUNDARY, FINAL_TRIES, OUTER, TARGETS, _accept, _inner_within,
-                          _shape_matrix, _value, _weighted_trace)
+from .alternation import (FINAL_TRIES, TARGETS, _accept, _inner_within, _shape_matrix, _value,
+                          _weighted_trace, fixed_outer_multipliers, outer_multiplier_table)
 from .certify import N_SAMPLES
 from .common import (candidate, fixed_polynomial, multiplier_polynomials, numeric,
                      solve_certified)
@@ -71,7 +67,7 @@ from .shapes import containment_limit, quadratic_matrix
 
 __all__ = ["design_controller", "certify_controller",
            "controller_candidate", "controller_function", "controller_polynomials",
-           "fixed_outer_multipliers", "outer_multiplier_table", "input_parities",
+           "input_parities",
            "load_checkpoint", "CHECKPOINT_SCHEMA"]
 
 CHECKPOINT_SCHEMA = "contactsos-control-checkpoint/1"
@@ -180,38 +176,6 @@ def _in_basis(P: Polynomial, U: Polynomial) -> bool:
 
 
 # ------------------------------------------------------------------------ conditions
-def outer_multiplier_table(solution) -> dict:
-    """{condition name: {label: multiplier as JSON terms}} of the G_O constraints ("g_O ≤ 1",
-    "g_O = 1") in a solved program — keyed by variable name, so it survives a checkpoint and
-    fits the fresh λ_T variables of a rebuilt condition."""
-    table = {}
-    for rec in solution.program.records:
-        if rec.trivial:
-            continue
-        mults = multiplier_polynomials(solution, rec.name)
-        kept = {lab: polynomial_to_json(mults[lab]) for lab in (OUTER, BOUNDARY) if lab in mults}
-        if kept:
-            table[rec.name] = kept
-    return table
-
-
-def fixed_outer_multipliers(conds, table: dict) -> dict:
-    """Certificates holding each condition's G_O multipliers at the values in `table`
-    (`outer_multiplier_table`), for a program that searches G_O. A condition without one
-    there (trivial before, or an empty multiplier basis) gets the zero multiplier — SOS, and
-    it keeps the program linear in G_O."""
-    certs = {}
-    for cond in conds:
-        labels = [lab for lab in (OUTER, BOUNDARY)
-                  if lab in cond.labels or lab in cond.eq_labels]
-        if labels:
-            have = table.get(cond.name, {})
-            certs[cond.name] = Putinar(fixed=tuple(
-                (lab, polynomial_from_json(have[lab], cond.indeterminates) if lab in have
-                 else Polynomial()) for lab in labels))
-    return certs
-
-
 def _control_mirror(system, mirror, controller, *fixed):
     """The mirror while the fixed polynomials are invariant and each u_k has the parity its
     input needs (`input_parities`); with those parities. (None, None) otherwise."""
