@@ -1,11 +1,19 @@
-"""Safety (34): the bean bag thrown from G_I never reaches a height of 1 m."""
+"""Safety (34): the bean bag thrown from G_I never reaches a height of 1 m; the perching
+glider (§V-C) never strikes the wall with its nose."""
 
 import numpy as np
 import pytest
 
+from pydrake.symbolic import Expression, Polynomial
+
 import contactsos as cs
-from contactsos.examples import bean_bag
+from contactsos.analysis.common import candidate
+from contactsos.analysis.safety import lifted_conditions, unsafe_polynomials
+from contactsos.conditions import lyapunov_conditions
+from contactsos.examples import bean_bag, perching_glider
+from contactsos.examples.perching_glider import foot_overload, nose_gap, unsafe_sets
 from contactsos.poly import evaluate
+from contactsos.simulate import compile_function
 
 
 @pytest.fixture(scope="module")
@@ -59,3 +67,122 @@ def test_rational_unsafe_set_is_cleared_exactly(bag):
     assert r.verified
     with pytest.raises(cs.ModelError, match="denominator"):
         cs.verify_safety(bag, {"high": [(z - 1.0) / zd]}, inner=E, degree=2, max_iters=1)
+
+
+def test_unsafe_set_outgrowing_V_is_weighted(bag):
+    """{ż⁴ ≥ 16} grows like ‖v‖⁴ and a quadratic V like ‖v‖²: proved as
+    (1 + ‖y‖²)(V − 1) ≥ 0 (without the weight no certificate exists)."""
+    E, z = _energy(bag)
+    zd = bag.v[1]
+    bound = 0.5 * bag.parameters["m"] * 4.0           # |ż| = 2 at the rest height
+    r = cs.verify_safety(bag, {"fast": [zd ** 4 - 16.0]}, inner=E, degree=2, max_iters=1,
+                         rho_max=0.8 * bound)
+    assert r.stats["first_contact"]["fast"] == pytest.approx(bound, rel=1e-6)
+    assert r.verified, r.reason
+    cond = next(c for c in r.solution.program.records if c.name == "V ≥ 1 on unsafe set fast")
+    assert "weighted" in cond.original.equation
+
+
+# ---------------------------------------------------------------- perching glider (§V-C)
+
+@pytest.fixture(scope="module")
+def glider():
+    return perching_glider()
+
+
+def _glider_states(glider, n, seed, spread=(np.pi, 4.0)):
+    rng = np.random.default_rng(seed)
+    Q = glider.q0 + rng.uniform(-spread[0], spread[0], (n, 2))
+    V = rng.uniform(-spread[1], spread[1], (n, 2))
+    return Q, V
+
+
+def test_rational_foot_force_is_cleared_exactly(glider):
+    """The cleared numerator of ‖F‖² − L² (F = N/D, D = det H > 0) divided by D² equals the
+    overload computed directly: v̇ = H⁻¹(−C) numerically, the centres of mass' accelerations
+    by central differences along q + v t + ½ v̇ t², F = Σ m r̈ + M g ẑ."""
+    p = glider.parameters
+    num, den = foot_overload(glider)
+    (u,), = unsafe_polynomials(glider, {"foot": [num / den]}).values()
+    Q, V = _glider_states(glider, 400, 3)
+    H = compile_function(glider, glider.H.ravel())(Q, V).reshape(-1, 2, 2)
+    C = compile_function(glider, glider.C)(Q, V)
+    A = np.linalg.solve(H, -C[..., None])[..., 0]
+
+    def com(q):
+        t1, t12 = q[:, 0], q[:, 0] + q[:, 1]
+        leg = np.column_stack([np.sin(t1), -np.cos(t1)])
+        boom = np.column_stack([np.sin(t12), -np.cos(t12)])
+        return (p["m_leg"] * 0.5 * p["l_leg"] * leg
+                + p["m_body"] * (p["l_leg"] * leg - p["c_body"] * boom))
+
+    h = 1e-4
+    at = lambda t: com(Q + V * t + 0.5 * A * t * t)
+    F = (at(h) - 2 * at(0.0) + at(-h)) / h ** 2 + [0.0, p["g"] * (p["m_leg"] + p["m_body"])]
+    direct = np.sum(F ** 2, axis=1) - p["foot_force_limit"] ** 2
+    X = glider.poly.states(Q, V)
+    cleared = evaluate(u, glider.poly.x, X) / evaluate(glider.poly.convert(den), glider.poly.x, X)
+    assert np.allclose(cleared, direct, rtol=1e-5, atol=1e-5 * np.max(np.abs(direct)))
+    assert np.all(np.sign(cleared) == np.sign(direct))
+
+
+def test_lifted_conditions_are_the_cleared_ones_over_det_H(glider):
+    """At sampled states (z = H⁻¹f solved), each lifted condition's p times det H equals the
+    cleared condition's p, for a random V."""
+    pm = glider.poly
+    rng = np.random.default_rng(5)
+    V, dec = candidate(glider, 3)
+    V = Polynomial({m: Expression(rng.normal()) for m in V.monomial_to_coefficient_map()})
+    Q, Vv = _glider_states(glider, 50, 6)
+    X = pm.states(Q, Vv)
+    D = evaluate(pm.detH, pm.x, X)
+    for lifted, cleared in zip(lifted_conditions(glider, V),
+                               lyapunov_conditions(glider, V, positivity=None)):
+        assert lifted.name == cleared.name
+        n = len(pm.x)
+        z_ids = {z.get_id() for z in lifted.auxiliary}
+        z_cols = [i for i, x in enumerate(lifted.indeterminates) if x.get_id() in z_ids]
+        H = np.array([[evaluate(pm.H[i, j], pm.x, X) for j in range(2)] for i in range(2)])
+        # H z = f: the binding equalities at z = 0 give −f
+        W = np.zeros((len(X), len(lifted.indeterminates)))
+        W[:, :n] = X
+        f = -np.column_stack([evaluate(h, lifted.indeterminates, W)
+                              for h in lifted.equalities[:2]])
+        W[:, z_cols] = np.linalg.solve(H.transpose(2, 0, 1), f[..., None])[..., 0]
+        assert np.allclose(evaluate(lifted.p, lifted.indeterminates, W) * D,
+                           evaluate(cleared.p, pm.x, X), rtol=1e-8, atol=1e-10)
+
+
+def test_glider_nose_set_meeting_G_I_is_infeasible(glider):
+    """Past the nose's first-contact bound G_I(ρ) ∩ A meets the nose set: not verified."""
+    sets = {"nose": unsafe_sets(glider)["nose"]}
+    r = cs.verify_safety(glider, sets, degree=3, quadratic_in_v=True, max_iters=1,
+                         rho_max=1.2 * 0.179)
+    assert r.stats["first_contact"]["nose"] == pytest.approx(0.179, abs=0.002)
+    assert not r.verified and r.history[0]["status"] in ("infeasible", "numerical error")
+
+
+@pytest.fixture(scope="module")
+def glider_safe(glider):
+    return cs.verify_safety(glider, {"nose": unsafe_sets(glider)["nose"]}, degree=3,
+                            quadratic_in_v=True, max_iters=8)
+
+
+@pytest.mark.slow
+def test_glider_energy_degree_V_recovers_the_energy_bound(glider_safe):
+    """§V-C: a V of the energy's degree verifies the largest G_I(ρ) inside the largest energy
+    level that meets no unsafe set — within a few percent."""
+    st = glider_safe.stats
+    assert glider_safe.verified, glider_safe.reason
+    assert st["lift"] and st["tightest"] == "nose"
+    assert 0.95 * st["energy_rho"] <= glider_safe.rho <= st["first_contact"]["nose"]
+    assert glider_safe.rho <= 1.05 * st["energy_rho"]
+
+
+@pytest.mark.slow
+def test_glider_no_state_below_level_one_hits_the_nose(glider, glider_safe):
+    Q, V = _glider_states(glider, 200_000, 7, spread=(1.0, 3.0))
+    X = glider.poly.states(Q, V)
+    inside = (evaluate(glider_safe.V, glider.poly.x, X) < 1) & glider_safe.admissible(Q, V)
+    gap = compile_function(glider, [nose_gap(glider)])(Q, V)[:, 0]
+    assert inside.sum() > 1000 and not np.any(inside & (gap <= 0))

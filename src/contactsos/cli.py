@@ -119,11 +119,21 @@ def cmd_verify_safety(args):
             raise ContactSOSError(f"unknown unsafe sets {missing}; {args.example} has "
                                   f"{sorted(sets)}")
         sets = {n: sets[n] for n in wanted}
-    result = verify_safety(system, sets, degree=args.degree, solver=args.solver,
-                           max_iters=args.max_iters, progress=print)
+    result = verify_safety(system, sets, degree=args.degree, quadratic_in_v=args.quadratic_in_v,
+                           solver=args.solver, max_iters=args.max_iters, progress=print)
     _print_result(result, args.out, f"{system.name}_safety")
-    print(f"  first contact of G_I(ρ) with each unsafe set: {result.stats.get('first_contact')}"
-          f"; tightest: {result.stats.get('tightest')}")
+    st = result.stats
+    print(f"  first contact of G_I(ρ) with each unsafe set: {st.get('first_contact')}"
+          f"; tightest: {st.get('tightest')}")
+    if "energy_level" in st:
+        print(f"  largest safe energy level E* = {st['energy_level']:.4g}; G_I(ρ) ⊆ {{E < E*}} "
+              f"up to ρ = {st['energy_rho']:.4g}")
+    if args.out and result.V is not None and args.example == "perching-glider":
+        from .examples.perching_glider import figure5_slices
+        from .plot import save_safety_slices
+        path = os.path.join(args.out, f"{system.name}_safety_fig5.png")
+        save_safety_slices(result, path, figure5_slices(system), sets, st.get("energy_level"))
+        print(f"  wrote {path}")
     return 0 if result.verified else EXIT_NOT_VERIFIED
 
 
@@ -242,7 +252,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(fn=cmd_demo)
     sf = sub.add_parser("verify-safety", help="program (34): safe set of initial states")
     sf.add_argument("example", help="an example with unsafe sets (perching-glider)")
-    sf.add_argument("--degree", type=int, default=2)
+    sf.add_argument("--degree", type=int, default=3, help="degree of V (3: the glider's energy)")
+    sf.add_argument("--quadratic-in-v", action="store_true",
+                    help="search V = V0(q) + v'P(q)v only (the energy's structure)")
     sf.add_argument("--unsafe", default=None,
                     help="comma-separated names of the example's unsafe sets (default all)")
     sf.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))

@@ -11,7 +11,8 @@ from scipy import ndimage
 from .errors import ContactSOSError
 from .poly import evaluate
 
-__all__ = ["slice_states", "slice_grid", "plot_slice", "save_slice", "coordinate_index"]
+__all__ = ["slice_states", "slice_grid", "plot_slice", "plot_safety_slice", "save_slice",
+           "save_safety_slices", "coordinate_index"]
 
 
 def coordinate_index(system, var) -> int:
@@ -54,14 +55,18 @@ def slice_states(system, axes, fixed=None, n=21):
 
 
 
-def slice_grid(result, axes, fixed=None, n=201, limits=None):
+def slice_grid(result, axes, fixed=None, n=201, limits=None, through=None):
     """Evaluate V, g_I, g_O and admissibility on a 2-D slice.
 
-    axes:   two (coordinate Variable of q or v, (lo, hi)) pairs;
-    fixed:  {Variable: value} for the other coordinates (default: the rest, zero velocity)."""
+    axes:    two (coordinate Variable of q or v, (lo, hi)) pairs;
+    fixed:   {Variable: value} for the other coordinates (default: the rest, zero velocity);
+    through: optional map (Q, V) → (Q, V) of the slice's states onto a surface, e.g. the
+             glider's tail on the wall (`perching_glider.figure5_slices`)."""
     sys = result.system
     (a1, r1), (a2, r2) = axes
     G1, G2, Q, Vv = slice_states(sys, axes, fixed, n)
+    if through is not None:
+        Q, Vv = through(Q, Vv)
     g1, g2 = G1[0], G2[:, 0]
     rest = {x.get_id(): val for x, val in zip(sys.q, sys.q0)}
     rest.update({x.get_id(): 0.0 for x in sys.v})
@@ -79,15 +84,16 @@ def slice_grid(result, axes, fixed=None, n=201, limits=None):
     lab0 = labels[np.abs(g2 - rest[a2.get_id()]).argmin(), np.abs(g1 - rest[a1.get_id()]).argmin()]
     out["verified"] = labels == lab0 if lab0 else np.zeros_like(sub)
     out["unverified"] = sub & ~out["verified"]
+    out["x"] = X
     return out
 
 
-def plot_slice(result, axes, fixed=None, ax=None, n=201, equilibria=()):
-    """Draw a slice like Fig. 3; returns a dict of matplotlib handles."""
+def plot_slice(result, axes, fixed=None, ax=None, n=201, equilibria=(), through=None):
+    """Draw a slice like Fig. 3; returns a dict of matplotlib handles and the grid ("grid")."""
     import matplotlib.pyplot as plt
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4.5))
-    d = slice_grid(result, axes, fixed, n)
+    d = slice_grid(result, axes, fixed, n, through=through)
     X1, X2 = d["X1"], d["X2"]
     h = {"ax": ax}
     h["inadmissible"] = ax.contourf(X1, X2, (~d["admissible"]).astype(float), levels=[0.5, 1.5],
@@ -108,7 +114,50 @@ def plot_slice(result, axes, fixed=None, ax=None, n=201, equilibria=()):
     ax.set_xlabel(a1.get_name())
     ax.set_ylabel(a2.get_name())
     ax.set_title(f"{result.system.name}: verified component of Ω₁ ∩ A (blue)")
+    h["grid"] = d
     return h
+
+
+def plot_safety_slice(result, axes, unsafe, energy_level=None, fixed=None, through=None,
+                      ax=None, n=201, title=None):
+    """A slice like Fig. 5: `plot_slice` (verified C ∩ A blue, G_I black) plus the unsafe
+    sets (gray; `unsafe` as for `verify_safety`, rationals cleared exactly) and the energy
+    level E = energy_level (green), e.g. the largest one that meets no unsafe set."""
+    from .analysis.safety import unsafe_polynomials
+    h = plot_slice(result, axes, fixed, ax=ax, n=n, through=through)
+    ax, d = h["ax"], h["grid"]
+    pm = result.system.poly
+    bad = np.zeros(d["X1"].shape, bool)
+    for us in unsafe_polynomials(result.system, unsafe).values():
+        inside = np.ones(d["X1"].shape, bool)
+        for u in us:
+            inside &= (evaluate(u, pm.x, d["x"]) >= 0).reshape(d["X1"].shape)
+        bad |= inside
+    h["unsafe"] = ax.contourf(d["X1"], d["X2"], bad.astype(float), levels=[0.5, 1.5],
+                              colors=["0.45"], alpha=0.6)
+    if energy_level is not None and pm.energy is not None:
+        E = evaluate(pm.energy, pm.x, d["x"]).reshape(d["X1"].shape)
+        h["energy"] = ax.contour(d["X1"], d["X2"], E, levels=[energy_level], colors="g",
+                                 linewidths=1.5)
+    ax.set_title(title or f"{result.system.name}: C ∩ A (blue), G_I (black), unsafe (gray)"
+                 + (f", E = {energy_level:.3g} (green)" if energy_level is not None else ""))
+    return h
+
+
+def save_safety_slices(result, path, slices, unsafe, energy_level=None):
+    """Write `plot_safety_slice` panels side by side as PNG (Fig. 5). slices: dicts with
+    "axes" and optionally "fixed", "through", "title"."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axs = plt.subplots(1, len(slices), figsize=(6 * len(slices), 4.8), squeeze=False)
+    for ax, spec in zip(axs[0], slices):
+        plot_safety_slice(result, spec["axes"], unsafe, energy_level, fixed=spec.get("fixed"),
+                          through=spec.get("through"), ax=ax, title=spec.get("title"))
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
 
 
 def save_slice(result, path, axes=None, fixed=None):

@@ -10,15 +10,31 @@ positively invariant and misses every X_u,j: no trajectory from G_I ∩ A reache
 Unsafe sets are basic semialgebraic, X_u = {u_k ≥ 0}, given as expressions in q, v (sin/cos
 of angles allowed). A rational u_k = n_k/d_k is given as the pair (n_k, d_k) or as an
 expression n/d; it is cleared by its denominator, whose positivity is checked on sampled
-configurations and velocities (ModelError otherwise)."""
+configurations and velocities (ModelError otherwise).
+
+Two reformulations keep the perching glider (§V-C) tractable and its programs feasible;
+both prove the same conditions (docs/benchmarks.md has the measurements):
+- H⁻¹ lifted (`lifted_conditions`): when H depends on q, H⁻¹f becomes indeterminates z with
+  H z = f, instead of clearing det H (§V-C). An energy-degree V then gives conditions of
+  degree 4 instead of 6 (the glider's largest Gram block 65 → 33, one solve 1157 s → 2 s).
+- growth weight (`unsafe_conditions`): V ≥ 1 on X_u is proved as (1 + ‖y‖²)^k (V − 1) ≥ 0
+  when some u_k has a higher degree than V in the non-angle coordinates y (velocities,
+  translations). Without it no certificate exists: at points of X_u, σ₀ = V − 1 − Σσ_k u_k
+  − … ≥ 0 with σ_k ≥ 0 cannot hold as |y| → ∞ when σ_k u_k outgrows V (the glider's foot
+  force grows like ‖v‖⁴ on X_u and an energy-degree V like ‖v‖², so σ_k ≡ 0 would be
+  forced and V − 1 ≥ 0 would have to hold on all of A)."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import numpy as np
-from pydrake.symbolic import Expression, ExpressionKind
+from pydrake.symbolic import Expression, ExpressionKind, Polynomial, Variable
 from scipy.optimize import minimize
 
-from ..conditions import boundary_condition, inner_condition, lyapunov_conditions, unsafe_condition
+from ..conditions import (Condition, boundary_condition, inner_condition, lyapunov_conditions,
+                          unsafe_condition)
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..poly import as_expression, compile_polynomial, evaluate
@@ -29,7 +45,8 @@ from .region import _scaled, _scaled_widths, bisect_rho, default_shapes
 from .result import Result
 from .shapes import sampling_widths, shape_polynomial
 
-__all__ = ["verify_safety", "unsafe_polynomials", "first_contact"]
+__all__ = ["verify_safety", "unsafe_polynomials", "first_contact", "lifted_conditions",
+           "lifted_variables", "unsafe_conditions"]
 
 
 def _numerator(system: ContactSystem, item, what: str):
@@ -113,8 +130,117 @@ def first_contact(system: ContactSystem, shape, sets, starts: int = 2000, seed: 
     return float(best)
 
 
+def _force(system: ContactSystem, cond: Condition) -> list:
+    """f of one condition of `lyapunov_conditions` (its term ∂V/∂v H⁻¹f): −C for (9),
+    J_iᵀ + J_f,iᵀλ_T for (19) at contact i (λ_T the cone edge of a slip half, or the
+    condition's λ_T indeterminates)."""
+    pm = system.poly
+    if cond.kind == "continuous":
+        return [-c for c in pm.C]
+    contact, _, slip = cond.name.removeprefix("impact at ").partition(", slip ")
+    if contact not in system.contact_names:
+        raise ValueError(f"no generalized force for condition {cond.name!r}")
+    i = system.contact_names.index(contact)
+    mu = system.contacts[i].mu
+    lam = ([Polynomial(x) for x in cond.auxiliary] if cond.auxiliary else
+           [Polynomial(-mu if slip == "+" else mu)] if slip else [])
+    return [pm.J[i][k] + sum((pm.J_f[i][d, k] * l for d, l in enumerate(lam)), Polynomial())
+            for k in range(system.n)]
+
+
+def lifted_variables(system: ContactSystem) -> tuple:
+    """Indeterminates z = H⁻¹f for `lifted_conditions`, one per velocity."""
+    return tuple(Variable(f"z_{v.get_name()}") for v in system.poly.velocities)
+
+
+def lifted_conditions(system: ContactSystem, V: Polynomial, region: Polynomial | None = None,
+                      friction: str = "edges", z=None) -> list[Condition]:
+    """(9) and (19)–(25) of (34) with H⁻¹ lifted: each condition's H⁻¹f becomes
+    indeterminates z bound by H z = f (f = −C in (9), so z = v̇):
+
+      (9)   −(∂V/∂q q̇ + ∂V/∂v z) ≥ 0  on A ∩ {H z + C = 0},
+      (19)  −∂V/∂v z ≥ 0               on D_i ∩ {H z = J_iᵀ + J_f,iᵀ λ_T}.
+
+    The same conditions as `lyapunov_conditions` (z is unique as H ≻ 0; the cleared forms
+    there are these times det H > 0), of lower degree when H depends on q: z enters
+    linearly instead of through adj(H)·f. z (`lifted_variables` unless given) are auxiliary:
+    solved for when sampling."""
+    pm = system.poly
+    z = tuple(z) if z is not None else lifted_variables(system)
+    dVdz = sum((V.Differentiate(v) * Polynomial(zj) for v, zj in zip(pm.velocities, z)),
+               Polynomial())
+    drift = sum((V.Differentiate(x) * pm.qdot[x.get_id()] for x in pm.positions), Polynomial())
+    out = []
+    for cond in lyapunov_conditions(system, V, region=region, positivity=None,
+                                    friction=friction):
+        f = _force(system, cond)
+        p = -(dVdz + drift) if cond.kind == "continuous" else -1 * dVdz
+        bind = [pm.ideal.reduce(sum((pm.H[j, k] * Polynomial(zk) for k, zk in enumerate(z)),
+                                    Polynomial()) - f[j]) for j in range(system.n)]
+        out.append(dataclasses.replace(
+            cond, p=pm.ideal.reduce(p), equalities=tuple(bind) + cond.equalities,
+            indeterminates=cond.indeterminates + z, auxiliary=cond.auxiliary + z,
+            eq_labels=tuple(f"(H z − f)_{j} = 0" for j in range(system.n)) + cond.eq_labels,
+            equation=f"{cond.equation}, H⁻¹ lifted"))
+    return out
+
+
+def _degree_in(m, ids: set) -> int:
+    """Degree of a monomial, or of a polynomial's monomials, in the variables `ids`."""
+    if isinstance(m, Polynomial):
+        return max((_degree_in(mono, ids) for mono in m.monomial_to_coefficient_map()),
+                   default=0)
+    return sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
+
+
+def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict) -> list[Condition]:
+    """V ≥ 1 on A ∩ X_u,j (34) for every unsafe set, each proved as (1 + ‖y‖²)^k (V − 1) ≥ 0
+    with the smallest k ≥ 0 that lets the weighted V match the growth of its u_k in the
+    non-angle coordinates y (module docstring): an equivalent condition, as the weight is
+    positive."""
+    pm = system.poly
+    angle_ids = {x.get_id() for pair in pm.ideal.pairs for x in pair}
+    y = [x for x in pm.x if x.get_id() not in angle_ids]
+    ids = {x.get_id() for x in y}
+    norm = sum((Polynomial(x * x) for x in y), Polynomial(1.0))
+    out = []
+    for name, us in sets.items():
+        cond = unsafe_condition(system, V, us, name)
+        k = math.ceil(max(_degree_in(u, ids) - _degree_in(V, ids) for u in us) / 2)
+        if k > 0:
+            weight = Polynomial(1.0)
+            for _ in range(k):
+                weight = weight * norm
+            cond = dataclasses.replace(cond, p=pm.ideal.reduce(weight * cond.p),
+                                       equation=f"(34), weighted by (1 + ‖y‖²)^{k}")
+        out.append(cond)
+    return out
+
+
+def _quadratic_in_velocity(system: ContactSystem, V: Polynomial, decision: list):
+    """V restricted to V₀(q) + vᵀP(q)v — monomials of velocity degree 0 or 2, the energy's
+    structure — with its remaining coefficients."""
+    ids = {v.get_id() for v in system.poly.velocities}
+    kept = {m: c for m, c in V.monomial_to_coefficient_map().items()
+            if _degree_in(m, ids) in (0, 2)}
+    used = {v.get_id() for c in kept.values() for v in c.GetVariables()}
+    return Polynomial(kept), [d for d in decision if d.get_id() in used]
+
+
+def _rest_scale(system: ContactSystem) -> float:
+    """max |H⁻¹f| at the rest over f = C and every contact's J_iᵀ, J_f,iᵀ (at least 1): the
+    typical size of the lifted z (the glider's ≈ 13), by which they are scaled."""
+    pm = system.poly
+    at = lambda P: float(evaluate(P, pm.x, np.zeros((1, len(pm.x))))[0])
+    H = np.array([[at(h) for h in row] for row in pm.H])
+    F = [list(pm.C)] + [list(J) for J in pm.J] + [list(row) for Jf in pm.J_f for row in Jf]
+    return max(1.0, float(np.max(np.abs(np.linalg.solve(H, np.array([[at(f) for f in row]
+                                                                    for row in F]).T)))))
+
+
 def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degree: int = 4,
-                  method: str = "bisection", solver: str = "clarabel", max_iters: int = 10,
+                  method: str = "bisection", quadratic_in_v: bool = False,
+                  lift: bool | None = None, solver: str = "clarabel", max_iters: int = 10,
                   tol: float = 0.01, rho_max: float | None = None, friction: str = "edges",
                   options: CompileOptions | None = None, solver_options: dict | None = None,
                   n_samples: int = N_SAMPLES, progress=None) -> Result:
@@ -122,7 +248,19 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     set, for a V of `degree`. `unsafe`: {name: [u_k, ...]} with X_u = {u_k ≥ 0} (see the
     module docstring for rational u_k). outer=None means G_O = ℝⁿ (the glider's choice).
     The bisection starts at the first-contact bound min{inner : A ∩ X_u} (reported per set
-    in stats["first_contact"], the tightest set named in stats["tightest"])."""
+    in stats["first_contact"], the tightest set named in stats["tightest"]). With an energy
+    E, stats["energy_level"] is the largest level E* whose sublevel set meets no unsafe set
+    and stats["energy_rho"] the largest ρ with {inner < ρ} ∩ A ⊆ {E < E*}: what V = E/E*
+    verifies (§V-C: a V of the energy's degree recovers it).
+
+    quadratic_in_v: search V = V₀(q) + vᵀP(q)v only, the energy's structure (degree 3 is the
+    glider's energy degree). Odd velocity terms, which conditions holding for all v force
+    to (nearly) vanish, are left out: same SDP blocks, better conditioned (the glider's
+    general cubic ends AlmostSolved where this one verifies; docs/benchmarks.md).
+    lift: pose (9), (19)–(25) with H⁻¹ lifted (`lifted_conditions`; default: when H depends
+    on q), z scaled by its size at the rest. Without G_O, translations and velocities are
+    scaled by the half-widths of G_I at the bound (CompileOptions.scale) and sampled in
+    twice that box, angles over the full turn."""
     if method != "bisection":
         raise ValueError(f"verify_safety supports method='bisection', got {method!r}")
     sets = unsafe_polynomials(system, unsafe)
@@ -131,26 +269,46 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     g_O = None
     if outer is not None or "outer" in (system.shapes or {}):
         g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")
-    widths = sampling_widths(system, g_O)
-    options = _scaled(system, options, widths)
-    widths = _scaled_widths(options, widths)
     bounds = {name: first_contact(system, shape, us) for name, us in sets.items()}
     tightest = min(bounds, key=bounds.get)
     hi = rho_max if rho_max is not None else bounds[tightest]
     if not np.isfinite(hi):
         raise ModelError("no admissible unsafe state was found to bound ρ; pass rho_max")
+    energy = {}
+    if system.poly.energy is not None:
+        E = system.poly.energy
+        level = min(first_contact(system, E, us) for us in sets.values())
+        if np.isfinite(level):
+            energy = {"energy_level": level,
+                      "energy_rho": first_contact(system, shape, [E - level])}
+    widths = sampling_widths(system, g_O if g_O is not None else (1.0 / hi) * shape)
+    options = _scaled(system, options, widths)
+    if g_O is None:
+        angles = {x.get_id() for pair in system.poly.ideal.pairs for x in pair}
+        widths = {vid: 2 * w for vid, w in widths.items() if vid not in angles}
+    widths = _scaled_widths(options, widths)
+    if lift is None:
+        lift = any(h.TotalDegree() > 0 for h in system.poly.H.ravel())
+    z = lifted_variables(system)
+    if lift:    # eliminating z through a row of H z = f with a constant entry raises degrees
+        options = dataclasses.replace(options, eliminate=False, scale=options.scale + tuple(
+            (x.get_id(), _rest_scale(system)) for x in z))
     mirror = problem_mirror(system, options, shape, g_O, *[u for us in sets.values() for u in us])
     V, decision = candidate(system, degree, mirror=mirror)
+    if quadratic_in_v:
+        V, decision = _quadratic_in_velocity(system, V, decision)
 
     def problem_at(rho):
-        conds = lyapunov_conditions(system, V, region=g_O, positivity=None, friction=friction)
+        conds = (lifted_conditions(system, V, g_O, friction, z) if lift else
+                 lyapunov_conditions(system, V, region=g_O, positivity=None, friction=friction))
         if g_O is not None:
             conds.append(boundary_condition(system, V, g_O))
         conds.append(inner_condition(system, V, (1.0 / rho) * shape))
-        conds += [unsafe_condition(system, V, us, name) for name, us in sets.items()]
+        conds += unsafe_conditions(system, V, sets)
         return SOSProblem(conds, decision, mirror=mirror)
 
     found = bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
                        max_iters, tol, progress)
     return found.result("safety", system, V, shape, g_O, first_contact=bounds,
-                        tightest=tightest, friction=friction)
+                        tightest=tightest, friction=friction, lift=lift,
+                        quadratic_in_v=quadratic_in_v, **energy)

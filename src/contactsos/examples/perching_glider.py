@@ -10,7 +10,8 @@ from pydrake.symbolic import Expression, Jacobian, Variable, cos, sin
 from ..errors import ModelError
 from ..model import Contact, ContactSystem, from_lagrangian
 
-__all__ = ["perching_glider", "nose_gap", "foot_force", "foot_overload", "unsafe_sets"]
+__all__ = ["perching_glider", "nose_gap", "foot_force", "foot_overload", "unsafe_sets",
+           "figure5_slices"]
 
 
 def _points(q, p):
@@ -162,3 +163,23 @@ def unsafe_sets(glider: ContactSystem, limit: float | None = None) -> dict[str, 
     rational overload N/D of `foot_overload`; `verify_safety` clears D after checking D > 0."""
     num, den = foot_overload(glider, limit)
     return {"nose": [-nose_gap(glider)], "foot force": [num / den]}
+
+
+def figure5_slices(glider: ContactSystem, half_angle: float = 0.6, half_rate: float = 2.5
+                   ) -> list[dict]:
+    """The two slices of Fig. 5 for `plot.save_safety_slices`: (a) the tail on the wall —
+    θ̂₂ = −2θ̂₁ (the isosceles foot–hip–tail triangle keeps φ = 0) and θ̂₂˙ = −2θ̂₁˙ (sliding
+    along it), over (θ̂₁, θ̂₁˙); (b) zero joint velocities, over (θ̂₁, θ̂₂)."""
+    (t1, t2), (t1d, _) = glider.q, glider.v
+    r1, r2 = glider.q0
+
+    def on_wall(Q, V):
+        Q, V = Q.copy(), V.copy()
+        Q[:, 1], V[:, 1] = -2 * Q[:, 0], -2 * V[:, 0]
+        return Q, V
+
+    return [{"axes": [(t1, (r1 - half_angle, r1 + half_angle)), (t1d, (-half_rate, half_rate))],
+             "through": on_wall, "title": "(a) tail on the wall: θ̂₂ = −2θ̂₁, θ̂₂˙ = −2θ̂₁˙"},
+            {"axes": [(t1, (r1 - half_angle, r1 + half_angle)),
+                      (t2, (r2 - half_angle, r2 + half_angle))],
+             "title": "(b) zero joint velocities"}]
