@@ -1,6 +1,7 @@
-"""The flagship job (`make demo`): bean bag (global, §V-A) and rimless wheel (regional,
-§V-B: bisection and alternation), with JSON certificates, slice figures and a Markdown
-report under `out/`. `quartic=True` adds the quartic-V alternation (minutes)."""
+"""The flagship job (`make demo`): bean bag (global, §V-A), rimless wheel (regional, §V-B:
+bisection and alternation) and perching glider (safety (34) from the nose strike, §V-C, an
+energy-degree V; ≈ 2 min), with JSON certificates, slice figures and a Markdown report under
+`out/`. `quartic=True` adds the quartic-V alternation (minutes)."""
 
 from __future__ import annotations
 
@@ -8,11 +9,12 @@ import math
 import os
 import time
 
-from .analysis import verify_global, verify_region
+from .analysis import verify_global, verify_region, verify_safety
 from .analysis.metrics import region_metrics
 from .certificate import save
-from .examples import bean_bag, rimless_wheel
-from .plot import save_slice
+from .examples import bean_bag, perching_glider, rimless_wheel
+from .examples.perching_glider import figure5_slices, unsafe_sets
+from .plot import save_safety_slices, save_slice
 
 
 def _region_row(label, r, E_star):
@@ -55,6 +57,27 @@ def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
             save_slice(r, os.path.join(out, f"{stem}_slice.png"))
         rows.append(_region_row(label, r, E_star))
         ok &= r.verified
+    glider = perching_glider()
+    nose = {"nose": unsafe_sets(glider)["nose"]}
+    progress("perching glider, safety (34) from the nose strike, energy-degree V")
+    r = verify_safety(glider, nose, degree=3, quadratic_in_v=True, max_iters=8,
+                      progress=progress)
+    progress(f"  {r.reason}")
+    save(r, os.path.join(out, "perching_glider_safety.json"))
+    if r.verified:
+        save_safety_slices(r, os.path.join(out, "perching_glider_safety_fig5.png"),
+                           figure5_slices(glider), nose, r.stats.get("energy_level"))
+    rows.append(("perching glider", "safety (34), nose strike, energy-degree V", r.verified,
+                 f"{r.rho:.4g}" if r.rho else "—", "—", "—", "—", r.stats.get("largest_block"),
+                 r.stats.get("total_seconds", 0.0)))
+    ok &= r.verified
+    glider_note = (f"Glider: G_I(ρ) first meets the nose set at ρ = "
+                   f"{r.stats['first_contact']['nose']:.3g}; V = E/E_s (E_s = "
+                   f"{r.stats.get('energy_level', float('nan')):.3g} J above the rest, the "
+                   "largest energy level clear of the nose set) would verify ρ = "
+                   f"{r.stats.get('energy_rho', float('nan')):.4g}. The foot-force set is not "
+                   "in this run (docs/benchmarks.md). Figure: perching_glider_safety_fig5.png "
+                   "(Fig. 5: gray = nose set, green = E = E_s).")
     lines = ["# contactsos demo", "",
              "| system | program | verified | ρ | Trace G_I | sampled volume | "
              "max E / E* | largest Gram block | seconds |",
@@ -66,7 +89,7 @@ def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
               "where the default G_O is the unit ball (smaller = larger G_I); volume: "
               "Monte Carlo volume of the certified inner set in (z, θ, ẋ, ż, θ̇). Figures: "
               "*_slice.png (velocities zero; blue = verified component of Ω₁ ∩ A, black = "
-              "G_I, magenta = G_O)."]
+              "G_I, magenta = G_O).", "", glider_note]
     with open(os.path.join(out, "report.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     progress(f"wrote {out}/report.md")

@@ -11,6 +11,8 @@ from scipy import ndimage
 from .errors import ContactSOSError
 from .poly import evaluate
 
+GAP_TOL = 1e-9     # φ ≥ −GAP_TOL counts as admissible: slices on a contact surface (φ = 0)
+
 __all__ = ["slice_states", "slice_grid", "plot_slice", "plot_safety_slice", "save_slice",
            "save_safety_slices", "coordinate_index"]
 
@@ -74,7 +76,7 @@ def slice_grid(result, axes, fixed=None, n=201, limits=None, through=None):
     xs = sys.poly.x
     out = {"X1": G1, "X2": G2, "admissible": np.ones(G1.shape, bool)}
     for phi in sys.poly.phi:
-        out["admissible"] &= (evaluate(phi, xs, X) >= 0).reshape(G1.shape)
+        out["admissible"] &= (evaluate(phi, xs, X) >= -GAP_TOL).reshape(G1.shape)
     out["V"] = evaluate(result.V, xs, X).reshape(G1.shape)
     for key in ("g_I", "g_O"):
         P = getattr(result, key)

@@ -165,7 +165,7 @@ def unsafe_sets(glider: ContactSystem, limit: float | None = None) -> dict[str, 
     return {"nose": [-nose_gap(glider)], "foot force": [num / den]}
 
 
-def figure5_slices(glider: ContactSystem, half_angle: float = 0.6, half_rate: float = 2.5
+def figure5_slices(glider: ContactSystem, half_angle: float = 0.6, half_rate: float = 4.0
                    ) -> list[dict]:
     """The two slices of Fig. 5 for `plot.save_safety_slices`: (a) the tail on the wall —
     θ̂₂ = −2θ̂₁ (the isosceles foot–hip–tail triangle keeps φ = 0) and θ̂₂˙ = −2θ̂₁˙ (sliding
