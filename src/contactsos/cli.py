@@ -253,10 +253,12 @@ def build_parser() -> argparse.ArgumentParser:
     sf = sub.add_parser("verify-safety", help="program (34): safe set of initial states")
     sf.add_argument("example", help="an example with unsafe sets (perching-glider)")
     sf.add_argument("--degree", type=int, default=3, help="degree of V (3: the glider's energy)")
-    sf.add_argument("--quadratic-in-v", action="store_true",
-                    help="search V = V0(q) + v'P(q)v only (the energy's structure)")
+    sf.add_argument("--quadratic-in-v", action=argparse.BooleanOptionalAction, default=True,
+                    help="search V = V0(q) + v'P(q)v only, the energy's structure (default; "
+                         "the glider's general cubic is ill-conditioned)")
     sf.add_argument("--unsafe", default=None,
-                    help="comma-separated names of the example's unsafe sets (default all)")
+                    help="comma-separated names of the example's unsafe sets (default all; the "
+                         "glider's 'foot force' needs a 150-wide Gram block: hours)")
     sf.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     sf.add_argument("--max-iters", type=int, default=10)
     sf.add_argument("--out", default=None)

@@ -30,7 +30,7 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.symbolic import Expression, ExpressionKind, Polynomial, Variable
+from pydrake.symbolic import ExpressionKind, Polynomial, Variable
 from scipy.optimize import minimize
 
 from ..conditions import (Condition, boundary_condition, inner_condition, lyapunov_conditions,
@@ -174,7 +174,7 @@ def lifted_conditions(system: ContactSystem, V: Polynomial, region: Polynomial |
     for cond in lyapunov_conditions(system, V, region=region, positivity=None,
                                     friction=friction):
         f = _force(system, cond)
-        p = -(dVdz + drift) if cond.kind == "continuous" else -1 * dVdz
+        p = -(dVdz + drift) if cond.kind == "continuous" else -dVdz
         bind = [pm.ideal.reduce(sum((pm.H[j, k] * Polynomial(zk) for k, zk in enumerate(z)),
                                     Polynomial()) - f[j]) for j in range(system.n)]
         out.append(dataclasses.replace(
@@ -231,11 +231,10 @@ def _rest_scale(system: ContactSystem) -> float:
     """max |H⁻¹f| at the rest over f = C and every contact's J_iᵀ, J_f,iᵀ (at least 1): the
     typical size of the lifted z (the glider's ≈ 13), by which they are scaled."""
     pm = system.poly
-    at = lambda P: float(evaluate(P, pm.x, np.zeros((1, len(pm.x))))[0])
-    H = np.array([[at(h) for h in row] for row in pm.H])
-    F = [list(pm.C)] + [list(J) for J in pm.J] + [list(row) for Jf in pm.J_f for row in Jf]
-    return max(1.0, float(np.max(np.abs(np.linalg.solve(H, np.array([[at(f) for f in row]
-                                                                    for row in F]).T)))))
+    rest = np.zeros((1, len(pm.x)))
+    at = lambda rows: np.array([[evaluate(P, pm.x, rest)[0] for P in row] for row in rows])
+    F = [pm.C] + list(pm.J) + [row for Jf in pm.J_f for row in Jf]
+    return max(1.0, float(np.max(np.abs(np.linalg.solve(at(pm.H), at(F).T)))))
 
 
 def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degree: int = 4,
@@ -289,7 +288,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     widths = _scaled_widths(options, widths)
     if lift is None:
         lift = any(h.TotalDegree() > 0 for h in system.poly.H.ravel())
-    z = lifted_variables(system)
+    z = lifted_variables(system) if lift else ()
     if lift:    # eliminating z through a row of H z = f with a constant entry raises degrees
         options = dataclasses.replace(options, eliminate=False, scale=options.scale + tuple(
             (x.get_id(), _rest_scale(system)) for x in z))
