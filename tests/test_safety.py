@@ -11,7 +11,9 @@ from contactsos.analysis.common import candidate
 from contactsos.analysis.safety import lifted_conditions, unsafe_polynomials
 from contactsos.conditions import lyapunov_conditions
 from contactsos.examples import bean_bag, perching_glider
-from contactsos.examples.perching_glider import foot_overload, nose_gap, unsafe_sets
+from contactsos.examples.perching_glider import (figure5_slices, foot_overload, nose_gap,
+                                                 unsafe_sets)
+from contactsos.plot import save_safety_slices, slice_grid
 from contactsos.poly import evaluate
 from contactsos.simulate import compile_function
 
@@ -186,3 +188,21 @@ def test_glider_no_state_below_level_one_hits_the_nose(glider, glider_safe):
     inside = (evaluate(glider_safe.V, glider.poly.x, X) < 1) & glider_safe.admissible(Q, V)
     gap = compile_function(glider, [nose_gap(glider)])(Q, V)[:, 0]
     assert inside.sum() > 1000 and not np.any(inside & (gap <= 0))
+
+
+@pytest.mark.slow
+def test_glider_figure5_slices(glider, glider_safe, tmp_path):
+    """Fig. 5: both slices are written; on them the verified component misses the nose set
+    and the tail-on-wall slice lies on φ = 0."""
+    nose = {"nose": unsafe_sets(glider)["nose"]}
+    slices = figure5_slices(glider)
+    path = save_safety_slices(glider_safe, str(tmp_path / "fig5.png"), slices, nose,
+                              glider_safe.stats["energy_level"])
+    assert (tmp_path / "fig5.png").stat().st_size > 10_000 and path.endswith("fig5.png")
+    (u,), = unsafe_polynomials(glider, nose).values()
+    for spec in slices:
+        d = slice_grid(glider_safe, spec["axes"], through=spec.get("through"), n=101)
+        assert d["verified"].sum() > 100
+        assert not np.any(d["verified"].ravel() & (evaluate(u, glider.poly.x, d["x"]) >= 0))
+    on_wall = slice_grid(glider_safe, slices[0]["axes"], through=slices[0]["through"], n=21)
+    assert np.allclose(evaluate(glider.poly.phi[0], glider.poly.x, on_wall["x"]), 0, atol=1e-12)

@@ -156,6 +156,10 @@ def save_safety_slices(result, path, slices, unsafe, energy_level=None):
     for ax, spec in zip(axs[0], slices):
         plot_safety_slice(result, spec["axes"], unsafe, energy_level, fixed=spec.get("fixed"),
                           through=spec.get("through"), ax=ax, title=spec.get("title"))
+    names = ", ".join(unsafe) if isinstance(unsafe, dict) else "X_u"
+    fig.suptitle(f"{result.system.name}, ρ = {result.rho:.4g}: C ∩ A (blue) avoids {names} "
+                 "(gray); inadmissible red, G_I black" + (f", E = {energy_level:.3g} green" if energy_level
+                                         is not None else ""))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
