@@ -8,7 +8,8 @@ from pydrake.symbolic import Expression, Polynomial
 
 import contactsos as cs
 from contactsos.analysis.common import candidate
-from contactsos.analysis.safety import lifted_conditions, unsafe_polynomials
+from contactsos.analysis.safety import unsafe_polynomials
+from contactsos.conditions import lifted_variables
 from contactsos.conditions import lyapunov_conditions
 from contactsos.examples import bean_bag, perching_glider
 from contactsos.examples.perching_glider import (figure5_slices, foot_overload, nose_gap,
@@ -138,7 +139,8 @@ def test_lifted_conditions_are_the_cleared_ones_over_det_H(glider):
     Q, Vv = _glider_states(glider, 50, 6)
     X = pm.states(Q, Vv)
     D = evaluate(pm.detH, pm.x, X)
-    for lifted, cleared in zip(lifted_conditions(glider, V),
+    for lifted, cleared in zip(lyapunov_conditions(glider, V, positivity=None,
+                                                   lift=lifted_variables(glider)),
                                lyapunov_conditions(glider, V, positivity=None)):
         assert lifted.name == cleared.name
         n = len(pm.x)

@@ -30,9 +30,9 @@ from pydrake.symbolic import Polynomial, Variable
 from .model import ContactSystem
 from .poly import CircleIdeal
 
-__all__ = ["Condition", "lyapunov_conditions", "boundary_condition", "inner_condition",
-           "inner_containment_condition", "unsafe_condition", "quadratic_form",
-           "FRICTION_MODES"]
+__all__ = ["Condition", "lyapunov_conditions", "lifted_variables", "boundary_condition",
+           "inner_condition", "inner_containment_condition", "unsafe_condition",
+           "quadratic_form", "FRICTION_MODES"]
 
 FRICTION_MODES = ("edges", "indeterminate")
 
@@ -91,15 +91,24 @@ def _region(region):
     return [1 - region], ["g_O ≤ 1"]
 
 
+def lifted_variables(system: ContactSystem) -> tuple:
+    """Indeterminates z = H⁻¹f for `lyapunov_conditions(lift=...)`, one per velocity."""
+    return tuple(Variable(f"z_{v.get_name()}") for v in system.poly.velocities)
+
+
 def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynomial = None,
                         controller=None, eps: float = 1e-3, positivity: str | None = "local",
-                        friction: str = "edges") -> list[Condition]:
+                        friction: str = "edges", lift: tuple = ()) -> list[Condition]:
     """Theorem 4's conditions for V on A (or A ∩ G_O when `region` = g_O is given).
 
     controller: closed-loop input u(x), a sequence of Polynomials in x (35); None for u = 0.
     positivity: "local": V − ε‖x‖² ≥ 0 (on a bounded G_O); "global": V·(1 + ‖x‖²) − ε‖x‖² ≥ 0,
         i.e. V ≥ α(‖x‖) with the class-K α(r) = ε r²/(1 + r²), which a linear potential
         (m g z) satisfies on A; None for safety (34), where V need not be positive.
+    lift: H⁻¹f in (9) and (19) is cleared by det H (default), or, given indeterminates z
+        (`lifted_variables`), lifted: ∂V/∂v H⁻¹f becomes ∂V/∂v z on {H z = f} (z auxiliary,
+        solved for when sampling) — the same conditions (H ≻ 0), of lower degree when H
+        depends on q, as z enters linearly instead of through adj(H)·f.
     """
     if friction not in FRICTION_MODES:
         raise ValueError(f"friction must be one of {FRICTION_MODES}, got {friction!r}")
@@ -111,6 +120,18 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
     g_reg, l_reg = _region(region)
     g_adm, l_adm = _admissible(system)
     dVdv = [V.Differentiate(vj) for vj in pm.velocities]
+    z = tuple(lift)
+    if z and len(z) != n:
+        raise ValueError(f"lift needs one variable per velocity ({n}), got {len(z)}")
+    Z = [Polynomial(zj) for zj in z]
+
+    def times_Hinv(f):
+        """(w, d, equalities, labels) with d·H⁻¹f = w on the equalities: (adj(H) f, det H)
+        cleared, or (z, 1) on {H z = f} lifted."""
+        if not z:
+            return pm.Hinv_times(f), pm.detH, (), ()
+        return (Z, Polynomial(1.0), tuple(reduce(_dot(pm.H[j], Z) - f[j]) for j in range(n)),
+                tuple(f"(H z − f)_{j} = 0" for j in range(n)))
     out = []
 
     if positivity not in ("local", "global", None):
@@ -129,13 +150,13 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
         if len(u) != pm.B.shape[1]:
             raise ValueError(f"controller has {len(u)} entries, B has {pm.B.shape[1]} columns")
         force = [f + _dot(pm.B[i], u) for i, f in enumerate(force)]
-    vdot_num = pm.Hinv_times(force)
+    vdot_num, det, bind, bind_l = times_Hinv(force)
     pos_part = sum((V.Differentiate(xv) * pm.qdot[xv.get_id()] for xv in pm.positions),
                    Polynomial(0.0))
-    pdot = reduce(-(pos_part * pm.detH + _dot(dVdv, vdot_num)))
-    out.append(Condition("continuous dynamics", "continuous", pdot, tuple(g_adm + g_reg), (),
-                         tuple(x), ideal, tuple(l_adm + l_reg), (),
-                         "(35)" if controller is not None else "(9)"))
+    pdot = reduce(-(pos_part * det + _dot(dVdv, vdot_num)))
+    out.append(Condition("continuous dynamics", "continuous", pdot, tuple(g_adm + g_reg), bind,
+                         tuple(x) + z, ideal, tuple(l_adm + l_reg), bind_l,
+                         "(35)" if controller is not None else "(9)", auxiliary=z))
 
     # impacts and contact forces (19)–(25), one contact at a time (Theorem 4)
     v = [Polynomial(vj) for vj in pm.velocities]
@@ -147,22 +168,28 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
         common_l = [f"J v ≤ 0 at {name}"] + l_other + l_reg
 
         def contact_p(lam_T):
+            """(19)'s p for generalized force J_iᵀ + J_f,iᵀ λ_T, with its lift equalities."""
             gen = [pm.J[i][k] + sum((pm.J_f[i][d, k] * lam_T[d] for d in range(len(lam_T))),
                                     Polynomial(0.0)) for k in range(n)]
-            return reduce(-1 * _dot(dVdv, pm.Hinv_times(gen)))
+            w, _, eqs, eq_l = times_Hinv(gen)
+            return reduce(-1 * _dot(dVdv, w)), eqs, eq_l
 
         if c.dim == 0:
-            out.append(Condition(f"impact at {name}", "contact", contact_p([]),
-                                 tuple(common_g), (pm.phi[i],), tuple(x), ideal,
-                                 tuple(common_l), (f"φ({name}) = 0",), "(19)–(21), (25)"))
+            p, eqs, eq_l = contact_p([])
+            out.append(Condition(f"impact at {name}", "contact", p,
+                                 tuple(common_g), eqs + (pm.phi[i],), tuple(x) + z, ideal,
+                                 tuple(common_l), eq_l + (f"φ({name}) = 0",),
+                                 "(19)–(21), (25)", auxiliary=z))
         elif c.dim == 1 and friction == "edges":
             for lam, slip in ((-c.mu, +1), (c.mu, -1)):
                 sign = "+" if slip > 0 else "−"
+                p, eqs, eq_l = contact_p([Polynomial(lam)])
                 out.append(Condition(
-                    f"impact at {name}, slip {sign}", "contact", contact_p([Polynomial(lam)]),
-                    tuple(common_g + [slip * Jfv[0]]), (pm.phi[i],), tuple(x), ideal,
+                    f"impact at {name}, slip {sign}", "contact", p,
+                    tuple(common_g + [slip * Jfv[0]]), eqs + (pm.phi[i],), tuple(x) + z, ideal,
                     tuple(common_l + [f"J_f v {'≥' if slip > 0 else '≤'} 0 at {name}"]),
-                    (f"φ({name}) = 0",), "(19)–(25), λ_T at a cone edge"))
+                    eq_l + (f"φ({name}) = 0",), "(19)–(25), λ_T at a cone edge",
+                    auxiliary=z))
         else:
             lam = [Variable(f"lamT_{name}_{d}") for d in range(c.dim)]
             L = [Polynomial(li) for li in lam]
@@ -174,10 +201,12 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
             if c.dim == 2:
                 h.append(L[0] * Jfv[1] - L[1] * Jfv[0])
                 hl.append("λ_T ∥ −J_f v")
-            out.append(Condition(f"impact at {name}", "contact", contact_p(L), tuple(g),
-                                 tuple(h), tuple(x) + tuple(lam), ideal, tuple(lab),
-                                 tuple(hl), "(19)–(25)" if c.dim == 1 else "(19)–(21), (25)–(29)",
-                                 auxiliary=tuple(lam)))
+            p, eqs, eq_l = contact_p(L)
+            out.append(Condition(f"impact at {name}", "contact", p, tuple(g),
+                                 eqs + tuple(h), tuple(x) + tuple(lam) + z, ideal, tuple(lab),
+                                 eq_l + tuple(hl),
+                                 "(19)–(25)" if c.dim == 1 else "(19)–(21), (25)–(29)",
+                                 auxiliary=tuple(lam) + z))
     return out
 
 

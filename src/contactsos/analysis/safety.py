@@ -14,8 +14,8 @@ configurations and velocities (ModelError otherwise).
 
 Two reformulations keep the perching glider (§V-C) tractable and its programs feasible;
 both prove the same conditions (docs/benchmarks.md has the measurements):
-- H⁻¹ lifted (`lifted_conditions`): when H depends on q, H⁻¹f becomes indeterminates z with
-  H z = f, instead of clearing det H (§V-C). An energy-degree V then gives conditions of
+- H⁻¹ lifted (`lyapunov_conditions(lift=z)`): when H depends on q, H⁻¹f becomes
+  indeterminates z with H z = f, instead of clearing det H (§V-C). An energy-degree V then gives conditions of
   degree 4 instead of 6 (the glider's largest Gram block 65 → 33, one solve 1157 s → 2 s).
 - growth weight (`unsafe_conditions`): V ≥ 1 on X_u is proved as (1 + ‖y‖²)^k (V − 1) ≥ 0
   when some u_k has a higher degree than V in the non-angle coordinates y (velocities,
@@ -30,11 +30,11 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.symbolic import ExpressionKind, Polynomial, Variable
+from pydrake.symbolic import ExpressionKind, Polynomial
 from scipy.optimize import minimize
 
-from ..conditions import (Condition, boundary_condition, inner_condition, lyapunov_conditions,
-                          unsafe_condition)
+from ..conditions import (Condition, boundary_condition, inner_condition, lifted_variables,
+                          lyapunov_conditions, unsafe_condition)
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..poly import as_expression, compile_polynomial, evaluate
@@ -45,8 +45,7 @@ from .region import _scaled, _scaled_widths, bisect_rho, default_shapes
 from .result import Result
 from .shapes import sampling_widths, shape_polynomial
 
-__all__ = ["verify_safety", "unsafe_polynomials", "first_contact", "lifted_conditions",
-           "lifted_variables", "unsafe_conditions"]
+__all__ = ["verify_safety", "unsafe_polynomials", "first_contact", "unsafe_conditions"]
 
 
 def _numerator(system: ContactSystem, item, what: str):
@@ -130,61 +129,6 @@ def first_contact(system: ContactSystem, shape, sets, starts: int = 2000, seed: 
     return float(best)
 
 
-def _force(system: ContactSystem, cond: Condition) -> list:
-    """f of one condition of `lyapunov_conditions` (its term ∂V/∂v H⁻¹f): −C for (9),
-    J_iᵀ + J_f,iᵀλ_T for (19) at contact i (λ_T the cone edge of a slip half, or the
-    condition's λ_T indeterminates)."""
-    pm = system.poly
-    if cond.kind == "continuous":
-        return [-c for c in pm.C]
-    contact, _, slip = cond.name.removeprefix("impact at ").partition(", slip ")
-    if contact not in system.contact_names:
-        raise ValueError(f"no generalized force for condition {cond.name!r}")
-    i = system.contact_names.index(contact)
-    mu = system.contacts[i].mu
-    lam = ([Polynomial(x) for x in cond.auxiliary] if cond.auxiliary else
-           [Polynomial(-mu if slip == "+" else mu)] if slip else [])
-    return [pm.J[i][k] + sum((pm.J_f[i][d, k] * l for d, l in enumerate(lam)), Polynomial())
-            for k in range(system.n)]
-
-
-def lifted_variables(system: ContactSystem) -> tuple:
-    """Indeterminates z = H⁻¹f for `lifted_conditions`, one per velocity."""
-    return tuple(Variable(f"z_{v.get_name()}") for v in system.poly.velocities)
-
-
-def lifted_conditions(system: ContactSystem, V: Polynomial, region: Polynomial | None = None,
-                      friction: str = "edges", z=None) -> list[Condition]:
-    """(9) and (19)–(25) of (34) with H⁻¹ lifted: each condition's H⁻¹f becomes
-    indeterminates z bound by H z = f (f = −C in (9), so z = v̇):
-
-      (9)   −(∂V/∂q q̇ + ∂V/∂v z) ≥ 0  on A ∩ {H z + C = 0},
-      (19)  −∂V/∂v z ≥ 0               on D_i ∩ {H z = J_iᵀ + J_f,iᵀ λ_T}.
-
-    The same conditions as `lyapunov_conditions` (z is unique as H ≻ 0; the cleared forms
-    there are these times det H > 0), of lower degree when H depends on q: z enters
-    linearly instead of through adj(H)·f. z (`lifted_variables` unless given) are auxiliary:
-    solved for when sampling."""
-    pm = system.poly
-    z = tuple(z) if z is not None else lifted_variables(system)
-    dVdz = sum((V.Differentiate(v) * Polynomial(zj) for v, zj in zip(pm.velocities, z)),
-               Polynomial())
-    drift = sum((V.Differentiate(x) * pm.qdot[x.get_id()] for x in pm.positions), Polynomial())
-    out = []
-    for cond in lyapunov_conditions(system, V, region=region, positivity=None,
-                                    friction=friction):
-        f = _force(system, cond)
-        p = -(dVdz + drift) if cond.kind == "continuous" else -dVdz
-        bind = [pm.ideal.reduce(sum((pm.H[j, k] * Polynomial(zk) for k, zk in enumerate(z)),
-                                    Polynomial()) - f[j]) for j in range(system.n)]
-        out.append(dataclasses.replace(
-            cond, p=pm.ideal.reduce(p), equalities=tuple(bind) + cond.equalities,
-            indeterminates=cond.indeterminates + z, auxiliary=cond.auxiliary + z,
-            eq_labels=tuple(f"(H z − f)_{j} = 0" for j in range(system.n)) + cond.eq_labels,
-            equation=f"{cond.equation}, H⁻¹ lifted"))
-    return out
-
-
 def _degree_in(m, ids: set) -> int:
     """Degree of a monomial, or of a polynomial's monomials, in the variables `ids`."""
     if isinstance(m, Polynomial):
@@ -256,7 +200,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     glider's energy degree). Odd velocity terms, which conditions holding for all v force
     to (nearly) vanish, are left out: same SDP blocks, better conditioned (the glider's
     general cubic ends AlmostSolved where this one verifies; docs/benchmarks.md).
-    lift: pose (9), (19)–(25) with H⁻¹ lifted (`lifted_conditions`; default: when H depends
+    lift: pose (9), (19)–(25) with H⁻¹ lifted (`lyapunov_conditions(lift=...)`; default: when H depends
     on q), z scaled by its size at the rest. Without G_O, translations and velocities are
     scaled by the half-widths of G_I at the bound (CompileOptions.scale) and sampled in
     twice that box, angles over the full turn."""
@@ -298,8 +242,8 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
         V, decision = _quadratic_in_velocity(system, V, decision)
 
     def problem_at(rho):
-        conds = (lifted_conditions(system, V, g_O, friction, z) if lift else
-                 lyapunov_conditions(system, V, region=g_O, positivity=None, friction=friction))
+        conds = lyapunov_conditions(system, V, region=g_O, positivity=None, friction=friction,
+                                    lift=z)
         if g_O is not None:
             conds.append(boundary_condition(system, V, g_O))
         conds.append(inner_condition(system, V, (1.0 / rho) * shape))
