@@ -221,3 +221,18 @@ def test_facial_reduction_and_centring():
     check = check_solution(centred)
     assert centred.status is Status.SOLVED and check.passed
     assert check.conditions[0].margin >= 1e-3 * (1 - 1e-6)
+
+
+def test_sampling_moves_angles_onto_an_angle_only_equality():
+    """A gap φ(θ) = 0 in the angle alone (a pendulum against a wall): samples are moved
+    along the circle onto it, so the condition is really sampled; a false p is caught."""
+    from contactsos.sampling import sample_condition
+    s, w, v = Variable("s"), Variable("w"), Variable("v")
+    on_wall = Polynomial(s - 0.5)                  # sin θ = 1/2
+    ok = sample_condition("toy", Polynomial(v * v), [], [on_wall], [s, w, v], [(s, w)],
+                          n=2000)
+    assert ok.samples >= 2000 and ok.passed
+    assert abs(ok.worst_point[0] - 0.5) < 1e-9
+    bad = sample_condition("toy", Polynomial(1 - 2 * w), [Polynomial(w - 0.5)], [on_wall],
+                           [s, w, v], [(s, w)], n=2000)   # θ = 5π/6: w = 1 + √3/2
+    assert bad.samples > 0 and not bad.passed

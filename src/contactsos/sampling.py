@@ -53,12 +53,29 @@ def _draw(variables, pairs, half_widths, n, rng):
     return np.column_stack([cols[v.get_id()] for v in variables])
 
 
-def _solve_auxiliary(X, cols, hs, iters=20):
-    """Gauss–Newton (least-norm steps) on the equalities over the columns `cols`, sample by
-    sample (vectorised, converged rows frozen), from the random start in X: puts samples on
-    the equalities."""
+def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
+    """Gauss–Newton (least-norm steps) on the equalities over the columns `cols` and the
+    angles θ of the column pairs `pairs` ((s, w) = (sin θ, 1 − cos θ), so samples stay on
+    the circle), sample by sample (vectorised, converged rows frozen), from the random start
+    in X: puts samples on the equalities."""
     eps = 1e-7
+    X = X.copy()
+    theta = np.column_stack([np.arctan2(X[:, s], 1 - X[:, w]) for s, w in pairs]) \
+        if pairs else np.zeros((X.shape[0], 0))
+
+    def moved(Xa, k, delta):
+        """Xa with unknown k (a column, then an angle) moved by delta."""
+        Xp = Xa.copy()
+        if k < len(cols):
+            Xp[:, cols[k]] += delta
+        else:
+            s, w = pairs[k - len(cols)]
+            th = np.arctan2(Xa[:, s], 1 - Xa[:, w]) + delta
+            Xp[:, s], Xp[:, w] = np.sin(th), 1 - np.cos(th)
+        return Xp
+
     active = np.arange(X.shape[0])
+    k = len(cols) + len(pairs)
     for _ in range(iters):
         Xa = X[active]
         r = np.column_stack([f(Xa) for f in hs])                  # n × m
@@ -66,12 +83,10 @@ def _solve_auxiliary(X, cols, hs, iters=20):
         active, Xa, r = active[moving], Xa[moving], r[moving]
         if not len(active):
             break
-        J = np.empty((len(active), r.shape[1], len(cols)))
-        for a, c in enumerate(cols):
-            Xp = Xa.copy()
-            Xp[:, c] += eps
-            J[:, :, a] = (np.column_stack([f(Xp) for f in hs]) - r) / eps
-        m, k = r.shape[1], len(cols)
+        J = np.empty((len(active), r.shape[1], k))
+        for a in range(k):
+            J[:, :, a] = (np.column_stack([f(moved(Xa, a, eps)) for f in hs]) - r) / eps
+        m = r.shape[1]
         reg = 1e-12 * np.eye(min(m, k))
         if m <= k:       # underdetermined: δ = −Jᵀ (J Jᵀ)⁻¹ r
             y = np.linalg.solve(np.einsum("nma,nba->nmb", J, J) + reg, r[..., None])[..., 0]
@@ -79,7 +94,11 @@ def _solve_auxiliary(X, cols, hs, iters=20):
         else:            # overdetermined: δ = −(JᵀJ)⁻¹ Jᵀ r
             step = -np.linalg.solve(np.einsum("nma,nmb->nab", J, J) + reg,
                                     np.einsum("nma,nm->na", J, r)[..., None])[..., 0]
-        X[np.ix_(active, cols)] += step
+        if cols:
+            X[np.ix_(active, cols)] += step[:, :len(cols)]
+        for j, (s, w) in enumerate(pairs):
+            theta[active, j] += step[:, len(cols) + j]
+            X[active, s], X[active, w] = np.sin(theta[active, j]), 1 - np.cos(theta[active, j])
     return X
 
 
@@ -100,18 +119,27 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
     variables = list(variables)
     aux = [i for i, v in enumerate(variables)
            if v.get_id() in {a.get_id() for a in auxiliary}]
+    angle_ids = {v.get_id() for pair in pairs for v in pair}
+    uses = [{v.get_id() for m in h.monomial_to_coefficient_map() for v in m.GetVariables()}
+            for h in equalities]
+    used = set().union(*uses)
     if equalities and not aux:       # e.g. g_O = 1: move the non-angle coordinates onto it
-        angle_ids = {v.get_id() for pair in pairs for v in pair}
-        used = {v.get_id() for h in equalities for m in h.monomial_to_coefficient_map()
-                for v in m.GetVariables()}
         aux = [i for i, v in enumerate(variables)
                if v.get_id() not in angle_ids and v.get_id() in used]
-    hfuns = [compile_polynomial(h, variables) for h in equalities] if aux else []
+    # an equality in none of those (e.g. a gap φ(θ) = 0 in angles only) moves its angles
+    aux_ids = {variables[i].get_id() for i in aux}
+    stuck = set().union(*[u for u in uses if not u & aux_ids])
+    index = {v.get_id(): i for i, v in enumerate(variables)}
+    moved_pairs = [(index[s.get_id()], index[w.get_id()]) for s, w in pairs
+                   if {s.get_id(), w.get_id()} & stuck
+                   and s.get_id() in index and w.get_id() in index]
+    hfuns = ([compile_polynomial(h, variables) for h in equalities]
+             if aux or moved_pairs else [])
     kept, worst, worst_pt, scale = 0, np.inf, (), 1.0
     for batch in range(batches):
         X = _draw(variables, pairs, half_widths, n, rng)
-        if aux:
-            X = _solve_auxiliary(X, aux, hfuns)
+        if hfuns:
+            X = _solve_auxiliary(X, aux, hfuns, moved_pairs)
         mask = np.ones(n, dtype=bool)
         for g in inequalities:
             mask &= evaluate(g, variables, X) >= 0
