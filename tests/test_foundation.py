@@ -236,3 +236,18 @@ def test_sampling_moves_angles_onto_an_angle_only_equality():
     bad = sample_condition("toy", Polynomial(1 - 2 * w), [Polynomial(w - 0.5)], [on_wall],
                            [s, w, v], [(s, w)], n=2000)   # θ = 5π/6: w = 1 + √3/2
     assert bad.samples > 0 and not bad.passed
+
+
+def test_a_small_inner_set_is_sampled_in_its_own_box():
+    """{100x² + 100y² + 100w ≤ 1} (w = 1 − cos θ) fills < 0.1 % of the unit box; inside its
+    own box (`inner_box`: x, y to ±0.1, θ to its bound) the full sample count is reached at
+    once."""
+    from contactsos.sampling import inner_box, sample_condition
+    x, y, s, w = Variable("x"), Variable("y"), Variable("s"), Variable("w")
+    g = Polynomial(1 - 100 * x * x - 100 * y * y - 100 * w)
+    box = inner_box(g, [x, y, s, w], [(s, w)], {})
+    assert box[x.get_id()] == pytest.approx(0.1)
+    assert np.arccos(0.99) <= box[s.get_id()] <= 1.01 * np.arccos(0.99)   # w ≤ 0.01 inside
+    check = sample_condition("toy", Polynomial(1.0 + 0 * x), [g], [], [x, y, s, w],
+                             [(s, w)], n=5000, half_widths=box, batches=1)
+    assert check.samples >= 5000 * 0.3

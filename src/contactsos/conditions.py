@@ -35,6 +35,7 @@ __all__ = ["Condition", "lyapunov_conditions", "lifted_variables", "boundary_con
            "quadratic_form", "FRICTION_MODES"]
 
 FRICTION_MODES = ("edges", "indeterminate")
+INNER_LABEL = "g_I ≤ 1"       # the label of G_I's constraint in `inner_condition`
 
 
 @dataclass(frozen=True, eq=False)
@@ -225,7 +226,7 @@ def inner_condition(system: ContactSystem, V: Polynomial, g_I: Polynomial) -> Co
     g, l = _admissible(system)
     return Condition("V ≤ 1 on G_I", "inner", pm.ideal.reduce(1 - V),
                      tuple(g + [pm.ideal.reduce(1 - g_I)]), (), tuple(pm.x), pm.ideal,
-                     tuple(l + ["g_I ≤ 1"]), (), "Alg. 1")
+                     tuple(l + [INNER_LABEL]), (), "Alg. 1")
 
 
 def inner_containment_condition(system: ContactSystem, V: Polynomial, g_I: Polynomial,

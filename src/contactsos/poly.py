@@ -15,6 +15,7 @@ from pydrake.symbolic import Expression, Monomial, Polynomial, Variable, Variabl
 from .errors import ModelError
 
 __all__ = [
+    "quadratic_form_matrix",
     "as_expression",
     "compile_polynomial",
     "is_constant",
@@ -210,3 +211,35 @@ def evaluate(p: Polynomial, variables, points: np.ndarray) -> np.ndarray:
     """Evaluate a numeric polynomial at many points (rows of `points`, columns ordered as
     `variables`)."""
     return compile_polynomial(p, variables)(points)
+
+
+def quadratic_form_matrix(P: Polynomial, variables, pairs=()) -> np.ndarray | None:
+    """G with P ≡ xᵀGx over `variables` on the circles s² + w² = 2w (`pairs` of (s, w)),
+    else None. A reduced quadratic shape holds w's square as 2w − s², so a term a·w is read
+    back as (a/2)(s² + w²)."""
+    idx = {v.get_id(): i for i, v in enumerate(variables)}
+    G = np.zeros((len(idx), len(idx)))
+    partner = {w.get_id(): s for s, w in pairs}
+    for mono, coeff in P.monomial_to_coefficient_map().items():
+        powers = list(mono.get_powers().items())
+        if any(v.get_id() not in idx for v, _ in powers):
+            return None
+        c = coeff.Evaluate()
+        if mono.total_degree() == 1 and powers[0][0].get_id() in partner:
+            w, s_ = powers[0][0], partner[powers[0][0].get_id()]
+            if s_.get_id() not in idx:
+                return None
+            G[idx[w.get_id()], idx[w.get_id()]] += c / 2
+            G[idx[s_.get_id()], idx[s_.get_id()]] += c / 2
+            continue
+        if mono.total_degree() != 2:
+            return None
+        if len(powers) == 1:
+            i = idx[powers[0][0].get_id()]
+            G[i, i] += c
+        else:
+            i, j = idx[powers[0][0].get_id()], idx[powers[1][0].get_id()]
+            G[i, j] += c / 2
+            G[j, i] += c / 2
+    return G
+

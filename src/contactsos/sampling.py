@@ -11,9 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .poly import compile_polynomial, evaluate
+from pydrake.symbolic import Polynomial
 
-__all__ = ["SampleCheck", "sample_condition"]
+from .poly import compile_polynomial, evaluate, quadratic_form_matrix
+
+__all__ = ["SampleCheck", "sample_condition", "box_widths", "inner_box"]
 
 
 @dataclass(frozen=True)
@@ -29,6 +31,39 @@ class SampleCheck:
         return {"name": self.name, "samples": self.samples, "worst": float(self.worst),
                 "worst_point": [float(v) for v in self.worst_point], "passed": self.passed,
                 "note": self.note}
+
+
+def box_widths(G, variables, pairs) -> dict:
+    """Half-widths of the box around {xᵀGx ≤ 1} ({variable id: width}; for an angle pair
+    (s, w) the bound on θ, under the s key); {} unless G ≻ 0."""
+    if len(G) == 0 or np.min(np.linalg.eigvalsh(G)) <= 0:
+        return {}
+    widths = np.sqrt(np.diag(np.linalg.inv(G)))
+    out = {x.get_id(): float(w) for x, w in zip(variables, widths)}
+    for s, w in pairs:
+        if s.get_id() in out and w.get_id() in out:
+            bs, bw = out[s.get_id()], out[w.get_id()]
+            out[s.get_id()] = min(np.arcsin(min(1.0, bs)) if bs < 1 else np.pi,
+                                  np.arccos(max(-1.0, 1 - bw)) if bw < 2 else np.pi)
+    return out
+
+
+def inner_box(inequality, variables, pairs, half_widths) -> dict:
+    """`half_widths` narrowed to the box of {q ≤ 1} when `inequality` is 1 − q with q a
+    quadratic form (G_I's constraint): a small inner set is sampled inside its own box,
+    not by rejection from the outer one."""
+    q = Polynomial(1.0) - inequality
+    ids = {u.get_id() for m in q.monomial_to_coefficient_map() for u in m.GetVariables()}
+    for s, w in pairs:                      # an angle's pair enters whole
+        if s.get_id() in ids or w.get_id() in ids:
+            ids |= {s.get_id(), w.get_id()}
+    used = [v for v in variables if v.get_id() in ids]
+    G = quadratic_form_matrix(q, used, pairs)
+    box = box_widths(G, used, pairs) if G is not None else {}
+    out = dict(half_widths)
+    for vid, w in box.items():
+        out[vid] = min(w, out.get(vid, np.inf))
+    return out
 
 
 def _draw(variables, pairs, half_widths, n, rng):

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .certificate import load, polynomial_from_json
-from .conditions import (FRICTION_MODES, boundary_condition, inner_condition,
+from .conditions import (FRICTION_MODES, INNER_LABEL, boundary_condition, inner_condition,
                          inner_containment_condition, lyapunov_conditions)
 from .errors import CertificateError
 from .sampling import SampleCheck, sample_condition
@@ -134,7 +134,7 @@ def _widths(system, cond, g_O, g_I, options) -> dict:
     """The sampling box of a condition: G_I's for the inner conditions, else G_O's (θ through
     its bound), divided by the program's scaling of each variable."""
     from .analysis.shapes import sampling_widths
-    shape = g_I if g_I is not None and "g_I ≤ 1" in cond.labels else g_O
+    shape = g_I if g_I is not None and INNER_LABEL in cond.labels else g_O
     widths = sampling_widths(system, shape)
     scale = dict(options.scale) if options is not None else {}
     return {vid: (w / scale[vid] if vid in scale else w) for vid, w in widths.items()}

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sampling import sample_condition
+from ..conditions import INNER_LABEL as INNER
+from ..sampling import inner_box, sample_condition
 from ..sos import ProgramCheck, Status, check_solution
 from ..sos.check import decision_values, numeric_polynomial as _numeric
 from ..sos.program import Solution
@@ -72,10 +73,15 @@ def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
         cond = rec.condition
         if rec.trivial.startswith("the set is empty"):
             continue
+        gs = [_numeric(g, env) for g in cond.inequalities]
+        widths = half_widths or {}
+        if INNER in cond.labels:        # V ≤ 1 on G_I: sample inside G_I's own box
+            widths = inner_box(gs[cond.labels.index(INNER)], cond.indeterminates,
+                               cond.ideal.pairs, widths)
         samples.append(sample_condition(
-            rec.name, _numeric(cond.p, env), [_numeric(g, env) for g in cond.inequalities],
+            rec.name, _numeric(cond.p, env), gs,
             [_numeric(h, env) for h in cond.equalities], cond.indeterminates,
-            cond.ideal.pairs, n=n_samples, half_widths=half_widths, seed=seed,
+            cond.ideal.pairs, n=n_samples, half_widths=widths, seed=seed,
             auxiliary=cond.auxiliary, **({} if tol is None else {"tol": tol})))
     bad_sos = check.failed()
     bad_samples = [s for s in samples if not s.passed]

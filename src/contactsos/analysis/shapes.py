@@ -7,6 +7,8 @@ from pydrake.symbolic import Polynomial
 
 from ..errors import ModelError
 from ..model import ContactSystem
+from ..poly import quadratic_form_matrix
+from ..sampling import box_widths
 from .common import fixed_polynomial
 
 __all__ = ["shape_polynomial", "quadratic_matrix", "diagonal_shape", "sampling_widths",
@@ -51,31 +53,8 @@ def diagonal_shape(system: ContactSystem, half_axes: dict) -> Polynomial:
 
 
 def quadratic_matrix(system: ContactSystem, P: Polynomial) -> np.ndarray | None:
-    """G with P ≡ xᵀGx on the circles s² + w² = 2w, else None. A reduced quadratic shape
-    holds w's square as 2w − s², so a term a·w is read back as (a/2)(s² + w²)."""
-    pm = system.poly
-    idx = pm.index
-    n = len(pm.x)
-    G = np.zeros((n, n))
-    partner = {w.get_id(): s for s, w in pm.ideal.pairs}
-    for mono, coeff in P.monomial_to_coefficient_map().items():
-        powers = list(mono.get_powers().items())
-        c = coeff.Evaluate()
-        if mono.total_degree() == 1 and powers[0][0].get_id() in partner:
-            w, s_ = powers[0][0], partner[powers[0][0].get_id()]
-            G[idx[w.get_id()], idx[w.get_id()]] += c / 2
-            G[idx[s_.get_id()], idx[s_.get_id()]] += c / 2
-            continue
-        if mono.total_degree() != 2:
-            return None
-        if len(powers) == 1:
-            i = idx[powers[0][0].get_id()]
-            G[i, i] += c
-        else:
-            i, j = idx[powers[0][0].get_id()], idx[powers[1][0].get_id()]
-            G[i, j] += c / 2
-            G[j, i] += c / 2
-    return G
+    """G with P ≡ xᵀGx over the analysis state x (`poly.quadratic_form_matrix`), else None."""
+    return quadratic_form_matrix(P, system.poly.x, system.poly.ideal.pairs)
 
 
 def sampling_widths(system: ContactSystem, g_O: Polynomial | None) -> dict:
@@ -83,17 +62,7 @@ def sampling_widths(system: ContactSystem, g_O: Polynomial | None) -> dict:
     if g_O is None:
         return {}
     G = quadratic_matrix(system, g_O)
-    if G is None or np.min(np.linalg.eigvalsh(G)) <= 0:
-        return {}
-    widths = np.sqrt(np.diag(np.linalg.inv(G)))
-    pm = system.poly
-    out = {x.get_id(): float(w) for x, w in zip(pm.x, widths)}
-    for s, w in pm.ideal.pairs:
-        bs, bw = out[s.get_id()], out[w.get_id()]
-        th = min(np.arcsin(min(1.0, bs)) if bs < 1 else np.pi,
-                 np.arccos(max(-1.0, 1 - bw)) if bw < 2 else np.pi)
-        out[s.get_id()] = th
-    return out
+    return {} if G is None else box_widths(G, system.poly.x, system.poly.ideal.pairs)
 
 
 def containment_limit(system: ContactSystem, shape: Polynomial, g_O: Polynomial) -> float:
