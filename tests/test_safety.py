@@ -208,3 +208,22 @@ def test_glider_figure5_slices(glider, glider_safe, tmp_path):
         assert not np.any(d["verified"].ravel() & (evaluate(u, glider.poly.x, d["x"]) >= 0))
     on_wall = slice_grid(glider_safe, slices[0]["axes"], through=slices[0]["through"], n=21)
     assert np.allclose(evaluate(glider.poly.phi[0], glider.poly.x, on_wall["x"]), 0, atol=1e-12)
+
+
+def test_safety_certificate_file_is_rechecked_from_the_file(safe, tmp_path):
+    """`contactsos check` on a (34) certificate: the unsafe sets are recorded in the file,
+    so every condition is re-expanded from the model and re-proved without a solver."""
+    from contactsos.validate import check_file
+    path = safe.save(tmp_path / "bag_safety.json")
+    report = check_file(path, n_samples=2000)
+    assert report.verified, report.summary()
+    assert any(c.name.startswith("V ≥ 1 on unsafe set high") for c in report.conditions)
+
+
+@pytest.mark.slow
+def test_glider_safety_file_is_rechecked_with_lifted_conditions(glider_safe, tmp_path):
+    """The glider's (34) certificate (H⁻¹ lifted, growth-weighted unsafe set) re-proved from
+    its file alone."""
+    from contactsos.validate import check_file
+    report = check_file(glider_safe.save(tmp_path / "glider.json"), n_samples=5000)
+    assert report.verified, report.summary()

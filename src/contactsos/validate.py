@@ -39,7 +39,7 @@ import numpy as np
 
 from .certificate import load, polynomial_from_json
 from .conditions import (FRICTION_MODES, INNER_LABEL, boundary_condition, inner_condition,
-                         inner_containment_condition, lyapunov_conditions)
+                         inner_containment_condition, lifted_variables, lyapunov_conditions)
 from .errors import CertificateError
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
@@ -220,21 +220,28 @@ def validate(result, n_samples: int = N_SAMPLES, exact: bool | None = None) -> V
                      getattr(program, "mirror", None))
 
 
-def _model_conditions(cert, system, V, g_O, g_I, names) -> dict:
-    """The conditions the file names, re-expanded from the model (by name)."""
+def _model_conditions(cert, system, V, g_O, g_I, names, lift=()) -> dict:
+    """The conditions the file names, re-expanded from the model (by name); lift: the
+    variables z of a lifted H⁻¹ (`lyapunov_conditions`)."""
     positivity = {"global": "global", "safety": None}.get(cert["kind"], "local")
-    eps = float((cert.get("stats") or {}).get("eps", 1e-3))
+    stats = cert.get("stats") or {}
+    eps = float(stats.get("eps", 1e-3))
     controller = ([polynomial_from_json(u, system.poly.x) for u in cert["controller"]]
                   if cert.get("controller") else None)
     out = {}
     shaped = ([boundary_condition(system, V, g_O)] if g_O is not None else []) + (
         [inner_condition(system, V, g_I), inner_containment_condition(system, V, g_I, g_O)]
         if g_I is not None else [])
+    if cert["kind"] == "safety" and stats.get("unsafe"):     # (34): the recorded sets
+        from .analysis.safety import unsafe_conditions
+        sets = {name: [polynomial_from_json(u, system.poly.x) for u in us]
+                for name, us in stats["unsafe"].items()}
+        shaped += unsafe_conditions(system, V, sets)
     for c in shaped:
         out[c.name] = c
     for friction in FRICTION_MODES:       # the names tell the friction model apart
         for c in lyapunov_conditions(system, V, region=g_O, controller=controller, eps=eps,
-                                     positivity=positivity, friction=friction):
+                                     positivity=positivity, friction=friction, lift=lift):
             out.setdefault(c.name, c)
         if names <= set(out):
             break
@@ -262,7 +269,8 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
         raise CertificateError(f"{path} holds no certificate (the analysis did not solve): "
                                "nothing to re-prove")
     names = {e["name"] for e in cert.conditions}
-    model = _model_conditions(cert, system, V, g_O, g_I, names)
+    lift = lifted_variables(system) if (cert.get("stats") or {}).get("lift") else ()
+    model = _model_conditions(cert, system, V, g_O, g_I, names, lift)
     missing = sorted(names - set(model))
     if missing:
         why = ("its unsafe sets are not recorded in the file; validate the Result from Python"
@@ -270,7 +278,7 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
                "a mismatched file")
         raise CertificateError(f"{path} certifies conditions {missing} that the model does not "
                                f"produce for a {cert['kind']!r} result: {why}")
-    options = cert.compile_options(x)
+    options = cert.compile_options(list(x) + list(lift))
     idents, samples = [], []
     for entry in cert.conditions:
         pre, _, trivial = presolve(model[entry["name"]], options)

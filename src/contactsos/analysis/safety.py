@@ -35,6 +35,7 @@ from scipy.optimize import minimize
 
 from ..conditions import (Condition, boundary_condition, inner_condition, lifted_variables,
                           lyapunov_conditions, unsafe_condition)
+from ..certificate import polynomial_to_json
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..poly import as_expression, compile_polynomial, evaluate
@@ -252,6 +253,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
 
     found = bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
                        max_iters, tol, progress)
+    recorded = {name: [polynomial_to_json(u) for u in us] for name, us in sets.items()}
     return found.result("safety", system, V, shape, g_O, first_contact=bounds,
                         tightest=tightest, friction=friction, lift=lift,
-                        quadratic_in_v=quadratic_in_v, **energy)
+                        quadratic_in_v=quadratic_in_v, unsafe=recorded, **energy)
