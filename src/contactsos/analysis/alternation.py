@@ -122,6 +122,26 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
     return run.iterate(best, max_iters, tol, search_outer)
 
 
+def initialize(system, V, v_dec, shape, g_O, rho0, solve_one, say, eps, friction, mirror,
+               controller=None):
+    """INITIALIZE (Algorithm 1): u, G_O and G_I = {shape ≤ ρ₀} fixed, (33) with V ≤ 1 on
+    A ∩ G_I and no cost; ρ₀ halved up to three times while infeasible. solve_one(problem)
+    → (solution, verdict, history entry). Returns those of the last attempt and its ρ₀."""
+    for attempt in range(4):
+        if attempt:
+            rho0 *= 0.5
+        conds = outer_conditions(system, V, g_O, eps, friction, controller=controller)
+        conds.append(inner_condition(system, V, (1.0 / rho0) * shape))
+        sol, verdict, entry = solve_one(SOSProblem(conds, v_dec, mirror=mirror))
+        entry["rho0"] = rho0
+        say(f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
+            f"{'feasible' if verdict.verified else 'failed'} "
+            f"({sol.status.value}, {entry['solve_seconds']:.2f} s)")
+        if verdict.verified:
+            break
+    return sol, verdict, entry, rho0
+
+
 class _Alternation:
     """One run of the alternation: the problem's fixed data and its history."""
 
@@ -150,7 +170,7 @@ class _Alternation:
                  "solve_seconds": stats["solve_seconds_total"],
                  "largest_block": stats["largest_block"]}
         self.history.append(entry)
-        return sol, verdict, stats, entry
+        return sol, verdict, entry
 
     def improve(self, problem, GI, step, best_cost):
         """min Trace G_I; when that optimum is too degenerate to solve and check, ask for a
@@ -172,20 +192,12 @@ class _Alternation:
         """INITIALIZE: G_O and G_I = {inner ≤ ρ₀} fixed, V ≤ 1 on A ∩ G_I; ρ₀ halved up to
         three times. The starting iterate, or a not-verified Result."""
         system = self.system
-        rho0 = init_scale * containment_limit(system, self.shape, self.g_O0)
-        for attempt in range(4):
-            conds = outer_conditions(system, self.V, self.g_O0, self.eps, self.friction)
-            conds.append(inner_condition(system, self.V, (1.0 / rho0) * self.shape))
-            sol, verdict, stats, entry = self.solve(
-                SOSProblem(conds, self.v_dec, mirror=self.mirror), "initialize")
-            entry.update(rho0=rho0)
-            self.say(f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
-                     f"{'feasible' if verdict.verified else 'failed'} "
-                     f"({sol.status.value}, {entry['solve_seconds']:.2f} s)")
-            if verdict.verified:
-                break
-            rho0 *= 0.5
-        else:
+        sol, verdict, entry, rho0 = initialize(
+            system, self.V, self.v_dec, self.shape, self.g_O0,
+            init_scale * containment_limit(system, self.shape, self.g_O0),
+            lambda problem: self.solve(problem, "initialize"),
+            self.say, self.eps, self.friction, self.mirror)
+        if not verdict.verified:
             return Result("region", system, False, sol.status,
                           f"not verified: no V found even for a small G_I ({verdict.reason})",
                           None, {"total_seconds": time.perf_counter() - self.t_start},
@@ -244,7 +256,7 @@ class _Alternation:
                          if GO_vars else {})
                 problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
                                      mirror=_still(self.mirror, Vn))
-                sol, verdict, stats, entry = self.improve(problem, GI, f"G {it}", best["cost"])
+                sol, verdict, entry = self.improve(problem, GI, f"G {it}", best["cost"])
                 if not _accept(verdict, sol, GI, self.weights, best, entry, self.say, it, "G"):
                     stop = f"G-step {it} not accepted ({entry.get('why')})"
                     break
@@ -262,7 +274,7 @@ class _Alternation:
                 certs = {CONTAINMENT: Putinar(fixed=((OMEGA, sigma_omega),))}
                 problem = SOSProblem(conds, self.v_dec + GI_vars, certs, GI_blocks,
                                      mirror=_still(self.mirror, g_On))
-                sol, verdict, stats, entry = self.improve(problem, GI, f"V {it}", best["cost"])
+                sol, verdict, entry = self.improve(problem, GI, f"V {it}", best["cost"])
                 if not _accept(verdict, sol, GI, self.weights, best, entry, self.say, it, "V"):
                     stop = f"V-step {it} not accepted ({entry.get('why')})"
                     break

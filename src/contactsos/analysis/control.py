@@ -57,7 +57,8 @@ from ..model import ContactSystem
 from ..sos import CompileOptions, Putinar, SOSProblem, Status
 from ..sos.symmetry import Mirror, equal
 from .alternation import (FINAL_TRIES, TARGETS, _accept, _inner_within, _shape_matrix, _value,
-                          _weighted_trace, fixed_outer_multipliers, outer_multiplier_table)
+                          _weighted_trace, fixed_outer_multipliers, initialize,
+                          outer_multiplier_table)
 from .certify import N_SAMPLES
 from .common import (candidate, fixed_polynomial, multiplier_polynomials, numeric,
                      solve_certified)
@@ -389,19 +390,11 @@ def _initialize(system, V, v_dec, u0, shape, g_O0, weights, init_scale, eps, fri
                 mirror, solve, say) -> dict:
     """INITIALIZE: u, G_O and G_I = {shape ≤ ρ₀} fixed; (33) with V ≤ 1 on A ∩ G_I, no cost
     (ρ₀ halved up to three times when infeasible). The state the iterations start from."""
-    rho0 = init_scale * containment_limit(system, shape, g_O0)
-    for _ in range(4):
-        conds = outer_conditions(system, V, g_O0, eps, friction, controller=u0)
-        conds.append(inner_condition(system, V, (1.0 / rho0) * shape))
-        sol, verdict, entry = solve(SOSProblem(conds, v_dec, mirror=mirror), "initialize", 0)
-        entry["rho0"] = rho0
-        say(f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
-            f"{'feasible' if verdict.verified else 'failed'} "
-            f"({sol.status.value}, {entry['solve_seconds']:.2f} s)")
-        if verdict.verified:
-            break
-        rho0 *= 0.5
-    else:
+    sol, verdict, entry, rho0 = initialize(
+        system, V, v_dec, shape, g_O0, init_scale * containment_limit(system, shape, g_O0),
+        lambda problem: solve(problem, "initialize", 0), say, eps, friction, mirror,
+        controller=u0)
+    if not verdict.verified:
         return {"failed": "not verified: INITIALIZE found no V for the initial controller, "
                           f"even for a small G_I ({verdict.reason})",
                 "solution": sol, "verdict": verdict}
