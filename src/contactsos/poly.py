@@ -242,4 +242,3 @@ def quadratic_form_matrix(P: Polynomial, variables, pairs=()) -> np.ndarray | No
             G[i, j] += c / 2
             G[j, i] += c / 2
     return G
-

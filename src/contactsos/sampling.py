@@ -95,8 +95,11 @@ def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
     in X: puts samples on the equalities."""
     eps = 1e-7
     X = X.copy()
-    theta = np.column_stack([np.arctan2(X[:, s], 1 - X[:, w]) for s, w in pairs]) \
-        if pairs else np.zeros((X.shape[0], 0))
+
+    def turn(Xa, s, w, delta):
+        """Rotate the angle of pair (s, w) by delta, in place (θ = atan2(s, 1 − w))."""
+        th = np.arctan2(Xa[:, s], 1 - Xa[:, w]) + delta
+        Xa[:, s], Xa[:, w] = np.sin(th), 1 - np.cos(th)
 
     def moved(Xa, k, delta):
         """Xa with unknown k (a column, then an angle) moved by delta."""
@@ -104,9 +107,7 @@ def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
         if k < len(cols):
             Xp[:, cols[k]] += delta
         else:
-            s, w = pairs[k - len(cols)]
-            th = np.arctan2(Xa[:, s], 1 - Xa[:, w]) + delta
-            Xp[:, s], Xp[:, w] = np.sin(th), 1 - np.cos(th)
+            turn(Xp, *pairs[k - len(cols)], delta)
         return Xp
 
     active = np.arange(X.shape[0])
@@ -129,11 +130,11 @@ def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
         else:            # overdetermined: δ = −(JᵀJ)⁻¹ Jᵀ r
             step = -np.linalg.solve(np.einsum("nma,nmb->nab", J, J) + reg,
                                     np.einsum("nma,nm->na", J, r)[..., None])[..., 0]
-        if cols:
-            X[np.ix_(active, cols)] += step[:, :len(cols)]
+        Xa = X[active]
+        Xa[:, cols] += step[:, :len(cols)]
         for j, (s, w) in enumerate(pairs):
-            theta[active, j] += step[:, len(cols) + j]
-            X[active, s], X[active, w] = np.sin(theta[active, j]), 1 - np.cos(theta[active, j])
+            turn(Xa, s, w, step[:, len(cols) + j])
+        X[active] = Xa
     return X
 
 

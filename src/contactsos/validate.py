@@ -155,11 +155,9 @@ def _exact_note(report: ExactReport, name: str) -> str:
 
 
 def _validate(idents, env, samples, n_samples, problem=None, exact=None, psd_min=np.inf,
-              status_note="", source="result", t0=None, mirror=None) -> Validation:
+              status_note="", source="result", t0=None) -> Validation:
     """Combine the identity checks, the samples and (when asked or needed) the exact
-    certificate into one Validation. A multiplier tied to a mirror image (stored "fixed")
-    gets a Gram matrix of its own first (`sos.check.untie`)."""
-    idents = [untie(i, mirror) for i in idents]
+    certificate into one Validation."""
     checks = [check_identity(i, env) for i in idents]
     need = any(not c.strict for c in checks)
     report = None
@@ -216,8 +214,7 @@ def validate(result, n_samples: int = N_SAMPLES, exact: bool | None = None) -> V
     samples = [_sample(i, env, _widths(result.system, i.condition, result.g_O, result.g_I,
                                        program.options), n_samples) for i in idents]
     return _validate(idents, env, samples, n_samples, program.problem, exact,
-                     problem_psd_min(program, env), status_note, "result", t0,
-                     getattr(program, "mirror", None))
+                     problem_psd_min(program, env), status_note, "result", t0)
 
 
 def _model_conditions(cert, system, V, g_O, g_I, names, lift=()) -> dict:
@@ -279,6 +276,7 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
         raise CertificateError(f"{path} certifies conditions {missing} that the model does not "
                                f"produce for a {cert['kind']!r} result: {why}")
     options = cert.compile_options(list(x) + list(lift))
+    mirror = Mirror.from_signs(system.poly.mirror)   # a tied image is stored "fixed": untie
     idents, samples = [], []
     for entry in cert.conditions:
         pre, _, trivial = presolve(model[entry["name"]], options)
@@ -296,8 +294,7 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
                     f"{path}: condition {entry['name']!r} re-expanded from the model differs "
                     "from the one certified (another ε, friction model or compile options?); "
                     "re-run the analysis and save it again")
-            ident = Identity(entry["name"], pre, cert.blocks(entry, pre))
+            ident = untie(Identity(entry["name"], pre, cert.blocks(entry, pre)), mirror)
         idents.append(ident)
         samples.append(_sample(ident, {}, _widths(system, pre, g_O, g_I, options), n_samples))
-    return _validate(idents, {}, samples, n_samples, None, exact, np.inf, "", str(path), t0,
-                     Mirror.from_signs(system.poly.mirror))
+    return _validate(idents, {}, samples, n_samples, None, exact, np.inf, "", str(path), t0)

@@ -153,10 +153,7 @@ def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict) -> list[
         cond = unsafe_condition(system, V, us, name)
         k = math.ceil(max(_degree_in(u, ids) - _degree_in(V, ids) for u in us) / 2)
         if k > 0:
-            weight = Polynomial(1.0)
-            for _ in range(k):
-                weight = weight * norm
-            cond = dataclasses.replace(cond, p=pm.ideal.reduce(weight * cond.p),
+            cond = dataclasses.replace(cond, p=pm.ideal.reduce(norm ** k * cond.p),
                                        equation=f"(34), weighted by (1 + ‖y‖²)^{k}")
         out.append(cond)
     return out

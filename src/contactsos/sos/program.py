@@ -27,8 +27,8 @@ from pydrake.solvers import MathematicalProgram
 from pydrake.symbolic import Expression, Monomial, MonomialBasis, Polynomial, Variables
 
 from ..conditions import Condition
-from ..poly import as_expression, is_constant
-from ..poly import substitute
+from ..poly import as_expression, is_constant, substitute
+from .check import decision_values
 from .solvers import Status, run_solver
 from .symmetry import Mirror, Orbit, orbits
 
@@ -171,10 +171,6 @@ def _variable_ids(p: Polynomial) -> set:
             for v in m.GetVariables()}
 
 
-def _degree(P: Polynomial) -> int:
-    return max((m.total_degree() for m in P.monomial_to_coefficient_map()), default=0)
-
-
 def _linear_elimination(h: Polynomial, candidates: dict):
     """If h = a·y + r with a a nonzero constant and y ∉ r, return (y, −r/a)."""
     for mono, coeff in h.monomial_to_coefficient_map().items():
@@ -229,8 +225,8 @@ def presolve(cond: Condition, options: CompileOptions):
                 sub = [(y, val)]
                 new_p = reduce(substitute(p, sub))
                 new_gs = [reduce(substitute(g, sub)) for g in gs]
-                if _degree(new_p) > _degree(p) or any(
-                        _degree(a) > _degree(b) for a, b in zip(new_gs, gs)):
+                if new_p.TotalDegree() > p.TotalDegree() or any(
+                        a.TotalDegree() > b.TotalDegree() for a, b in zip(new_gs, gs)):
                     continue
                 p, gs = new_p, new_gs
                 hs = [reduce(substitute(h2, sub)) for j, h2 in enumerate(hs) if j != l]
@@ -637,8 +633,7 @@ def face_of(solution) -> frozenset:
     (`CompileOptions.face`) restricts the program, and a certificate of the restricted
     program is one of the original. Used when a degenerate program (no strictly feasible
     point) ends "almost solved": on the face it may have an interior."""
-    env = {v.get_id(): x for v, x in zip(solution.program.prog.decision_variables(),
-                                         solution.x)}
+    env = decision_values(solution, do_project=False)
     out = set()
     for rec in solution.program.records:
         mults = rec.multipliers + ([rec.sigma0] if rec.sigma0 is not None else [])
