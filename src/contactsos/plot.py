@@ -146,32 +146,40 @@ def plot_safety_slice(result, axes, unsafe, energy_level=None, fixed=None, throu
     return h
 
 
-def save_safety_slices(result, path, slices, unsafe, energy_level=None):
-    """Write `plot_safety_slice` panels side by side as PNG (Fig. 5). slices: dicts with
-    "axes" and optionally "fixed", "through", "title"."""
+def _figure(panels: int, size):
+    """A headless figure with `panels` axes side by side."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, axs = plt.subplots(1, len(slices), figsize=(6 * len(slices), 4.8), squeeze=False)
-    for ax, spec in zip(axs[0], slices):
-        plot_safety_slice(result, spec["axes"], unsafe, energy_level, fixed=spec.get("fixed"),
-                          through=spec.get("through"), ax=ax, title=spec.get("title"))
-    names = ", ".join(unsafe) if isinstance(unsafe, dict) else "X_u"
-    fig.suptitle(f"{result.system.name}, ρ = {result.rho:.4g}: C ∩ A (blue) avoids {names} "
-                 "(gray); inadmissible red, G_I black" + (f", E = {energy_level:.3g} green" if energy_level
-                                         is not None else ""))
+    fig, axs = plt.subplots(1, panels, figsize=(size[0] * panels, size[1]), squeeze=False)
+    return fig, axs[0]
+
+
+def _write(fig, path):
+    import matplotlib.pyplot as plt
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
 
 
+def save_safety_slices(result, path, slices, unsafe, energy_level=None):
+    """Write `plot_safety_slice` panels side by side as PNG (Fig. 5). slices: dicts with
+    "axes" and optionally "fixed", "through", "title"."""
+    fig, axs = _figure(len(slices), (6, 4.8))
+    for ax, spec in zip(axs, slices):
+        plot_safety_slice(result, spec["axes"], unsafe, energy_level, fixed=spec.get("fixed"),
+                          through=spec.get("through"), ax=ax, title=spec.get("title"))
+    names = ", ".join(unsafe) if isinstance(unsafe, dict) else "X_u"
+    level = f", E = {energy_level:.3g} green" if energy_level is not None else ""
+    fig.suptitle(f"{result.system.name}, ρ = {result.rho:.4g}: C ∩ A (blue) avoids {names} "
+                 f"(gray); inadmissible red, G_I black{level}")
+    return _write(fig, path)
+
+
 def save_slice(result, path, axes=None, fixed=None):
     """Write the example's default slice as PNG: two positions with velocities zero (Fig. 3),
     or, with one kept position, its phase plane (position and velocity)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     sys = result.system
     if axes is None:   # the first and last kept coordinates around the rest (Fig. 3)
         ignored = {y.get_id() for y in sys.ignore}
@@ -180,9 +188,6 @@ def save_slice(result, path, axes=None, fixed=None):
         axes = [(x1, (sys.q0[j1] - 1.0, sys.q0[j1] + 1.0)),
                 (x2, (sys.q0[j2] - 0.1, sys.q0[j2] + 0.3)) if j2 != j1 else
                 (sys.v[j1], (-2.0, 2.0))]
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig, (ax,) = _figure(1, (6, 4.5))
     plot_slice(result, axes, fixed, ax=ax)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _write(fig, path)
