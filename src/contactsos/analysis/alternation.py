@@ -50,7 +50,7 @@ OUTER = "g_O ≤ 1"          # labels of the G_O constraints in the conditions
 BOUNDARY = "g_O = 1"
 OMEGA = "V ≥ 1"
 CONTAINMENT = "g_I ≥ 1 outside Ω₁"
-TARGETS = (0.8, 0.95)      # sufficient-decrease fallbacks of a half-step (see `improve`)
+TARGETS = (0.8, 0.95)      # sufficient-decrease fallbacks of a half-step (`improve_trace`)
 FINAL_TRIES = 3            # accepted iterates tried, best first, for the final certificate
 POLISH_STEPS = 6           # bisection steps on the best iterate's G_I when none certifies
 
@@ -122,6 +122,24 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
     return run.iterate(best, max_iters, tol, search_outer)
 
 
+def improve_trace(solve, problem, GI, weights, best_cost, step):
+    """min Trace G_I; when that optimum is too degenerate to solve and check, a sufficient
+    decrease instead (Trace G_I ≤ f·best for f in TARGETS, a feasibility problem with an
+    interior) — each still a monotone step. solve(problem, step) → (solution, verdict, …)."""
+    trace = _weighted_trace(GI, weights)
+    out = solve(dataclasses.replace(problem, cost=trace), step)
+    for f in TARGETS:
+        if out[1].verified:
+            break
+        slack = Variable("trace_slack")
+        out = solve(dataclasses.replace(
+            problem, decision_variables=problem.decision_variables + [slack],
+            equalities=list(problem.equalities) + [trace + slack - f * best_cost],
+            bounds=list(problem.bounds) + [(slack, 0.0, np.inf)]),
+            f"{step} (Trace G_I ≤ {f:g}·best)")
+    return out
+
+
 def initialize(system, V, v_dec, shape, g_O, rho0, solve_one, say, eps, friction, mirror,
                controller=None):
     """INITIALIZE (Algorithm 1): u, G_O and G_I = {shape ≤ ρ₀} fixed, (33) with V ≤ 1 on
@@ -171,22 +189,6 @@ class _Alternation:
                  "largest_block": stats["largest_block"]}
         self.history.append(entry)
         return sol, verdict, entry
-
-    def improve(self, problem, GI, step, best_cost):
-        """min Trace G_I; when that optimum is too degenerate to solve and check, ask for a
-        sufficient decrease instead (Trace G_I ≤ f·best, a feasibility problem with an
-        interior), f in TARGETS — each still a monotone step."""
-        trace = _weighted_trace(GI, self.weights)
-        out = self.solve(dataclasses.replace(problem, cost=trace), step)
-        for f in TARGETS:
-            if out[1].verified:
-                break
-            slack = Variable("trace_slack")
-            target = dataclasses.replace(
-                problem, decision_variables=problem.decision_variables + [slack],
-                equalities=[trace + slack - f * best_cost], bounds=[(slack, 0.0, np.inf)])
-            out = self.solve(target, f"{step} (Trace G_I ≤ {f:g}·best)")
-        return out
 
     def initialize(self, init_scale):
         """INITIALIZE: G_O and G_I = {inner ≤ ρ₀} fixed, V ≤ 1 on A ∩ G_I; ρ₀ halved up to
@@ -256,7 +258,8 @@ class _Alternation:
                          if GO_vars else {})
                 problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
                                      mirror=_still(self.mirror, Vn))
-                sol, verdict, entry = self.improve(problem, GI, f"G {it}", best["cost"])
+                sol, verdict, entry = improve_trace(self.solve, problem, GI, self.weights,
+                                                    best["cost"], f"G {it}")
                 if not _accept(verdict, sol, GI, self.weights, best, entry, self.say, it, "G"):
                     stop = f"G-step {it} not accepted ({entry.get('why')})"
                     break
@@ -274,7 +277,8 @@ class _Alternation:
                 certs = {CONTAINMENT: Putinar(fixed=((OMEGA, sigma_omega),))}
                 problem = SOSProblem(conds, self.v_dec + GI_vars, certs, GI_blocks,
                                      mirror=_still(self.mirror, g_On))
-                sol, verdict, entry = self.improve(problem, GI, f"V {it}", best["cost"])
+                sol, verdict, entry = improve_trace(self.solve, problem, GI, self.weights,
+                                                    best["cost"], f"V {it}")
                 if not _accept(verdict, sol, GI, self.weights, best, entry, self.say, it, "V"):
                     stop = f"V-step {it} not accepted ({entry.get('why')})"
                     break

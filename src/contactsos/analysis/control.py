@@ -56,8 +56,8 @@ from ..errors import CertificateError, ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, Putinar, SOSProblem, Status
 from ..sos.symmetry import Mirror, equal
-from .alternation import (FINAL_TRIES, TARGETS, _accept, _inner_within, _shape_matrix, _value,
-                          _weighted_trace, fixed_outer_multipliers, initialize,
+from .alternation import (FINAL_TRIES, _accept, _inner_within, _shape_matrix, _value,
+                          _weighted_trace, fixed_outer_multipliers, improve_trace, initialize,
                           outer_multiplier_table)
 from .certify import N_SAMPLES
 from .common import (candidate, fixed_polynomial, multiplier_polynomials, numeric,
@@ -448,31 +448,14 @@ def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps
     problem = SOSProblem(conds, v_dec + GI_vars,
                          {INNER: Putinar(fixed=((INNER_LABEL, sigma),))}, GI_blocks,
                          mirror=mirror)
-    sol, verdict, entry = improve_trace(solve, problem, GI, weights, best["cost"], "B", it)
+    sol, verdict, entry = improve_trace(lambda p, step: solve(p, step, it), problem, GI,
+                                        weights, best["cost"], "B")
     if not _accept(verdict, sol, GI, weights, best, entry, say, it, "B"):
         return {"states": [after_a], "gamma": gam,
                 "stop": f"ITERATIONB {it} not accepted ({entry.get('why')})"}
     after_b = {"V": numeric(sol, V), "G_I": _value(GI, sol), "cost": entry["trace_GI"],
                "outer": outer_multiplier_table(sol), "step": f"B {it}"}
     return {"states": [after_a, after_b], "gamma": gam, "stop": ""}
-
-
-def improve_trace(solve, problem, GI, weights, best_cost, step, it):
-    """min Trace G_I; when that optimum is too degenerate to solve and check, a sufficient
-    decrease instead (Trace G_I ≤ f·best for f in TARGETS, a feasibility problem with an
-    interior) — each still a monotone step. (The alternation's `improve`, module-level.)"""
-    trace = _weighted_trace(GI, weights)
-    out = solve(dataclasses.replace(problem, cost=trace), step, it)
-    for f in TARGETS:
-        if out[1].verified:
-            break
-        slack = Variable("trace_slack")
-        out = solve(dataclasses.replace(
-            problem, decision_variables=problem.decision_variables + [slack],
-            equalities=list(problem.equalities) + [trace + slack - f * best_cost],
-            bounds=list(problem.bounds) + [(slack, 0.0, np.inf)]),
-            f"{step} (Trace G_I ≤ {f:g}·best)", it)
-    return out
 
 
 # ------------------------------------------------------------------------ checkpoints
