@@ -251,3 +251,6 @@ def test_a_small_inner_set_is_sampled_in_its_own_box():
     check = sample_condition("toy", Polynomial(1.0 + 0 * x), [g], [], [x, y, s, w],
                              [(s, w)], n=5000, half_widths=box, batches=1)
     assert check.samples >= 5000 * 0.3
+    wrong = sample_condition("toy", Polynomial(0.5 - 100 * x * x), [g], [], [x, y, s, w],
+                             [(s, w)], n=5000, half_widths=box, batches=1)
+    assert wrong.samples > 0 and not wrong.passed          # p < 0 near x = ±0.1 is caught
