@@ -3,6 +3,7 @@
 import dataclasses
 from fractions import Fraction
 
+import numpy as np
 import pytest
 from pydrake.symbolic import Polynomial
 
@@ -104,7 +105,7 @@ def test_a_fixed_multiplier_is_proved_only_through_its_own_gram_matrix(energy):
     idents, _ = identities(energy.solution)
     ident = next(i for i in idents if i.name.startswith("impact") and not i.trivial)
     b = ident.blocks[0]
-    half = dataclasses.replace(b, value=b.value / 2)
+    half = dataclasses.replace(b, value=np.round(b.value / 2, 12))   # no 1e-31 dust
     tied = Block(b.label, b.g, "fixed", (), half.polynomial())
     split = dataclasses.replace(ident, blocks=(half, tied) + ident.blocks[1:])
     rep = exact_identities((split,), {})

@@ -159,6 +159,30 @@ def test_other_solvers_do_not_crash(bag, solver):
         assert r.status is Status.SOLVED
 
 
+@pytest.mark.parametrize("solver", ["clarabel-drake"])
+def test_drake_clarabel_agrees_with_the_package_backend(bag, solver):
+    """`sos.conic` hands Clarabel the standard form Drake builds: same verdict, same V."""
+    a = cs.verify_global(bag, degree=4)
+    b = cs.verify_global(bag, degree=4, solver=solver)
+    assert a.verified and b.verified
+    x = dict(zip(bag.q, bag.q0)) | {bag.q[1]: 0.3}
+    assert a.value(x, [0.2, -0.1]) == pytest.approx(b.value(x, [0.2, -0.1]), rel=1e-4, abs=1e-6)
+
+
+def test_package_backend_reads_infeasibility_and_refuses_other_cones():
+    from pydrake.solvers import MathematicalProgram
+    from contactsos.sos.solvers import run_solver
+    prog = MathematicalProgram()
+    x = prog.NewContinuousVariables(2)
+    prog.AddLinearConstraint(x[0] + x[1] >= 2)
+    prog.AddBoundingBoxConstraint(-np.inf, 0.5, x)
+    assert run_solver(prog, "clarabel")[0] is Status.INFEASIBLE
+    prog.AddLorentzConeConstraint(np.array([x[0] + 3.0, x[1]], dtype=object))
+    with pytest.raises(cs.SolverError, match="clarabel-drake"):
+        run_solver(prog, "clarabel", isolate=False)
+    assert run_solver(prog, "clarabel-drake")[0] is Status.INFEASIBLE
+
+
 def test_rimless_wheel_model():
     w = rimless_wheel()
     pm = w.poly

@@ -90,7 +90,10 @@ def test_alternation_cost_history_is_monotone_and_improves(wheel_alternation):
     traces = [h["trace_GI"] for h in steps]
     assert steps[0]["step"] == "initialize" and len(steps) >= 3
     assert all(b <= a * (1 + 1e-6) for a, b in zip(traces, traces[1:]))
-    assert r.stats["trace_GI"] == pytest.approx(traces[-1]) and traces[-1] < 0.5 * traces[0]
+    # the certificate is the best iterate whose final program verified (the last, or one
+    # before it when the last ends "almost solved")
+    assert any(r.stats["trace_GI"] == pytest.approx(t) for t in traces[-2:])
+    assert r.stats["trace_GI"] < 0.5 * traces[0]
 
 
 def test_alternation_region_stays_below_single_support(wheel_alternation):

@@ -66,8 +66,8 @@ MARGIN = 1e-7        # a re-centred margin above this is strictly feasible (≫ 
 INFEASIBLE = 1e-5    # a re-centred margin below −INFEASIBLE: no PSD point on these faces
 SHRINK = 1e-7        # at the sparsest point, a diagonal ≤ SHRINK·scale is 0
 BINDING = 10         # a record whose margin is this close to the common one binds it (`_binding`)
-RECENTRE_OPTIONS = {"clarabel": {"tol_feas": 1e-12, "tol_gap_abs": 1e-12,
-                                 "tol_gap_rel": 1e-12, "max_iter": 400}}
+RECENTRE_OPTIONS = {name: {"tol_feas": 1e-12, "tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12,
+                           "max_iter": 400} for name in ("clarabel", "clarabel-drake")}
 SHARED_WEIGHT = 1e4  # in the least-norm correction, V's coefficients cost this much more
 SHARED_BOX = 1e-3    # re-centring moves a shared value by ≤ SHARED_BOX·max(1, |value|)
 

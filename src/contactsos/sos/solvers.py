@@ -1,5 +1,9 @@
 """The one module that talks to SDP solvers (through Drake's MathematicalProgram).
 
+"clarabel" (the default) is the `clarabel` package on the program's standard form
+(`sos.conic`, supernodal faer factorisation); "clarabel-drake" is Drake's own Clarabel
+interface (QDLDL, one thread), used for "clarabel" when the package is missing.
+
 A solve returns a `Status` read from the solver's own report, not Drake's `is_success()`
 (which is true for SCS "solved inaccurate" and Clarabel "AlmostSolved"). Solvers that can
 abort the process (CSDP) run in a forked child, so a crash becomes `Status.CRASHED`."""
@@ -18,6 +22,7 @@ from pydrake.solvers import (
 )
 
 from ..errors import SolverError
+from .conic import clarabel_available, solve_clarabel
 
 __all__ = ["Status", "SOLVERS", "available_solvers", "run_solver"]
 
@@ -38,12 +43,16 @@ class Status(enum.Enum):
         return self is Status.SOLVED
 
 
-SOLVERS = {"clarabel": ClarabelSolver, "csdp": CsdpSolver, "scs": ScsSolver,
-           "mosek": MosekSolver}
+SOLVERS = {"clarabel": ClarabelSolver, "clarabel-drake": ClarabelSolver, "csdp": CsdpSolver,
+           "scs": ScsSolver, "mosek": MosekSolver}
 
 
 def available_solvers() -> list[str]:
     return [name for name, cls in SOLVERS.items() if cls().available() and cls().enabled()]
+
+
+def _direct(name: str) -> bool:
+    return name == "clarabel" and clarabel_available()
 
 
 def _solver(name: str):
@@ -59,19 +68,20 @@ def _solver(name: str):
     return s
 
 
+CLARABEL = {"Solved": Status.SOLVED, "AlmostSolved": Status.INACCURATE,
+            "PrimalInfeasible": Status.INFEASIBLE, "AlmostPrimalInfeasible": Status.INFEASIBLE,
+            "DualInfeasible": Status.DUAL_INFEASIBLE,
+            "AlmostDualInfeasible": Status.DUAL_INFEASIBLE,
+            "MaxIterations": Status.ITERATION_LIMIT, "MaxTime": Status.ITERATION_LIMIT,
+            "NumericalError": Status.NUMERICAL_ERROR,
+            "InsufficientProgress": Status.NUMERICAL_ERROR}
+
+
 def _status(name: str, result) -> tuple[Status, str]:
     details = result.get_solver_details()
-    if name == "clarabel":
+    if name.startswith("clarabel"):
         raw = str(details.status)
-        table = {"Solved": Status.SOLVED, "AlmostSolved": Status.INACCURATE,
-                 "PrimalInfeasible": Status.INFEASIBLE,
-                 "AlmostPrimalInfeasible": Status.INFEASIBLE,
-                 "DualInfeasible": Status.DUAL_INFEASIBLE,
-                 "AlmostDualInfeasible": Status.DUAL_INFEASIBLE,
-                 "MaxIterations": Status.ITERATION_LIMIT, "MaxTime": Status.ITERATION_LIMIT,
-                 "NumericalError": Status.NUMERICAL_ERROR,
-                 "InsufficientProgress": Status.NUMERICAL_ERROR}
-        return table.get(raw, Status.UNKNOWN), raw
+        return CLARABEL.get(raw, Status.UNKNOWN), raw
     if name == "scs":
         code = int(details.scs_status)
         table = {1: Status.SOLVED, 2: Status.INACCURATE, -2: Status.INFEASIBLE,
@@ -94,6 +104,9 @@ def _status(name: str, result) -> tuple[Status, str]:
 
 
 def _solve_here(prog, name, options):
+    if _direct(name):
+        raw, x, cost, seconds = solve_clarabel(prog, options)
+        return CLARABEL.get(raw, Status.UNKNOWN), raw, x, float(cost), seconds
     solver = _solver(name)
     opts = SolverOptions()
     for key, val in (options or {}).items():
@@ -118,7 +131,7 @@ def _child(conn, prog, name, options):
         os._exit(0)
 
 
-ISOLATED_BY_DEFAULT = {"csdp", "clarabel", "scs", "mosek"}
+ISOLATED_BY_DEFAULT = {"csdp", "clarabel", "clarabel-drake", "scs", "mosek"}
 
 
 def run_solver(prog, name: str = "clarabel", options: dict | None = None,
