@@ -16,17 +16,22 @@ from contactsos.sos import CompileOptions, SOSProblem, compile_problem
 from contactsos.sos.symmetry import Mirror
 
 TIME_LIMIT = 600.0
-VARIANTS = {
+VARIANTS = {   # compile options, solver; the last lever is the factorisation, not the program
     "naive (free ideal multipliers, no elimination, no forced-zero drop, no pruning, no "
     "symmetry)":
-        CompileOptions(eliminate=False, quotient=False, drop_forced=False, symmetry=False,
-                       newton=False),
+        (CompileOptions(eliminate=False, quotient=False, drop_forced=False, symmetry=False,
+                        newton=False), "clarabel-drake"),
     "+ quotient ring s²+c²=1":
-        CompileOptions(eliminate=False, drop_forced=False, symmetry=False, newton=False),
-    "+ eliminate φ_i = 0": CompileOptions(drop_forced=False, symmetry=False, newton=False),
-    "+ drop monomials forced zero": CompileOptions(symmetry=False, newton=False),
-    "+ Newton pruning along gradings": CompileOptions(symmetry=False),
-    "+ mirror symmetry (all levers)": CompileOptions(),
+        (CompileOptions(eliminate=False, drop_forced=False, symmetry=False, newton=False),
+         "clarabel-drake"),
+    "+ eliminate φ_i = 0":
+        (CompileOptions(drop_forced=False, symmetry=False, newton=False), "clarabel-drake"),
+    "+ drop monomials forced zero": (CompileOptions(symmetry=False, newton=False),
+                                     "clarabel-drake"),
+    "+ Newton pruning along gradings": (CompileOptions(symmetry=False), "clarabel-drake"),
+    "+ mirror symmetry (Drake's Clarabel: QDLDL)": (CompileOptions(), "clarabel-drake"),
+    "+ supernodal factorisation (clarabel package, faer; all levers)":
+        (CompileOptions(), "clarabel"),
 }
 
 
@@ -37,7 +42,7 @@ def run(label, make_problem, skip_naive=False):
     print("| variant | PSD blocks | largest | variables | eq rows | build s | solve s | status |")
     print("|---|---|---|---|---|---|---|---|")
     base = None
-    for name, opts in VARIANTS.items():
+    for name, (opts, solver) in VARIANTS.items():
         problem, opts = make_problem(opts)
         t = time.perf_counter()
         prog = compile_problem(problem, opts)
@@ -49,7 +54,7 @@ def run(label, make_problem, skip_naive=False):
                   f"not run (> {TIME_LIMIT:.0f} s) | — |", flush=True)
             base = base or -TIME_LIMIT          # a lower bound: ratios print as "≥"
             continue
-        sol = prog.solve("clarabel", {"time_limit": TIME_LIMIT})
+        sol = prog.solve(solver, {"time_limit": TIME_LIMIT})
         base = base or sol.solve_seconds
         ratio = abs(base) / max(sol.solve_seconds, 1e-9)
         print(f"| {name} | {len(size.psd_blocks)} | {size.largest_block} | "

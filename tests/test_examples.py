@@ -373,7 +373,8 @@ def test_3d_conditions_reduce_to_the_planar_ones():
     equalities once the ones that vanish identically are dropped; and (19) reads
     −(ż + λ₁ẋ + λ₂ẏ) for the energy."""
     bag3, bag2 = bean_bag_3d(), bean_bag()
-    c3 = [c for c in lyapunov_conditions(bag3, bag3.poly.energy) if c.kind == "contact"]
+    c3 = [c for c in lyapunov_conditions(bag3, bag3.poly.energy, friction="indeterminate")
+          if c.kind == "contact"]
     c2 = [c for c in lyapunov_conditions(bag2, bag2.poly.energy, friction="indeterminate")
           if c.kind == "contact"]
     assert len(c3) == len(c2) == 1
@@ -424,3 +425,34 @@ def test_3d_contact_sampling_rejects_a_wrong_V():
                              pre.indeterminates, pre.ideal.pairs, n=5000,
                              auxiliary=pre.auxiliary)
     assert check.samples > 100 and not check.passed
+
+
+def test_3d_edge_form_is_the_cone_of_26_29():
+    """friction="edges" on a 3D contact: λ_T = μu with u on the unit circle, u ∥ J_f v and
+    u·J_f v ≤ 0. At sliding states the only admissible u is −J_f v/‖J_f v‖ (the λ_T/μ of
+    (26)–(29)) and p is (19)'s; at a sticking state every u is admissible, and p's minimum
+    over the circle is its minimum over the disc ‖λ_T‖ ≤ μ."""
+    bag = bean_bag_3d()
+    mu = bag.contacts[0].mu
+    (cond,) = [c for c in lyapunov_conditions(bag, bag.poly.energy) if c.kind == "contact"]
+    s, w = bag.poly.slip
+    assert cond.auxiliary[:2] == (s, w) and (s, w) in cond.ideal.pairs
+    xd, yd, zd = bag.v
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        v = {xd: rng.normal(), yd: rng.normal(), zd: -abs(rng.normal())}
+        slip = np.array([v[xd], v[yd]])
+        u = -slip / np.linalg.norm(slip)
+        env = {**v, s: u[1], w: 1 - u[0]}
+        for x in bag.poly.positions:
+            env.setdefault(x, 0.0)
+        assert all(abs(h.Evaluate(env)) < 1e-12 for h in cond.equalities[1:])
+        assert all(g.Evaluate(env) >= -1e-12 for g in cond.inequalities)
+        assert cond.p.Evaluate(env) == pytest.approx(-(v[zd] + mu * u @ slip))
+        flipped = {**env, s: -u[1], w: 1 + u[0]}                  # u → −u: slip sign fails
+        assert min(g.Evaluate(flipped) for g in cond.inequalities) < 0
+    stick = {xd: 0.0, yd: 0.0, zd: -0.5, **{x: 0.0 for x in bag.poly.positions}}
+    for b in np.linspace(0, 2 * np.pi, 7):
+        env = {**stick, s: np.sin(b), w: 1 - np.cos(b)}
+        assert all(abs(h.Evaluate(env)) < 1e-12 for h in cond.equalities[1:])
+        assert all(g.Evaluate(env) >= 0 for g in cond.inequalities)

@@ -16,8 +16,13 @@ Conditions produced (paper numbering):
 
 Friction enters (19) affinely in λ_T, so for a planar contact the default `friction="edges"`
 imposes (19) at the two cone edges λ_T = ∓μ, each on its slip-sign half (J_f v ≥ 0 resp. ≤ 0):
-exactly equivalent to (20)–(25) with one fewer indeterminate and no equality (24).
-`friction="indeterminate"` keeps λ_T as the paper writes it; 3D contacts always do (26)–(29).
+exactly equivalent to (20)–(25) with one fewer indeterminate and no equality (24). For a 3D
+contact the cone's edge is a circle: λ_T = μu, u = (1 − w, s) with s² + w² − 2w = 0 (a
+quotient-ring pair, like an angle's), on {u·J_f v ≤ 0, u₁(J_f v)₂ − u₂(J_f v)₁ = 0}. Sliding
+(J_f v ≠ 0) leaves u = −J_f v/‖J_f v‖ only, the λ_T of (26)–(29); sticking leaves the whole
+circle, whose convex hull is the disc ‖λ_T‖ ≤ μ of (27), and an affine p ≥ 0 on a disc iff
+on its boundary. So this is (26)–(29) exactly, with no free λ_T and no degree-5 (28).
+`friction="indeterminate"` keeps λ_T as the paper writes it.
 """
 
 from __future__ import annotations
@@ -191,6 +196,19 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
                     tuple(common_l + [f"J_f v {'≥' if slip > 0 else '≤'} 0 at {name}"]),
                     eq_l + (f"φ({name}) = 0",), "(19)–(25), λ_T at a cone edge",
                     auxiliary=z))
+        elif friction == "edges":            # 3D: λ_T = μu on the cone's edge circle
+            s, w = pm.slip
+            u = [Polynomial(1.0) - Polynomial(w), Polynomial(s)]
+            edge = CircleIdeal(ideal.pairs + (pm.slip,))
+            p, eqs, eq_l = contact_p([c.mu * ui for ui in u])
+            out.append(Condition(
+                f"impact at {name}", "contact", edge.reduce(p),
+                tuple(common_g + [-1 * _dot(u, Jfv)]),
+                eqs + (pm.phi[i], edge.reduce(u[0] * Jfv[1] - u[1] * Jfv[0])),
+                tuple(x) + pm.slip + z, edge,
+                tuple(common_l + [f"u·J_f v ≤ 0 at {name}"]),
+                eq_l + (f"φ({name}) = 0", "u ∥ J_f v"),
+                "(19)–(21), (25)–(29), λ_T = μu on the cone's edge", auxiliary=pm.slip + z))
         else:
             lam = [Variable(f"lamT_{name}_{d}") for d in range(c.dim)]
             L = [Polynomial(li) for li in lam]

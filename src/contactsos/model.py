@@ -359,6 +359,10 @@ class PolynomialModel:
                                          .ToExpression())
         self.qdot = self._qdot()
         self._invert_H(name)
+        # the slip direction of a 3D contact, u = (1 − w, s) on the unit circle: λ_T = μu
+        # in (19) for friction="edges" (`conditions`); one pair serves every contact
+        self.slip = ((Variable("s_slip"), Variable("w_slip"))
+                     if any(c.dim == 2 for c in system.contacts) else None)
         self.mirror = self._mirror_signs()
 
     # ---------------------------------------------------------------- convert

@@ -145,26 +145,28 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
 
     p, inequalities, equalities: numeric Polynomials in `variables`;
     half_widths: {variable id: half-width of the sampling box} (default 1; θ ≤ π);
-    auxiliary: variables (λ_T of (26)–(29)) solved for from the equalities at each sampled
-    state instead of drawn: a sliding contact's λ_T = −μ J_f v/‖J_f v‖ is found this way
-    (sticking states, J_f v = 0, have measure zero and are not sampled). Without them, the
+    auxiliary: variables (λ_T of (26)–(29), or the slip pair u of the edge form, turned
+    along its circle) solved for from the equalities at each sampled state instead of
+    drawn: a sliding contact's λ_T = −μ J_f v/‖J_f v‖ is found this way (sticking states,
+    J_f v = 0, have measure zero and are not sampled). Without them, the
     non-angle coordinates are moved onto the equalities (∂G_O = {g_O = 1}) from each draw;
     samples that do not reach them (|h| > 1e-9) are rejected."""
     rng = np.random.default_rng(seed)
     half_widths = half_widths or {}
     variables = list(variables)
-    aux = [i for i, v in enumerate(variables)
-           if v.get_id() in {a.get_id() for a in auxiliary}]
     angle_ids = {v.get_id() for pair in pairs for v in pair}
+    aux_ids = {a.get_id() for a in auxiliary}
+    aux = [i for i, v in enumerate(variables)          # an auxiliary pair turns (below)
+           if v.get_id() in aux_ids and v.get_id() not in angle_ids]
     uses = [{v.get_id() for m in h.monomial_to_coefficient_map() for v in m.GetVariables()}
             for h in equalities]
     used = set().union(*uses)
-    if equalities and not aux:       # e.g. g_O = 1: move the non-angle coordinates onto it
+    if equalities and not auxiliary:   # e.g. g_O = 1: move the non-angle coordinates onto it
         aux = [i for i, v in enumerate(variables)
                if v.get_id() not in angle_ids and v.get_id() in used]
     # an equality in none of those (e.g. a gap φ(θ) = 0 in angles only) moves its angles
-    aux_ids = {variables[i].get_id() for i in aux}
-    stuck = set().union(*[u for u in uses if not u & aux_ids])
+    moving = {variables[i].get_id() for i in aux}
+    stuck = set().union(*[u for u in uses if not u & (moving | aux_ids)]) | aux_ids
     index = {v.get_id(): i for i, v in enumerate(variables)}
     moved_pairs = [(index[s.get_id()], index[w.get_id()]) for s, w in pairs
                    if {s.get_id(), w.get_id()} & stuck

@@ -147,7 +147,8 @@ def _sample(ident: Identity, env, widths, n) -> SampleCheck | None:
     num = lambda p: numeric_polynomial(p, env)
     return sample_condition(ident.name, num(cond.p), [num(g) for g in cond.inequalities],
                             [num(h) for h in cond.equalities], cond.indeterminates,
-                            cond.ideal.pairs, n=n, half_widths=widths, batches=BATCHES)
+                            cond.ideal.pairs, n=n, half_widths=widths, batches=BATCHES,
+                            auxiliary=cond.auxiliary)
 
 
 def _exact_note(report: ExactReport, name: str) -> str:
