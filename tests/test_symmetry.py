@@ -95,3 +95,20 @@ def test_newton_pruning_shrinks_the_program_and_keeps_the_answer():
     pruned = cs.verify_global(bag, degree=4)
     assert full.verified and pruned.verified
     assert pruned.stats["decision_variables"] < full.stats["decision_variables"]
+
+
+def test_an_equality_mapped_to_its_negative_gets_an_odd_multiplier():
+    """h∘T = −h is the same set {h = 0}: the condition is self-mapped and h's multiplier
+    odd (τh even). 1 − xy ≥ 0 on {x = 0} needs τ = −y: with an even τ only, no certificate."""
+    from contactsos.conditions import Condition
+    from contactsos.sos import SOSProblem
+    x, y = Variable("x"), Variable("y")
+    T = Mirror(frozenset({x.get_id(), y.get_id()}))
+    cond = Condition("odd equality", "test", Polynomial(1 - x * y), (), (Polynomial(x),),
+                     (x, y), eq_labels=("x = 0",))
+    (role,) = orbits([cond], T)
+    assert role.eq_perm == (-1,) and role.equality_parity(0) == -1
+    prog = compile_problem(SOSProblem([cond], mirror=T), CompileOptions(eliminate=False))
+    (tau,) = [m for m in prog.records[0].multipliers if m.free]
+    assert tau.basis and all(T.sign(m) < 0 for m in tau.basis)
+    assert prog.solve().status is cs.Status.SOLVED

@@ -406,9 +406,14 @@ class PolynomialModel:
 
     def _mirror_signs(self) -> dict:
         """{id: −1} for the state variables that flip under the declared reflection: x̃ and
-        its velocity for a translation, s (not w) and the velocity for an angle."""
+        its velocity for a translation, s (not w) and the velocity for an angle; and the
+        slip pair's s, as a reflection that swaps or fixes 3D feet (the stool's y → −y)
+        flips their second tangent direction. Images are verified polynomial by polynomial
+        (`sos.symmetry`), so a convention that does not match costs speed, not soundness."""
         flip = {q.get_id() for q in self.system.mirror}
         out = {}
+        if flip and self.slip:
+            out[self.slip[0].get_id()] = -1
         for c in self.coords:
             if c.q.get_id() in flip and c.kind != "ignored":
                 out[c.vars[0].get_id()] = -1

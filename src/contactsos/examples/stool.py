@@ -43,9 +43,9 @@ def stool(m: float = 2.0, h: float = 0.36, r: float = 0.2, I_h: float = 0.04,
     xd, yd, zd, thd, phd = (Variable(n) for n in ("xd", "yd", "zd", "thetad", "phid"))
     st, ct, sp, cp = sin(th), cos(th), sin(ph), cos(ph)
     feet = []
-    for i in range(3):
-        gam = 2 * math.pi * i / 3
-        bx, by, bz = r * math.cos(gam), r * math.sin(gam), -h     # foot in the body frame
+    half = r * math.sqrt(3.0) / 2      # feet 1 and 2 exact mirror images (y → −y)
+    for i, (bx, by) in enumerate(((r, 0.0), (-r / 2, half), (-r / 2, -half))):
+        bz = -h                                                    # foot in the body frame
         feet.append(Contact(
             phi=z - st * bx + ct * sp * by + ct * cp * bz,
             tangent=[x + ct * bx + st * sp * by + st * cp * bz, y + cp * by - sp * bz],

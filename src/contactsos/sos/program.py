@@ -508,8 +508,9 @@ class CompiledProgram:
                 plan.append(_Term("fixed", lab, h, fixed=fixed))
                 continue
             basis = _basis(variables, deg - h.TotalDegree(), ideal, drop_constant=False)
-            if role.fixes_equality(l):
-                basis = tuple(m for m in basis if self.mirror.sign(m) > 0)
+            parity = role.equality_parity(l)
+            if parity:
+                basis = tuple(m for m in basis if self.mirror.sign(m) == parity)
             plan.append(_Term("free", lab, h, basis))
         if opts.newton:
             angle_ids = {v.get_id() for pair in pre.ideal.pairs for v in pair}

@@ -13,7 +13,8 @@ continuous condition onto itself with the two feet's φ ≥ 0 swapped.
   Gram matrix in the basis split by parity — monomials with T m = m and T m = −m
   (Gatermann & Parrilo, "Symmetry groups, semidefinite programs, and sums of squares",
   J. Pure Appl. Algebra 192, 2004). The σ₀ block and the multiplier blocks of inequalities
-  that T fixes are so split; free multipliers of fixed equalities keep even monomials."""
+  that T fixes are so split; free multipliers of fixed equalities keep even monomials, of
+  equalities T maps to their negatives (h∘T = −h, the same set) odd ones."""
 
 from __future__ import annotations
 
@@ -64,15 +65,21 @@ def equal(a: Polynomial, b: Polynomial) -> bool:
     return True
 
 
-def _match(images, targets) -> tuple | None:
-    """A permutation π with targets[π[k]] ≡ images[k], or None."""
+def _match(images, targets, signed=False) -> tuple | None:
+    """A permutation π with targets[π[k]] ≡ images[k], or None. signed (equalities, where
+    h = 0 and −h = 0 are one set): ≡ ±images[k], returned as ±(π[k] + 1)."""
     used, perm = set(), []
     for img in images:
         hit = next((j for j, t in enumerate(targets) if j not in used and equal(img, t)), None)
+        sign = 1
+        if hit is None and signed:
+            sign = -1
+            hit = next((j for j, t in enumerate(targets)
+                        if j not in used and equal(-1 * img, t)), None)
         if hit is None:
             return None
         used.add(hit)
-        perm.append(hit)
+        perm.append(sign * (hit + 1) if signed else hit)
     return tuple(perm)
 
 
@@ -82,7 +89,7 @@ class Orbit:
 
     image_of:  index of the kept condition it is the T-image of (it is then not compiled);
     ineq_perm: for a self-mapped condition, g_k∘T ≡ g_{perm[k]} (None otherwise);
-    eq_perm:   the same for the equalities."""
+    eq_perm:   for the equalities, signed and 1-based: h_l∘T ≡ ±h_{|perm[l]| − 1}."""
     image_of: int | None = None
     ineq_perm: tuple | None = None
     eq_perm: tuple | None = None
@@ -94,8 +101,12 @@ class Orbit:
     def fixes_inequality(self, k: int) -> bool:
         return self.invariant and self.ineq_perm[k] == k
 
-    def fixes_equality(self, l: int) -> bool:
-        return self.eq_perm is not None and self.eq_perm[l] == l
+    def equality_parity(self, l: int) -> int:
+        """+1 when T fixes h_l (its multiplier is even: τ∘T = τ), −1 when T maps it to −h_l
+        (odd τ, so that τh stays even), 0 when T moves it."""
+        if self.eq_perm is None or abs(self.eq_perm[l]) != l + 1:
+            return 0
+        return 1 if self.eq_perm[l] > 0 else -1
 
 
 def _same_shape(a, b) -> bool:
@@ -118,7 +129,7 @@ def orbits(conditions, mirror: Mirror) -> list[Orbit]:
         hs = [mirror.apply(h) for h in cond.equalities]
         role = Orbit()
         if equal(p, cond.p):
-            ip, ep = _match(gs, cond.inequalities), _match(hs, cond.equalities)
+            ip, ep = _match(gs, cond.inequalities), _match(hs, cond.equalities, signed=True)
             if ip is not None and ep is not None:
                 role = Orbit(ineq_perm=ip, eq_perm=ep)
         if not role.invariant:
@@ -128,7 +139,7 @@ def orbits(conditions, mirror: Mirror) -> list[Orbit]:
                         or not _same_shape(cond, other) or not equal(p, other.p)):
                     continue
                 if _match(gs, other.inequalities) is not None and \
-                        _match(hs, other.equalities) is not None:
+                        _match(hs, other.equalities, signed=True) is not None:
                     role = Orbit(image_of=j)
                     break
         out.append(role)
