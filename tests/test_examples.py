@@ -456,3 +456,26 @@ def test_3d_edge_form_is_the_cone_of_26_29():
         env = {**stick, s: np.sin(b), w: 1 - np.cos(b)}
         assert all(abs(h.Evaluate(env)) < 1e-12 for h in cond.equalities[1:])
         assert all(g.Evaluate(env) >= 0 for g in cond.inequalities)
+
+
+@pytest.mark.slow
+def test_stool_regional_certificate_passes_validate_and_simulation():
+    """A 3D regional certificate (issue 8): the stool on three frictional feet, quadratic V,
+    program (33) at one ρ with (26)–(29) at the cone's edge circle. `validate` re-proves it
+    (Gram margins, residuals, 10⁵ samples per condition, the 3D contacts' slip solved at
+    each sample) and simulated trajectories from G_I ∩ A ∩ Ω₁ never leave Ω₁; inside, the
+    energy stays below tipping over an edge between two feet."""
+    from contactsos.analysis.metrics import region_metrics
+    from contactsos.simcheck import validate_by_simulation
+    s = stool()
+    r = cs.verify_region(s, 2, rho_max=1.0, max_iters=1)
+    assert r.verified and r.rho == 1.0, r.reason
+    v = cs.validate(r)
+    assert v.verified, v.reason
+    contact = [c for c in v.conditions if c.name.startswith("impact")]
+    assert contact and all(c.samples > 1000 for c in contact)
+    sim = validate_by_simulation(s, r, n=60, T=1.5, workers=1, penetration=1e-4)  # O(dt²ω²r)
+    assert sim.passed and sim.simulated == 60, sim
+    p = s.parameters
+    E_star = p["m"] * p["g"] * (math.hypot(p["h"], p["r"] / 2) - p["h"])
+    assert region_metrics(r, n=50_000)["max_energy"] < E_star

@@ -486,3 +486,21 @@ def test_lemke_solves_positive_definite_lcps():
         assert np.all(z >= 0) and np.all(w >= -1e-10) and abs(z @ w) < 1e-10
     assert np.array_equal(lemke(np.eye(2), [1.0, 2.0]), [0.0, 0.0])
     assert lemke(-np.eye(1), [-1.0]) is None                 # ray termination: no solution
+
+
+def test_stool_on_three_feet_simulates_through_degenerate_lcps():
+    """Three closed feet with 8-edge pyramids give a 30 × 30 LCP whose tangential block has
+    rank 6; from this state Lemke with e = 1 ends on a ray by round-off (measured), and a
+    random covering vector d > 0 solves it (`simulate.RETRIES`)."""
+    from contactsos.examples import stool
+    import contactsos.simulate as S
+    s = stool()
+    q0 = [0.0, 0.0, 0.36682787609097584, 0.003869339022232729, -0.03033971544085247]
+    v0 = [0.017505926527167537, 0.1031508651331896, 0.024124759400109275,
+          -0.03576530185746929, 1.7203815080398206]
+    assert S.simulate(s, q0, v0, 1.0).status is S.Status.HORIZON
+    retries, S.RETRIES = S.RETRIES, 0
+    try:
+        assert S.simulate(s, q0, v0, 1.0).status is S.Status.STEP_FAILED
+    finally:
+        S.RETRIES = retries

@@ -75,8 +75,14 @@ def cmd_verify(args):
                            max_iters=args.max_iters, progress=print)
     _print_result(result, args.out, system.name)
     if args.out and result.V is not None:
-        from .plot import save_slice
-        print(f"  wrote {save_slice(result, os.path.join(args.out, system.name + '_slice.png'))}")
+        from .examples import SLICES
+        from .plot import save_slice, save_slices
+        path = os.path.join(args.out, system.name + "_slice.png")
+        if args.example in SLICES:
+            path = save_slices(result, path, SLICES[args.example](system))
+        else:
+            path = save_slice(result, path)
+        print(f"  wrote {path}")
     return 0 if result.verified else EXIT_NOT_VERIFIED
 
 

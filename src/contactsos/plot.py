@@ -14,7 +14,7 @@ from .poly import evaluate
 GAP_TOL = 1e-9     # φ ≥ −GAP_TOL counts as admissible: slices on a contact surface (φ = 0)
 
 __all__ = ["slice_states", "slice_grid", "plot_slice", "plot_safety_slice", "save_slice",
-           "save_safety_slices", "coordinate_index"]
+           "save_slices", "save_safety_slices", "coordinate_index"]
 
 
 def coordinate_index(system, var) -> int:
@@ -90,7 +90,8 @@ def slice_grid(result, axes, fixed=None, n=201, limits=None, through=None):
     return out
 
 
-def plot_slice(result, axes, fixed=None, ax=None, n=201, equilibria=(), through=None):
+def plot_slice(result, axes, fixed=None, ax=None, n=201, equilibria=(), through=None,
+               title=None):
     """Draw a slice like Fig. 3; returns a dict of matplotlib handles and the grid ("grid")."""
     import matplotlib.pyplot as plt
     if ax is None:
@@ -115,7 +116,7 @@ def plot_slice(result, axes, fixed=None, ax=None, n=201, equilibria=(), through=
     (a1, _), (a2, _) = axes
     ax.set_xlabel(a1.get_name())
     ax.set_ylabel(a2.get_name())
-    ax.set_title(f"{result.system.name}: verified component of Ω₁ ∩ A (blue)")
+    ax.set_title(title or f"{result.system.name}: verified component of Ω₁ ∩ A (blue)")
     h["grid"] = d
     return h
 
@@ -188,6 +189,17 @@ def save_slice(result, path, axes=None, fixed=None):
         axes = [(x1, (sys.q0[j1] - 1.0, sys.q0[j1] + 1.0)),
                 (x2, (sys.q0[j2] - 0.1, sys.q0[j2] + 0.3)) if j2 != j1 else
                 (sys.v[j1], (-2.0, 2.0))]
-    fig, (ax,) = _figure(1, (6, 4.5))
-    plot_slice(result, axes, fixed, ax=ax)
+    return save_slices(result, path, [{"axes": axes, "fixed": fixed}])
+
+
+def save_slices(result, path, slices):
+    """Write `plot_slice` panels side by side as PNG. slices: dicts with "axes" and
+    optionally "fixed", "through", "title" (e.g. `examples.stool.stool_slices`)."""
+    fig, axs = _figure(len(slices), (6, 4.5))
+    for ax, spec in zip(axs, slices):
+        plot_slice(result, spec["axes"], spec.get("fixed"), ax=ax,
+                   through=spec.get("through"), title=spec.get("title"))
+    if len(slices) > 1:
+        fig.suptitle(f"{result.system.name}: verified component of Ω₁ ∩ A (blue); "
+                     "inadmissible red, G_I black, G_O magenta")
     return _write(fig, path)

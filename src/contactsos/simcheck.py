@@ -421,8 +421,8 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
                            T: float = 3.0, seed: int = 0, progress=None, workers: int = 2, *,
                            dt: float = 1e-3, tol: float = 1e-3, level: float | None = None,
                            unsafe=None, controller: Callable | None = None, bounds=None,
-                           rest_tol: float | None = REST_TOL, batch: int = 125
-                           ) -> SimulationReport:
+                           rest_tol: float | None = REST_TOL, batch: int = 125,
+                           penetration: float = PENETRATION_TOL) -> SimulationReport:
     """Simulate n trajectories from random states in the certified set and check the
     certificate along them (module docstring).
 
@@ -430,10 +430,13 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
     Sampled set: G_I ∩ A ∩ Ω₁ (`Result.inner_contains`) when the certificate has g_I; else
     {V ≤ level} ∩ A (level default 1). Checked at every sample: V ≤ level + tol (tol: the
     integration tolerance; the worst V is reported), g_O ≤ 1 + tol when there is a G_O,
-    φ ≥ −PENETRATION_TOL, and outside every `unsafe` set — callables f(Q, V) -> bool per
+    φ ≥ −penetration, and outside every `unsafe` set — callables f(Q, V) -> bool per
     row, or expressions u_k in q, v for X_u = {u_k ≥ 0} (required for safety results).
     controller: u(q, v) for a closed-loop certificate (required for kind "control").
-    Uniform initial states by rejection from a box (`bounds` fixes its sides)."""
+    Uniform initial states by rejection from a box (`bounds` fixes its sides).
+    penetration: the stepper keeps φ_i + dt J_i v⁺ ≥ 0, linear in the step, so a foot on a
+    rotating body sinks by O(dt² ω² r) (the stool rolling at 1 rad/s: ≈ 1e-5 m at dt = 1e-3);
+    raise it for such bodies rather than count that as leaving A."""
     start = time.perf_counter()
     result = certificate_result(system, certificate)
     if result.kind == "safety" and not unsafe:
@@ -473,7 +476,7 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
             if result.g_O is not None:
                 checks.append((evaluate(result.g_O, x, X) > 1 + tol, "left G_O"))
             for i, phi in enumerate(system.poly.phi):
-                checks.append((evaluate(phi, x, X) < -PENETRATION_TOL,
+                checks.append((evaluate(phi, x, X) < -penetration,
                                f"penetrated {system.contact_names[i]}"))
             for j, test in enumerate(tests):
                 checks.append((np.asarray(test(tr.q, tr.v), dtype=bool).reshape(-1),

@@ -224,21 +224,23 @@ def _model(system: ContactSystem) -> _Model:
 
 
 # ------------------------------------------------------------------------ LCP solver
-def lemke(M, q, max_pivots: int | None = None) -> np.ndarray | None:
+def lemke(M, q, max_pivots: int | None = None, cover=None) -> np.ndarray | None:
     """Solve the LCP w = M z + q ≥ 0, z ≥ 0, zᵀw = 0 by Lemke's algorithm (covering vector
-    e = 1, lexicographic ratio test). Returns z, or None on ray termination, when
-    `max_pivots` (default 50·(len(q) + 1)) is exceeded or when round-off left w < 0."""
+    `cover` > 0, default e = 1; lexicographic ratio test). Returns z, or None on ray
+    termination, when `max_pivots` (default 50·(len(q) + 1)) is exceeded or when round-off
+    left w < 0."""
     M, q = np.asarray(M, dtype=float), np.asarray(q, dtype=float)
     n = q.size
     if np.all(q >= 0):
         return np.zeros(n)
     if not (np.isfinite(M).all() and np.isfinite(q).all()):
         return None
+    d = np.ones(n) if cover is None else np.asarray(cover, dtype=float)
     # rows: basic variables; columns: w (0..n−1), z (n..2n−1), z₀ (2n), right-hand side.
-    T = np.hstack([np.eye(n), -M, -np.ones((n, 1)), q[:, None]])
+    T = np.hstack([np.eye(n), -M, -d[:, None], q[:, None]])
     basis = np.arange(n)
     tol = 1e-12 * max(1.0, np.abs(M).max())
-    row, entering = int(np.argmin(q)), 2 * n
+    row, entering = int(np.argmin(q / d)), 2 * n
     for _ in range(max_pivots or 50 * (n + 1)):
         T[row] /= T[row, entering]
         col = T[:, entering].copy()
@@ -298,6 +300,9 @@ def _groups(mask: np.ndarray):
         yield mask[f], members
 
 
+RETRIES = 8    # random covering vectors tried on an LCP that Lemke with e = 1 did not solve
+
+
 def _batch_lcp(M, q, guess):
     """Solve the LCPs (M[b], q[b]) of one structure. Each row first tries its guessed
     support S (z_S = −M_SS⁻¹ q_S, z = 0 elsewhere, taken when z_S ≥ 0 and w ≥ 0: zᵀw = 0
@@ -317,6 +322,14 @@ def _batch_lcp(M, q, guess):
         z[rows[good]], done[rows[good]] = cand[good], True
     for r in np.flatnonzero(~done):
         zr = lemke(M[r], q[r])
+        rng = np.random.default_rng(r)
+        for _ in range(RETRIES if zr is None else 0):
+            # a degenerate LCP (three feet closed, 24 pyramid edges) can end Lemke on a ray
+            # by round-off; any covering vector d > 0 is as valid as e and takes another
+            # pivoting path (the solution is checked in `lemke`)
+            zr = lemke(M[r], q[r], cover=rng.uniform(0.5, 1.5, len(q[r])))
+            if zr is not None:
+                break
         if zr is not None:
             z[r], done[r] = zr, True
     support = np.zeros(q.shape, dtype=bool)

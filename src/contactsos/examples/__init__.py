@@ -6,7 +6,7 @@ from .bean_bag import bean_bag
 from .bean_bag_3d import bean_bag_3d
 from .perching_glider import perching_glider, unsafe_sets as glider_unsafe_sets
 from .rimless_wheel import rimless_wheel
-from .stool import stool
+from .stool import stool, stool_slices
 from .wall_pendulum import wall_pendulum
 
 EXAMPLES = {"bean-bag": bean_bag, "rimless-wheel": rimless_wheel,
@@ -15,6 +15,8 @@ EXAMPLES = {"bean-bag": bean_bag, "rimless-wheel": rimless_wheel,
 UNSAFE_SETS = {"perching-glider": glider_unsafe_sets}   # example → (system → {name: [u ≥ 0]})
 INITIAL_CONTROLLERS = {"balancing-robot": _robot.pd_controller,      # Algorithm 1's start
                        "wall-pendulum": _pendulum.pd_controller}
+SLICES = {"stool": stool_slices}    # example → (system → slice specs for plot.save_slices)
 
 __all__ = ["balancing_robot", "bean_bag", "bean_bag_3d", "perching_glider", "rimless_wheel",
-           "stool", "wall_pendulum", "EXAMPLES", "UNSAFE_SETS", "INITIAL_CONTROLLERS"]
+           "stool", "wall_pendulum", "EXAMPLES", "UNSAFE_SETS", "INITIAL_CONTROLLERS",
+           "SLICES"]

@@ -8,7 +8,8 @@ from ..model import Contact, ContactSystem
 
 
 def bean_bag_3d(m: float = 1.0, g: float = 9.81, mu: float = 0.5) -> ContactSystem:
-    """q = (x, y, z), φ = z, tangents (x, y) (Contact.dim = 2: λ_T ∈ ℝ², conditions (26)–(29));
+    """q = (x, y, z), φ = z, tangents (x, y) (Contact.dim = 2: λ_T ∈ ℝ², conditions (26)–(29),
+    by default at the cone's edge circle, `conditions`);
     m ẍ = λ_T,x, m ÿ = λ_T,y, m z̈ = −m g + λ_N.
 
     Parameters as the planar bean bag's (m = 1 kg, g = 9.81 m/s², μ = 0.5; energy verifies for

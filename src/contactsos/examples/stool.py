@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from pydrake.symbolic import Variable, cos, sin
 
 from ..model import Contact, ContactSystem, from_lagrangian
@@ -61,3 +63,21 @@ def stool(m: float = 2.0, h: float = 0.36, r: float = 0.2, I_h: float = 0.04,
         mirror=[y, ph],
         name="stool", shapes={"inner": Q / (E_star / 4), "outer": Q / E_star},
         parameters={"m": m, "h": h, "r": r, "I_h": I_h, "I_z": I_z, "g": g, "mu": mu})
+
+
+def stool_slices(system: ContactSystem, half_angle: float = 0.3, half_rate: float = 3.0
+                 ) -> list[dict]:
+    """Two slices for `plot.save_slices`, each standing on its lowest foot (z lowered by
+    min_i φ_i, which φ_i = z + … allows): (a) pitch θ against roll φ at rest; (b) roll φ
+    against its rate φ̇."""
+    th, ph = system.q[3], system.q[4]
+
+    def on_lowest_foot(Q, V):
+        Q = Q.copy()
+        Q[:, 2] -= np.array([system.gaps(q).min() for q in Q])
+        return Q, V
+
+    return [{"axes": [(ph, (-half_angle, half_angle)), (th, (-half_angle, half_angle))],
+             "through": on_lowest_foot, "title": "(a) attitude at rest, on the lowest foot"},
+            {"axes": [(ph, (-half_angle, half_angle)), (system.v[4], (-half_rate, half_rate))],
+             "through": on_lowest_foot, "title": "(b) roll and roll rate, on the lowest foot"}]
