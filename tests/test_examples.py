@@ -467,10 +467,11 @@ def test_stool_regional_certificate_passes_validate_and_simulation():
     energy stays below tipping over an edge between two feet."""
     from contactsos.analysis.metrics import region_metrics
     from contactsos.simcheck import validate_by_simulation
+    from contactsos.validate import validate
     s = stool()
     r = cs.verify_region(s, 2, rho_max=1.0, max_iters=1)
     assert r.verified and r.rho == 1.0, r.reason
-    v = cs.validate(r)
+    v = validate(r)
     assert v.verified, v.reason
     contact = [c for c in v.conditions if c.name.startswith("impact")]
     assert contact and all(c.samples > 1000 for c in contact)

@@ -9,6 +9,7 @@ iterates agree with Drake's to the solver's last digits — so statuses mean the
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import time
 
@@ -23,11 +24,7 @@ DEFAULTS = {"direct_solve_method": "faer", "max_threads": 1, "verbose": False}
 
 
 def clarabel_available() -> bool:
-    try:
-        import clarabel  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    return importlib.util.find_spec("clarabel") is not None
 
 
 class _Rows:
