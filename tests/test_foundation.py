@@ -159,11 +159,10 @@ def test_other_solvers_do_not_crash(bag, solver):
         assert r.status is Status.SOLVED
 
 
-@pytest.mark.parametrize("solver", ["clarabel-drake"])
-def test_drake_clarabel_agrees_with_the_package_backend(bag, solver):
+def test_drake_clarabel_agrees_with_the_package_backend(bag):
     """`sos.conic` hands Clarabel the standard form Drake builds: same verdict, same V."""
     a = cs.verify_global(bag, degree=4)
-    b = cs.verify_global(bag, degree=4, solver=solver)
+    b = cs.verify_global(bag, degree=4, solver="clarabel-drake")
     assert a.verified and b.verified
     x = dict(zip(bag.q, bag.q0)) | {bag.q[1]: 0.3}
     assert a.value(x, [0.2, -0.1]) == pytest.approx(b.value(x, [0.2, -0.1]), rel=1e-4, abs=1e-6)

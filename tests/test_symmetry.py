@@ -107,7 +107,7 @@ def test_an_equality_mapped_to_its_negative_gets_an_odd_multiplier():
     cond = Condition("odd equality", "test", Polynomial(1 - x * y), (), (Polynomial(x),),
                      (x, y), eq_labels=("x = 0",))
     (role,) = orbits([cond], T)
-    assert role.eq_perm == (-1,) and role.equality_parity(0) == -1
+    assert role.eq_perm == (0,) and role.eq_signs == (-1,) and role.equality_parity(0) == -1
     prog = compile_problem(SOSProblem([cond], mirror=T), CompileOptions(eliminate=False))
     (tau,) = [m for m in prog.records[0].multipliers if m.free]
     assert tau.basis and all(T.sign(m) < 0 for m in tau.basis)

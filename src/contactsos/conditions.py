@@ -197,15 +197,13 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
                     eq_l + (f"φ({name}) = 0",), "(19)–(25), λ_T at a cone edge",
                     auxiliary=z))
         elif friction == "edges":            # 3D: λ_T = μu on the cone's edge circle
-            s, w = pm.slip
+            s, w = pm.slip     # p and the constraints are linear in u: already reduced
             u = [Polynomial(1.0) - Polynomial(w), Polynomial(s)]
-            edge = CircleIdeal(ideal.pairs + (pm.slip,))
             p, eqs, eq_l = contact_p([c.mu * ui for ui in u])
             out.append(Condition(
-                f"impact at {name}", "contact", edge.reduce(p),
-                tuple(common_g + [-1 * _dot(u, Jfv)]),
-                eqs + (pm.phi[i], edge.reduce(u[0] * Jfv[1] - u[1] * Jfv[0])),
-                tuple(x) + pm.slip + z, edge,
+                f"impact at {name}", "contact", p, tuple(common_g + [-1 * _dot(u, Jfv)]),
+                eqs + (pm.phi[i], u[0] * Jfv[1] - u[1] * Jfv[0]),
+                tuple(x) + pm.slip + z, CircleIdeal(ideal.pairs + (pm.slip,)),
                 tuple(common_l + [f"u·J_f v ≤ 0 at {name}"]),
                 eq_l + (f"φ({name}) = 0", "u ∥ J_f v"),
                 "(19)–(21), (25)–(29), λ_T = μu on the cone's edge", auxiliary=pm.slip + z))

@@ -66,21 +66,21 @@ def equal(a: Polynomial, b: Polynomial) -> bool:
 
 
 def _match(images, targets, signed=False) -> tuple | None:
-    """A permutation π with targets[π[k]] ≡ images[k], or None. signed (equalities, where
-    h = 0 and −h = 0 are one set): ≡ ±images[k], returned as ±(π[k] + 1)."""
-    used, perm = set(), []
+    """(π, signs) with targets[π[k]] ≡ signs[k]·images[k], or None; signs are all +1 unless
+    `signed` (equalities, where h = 0 and −h = 0 are one set)."""
+    used, perm, signs = set(), [], []
     for img in images:
-        hit = next((j for j, t in enumerate(targets) if j not in used and equal(img, t)), None)
-        sign = 1
-        if hit is None and signed:
-            sign = -1
+        for sign in ((1, -1) if signed else (1,)):
             hit = next((j for j, t in enumerate(targets)
-                        if j not in used and equal(-1 * img, t)), None)
+                        if j not in used and equal(sign * img, t)), None)
+            if hit is not None:
+                break
         if hit is None:
             return None
         used.add(hit)
-        perm.append(sign * (hit + 1) if signed else hit)
-    return tuple(perm)
+        perm.append(hit)
+        signs.append(sign)
+    return tuple(perm), tuple(signs)
 
 
 @dataclass(frozen=True)
@@ -89,10 +89,11 @@ class Orbit:
 
     image_of:  index of the kept condition it is the T-image of (it is then not compiled);
     ineq_perm: for a self-mapped condition, g_k∘T ≡ g_{perm[k]} (None otherwise);
-    eq_perm:   for the equalities, signed and 1-based: h_l∘T ≡ ±h_{|perm[l]| − 1}."""
+    eq_perm, eq_signs: the same for the equalities, h_l∘T ≡ eq_signs[l]·h_{eq_perm[l]}."""
     image_of: int | None = None
     ineq_perm: tuple | None = None
     eq_perm: tuple | None = None
+    eq_signs: tuple | None = None
 
     @property
     def invariant(self) -> bool:
@@ -104,9 +105,9 @@ class Orbit:
     def equality_parity(self, l: int) -> int:
         """+1 when T fixes h_l (its multiplier is even: τ∘T = τ), −1 when T maps it to −h_l
         (odd τ, so that τh stays even), 0 when T moves it."""
-        if self.eq_perm is None or abs(self.eq_perm[l]) != l + 1:
+        if self.eq_perm is None or self.eq_perm[l] != l:
             return 0
-        return 1 if self.eq_perm[l] > 0 else -1
+        return self.eq_signs[l]
 
 
 def _same_shape(a, b) -> bool:
@@ -131,7 +132,7 @@ def orbits(conditions, mirror: Mirror) -> list[Orbit]:
         if equal(p, cond.p):
             ip, ep = _match(gs, cond.inequalities), _match(hs, cond.equalities, signed=True)
             if ip is not None and ep is not None:
-                role = Orbit(ineq_perm=ip, eq_perm=ep)
+                role = Orbit(ineq_perm=ip[0], eq_perm=ep[0], eq_signs=ep[1])
         if not role.invariant:
             for j in range(i):
                 other = conditions[j]
