@@ -8,7 +8,7 @@ import pytest
 from pydrake.symbolic import Polynomial
 
 import contactsos as cs
-from contactsos.examples import bean_bag, rimless_wheel
+from contactsos.examples import bean_bag
 from contactsos.sos.check import Block, check_identity, identities, untie
 from contactsos.sos.exact import exact_certificate, exact_identities, ldl_pivots
 from contactsos.sos.symmetry import Mirror
@@ -112,16 +112,3 @@ def test_a_fixed_multiplier_is_proved_only_through_its_own_gram_matrix(energy):
     assert not rep.passed and "not proved SOS" in rep.record(split.name).note
     assert not check_identity(split).passed            # nor by the numeric check
     assert exact_identities((untie(split, Mirror(frozenset())),), {}).passed
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(reason="the compiled conditions of the energy-like V are tight (V̇ ≡ 0 in "
-                          "flight, no loss in a pivoting impact) and their float coefficients "
-                          "are consistent only up to rounding: in exact arithmetic the "
-                          "continuous and both slip modes' equations leave only V = 0 "
-                          "(docs/exact_rimless_wheel.md)", strict=True)
-def test_quadratic_rimless_wheel_is_proved_exactly():
-    r = cs.verify_region(rimless_wheel(), degree=2)
-    rep = exact_certificate(r)
-    assert rep.note and rep.failed()              # the failure is reported, by condition
-    assert rep.passed, rep.note

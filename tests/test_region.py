@@ -53,6 +53,23 @@ def test_quadratic_region_is_the_energy_level_below_single_support(wheel_quadrat
     assert np.min(_energy(w, Q[edge], V[edge])) >= 0.9 * E_star
 
 
+def test_quadratic_region_is_proved_in_exact_arithmetic(wheel_quadratic):
+    """Issue 4: the energy-like V makes the flight and impact conditions tight, so the proof
+    needs the compiled conditions to be the wheel's own (feet on the 2⁻¹⁰ grid, power-of-two
+    scaling): then every condition has rational Gram matrices with exact LDLᵀ pivots ≥ 0,
+    for an exact V within 1 % of the numeric one."""
+    from contactsos.sos.exact import exact_certificate, ldl_pivots
+    w, r = wheel_quadratic
+    rep = exact_certificate(r)
+    assert rep.passed, rep.note
+    assert rep.shared and rep.shared_change < 0.01 * max(abs(float(v)) for _, v in rep.shared)
+    proved = [rec for rec in rep.records if rec.blocks]
+    assert {rec.name for rec in proved} >= {"continuous dynamics", "V ≥ 1 on ∂G_O"}
+    for rec in proved:
+        assert rec.passed and all(ldl_pivots(b.value) is not None
+                                  for b in rec.blocks if b.kind == "sos"), rec.name
+
+
 def test_result_speaks_system_coordinates(wheel_quadratic):
     w, r = wheel_quadratic
     x, z, th = w.q
@@ -68,9 +85,9 @@ def test_unstable_single_support_not_verified():
     """The wheel balanced upright on one spoke is an equilibrium, but not a stable one: no
     trial ρ verifies."""
     w = rimless_wheel()
-    a = w.parameters["alpha"]
+    a, l = w.parameters["alpha"], w.parameters["l"]
     upright = cs.ContactSystem(w.q, w.v, w.H, w.C, w.contacts, angles=w.angles,
-                               ignore=w.ignore, equilibrium=np.array([0.0, 1.0, a]),
+                               ignore=w.ignore, equilibrium=np.array([0.0, l, a]),
                                name="wheel_on_one_spoke")
     r = cs.verify_region(upright, degree=2, max_iters=3)
     assert not r.verified

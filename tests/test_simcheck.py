@@ -46,7 +46,8 @@ def wheel_energy_result(scale):
     G_I scaled by `scale` and its G_O. scale < 1 lies within the true region; scale = 3 puts
     states above the single-support saddle in G_I (they fall over, out of G_O)."""
     wheel = rimless_wheel()
-    E_star = G * (1 - math.cos(math.pi / 8))
+    p = wheel.parameters
+    E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))
     pm = wheel.poly
     return wheel, Result("region", wheel, True, Status.SOLVED, f"hand-made, scale {scale}",
                          (1.0 / (scale * E_star)) * pm.energy,

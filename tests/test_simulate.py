@@ -16,7 +16,7 @@ from contactsos.simulate import (
 )
 
 G = 9.81
-ALPHA = math.pi / 8
+ALPHA, L = (rimless_wheel().parameters[k] for k in ("alpha", "l"))   # feet on a grid
 
 
 def energy(system, traj):
@@ -62,7 +62,7 @@ def pushed_mass():
 
 def left_support(theta):
     """Rimless wheel configuration standing on its left foot at angle θ."""
-    return np.array([0.0, math.cos(theta - ALPHA), theta])
+    return np.array([0.0, L * math.cos(theta - ALPHA), theta])
 
 
 # ------------------------------------------------------------------ the stepper
@@ -70,7 +70,7 @@ def test_passive_systems_never_gain_energy():
     bag, wheel = bean_bag(), rimless_wheel()
     runs = [(bag, simulate(bag, [0, 1.0], [1.0, 0.5], 1.5)),
             (wheel, simulate(wheel, left_support(0.3), [0, 0, -1.0], 3.0)),
-            (wheel, simulate(wheel, [0, math.cos(ALPHA) + 0.2, 0.1], [0.5, 0, 2.0], 3.0))]
+            (wheel, simulate(wheel, [0, L * math.cos(ALPHA) + 0.2, 0.1], [0.5, 0, 2.0], 3.0))]
     for system, traj in runs:
         assert traj.status is Status.HORIZON
         e = energy(system, traj)
@@ -162,7 +162,8 @@ def test_3d_sticking_holds_up_to_mu_in_any_direction(push, sticks):
 
 def test_batch_matches_single_runs():
     wheel = rimless_wheel()
-    Q = np.array([left_support(0.3), [0, math.cos(ALPHA) + 0.1, 0.05], [0, math.cos(ALPHA - 0.2), -0.2]])
+    Q = np.array([left_support(0.3), [0, L * math.cos(ALPHA) + 0.1, 0.05],
+                  [0, L * math.cos(ALPHA - 0.2), -0.2]])
     V = np.array([[0, 0, -1.0], [0.5, 0, 2.0], [0.2, -0.3, 0.5]])
     batch = simulate_many(wheel, Q, V, 1.5)
     for q0, v0, traj in zip(Q, V, batch):
@@ -209,13 +210,13 @@ def test_configuration_dependent_inertia_polar_point_mass():
 
 @pytest.mark.parametrize("q0, v0", [(left_support(0.1), [0, 0, 0]),         # tilted, falls
                                     (left_support(0.3), [0, 0, -1.0]),      # rocking
-                                    ([0, math.cos(ALPHA), 0], [0, 0, 1.5])])  # kicked
+                                    ([0, L * math.cos(ALPHA), 0], [0, 0, 1.5])])  # kicked
 def test_rimless_wheel_settles(q0, v0):
     wheel = rimless_wheel()
     traj = simulate(wheel, q0, v0, 3.0)
     assert traj.status is Status.HORIZON
     assert np.max(np.abs(traj.v[-1])) < 1e-6
-    assert abs(traj.q[-1, 1] - math.cos(ALPHA)) < 1e-9 and abs(traj.q[-1, 2]) < 1e-9
+    assert abs(traj.q[-1, 1] - L * math.cos(ALPHA)) < 1e-9 and abs(traj.q[-1, 2]) < 1e-9
     assert traj.active[-1].all()                            # back in double support
 
 
@@ -412,7 +413,7 @@ def test_routh_slip_reversal_slides_on_the_other_edge():
 
 def test_routh_simultaneous_impacts_follow_the_weights():
     wheel = rimless_wheel()
-    q, v = np.array([0, math.cos(ALPHA), 0]), np.array([0.3, -1.0, 0.5])
+    q, v = np.array([0, L * math.cos(ALPHA), 0]), np.array([0.3, -1.0, 0.5])
     H = np.diag([1.0, 1.0, 0.1])
     J = np.array([evaluate(wheel, Ji, q) for Ji in wheel.J])
     results = []

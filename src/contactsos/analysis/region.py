@@ -11,8 +11,9 @@ Clarabel's NumericalError near the boundary is never a success."""
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from pydrake.symbolic import Polynomial
 
@@ -53,15 +54,22 @@ def default_shapes(system: ContactSystem):
     return shapes.get("inner", unit), shapes.get("outer", unit)
 
 
+def power_of_two(d: float) -> float:
+    """The power of two nearest d (> 0) in ratio: x = d·x̂ is then exact in binary floating
+    point, so a scaled program's compiled coefficients are the original's, exactly — what an
+    exact certificate (`sos.exact`) of a tight condition needs (docs/exact_rimless_wheel.md)."""
+    return 2.0 ** round(math.log2(d))
+
+
 def _scaled(system, options, widths):
-    """Scale translations and velocities by G_O's half-widths (unit-ball G_O)."""
-    import dataclasses
+    """Scale translations and velocities by G_O's half-widths, each rounded to a power of two
+    (`power_of_two`): G_O is within a factor √2 of the unit ball in every axis."""
     options = options or CompileOptions()
     if options.scale or not widths:
         return options
     angle_ids = {v.get_id() for pair in system.poly.ideal.pairs for v in pair}
-    scale = tuple((vid, w) for vid, w in widths.items() if vid not in angle_ids)
-    return dataclasses.replace(options, scale=scale)
+    scale = tuple((vid, power_of_two(w)) for vid, w in widths.items() if vid not in angle_ids)
+    return replace(options, scale=scale)
 
 
 def _scaled_widths(options, widths):

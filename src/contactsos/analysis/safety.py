@@ -42,7 +42,7 @@ from ..poly import as_expression, compile_polynomial, evaluate
 from ..sos import CompileOptions, SOSProblem
 from .certify import N_SAMPLES
 from .common import candidate, problem_mirror
-from .region import _scaled, _scaled_widths, bisect_rho, default_shapes
+from .region import _scaled, _scaled_widths, bisect_rho, default_shapes, power_of_two
 from .result import Result
 from .shapes import sampling_widths, shape_polynomial
 
@@ -170,13 +170,14 @@ def _quadratic_in_velocity(system: ContactSystem, V: Polynomial, decision: list)
 
 
 def _rest_scale(system: ContactSystem) -> float:
-    """max |H⁻¹f| at the rest over f = C and every contact's J_iᵀ, J_f,iᵀ (at least 1): the
-    typical size of the lifted z (the glider's ≈ 13), by which they are scaled."""
+    """max |H⁻¹f| at the rest over f = C and every contact's J_iᵀ, J_f,iᵀ (at least 1), as a
+    power of two: the typical size of the lifted z (the glider's ≈ 13 → 16), by which they
+    are scaled."""
     pm = system.poly
     rest = np.zeros((1, len(pm.x)))
     at = lambda rows: np.array([[evaluate(P, pm.x, rest)[0] for P in row] for row in rows])
     F = [pm.C] + list(pm.J) + [row for Jf in pm.J_f for row in Jf]
-    return max(1.0, float(np.max(np.abs(np.linalg.solve(at(pm.H), at(F).T)))))
+    return power_of_two(max(1.0, float(np.max(np.abs(np.linalg.solve(at(pm.H), at(F).T))))))
 
 
 def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degree: int = 4,

@@ -69,7 +69,9 @@ BINDING = 10         # a record whose margin is this close to the common one bin
 RECENTRE_OPTIONS = {name: {"tol_feas": 1e-12, "tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12,
                            "max_iter": 400} for name in ("clarabel", "clarabel-drake")}
 SHARED_WEIGHT = 1e4  # in the least-norm correction, V's coefficients cost this much more
-SHARED_BOX = 1e-3    # re-centring moves a shared value by ≤ SHARED_BOX·max(1, |value|)
+SHARED_BOX = 1e-2    # re-centring moves a shared value by ≤ SHARED_BOX·max(1, |value|) (on
+                     # a binding margin it may end on the box's edge), the exact correction
+                     # by as much again
 
 
 @dataclass(frozen=True)
@@ -564,7 +566,7 @@ def _attempt(built: _Built, x: np.ndarray, bits: int, anchor: dict):
     for c in range(built.n_shared):
         var = built.shared.vars[c]
         v0 = anchor[var.get_id()]
-        if abs(float(u[c]) - v0) > SHARED_BOX * max(1.0, abs(v0)):
+        if abs(float(u[c]) - v0) > 2 * SHARED_BOX * max(1.0, abs(v0)):   # see SHARED_BOX
             return None, (f"the exact correction moves {var.get_name()} from {v0:.6g} to "
                           f"{float(u[c]):.6g}, beyond the trust box: on these faces the exact "
                           "equations admit no V near the numeric one (faces too small, or "
