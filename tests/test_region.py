@@ -70,6 +70,19 @@ def test_quadratic_region_is_proved_in_exact_arithmetic(wheel_quadratic):
                                   for b in rec.blocks if b.kind == "sos"), rec.name
 
 
+def test_quadratic_region_file_is_proved_by_check(wheel_quadratic, tmp_path):
+    """`contactsos check FILE` proves the same from the file alone: V's printed floats are
+    the exact system's starting point, not a constraint (the tight conditions hold for them
+    only up to rounding)."""
+    from contactsos.validate import check_file
+    _, r = wheel_quadratic
+    r.save(tmp_path / "wheel.json")
+    v = check_file(tmp_path / "wheel.json", n_samples=2000)
+    assert v.verified and v.proved, v.reason
+    scale = max(abs(c.Evaluate()) for c in r.V.monomial_to_coefficient_map().values())
+    assert v.exact.passed and v.exact.shared_change < 1e-2 * scale
+
+
 def test_result_speaks_system_coordinates(wheel_quadratic):
     w, r = wheel_quadratic
     x, z, th = w.q

@@ -28,7 +28,8 @@ standard of the analyses' `verified`); it is *proved* when, in addition, its ide
 proved by Löfberg's test or exactly. The result is verified when the solver reported success
 and every condition passes, and proved when every condition is. `check_file` does the same
 from a certificate file alone: the conditions are re-expanded from the model the file names,
-with the file's V, g_O, g_I and Gram matrices."""
+with the file's V, g_O, g_I and Gram matrices (its exact step lets V's coefficients move
+from the printed floats, within `sos.exact.SHARED_BOX`, as for a Result)."""
 
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.symbolic import Expression, Polynomial, Variable
 
 from .certificate import load, polynomial_from_json
 from .conditions import (FRICTION_MODES, INNER_LABEL, boundary_condition, inner_condition,
@@ -156,14 +158,15 @@ def _exact_note(report: ExactReport, name: str) -> str:
 
 
 def _validate(idents, env, samples, n_samples, problem=None, exact=None, psd_min=np.inf,
-              status_note="", source="result", t0=None) -> Validation:
+              status_note="", source="result", t0=None, exact_input=None) -> Validation:
     """Combine the identity checks, the samples and (when asked or needed) the exact
-    certificate into one Validation."""
+    certificate into one Validation. exact_input: () → (identities, env) for the exact step
+    when it differs from the checked ones (`check_file`: V's coefficients as unknowns)."""
     checks = [check_identity(i, env) for i in idents]
     need = any(not c.strict for c in checks)
     report = None
     if exact or (exact is None and need):
-        report = exact_identities(idents, env, problem)
+        report = exact_identities(*(exact_input() if exact_input else (idents, env)), problem)
     rows = []
     for ident, c, s in zip(idents, checks, samples):
         ex = None if report is None or ident.trivial else report.record(ident.name).passed
@@ -256,8 +259,10 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
                system=None) -> Validation:
     """Re-validate a certificate file without a solver: conditions re-expanded from the
     model, identities re-proved from the file's Gram matrices, fresh samples. exact: as in
-    `validate`; the file's V is kept as written (not adjusted), so a V that violates a
-    condition by rounding-level amounts has no exact certificate here."""
+    `validate`, with V's coefficients unknowns of the exact system near the file's values, as
+    for a Result (a tight condition holds only up to the rounding of V's printed floats);
+    its re-centring rounds (`sos.exact`) solve small SDPs. The report says how far the
+    exact V is from the file's (`ExactReport.shared_change`)."""
     t0 = time.perf_counter()
     cert = load(path, system)
     system = system or cert.system()
@@ -278,7 +283,7 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
                                f"produce for a {cert['kind']!r} result: {why}")
     options = cert.compile_options(list(x) + list(lift))
     mirror = Mirror.from_signs(system.poly.mirror)   # a tied image is stored "fixed": untie
-    idents, samples = [], []
+    idents, samples, blocks = [], [], {}
     for entry in cert.conditions:
         pre, _, trivial = presolve(model[entry["name"]], options)
         if entry.get("trivial"):
@@ -295,7 +300,22 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
                     f"{path}: condition {entry['name']!r} re-expanded from the model differs "
                     "from the one certified (another ε, friction model or compile options?); "
                     "re-run the analysis and save it again")
-            ident = untie(Identity(entry["name"], pre, cert.blocks(entry, pre)), mirror)
+            blocks[entry["name"]] = cert.blocks(entry, pre)
+            ident = untie(Identity(entry["name"], pre, blocks[entry["name"]]), mirror)
         idents.append(ident)
         samples.append(_sample(ident, {}, _widths(system, pre, g_O, g_I, options), n_samples))
-    return _validate(idents, {}, samples, n_samples, None, exact, np.inf, "", str(path), t0)
+
+    def shared_V():
+        """The identities again with V = Σ c_k m_k, c_k unknowns starting at the file's."""
+        terms = V.monomial_to_coefficient_map()
+        cs = [Variable(f"V{k}") for k in range(len(terms))]
+        Vs = Polynomial({m: Expression(c) for m, c in zip(terms, cs)})
+        env = {c.get_id(): float(e.Evaluate()) for c, e in zip(cs, terms.values())}
+        conds = _model_conditions(cert, system, Vs, g_O, g_I, names, lift)
+        out = [ident if ident.trivial else untie(Identity(
+            ident.name, presolve(conds[ident.name], options)[0], blocks[ident.name]), mirror)
+            for ident in idents]
+        return out, env
+
+    return _validate(idents, {}, samples, n_samples, None, exact, np.inf, "", str(path), t0,
+                     shared_V if V is not None else None)
