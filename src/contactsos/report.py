@@ -101,7 +101,8 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
         lines += ["", f"Exact certificate: {'passed' if ex.passed else 'failed'} in "
                   f"{ex.seconds:.2f} s ({ex.rows} coefficient equations, {ex.unknowns} "
                   "unknowns; largest denominator "
-                  f"{max([r.denominator_bits for r in ex.records] + [0])} bits)"
+                  f"{max([r.denominator_bits for r in ex.records] + [0])} bits; V's "
+                  f"coefficients moved by ≤ {ex.shared_change:.2g} from the file's)"
                   + ("" if ex.passed else f": {ex.note}")]
     notes = [f"- {c.name}: {c.note}" for c in validation.conditions if c.note]
     if notes:
