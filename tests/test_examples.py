@@ -263,6 +263,21 @@ def test_robot_pd_loop_dissipates_closed_loop_energy_and_settles(order):
     assert np.all(np.abs(traj.q[-1, 1:] - robot.q0[1:]) < 1e-3)   # back in double support
 
 
+def test_fig7_positions_slice_stands_on_the_lowest_foot():
+    """Slice (a) of `robot_slices` lowers z so the lowest foot touches (min φ = 0), states
+    that would float or penetrate at the rest's height; slice (b) is simulated."""
+    from contactsos.examples.balancing_robot import robot_slices
+    from contactsos.plot import slice_states
+    robot = balancing_robot()
+    a, b = robot_slices(robot)
+    _, _, Q, V = slice_states(robot, a["axes"], None, 7)
+    before = np.array([robot.gaps(q).min() for q in Q])
+    Q2, _ = a["through"](Q, V)
+    after = np.array([robot.gaps(q).min() for q in Q2])
+    assert np.abs(before).max() > 1e-2 and np.abs(after).max() < 1e-9
+    assert b["simulate"] and "through" not in b
+
+
 def test_wall_pendulum_pd_brings_it_back_from_beyond_the_upright():
     """Passively the rest holds only below E* (the upright); the PD loop recovers from θ < 0
     falling away from the wall."""

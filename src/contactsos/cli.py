@@ -12,6 +12,7 @@ from .errors import ContactSOSError
 
 EXIT_NOT_VERIFIED = 1
 EXIT_ERROR = 2
+SIM_GRID = 9        # simulated initial states per axis of a "simulate" slice (Fig. 7b)
 
 
 def _examples():
@@ -75,15 +76,28 @@ def cmd_verify(args):
                            max_iters=args.max_iters, progress=print)
     _print_result(result, args.out, system.name)
     if args.out and result.V is not None:
-        from .examples import SLICES
-        from .plot import save_slice, save_slices
-        path = os.path.join(args.out, system.name + "_slice.png")
-        if args.example in SLICES:
-            path = save_slices(result, path, SLICES[args.example](system))
-        else:
-            path = save_slice(result, path)
-        print(f"  wrote {path}")
+        _save_figure(args.example, result, os.path.join(args.out, system.name + "_slice.png"))
     return 0 if result.verified else EXIT_NOT_VERIFIED
+
+
+def _save_figure(example, result, path, controller=None):
+    """The example's slices (`examples.SLICES`, else `plot.save_slice`); a slice marked
+    "simulate" gets the initial states of its grid that converge (`simcheck`, Fig. 7b)."""
+    from .examples import SLICES
+    from .plot import save_slice, save_slices
+    from .simcheck import empirical_region, overlay_region
+    if example not in SLICES:
+        print(f"  wrote {save_slice(result, path)}")
+        return
+    slices, overlays = SLICES[example](result.system), []
+    for spec in slices:
+        region = None
+        if spec.get("simulate"):
+            region = empirical_region(result.system, spec["axes"], spec.get("fixed"),
+                                      grid=SIM_GRID, controller=controller, progress=print)
+        overlays.append(None if region is None else
+                        (lambda ax, region=region: overlay_region(region, ax)))
+    print(f"  wrote {save_slices(result, path, slices, overlays)}")
 
 
 def cmd_design(args):
@@ -101,9 +115,10 @@ def cmd_design(args):
                                progress=print)
     _print_result(result, args.out, f"{system.name}_controller")
     if args.out and result.V is not None:
-        from .plot import save_slice
-        path = os.path.join(args.out, system.name + "_controller_slice.png")
-        print(f"  wrote {save_slice(result, path)}")
+        from .analysis.control import controller_function
+        _save_figure(args.example, result,
+                     os.path.join(args.out, system.name + "_controller_slice.png"),
+                     controller_function(system, result.controller))
     return 0 if result.verified else EXIT_NOT_VERIFIED
 
 

@@ -192,13 +192,17 @@ def save_slice(result, path, axes=None, fixed=None):
     return save_slices(result, path, [{"axes": axes, "fixed": fixed}])
 
 
-def save_slices(result, path, slices):
+def save_slices(result, path, slices, overlays=()):
     """Write `plot_slice` panels side by side as PNG. slices: dicts with "axes" and
-    optionally "fixed", "through", "title" (e.g. `examples.stool.stool_slices`)."""
+    optionally "fixed", "through", "title" (e.g. `examples.stool.stool_slices`). overlays:
+    per panel None or a function of its axis drawn on top (e.g. `simcheck.overlay_region`)."""
     fig, axs = _figure(len(slices), (6, 4.5))
-    for ax, spec in zip(axs, slices):
+    draws = list(overlays) + [None] * (len(slices) - len(overlays))
+    for ax, spec, draw in zip(axs, slices, draws):
         plot_slice(result, spec["axes"], spec.get("fixed"), ax=ax,
                    through=spec.get("through"), title=spec.get("title"))
+        if draw is not None:
+            draw(ax)
     if len(slices) > 1:
         fig.suptitle(f"{result.system.name}: verified component of Ω₁ ∩ A (blue); "
                      "inadmissible red, G_I black, G_O magenta")

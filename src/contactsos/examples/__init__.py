@@ -15,7 +15,8 @@ EXAMPLES = {"bean-bag": bean_bag, "rimless-wheel": rimless_wheel,
 UNSAFE_SETS = {"perching-glider": glider_unsafe_sets}   # example → (system → {name: [u ≥ 0]})
 INITIAL_CONTROLLERS = {"balancing-robot": _robot.pd_controller,      # Algorithm 1's start
                        "wall-pendulum": _pendulum.pd_controller}
-SLICES = {"stool": stool_slices}    # example → (system → slice specs for plot.save_slices)
+SLICES = {"stool": stool_slices,     # example → (system → slice specs for plot.save_slices)
+          "balancing-robot": _robot.robot_slices}
 
 __all__ = ["balancing_robot", "bean_bag", "bean_bag_3d", "perching_glider", "rimless_wheel",
            "stool", "wall_pendulum", "EXAMPLES", "UNSAFE_SETS", "INITIAL_CONTROLLERS",

@@ -9,9 +9,9 @@ from pydrake.symbolic import Expression, Variable, cos, sin
 from ..errors import ModelError
 from ..model import Contact, ContactSystem
 from ..taylor import taylor_about_rest, taylor_system
-from ._pivot import tipping_barrier
+from ._pivot import on_lowest_contact, tipping_barrier
 
-__all__ = ["balancing_robot", "pd_controller", "closed_loop_energy"]
+__all__ = ["balancing_robot", "pd_controller", "closed_loop_energy", "robot_slices"]
 
 
 def balancing_robot(m_base: float = 1.0, I_base: float = 0.1, l: float = 1.0,
@@ -126,3 +126,18 @@ def closed_loop_energy(robot: ContactSystem) -> Expression:
     order = p["taylor_order"]
     return robot.energy + (spring if order is None
                            else taylor_about_rest(robot, spring, order + 1))
+
+
+def robot_slices(robot: ContactSystem, theta: float = 0.2, beta: float = 0.8,
+                 rate: float = 8.0) -> list[dict]:
+    """The two slices of Fig. 7 for `plot.save_slices` (half-widths theta, beta in rad, rate
+    in rad/s): (a) base angle θ against torso angle β with velocities zero, standing on the
+    lowest foot (z lowered by min_i φ_i); (b) the angular velocities θ̇, β̇ at the rest,
+    simulated from a grid of initial states ("simulate": converged ones marked, Fig. 7b)."""
+    th, be = robot.q[2], robot.q[3]
+    return [{"axes": [(th, (-theta, theta)), (be, (-beta, beta))],
+             "through": on_lowest_contact(robot, 1),
+             "title": "(a) base and torso angles, velocities zero, on the lowest foot"},
+            {"axes": [(robot.v[2], (-rate, rate)), (robot.v[3], (-rate, rate))],
+             "simulate": True,
+             "title": "(b) angular velocities at the rest; ★ simulated, converged"}]

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from pydrake.symbolic import Variable, cos, sin
 
 from ..model import Contact, ContactSystem, from_lagrangian
-from ._pivot import tipping_barrier
+from ._pivot import on_lowest_contact, tipping_barrier
 
 
 def stool(m: float = 2.0, h: float = 0.36, r: float = 0.2, I_h: float = 0.04,
@@ -71,12 +69,7 @@ def stool_slices(system: ContactSystem, half_angle: float = 0.3, half_rate: floa
     min_i φ_i, which φ_i = z + … allows): (a) pitch θ against roll φ at rest; (b) roll φ
     against its rate φ̇."""
     th, ph = system.q[3], system.q[4]
-
-    def on_lowest_foot(Q, V):
-        Q = Q.copy()
-        Q[:, 2] -= np.array([system.gaps(q).min() for q in Q])
-        return Q, V
-
+    on_lowest_foot = on_lowest_contact(system, 2)
     return [{"axes": [(ph, (-half_angle, half_angle)), (th, (-half_angle, half_angle))],
              "through": on_lowest_foot, "title": "(a) attitude at rest, on the lowest foot"},
             {"axes": [(ph, (-half_angle, half_angle)), (system.v[4], (-half_rate, half_rate))],
