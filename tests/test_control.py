@@ -49,7 +49,9 @@ def test_design_is_verified_by_a_final_program_with_free_multipliers(designed, p
     r, lines = designed
     assert r.verified and r.kind == "control" and r.status is Status.SOLVED, r.reason
     problem = r.solution.program.problem
-    assert problem.certificates == {} and problem.decision_variables == []
+    # no fixed multiplier; V is searched afresh with u, G_I, G_O fixed (only its coefficients)
+    assert problem.certificates == {} and problem.decision_variables
+    assert all(v.get_name().startswith("V") for v in problem.decision_variables)
     assert r.verdict.verified and r.history[-1]["step"] == "final"
     # the certificate is for the closed loop: (35) names u
     assert any(c.equation == "(35)" for c in problem.conditions)
@@ -106,6 +108,16 @@ def test_certificate_needs_the_designed_controller(designed, pendulum):
     report = validate_by_simulation(pendulum, r, n=20, T=3.0, workers=1,
                                     controller=lambda q, v: np.zeros(1))
     assert not report.passed and report.escapes
+
+
+def test_certificate_file_carries_its_controller(designed, pendulum, tmp_path):
+    """A control certificate read back from its file simulates its own closed loop (it once
+    came back with u = 0, and every trajectory of an unstable plant 'escaped')."""
+    r, _ = designed
+    r.save(tmp_path / "design.json")
+    cert = cs.load(tmp_path / "design.json")
+    report = validate_by_simulation(pendulum, cert, n=20, T=3.0, workers=1)
+    assert report.passed and report.converged == 20, report.summary()
 
 
 def test_input_removed_is_not_verified(pendulum):

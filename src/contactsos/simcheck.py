@@ -302,7 +302,7 @@ def _check_fingerprint(system, fingerprint, name):
 
 
 def certificate_result(system: ContactSystem, certificate) -> Result:
-    """A Result, or a certificate file's dict turned into one (V, g_I, g_O, ρ)."""
+    """A Result, or a certificate file's dict turned into one (V, g_I, g_O, ρ, controller)."""
     if isinstance(certificate, Result):
         _check_fingerprint(system, certificate.system.fingerprint, certificate.system.name)
         if certificate.V is None:
@@ -320,10 +320,12 @@ def certificate_result(system: ContactSystem, certificate) -> Result:
         x = system.poly.x
         shapes = {k: polynomial_from_json(certificate[k], x) if certificate.get(k) else None
                   for k in ("g_I", "g_O")}
+        controller = tuple(polynomial_from_json(u, x)
+                           for u in certificate.get("controller") or ())
         return Result(certificate["kind"], system, bool(certificate["verified"]),
                       Status(certificate["status"]), certificate.get("reason", ""),
                       polynomial_from_json(certificate["V"], x), rho=certificate.get("rho"),
-                      **shapes)
+                      controller=controller or None, **shapes)
     except CertificateError:
         raise
     except (KeyError, TypeError, ValueError, AttributeError) as exc:
@@ -432,7 +434,8 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
     integration tolerance; the worst V is reported), g_O ≤ 1 + tol when there is a G_O,
     φ ≥ −penetration, and outside every `unsafe` set — callables f(Q, V) -> bool per
     row, or expressions u_k in q, v for X_u = {u_k ≥ 0} (required for safety results).
-    controller: u(q, v) for a closed-loop certificate (required for kind "control").
+    controller: u(q, v) for a closed-loop certificate (kind "control"; default: the
+    certificate's own controller, `control.controller_function`).
     Uniform initial states by rejection from a box (`bounds` fixes its sides).
     penetration: the stepper keeps φ_i + dt J_i v⁺ ≥ 0, linear in the step, so a foot on a
     rotating body sinks by O(dt² ω² r) (the stool rolling at 1 rad/s: ≈ 1e-5 m at dt = 1e-3);
@@ -443,8 +446,11 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
         raise ContactSOSError("a safety certificate promises to avoid unsafe sets: pass "
                               "them as unsafe=[...]")
     if result.kind == "control" and controller is None:
-        raise ContactSOSError("a control certificate holds for the closed loop: pass "
-                              "controller=u(q, v)")
+        if not result.controller:
+            raise ContactSOSError("a control certificate holds for the closed loop: pass "
+                                  "controller=u(q, v)")
+        from .analysis.control import controller_function
+        controller = controller_function(system, result.controller)
     if not (isinstance(n, int) and n >= 1 and tol >= 0):
         raise ContactSOSError(f"need an integer n ≥ 1 and tol ≥ 0; got n = {n!r}, tol = {tol}")
     if result.g_I is not None:

@@ -33,7 +33,7 @@ Iterates are treated as in `alternation.py`: each step is regularised, projected
 independently, and an "AlmostSolved" iterate whose certificate passes the check is continued
 from. The loop stops (Algorithm 1, line 9) when an iteration improves Trace G_I by less than
 `eps` (relative), when a step is not accepted, or after `max_iters`. What is reported comes
-from a final program with u, V, G_I, G_O numeric and every multiplier free, SOLVED and
+from a final program with u, G_I, G_O numeric and V and every multiplier free, SOLVED and
 checked (`certify_controller`). Every completed iteration is written to the `checkpoint`
 file (JSON), from which a later call resumes; Ctrl-C certifies the best iterate so far."""
 
@@ -190,22 +190,29 @@ def _control_mirror(system, mirror, controller, *fixed):
 
 # ------------------------------------------------------------------------- final step
 def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
-                       solver: str = "clarabel", eps: float = 1e-3, friction: str = "edges",
-                       options: CompileOptions | None = None, solver_options=None,
-                       n_samples: int = N_SAMPLES, history=(), stats=None,
-                       reason: str = "") -> Result:
-    """The closed-loop certificate (33) with (35) for a given u, V, G_I, G_O — every
-    multiplier free — solved and checked independently. Verified means the closed loop
-    u keeps the component of Ω₁ ∩ A at the rest invariant, with G_I ∩ G_O ∩ A inside it."""
+                       V_degree: int = 4, solver: str = "clarabel", eps: float = 1e-3,
+                       friction: str = "edges", options: CompileOptions | None = None,
+                       solver_options=None, n_samples: int = N_SAMPLES, history=(),
+                       stats=None, reason: str = "") -> Result:
+    """The closed-loop certificate (33) with (35) for a given u, G_I, G_O and V — every
+    multiplier free — solved and checked independently; V None: a V of V_degree is searched
+    too (INITIALIZE's program on these shapes). Verified means the closed loop u keeps the
+    component of Ω₁ ∩ A at the rest invariant, with G_I ∩ G_O ∩ A inside it."""
     t0 = time.perf_counter()
     u = controller_polynomials(system, controller)
-    V = fixed_polynomial(system, V, "V", shift=False)
     shape, g_On, options, widths, mirror = region_setup(system, g_I, g_O, options)
+    if V is None:
+        mirror, _ = _control_mirror(system, mirror, u)
+        V, decision = candidate(system, V_degree, mirror=mirror)
+    else:
+        V, decision = fixed_polynomial(system, V, "V", shift=False), []
+        mirror, _ = _control_mirror(system, mirror, u, V)
     conds = outer_conditions(system, V, g_On, eps, friction, controller=u)
     conds.append(inner_condition(system, V, shape))
-    mirror, _ = _control_mirror(system, mirror, u, V)
-    sol, verdict, st = solve_certified(SOSProblem(conds, [], mirror=mirror), solver, options,
-                                       solver_options, n_samples, widths)
+    sol, verdict, st = solve_certified(SOSProblem(conds, decision, mirror=mirror), solver,
+                                       options, solver_options, n_samples, widths)
+    if decision:
+        V = numeric(sol, V) if sol.has_values else None
     st = dict(st, **(stats or {}), eps=eps, certify_seconds=time.perf_counter() - t0)
     if verdict.verified:
         why = f"verified: {reason}" if reason else verdict.reason
@@ -350,8 +357,8 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
              "termination_eps": eps,
              "initial_trace_GI": best["initial_cost"], "gammas": [h["gamma"] for h in iterations],
              "iteration_seconds": [h["seconds"] for h in iterations]}
-    solve_kw = dict(solver=solver, eps=positivity_eps, friction=friction, options=options,
-                    solver_options=solver_options, n_samples=n_samples)
+    solve_kw = dict(V_degree=V_degree, solver=solver, eps=positivity_eps, friction=friction,
+                    options=options, solver_options=solver_options, n_samples=n_samples)
     final = _final(system, trail or [best], stats, stop, solve_kw, say, history)
     return dataclasses.replace(
         final, status=Status.INTERRUPTED if status is Status.INTERRUPTED else final.status,
@@ -360,14 +367,16 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
 
 
 def _final(system, trail, stats, stop, solve_kw, say, history) -> Result:
-    """`certify_controller` on the best iterate; when that program is not SOLVED and checked
-    (iterates are accepted when merely "AlmostSolved"), on the accepted iterates before it,
-    at most FINAL_TRIES of them."""
+    """`certify_controller` on the best iterate's u, G_I and G_O, V searched afresh: the
+    iterate's V is where ITERATIONB's cost pushed V ≤ 1 on G_I to zero margin, and with it
+    fixed the program has no strictly feasible point (the balancing robot's ended
+    AlmostSolved, at 2 % inside G_I too). When that program is not SOLVED and checked, on
+    the accepted iterates before it, at most FINAL_TRIES of them."""
     x = list(system.poly.x)
     for state in list(reversed(trail))[:FINAL_TRIES]:
         label = state["step"]
         final = certify_controller(
-            system, state["u"], state["V"], quadratic_form(state["G_I"], x),
+            system, state["u"], None, quadratic_form(state["G_I"], x),
             quadratic_form(state["G_O"], x), **solve_kw,
             stats=dict(stats, trace_GI=state["cost"], volume_proxy=-state["cost"],
                        certified_iterate=label, G_I=state["G_I"].tolist(),
