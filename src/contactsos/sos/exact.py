@@ -11,7 +11,10 @@ every Gram matrix has exact nonnegative pivots.
 What is proved is the program as compiled: p, g_k, h_l are the presolved conditions with their
 coefficients read as the exact binary rationals of their floats (the model's data, e.g. g =
 9.81, is itself such a float); where p holds decision variables (a searched V) its affine
-coefficients are evaluated exactly at the rational V.
+coefficients are evaluated exactly at the rational V. A tight condition (margin 0 by
+nature, e.g. V̇ ≡ 0 in flight for an energy-like V) has an exact certificate only if the
+compile did not round: model coefficients of few binary digits and power-of-two state
+scales (`analysis.region.power_of_two`; docs/exact_rimless_wheel.md).
 
 Shared unknowns. A searched V is shared by every condition, and an interior-point V is
 infeasible for some conditions at the 1e-9 level (e.g. the continuous condition of an
