@@ -26,6 +26,7 @@ from typing import Callable
 import numpy as np
 from pydrake.symbolic import Expression, Variable
 
+from .analysis.control import controller_function
 from .analysis.result import Result
 from .certificate import check_model, polynomial_from_json
 from .errors import CertificateError, ContactSOSError
@@ -449,7 +450,6 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
         if not result.controller:
             raise ContactSOSError("a control certificate holds for the closed loop: pass "
                                   "controller=u(q, v)")
-        from .analysis.control import controller_function
         controller = controller_function(system, result.controller)
     if not (isinstance(n, int) and n >= 1 and tol >= 0):
         raise ContactSOSError(f"need an integer n ≥ 1 and tol ≥ 0; got n = {n!r}, tol = {tol}")

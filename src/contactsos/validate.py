@@ -306,7 +306,9 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
         samples.append(_sample(ident, {}, _widths(system, pre, g_O, g_I, options), n_samples))
 
     def shared_V():
-        """The identities again with V = Σ c_k m_k, c_k unknowns starting at the file's."""
+        """The identities again with V = Σ c_k m_k, c_k unknowns starting at the file's (a
+        second expansion, on demand: which conditions are trivial, e.g. V̇ ≡ 0 for a given
+        energy, is decided for the file's numeric V, as when it was saved)."""
         terms = V.monomial_to_coefficient_map()
         cs = [Variable(f"V{k}") for k in range(len(terms))]
         Vs = Polynomial({m: Expression(c) for m, c in zip(terms, cs)})
