@@ -8,7 +8,9 @@ import pytest
 
 import contactsos as cs
 import contactsos.poly
+from contactsos.certificate import load as load_certificate
 from contactsos.examples import rimless_wheel
+from contactsos.simcheck import certificate_result
 
 
 @pytest.fixture(scope="module")
@@ -154,6 +156,30 @@ def test_alternation_improves_on_a_given_result(wheel_quadratic):
             start, verified=False))
     with pytest.raises(ValueError, match="method='alternation'"):
         cs.verify_region(w, 2, initial=start)
+
+
+def test_alternation_never_ends_worse_than_its_initial(wheel_quadratic, monkeypatch,
+                                                      tmp_path):
+    """initial=: when no iterate is strictly certifiable and the rescaled best iterate does
+    not beat it (here: no final tries, no bisection steps), the given certificate is
+    returned, never a worse one (measured 2026-12-16: a quartic run from Trace 8.89 had
+    ended at a rescaled 39.6)."""
+    from contactsos.analysis import alternation
+    from contactsos.analysis.metrics import region_metrics
+    w, start = wheel_quadratic
+    monkeypatch.setattr(alternation, "FINAL_TRIES", 0)
+    monkeypatch.setattr(alternation, "POLISH_STEPS", 0)
+    r = cs.verify_region(w, 2, method="alternation", initial=start, max_iters=1)
+    assert r.verified and "the initial certificate" in r.reason, r.reason
+    assert r.V is start.V and r.g_I is start.g_I and r.solution is start.solution
+    assert r.stats["trace_GI"] == pytest.approx(region_metrics(start, n=1000)["trace_GI"])
+    assert any(str(h["step"]).startswith("G ") for h in r.history)
+    # the same start read from its certificate file has no solved program: certified anew
+    path = start.save(str(tmp_path / "start.json"))
+    from_file = certificate_result(w, load_certificate(path, w))
+    r = cs.verify_region(w, 2, method="alternation", initial=from_file, max_iters=1)
+    assert r.verified and r.stats["certified_iterate"] == "initial", r.reason
+    assert r.solution is not None and r.solution.has_values
 
 
 def test_alternation_rescales_its_best_iterate_when_none_certifies(monkeypatch):

@@ -179,6 +179,7 @@ class _Alternation:
         self.V, self.v_dec = candidate(system, degree, mirror=mirror)
         self.say = progress or (lambda *_: None)
         self.history, self.t_start = [], time.perf_counter()
+        self.initial = None          # the verified result given as initial=, if any
 
     def solve(self, problem, step):
         sol, verdict, stats = solve_certified(problem, self.solver, self.options,
@@ -226,6 +227,7 @@ class _Alternation:
         if G_I is None or G_O is None:
             raise ModelError("initial=: its shapes are not quadratic forms in the state")
         cost = float(_weighted_trace(G_I, self.weights))
+        self.initial = r
         self.say(f"start from the given result: Trace G_I = {cost:.6g}")
         return {"V": r.V, "G_I": G_I, "G_O": G_O, "cost": cost, "sol": r.solution,
                 "verdict": r.verdict, "step": "initial", "initial_cost": cost}
@@ -304,25 +306,33 @@ class _Alternation:
         """Certify the best (V, G_I, G_O) with every multiplier free; when that program is
         not SOLVED and checked (the iterate was accepted at ITERATE_TOL), walk back through
         the accepted iterates, at most FINAL_TRIES of them, then `polish`."""
-        system, x, history = self.system, self.x, self.history
         for it in list(reversed(trail))[:FINAL_TRIES]:
-            g_O, g_I = quadratic_form(it["G_O"], x), quadratic_form(it["G_I"], x)
-            conds = outer_conditions(system, it["V"], g_O, self.eps, self.friction)
-            conds.append(inner_containment_condition(system, it["V"], g_I, g_O))
-            sol, verdict, stats = solve_certified(
-                SOSProblem(conds, [], mirror=_still(self.mirror, it["V"], g_O, g_I)),
-                self.solver, self.options, self.solver_options, self.n_samples, self.widths)
-            self.say(f"final certificate of {it['step']} (Trace G_I = {it['cost']:.5g}): "
-                     f"{'verified' if verdict.verified else 'not verified'} "
-                     f"({sol.status.value}, {stats['solve_seconds_total']:.2f} s)")
-            history.append({"step": f"final ({it['step']})", "status": sol.status.value,
-                            "verified": verdict.verified,
-                            "solve_seconds": stats["solve_seconds_total"],
-                            "trace_GI": it["cost"], "attempts": stats["attempts"]})
-            if verdict.verified:
-                break
-        else:
-            return self.polish(best, stop)
+            found = self.certify(it)
+            if found[1].verified:
+                return self.certified(it, *found, best, stop, status)
+        return self.polish(trail[0], best, stop, status)
+
+    def certify(self, it):
+        """The final program of iterate `it`: its V, G_I, G_O fixed, every multiplier free."""
+        x = self.x
+        g_O, g_I = quadratic_form(it["G_O"], x), quadratic_form(it["G_I"], x)
+        conds = outer_conditions(self.system, it["V"], g_O, self.eps, self.friction)
+        conds.append(inner_containment_condition(self.system, it["V"], g_I, g_O))
+        sol, verdict, stats = solve_certified(
+            SOSProblem(conds, [], mirror=_still(self.mirror, it["V"], g_O, g_I)),
+            self.solver, self.options, self.solver_options, self.n_samples, self.widths)
+        self.say(f"final certificate of {it['step']} (Trace G_I = {it['cost']:.5g}): "
+                 f"{'verified' if verdict.verified else 'not verified'} "
+                 f"({sol.status.value}, {stats['solve_seconds_total']:.2f} s)")
+        self.history.append({"step": f"final ({it['step']})", "status": sol.status.value,
+                             "verified": verdict.verified,
+                             "solve_seconds": stats["solve_seconds_total"],
+                             "trace_GI": it["cost"], "attempts": stats["attempts"]})
+        return sol, verdict, stats
+
+    def certified(self, it, sol, verdict, stats, best, stop, status) -> Result:
+        """The Result of iterate `it`'s final program."""
+        history = self.history
         stats = dict(stats, total_seconds=time.perf_counter() - self.t_start,
                      iterations=sum(1 for h in history if str(h["step"]).startswith("V ")),
                      trace_GI=it["cost"], volume_proxy=-it["cost"], stopped=stop,
@@ -331,14 +341,16 @@ class _Alternation:
         reason = (f"verified: alternation ({stop}); Trace G_I = {it['cost']:.5g} from "
                   f"{best['initial_cost']:.5g} (iterate {it['step']})" if verdict.verified
                   else f"{verdict.reason} (alternation: {stop})")
-        return Result("region", system, verdict.verified,
+        return Result("region", self.system, verdict.verified,
                       status if status is Status.INTERRUPTED else sol.status, reason, it["V"],
-                      stats, verdict, sol, g_I=g_I, g_O=g_O, history=tuple(history))
+                      stats, verdict, sol, g_I=quadratic_form(it["G_I"], self.x),
+                      g_O=quadratic_form(it["G_O"], self.x), history=tuple(history))
 
-    def polish(self, best, stop) -> Result:
+    def polish(self, first, best, stop, status) -> Result:
         """No accepted iterate is strictly certifiable: keep the best iterate's shapes and
         bisect on the scale of G_I with V searched afresh (program (33) with V ≤ 1 on G_I,
-        the better-conditioned form of §IV-B) — a certificate for {g_I ≤ ρ} ∩ A, ρ ≤ 1."""
+        the better-conditioned form of §IV-B) — a certificate for {g_I ≤ ρ} ∩ A, ρ ≤ 1;
+        or the `initial=` result (the iterate `first`) when that one is larger."""
         from .region import verify_region
         self.say("final certificates not verified: bisecting on the scale of the best "
                  "iterate's G_I")
@@ -349,6 +361,10 @@ class _Alternation:
                           solver_options=self.solver_options, n_samples=self.n_samples,
                           progress=self.say)
         trace = best["cost"] / r.rho if r.verified else None
+        if self.initial is not None and (trace is None or trace >= best["initial_cost"]):
+            kept = self.keep_initial(first, best, stop, status, trace)
+            if kept.verified or not r.verified:
+                return kept
         stats = dict(r.stats, total_seconds=time.perf_counter() - self.t_start, stopped=stop,
                      trace_GI=trace, volume_proxy=-trace if trace else None,
                      certified_iterate=f"{best['step']} scaled by ρ", eps=self.eps,
@@ -359,6 +375,25 @@ class _Alternation:
         return Result("region", self.system, r.verified, r.status, reason, r.V, stats,
                       r.verdict, r.solution, r.rho, r.bracket, r.g_I, r.g_O,
                       tuple(self.history) + r.history)
+
+    def keep_initial(self, first, best, stop, status, trace) -> Result:
+        """The given verified result, when nothing the alternation certified improves on
+        it: `initial=` can only be improved on, never made worse. A result read from a
+        certificate file carries no solved program; its (V, G_I, G_O) is certified anew."""
+        r = self.initial
+        found = f"the rescaled best iterate reaches Trace G_I = {trace:.5g}" if trace else \
+            "the rescaled best iterate did not verify"
+        self.say(f"{found}: keeping the initial certificate (Trace G_I = "
+                 f"{best['initial_cost']:.5g})")
+        if r.solution is None or not r.solution.has_values:
+            return self.certified(first, *self.certify(first), best, stop, status)
+        stats = dict(r.stats, total_seconds=time.perf_counter() - self.t_start, stopped=stop,
+                     trace_GI=best["initial_cost"], volume_proxy=-best["initial_cost"],
+                     certified_iterate="initial")
+        reason = (f"verified: the initial certificate, Trace G_I = {best['initial_cost']:.5g} "
+                  f"(alternation: {stop}; no iterate was strictly certifiable and {found})")
+        return dataclasses.replace(r, reason=reason, stats=stats,
+                                   history=r.history + tuple(self.history))
 
 
 def _certifies_containment(sol) -> bool:
