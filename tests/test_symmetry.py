@@ -14,9 +14,9 @@ from contactsos.sos import CompileOptions, compile_problem
 from contactsos.sos.symmetry import Mirror, orbits
 
 
-def _program(system, degree=2, symmetry=True):
+def _program(system, degree=2, symmetry=True, **opts):
     shape, g_O, options, _, mirror = region_setup(system, None, None,
-                                                  CompileOptions(symmetry=symmetry))
+                                                  CompileOptions(symmetry=symmetry, **opts))
     V, dec = candidate(system, degree, mirror=mirror)
     return compile_problem(region_program(system, V, dec, g_O, shape, 0.5, mirror=mirror),
                            options)
@@ -112,3 +112,19 @@ def test_an_equality_mapped_to_its_negative_gets_an_odd_multiplier():
     (tau,) = [m for m in prog.records[0].multipliers if m.free]
     assert tau.basis and all(T.sign(m) < 0 for m in tau.basis)
     assert prog.solve().status is cs.Status.SOLVED
+
+
+def test_kind_bump_raises_only_that_kind_of_condition():
+    """CompileOptions.kind_bump: the impacts' σ₀ bases grow (identity 4 → 6), no other's."""
+    w = rimless_wheel()
+    base, bumped = _program(w, 4), _program(w, 4, kind_bump=(("contact", 2),))
+
+    def sigma0(program):
+        return {r.name: len(r.sigma0.basis) for r in program.records if r.sigma0 is not None}
+    b0, b1 = sigma0(base), sigma0(bumped)
+    assert b0.keys() == b1.keys()
+    for name in b0:
+        if name.startswith("impact"):
+            assert b1[name] > b0[name], name
+        else:
+            assert b1[name] == b0[name], name

@@ -61,6 +61,8 @@ class CompileOptions:
     quotient: bool = True         # reduce modulo the circle ideal (else free multipliers)
     drop_forced: bool = True      # drop monomials forced to vanish at the rest
     degree_bump: int = 0          # raise every certificate degree by this (even) amount
+    kind_bump: tuple = ()         # ((condition kind, even bump), ...): raise only those
+                                  # (e.g. the impacts' identity 4 → 6, docs/benchmarks.md)
     scale: tuple = ()             # ((variable id, d), ...): prove in x̂ with x = d·x̂, so
                                   # G_O is about the unit ball (translations, velocities)
     regularize: float = 0.0       # add regularize·Σ trace(Gram) to the cost (App. C): picks
@@ -477,7 +479,7 @@ class CompiledProgram:
                   + [h.TotalDegree() for h in hs] + [0])
         if cert.degree is not None:
             deg = max(deg, cert.degree)
-        deg = deg + (deg % 2) + opts.degree_bump
+        deg = deg + (deg % 2) + opts.degree_bump + dict(opts.kind_bump).get(cond.kind, 0)
         if gs and deg < opts.min_degree:
             deg = opts.min_degree
         # rest argument: p(0) = 0, g_k(0) ≥ 0, h_l(0) = 0 ⇒ σ₀(0) = 0 and σ_k(0) g_k(0) = 0
