@@ -206,3 +206,17 @@ def test_quartic_beats_quadratic_from_its_certificate():
     assert r4.stats["trace_GI"] < r2.stats["trace_GI"] * (1 - 1e-3)
     quartic = [m for m in r4.V.monomial_to_coefficient_map() if m.total_degree() == 4]
     assert quartic
+
+
+def test_quartic_certifies_past_single_support_on_a_slippery_wheel():
+    """With μ = 0.1 < tan α a pivoting foot slips, so pivots lose energy and a quartic V is
+    no longer held to the energy (docs/benchmarks.md): at ρ = 0.7875 (the quadratic's
+    bracket is [0.75, 0.7875]) it verifies, and its certified inner set holds states above
+    the single-support energy E*, which no V ∝ E can certify (measured: max E/E* 1.034)."""
+    from contactsos.analysis.metrics import region_metrics
+    w = rimless_wheel(mu=0.1)
+    p = w.parameters
+    E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))
+    r = cs.verify_region(w, 4, rho_max=0.7875, max_iters=1)
+    assert r.verified and r.rho == pytest.approx(0.7875), r.reason
+    assert region_metrics(r, n=200_000)["max_energy"] > 1.01 * E_star

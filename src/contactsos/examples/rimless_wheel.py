@@ -20,6 +20,9 @@ def rimless_wheel(m: float = 1.0, l: float = 1.0, I: float = 0.1, alpha: float =
     - α = π/8: the half-angle between neighbouring spokes of an 8-spoke wheel;
     - I = 0.1 kg m² about the hub (light spokes, a hub of radius ≈ 0.45 m if a disk);
     - μ = 1.0: rubber-like feet, enough that a foot sticks while the wheel pivots on it.
+      (With μ < tan α ≈ 0.41 the feet slip and a quartic V certifies states above the
+      single-support energy, §V-B's claim; with μ = 1 it is held to the energy —
+      docs/benchmarks.md.)
     The rest is double support, z = l cos α, θ = 0; x is cyclic and ignored, so the state is
     (z̃, s, w, ẋ, ż, θ̇) with s = sin θ, w = 1 − cos θ. The single-support equilibrium
     (θ = ±α, z = l) lies m g l (1 − cos α) above the rest. The reflection (x, θ) → (−x, −θ)
