@@ -114,3 +114,12 @@ def test_cli_exit_codes_and_report(saved, tmp_path, capsys):
     assert list((tmp_path / "rep").glob("*.png"))
     assert main(["verify-global", "no-such-robot"]) == 2
     assert "unknown example" in capsys.readouterr().err
+    # --param builds the example with other parameters; a bad one is named with the fix
+    assert main(["verify-global", "bean-bag", "--param", "m=2", "--V", "energy",
+                 "--out", str(tmp_path / "m2")]) == 0
+    capsys.readouterr()
+    assert load(str(tmp_path / "m2" / "bean_bag_global.json"))["system"]["parameters"]["m"] == 2
+    assert main(["verify-global", "bean-bag", "--param", "mass=2"]) == 2
+    assert "parameters ['m'" in capsys.readouterr().err
+    assert main(["verify-global", "bean-bag", "--param", "m=heavy"]) == 2
+    assert "not a number" in capsys.readouterr().err

@@ -20,12 +20,25 @@ def _examples():
     return EXAMPLES
 
 
-def _system(name):
+def _system(name, params=()):
+    """The example `name` built with `params`, strings "NAME=VALUE" (--param)."""
+    import inspect
     ex = _examples()
     if name not in ex:
         raise ContactSOSError(f"unknown example {name!r}; choose one of {sorted(ex)} "
                               "(`contactsos list`)")
-    return ex[name]()
+    known = list(inspect.signature(ex[name]).parameters)
+    kwargs = {}
+    for item in params or ():
+        key, sep, value = item.partition("=")
+        if not sep or key not in known:
+            raise ContactSOSError(f"--param {item!r}: give NAME=VALUE with NAME one of "
+                                  f"{name}'s parameters {known}")
+        try:
+            kwargs[key] = float(value)
+        except ValueError:
+            raise ContactSOSError(f"--param {item!r}: {value!r} is not a number") from None
+    return ex[name](**kwargs)
 
 
 def _print_result(result, out_dir, stem):
@@ -59,7 +72,7 @@ def cmd_list(args):
 
 def cmd_verify_global(args):
     from .analysis import verify_global
-    system = _system(args.example)
+    system = _system(args.example, args.param)
     V = None if args.V is None else args.V
     if V is not None and V != "energy":
         raise ContactSOSError("--V takes 'energy' on the command line; use the Python API "
@@ -71,7 +84,7 @@ def cmd_verify_global(args):
 
 def cmd_verify(args):
     from .analysis import verify_region
-    system = _system(args.example)
+    system = _system(args.example, args.param)
     result = verify_region(system, degree=args.degree, method=args.method, solver=args.solver,
                            max_iters=args.max_iters, progress=print)
     _print_result(result, args.out, system.name)
@@ -103,7 +116,7 @@ def _save_figure(example, result, path, controller=None):
 def cmd_design(args):
     from .analysis import design_controller
     from .examples import INITIAL_CONTROLLERS
-    system = _system(args.example)
+    system = _system(args.example, args.param)
     if not system.u:
         raise ContactSOSError(f"{args.example!r} has no inputs (B) to design a controller for; "
                               f"examples with inputs: {sorted(INITIAL_CONTROLLERS)}")
@@ -149,7 +162,7 @@ def cmd_demo(args):
 def cmd_verify_safety(args):
     from .analysis import verify_safety
     from .examples import UNSAFE_SETS
-    system = _system(args.example)
+    system = _system(args.example, args.param)
     if args.example not in UNSAFE_SETS:
         raise ContactSOSError(f"{args.example!r} has no unsafe sets; examples with them: "
                               f"{sorted(UNSAFE_SETS)}")
@@ -216,7 +229,7 @@ def cmd_simulate(args):
     from .certificate import load
     from .simcheck import certificate_result, plot_trajectory
     from .simulate import Status, compile_function, simulate
-    system = _system(args.example)
+    system = _system(args.example, args.param)
     q0, v0 = _initial_state(system, args.x0)
     traj = simulate(system, q0, v0, args.T, dt=args.dt, progress=_progress_bar("simulate"))
     series = {}
@@ -261,6 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("list", help="list the example systems").set_defaults(fn=cmd_list)
     g = sub.add_parser("verify-global", help="program (30): global Lyapunov certificate")
     g.add_argument("example")
+    g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="an example parameter, e.g. mu=0.1 (repeatable)")
     g.add_argument("--V", default=None, help="'energy' to check the total energy")
     g.add_argument("--degree", type=int, default=2, help="degree of the searched V")
     g.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
@@ -268,6 +283,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.set_defaults(fn=cmd_verify_global)
     r = sub.add_parser("verify", help="program (33): regional certificate")
     r.add_argument("example")
+    r.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="an example parameter, e.g. mu=0.1 (repeatable)")
     r.add_argument("--degree", type=int, default=2)
     r.add_argument("--method", default="bisection", choices=["bisection", "alternation"])
     r.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
@@ -276,6 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(fn=cmd_verify)
     ds = sub.add_parser("design", help="Algorithm 1: a feedback law and its certificate")
     ds.add_argument("example", help="an example with inputs (wall-pendulum, balancing-robot)")
+    ds.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="an example parameter, e.g. mu=0.1 (repeatable)")
     ds.add_argument("--u-degree", type=int, default=3)
     ds.add_argument("--V-degree", type=int, default=4)
     ds.add_argument("--eps", type=float, default=0.01,
@@ -308,6 +327,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(fn=cmd_demo)
     sf = sub.add_parser("verify-safety", help="program (34): safe set of initial states")
     sf.add_argument("example", help="an example with unsafe sets (perching-glider)")
+    sf.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="an example parameter, e.g. mu=0.1 (repeatable)")
     sf.add_argument("--degree", type=int, default=3, help="degree of V (3: the glider's energy)")
     sf.add_argument("--quadratic-in-v", action=argparse.BooleanOptionalAction, default=True,
                     help="search V = V0(q) + v'P(q)v only, the energy's structure (default; "
@@ -321,6 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
     sf.set_defaults(fn=cmd_verify_safety)
     s = sub.add_parser("simulate", help="time-step an example, plot its trajectory")
     s.add_argument("example")
+    s.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="an example parameter, e.g. mu=0.1 (repeatable)")
     s.add_argument("--x0", required=True,
                    help="initial state: name=value,... over q and v (others at rest), or "
                         "2n numbers (q, then v)")
