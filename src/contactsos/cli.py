@@ -4,6 +4,7 @@ report | demo | simulate | validate-sim`."""
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import os
 import sys
@@ -22,7 +23,6 @@ def _examples():
 
 def _system(name, params=()):
     """The example `name` built with `params`, strings "NAME=VALUE" (--param)."""
-    import inspect
     ex = _examples()
     if name not in ex:
         raise ContactSOSError(f"unknown example {name!r}; choose one of {sorted(ex)} "
@@ -267,24 +267,27 @@ def cmd_validate_sim(args):
     return 0 if report.passed else EXIT_NOT_VERIFIED
 
 
+def _example_arguments(parser, help=None):
+    """The example's name and its --param overrides (`_system`)."""
+    parser.add_argument("example", help=help)
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="an example parameter, e.g. mu=0.1 (repeatable)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .sos.solvers import SOLVERS
     p = argparse.ArgumentParser(prog="contactsos", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list the example systems").set_defaults(fn=cmd_list)
     g = sub.add_parser("verify-global", help="program (30): global Lyapunov certificate")
-    g.add_argument("example")
-    g.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="an example parameter, e.g. mu=0.1 (repeatable)")
+    _example_arguments(g)
     g.add_argument("--V", default=None, help="'energy' to check the total energy")
     g.add_argument("--degree", type=int, default=2, help="degree of the searched V")
     g.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     g.add_argument("--out", default=None, help="folder for the JSON certificate")
     g.set_defaults(fn=cmd_verify_global)
     r = sub.add_parser("verify", help="program (33): regional certificate")
-    r.add_argument("example")
-    r.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="an example parameter, e.g. mu=0.1 (repeatable)")
+    _example_arguments(r)
     r.add_argument("--degree", type=int, default=2)
     r.add_argument("--method", default="bisection", choices=["bisection", "alternation"])
     r.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
@@ -292,9 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
     ds = sub.add_parser("design", help="Algorithm 1: a feedback law and its certificate")
-    ds.add_argument("example", help="an example with inputs (wall-pendulum, balancing-robot)")
-    ds.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="an example parameter, e.g. mu=0.1 (repeatable)")
+    _example_arguments(ds, "an example with inputs (wall-pendulum, balancing-robot)")
     ds.add_argument("--u-degree", type=int, default=3)
     ds.add_argument("--V-degree", type=int, default=4)
     ds.add_argument("--eps", type=float, default=0.01,
@@ -326,9 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also the quartic-V alternation on the rimless wheel (minutes)")
     d.set_defaults(fn=cmd_demo)
     sf = sub.add_parser("verify-safety", help="program (34): safe set of initial states")
-    sf.add_argument("example", help="an example with unsafe sets (perching-glider)")
-    sf.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="an example parameter, e.g. mu=0.1 (repeatable)")
+    _example_arguments(sf, "an example with unsafe sets (perching-glider)")
     sf.add_argument("--degree", type=int, default=3, help="degree of V (3: the glider's energy)")
     sf.add_argument("--quadratic-in-v", action=argparse.BooleanOptionalAction, default=True,
                     help="search V = V0(q) + v'P(q)v only, the energy's structure (default; "
@@ -341,9 +340,7 @@ def build_parser() -> argparse.ArgumentParser:
     sf.add_argument("--out", default=None)
     sf.set_defaults(fn=cmd_verify_safety)
     s = sub.add_parser("simulate", help="time-step an example, plot its trajectory")
-    s.add_argument("example")
-    s.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                   help="an example parameter, e.g. mu=0.1 (repeatable)")
+    _example_arguments(s)
     s.add_argument("--x0", required=True,
                    help="initial state: name=value,... over q and v (others at rest), or "
                         "2n numbers (q, then v)")

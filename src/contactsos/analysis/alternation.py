@@ -179,7 +179,7 @@ class _Alternation:
         self.V, self.v_dec = candidate(system, degree, mirror=mirror)
         self.say = progress or (lambda *_: None)
         self.history, self.t_start = [], time.perf_counter()
-        self.initial = None          # the verified result given as initial=, if any
+        self.initial = None          # (result, its iterate) when started from initial=
 
     def solve(self, problem, step):
         sol, verdict, stats = solve_certified(problem, self.solver, self.options,
@@ -227,10 +227,11 @@ class _Alternation:
         if G_I is None or G_O is None:
             raise ModelError("initial=: its shapes are not quadratic forms in the state")
         cost = float(_weighted_trace(G_I, self.weights))
-        self.initial = r
         self.say(f"start from the given result: Trace G_I = {cost:.6g}")
-        return {"V": r.V, "G_I": G_I, "G_O": G_O, "cost": cost, "sol": r.solution,
-                "verdict": r.verdict, "step": "initial", "initial_cost": cost}
+        start = {"V": r.V, "G_I": G_I, "G_O": G_O, "cost": cost, "sol": r.solution,
+                 "verdict": r.verdict, "step": "initial", "initial_cost": cost}
+        self.initial = (r, dict(start))
+        return start
 
     def iterate(self, best, max_iters, tol, search_outer) -> Result:
         """G- and V-steps from `best` until the gain is below tol; then the final certificate."""
@@ -310,7 +311,7 @@ class _Alternation:
             found = self.certify(it)
             if found[1].verified:
                 return self.certified(it, *found, best, stop, status)
-        return self.polish(trail[0], best, stop, status)
+        return self.polish(best, stop, status)
 
     def certify(self, it):
         """The final program of iterate `it`: its V, G_I, G_O fixed, every multiplier free."""
@@ -346,11 +347,11 @@ class _Alternation:
                       stats, verdict, sol, g_I=quadratic_form(it["G_I"], self.x),
                       g_O=quadratic_form(it["G_O"], self.x), history=tuple(history))
 
-    def polish(self, first, best, stop, status) -> Result:
+    def polish(self, best, stop, status) -> Result:
         """No accepted iterate is strictly certifiable: keep the best iterate's shapes and
         bisect on the scale of G_I with V searched afresh (program (33) with V ≤ 1 on G_I,
         the better-conditioned form of §IV-B) — a certificate for {g_I ≤ ρ} ∩ A, ρ ≤ 1;
-        or the `initial=` result (the iterate `first`) when that one is larger."""
+        or the `initial=` result when that one is larger (`keep_initial`)."""
         from .region import verify_region
         self.say("final certificates not verified: bisecting on the scale of the best "
                  "iterate's G_I")
@@ -362,7 +363,7 @@ class _Alternation:
                           progress=self.say)
         trace = best["cost"] / r.rho if r.verified else None
         if self.initial is not None and (trace is None or trace >= best["initial_cost"]):
-            kept = self.keep_initial(first, best, stop, status, trace)
+            kept = self.keep_initial(best, stop, status, trace)
             if kept.verified or not r.verified:
                 return kept
         stats = dict(r.stats, total_seconds=time.perf_counter() - self.t_start, stopped=stop,
@@ -376,11 +377,11 @@ class _Alternation:
                       r.verdict, r.solution, r.rho, r.bracket, r.g_I, r.g_O,
                       tuple(self.history) + r.history)
 
-    def keep_initial(self, first, best, stop, status, trace) -> Result:
+    def keep_initial(self, best, stop, status, trace) -> Result:
         """The given verified result, when nothing the alternation certified improves on
         it: `initial=` can only be improved on, never made worse. A result read from a
         certificate file carries no solved program; its (V, G_I, G_O) is certified anew."""
-        r = self.initial
+        r, first = self.initial
         found = f"the rescaled best iterate reaches Trace G_I = {trace:.5g}" if trace else \
             "the rescaled best iterate did not verify"
         self.say(f"{found}: keeping the initial certificate (Trace G_I = "
