@@ -13,6 +13,7 @@ from contactsos.examples import (
     EXAMPLES, balancing_robot, bean_bag, bean_bag_3d, perching_glider, stool, wall_pendulum,
 )
 from contactsos.examples.balancing_robot import closed_loop_energy, pd_controller
+from contactsos.analysis.safety import proved_polynomials, unsafe_polynomials
 from contactsos.examples.perching_glider import foot_force, foot_overload, nose_gap, unsafe_sets
 from contactsos.examples.wall_pendulum import pd_controller as pendulum_pd
 from contactsos.poly import evaluate, substitute
@@ -222,8 +223,9 @@ def test_glider_overload_is_exact_in_the_polynomial_state(glider):
     np.testing.assert_allclose(vals[:, 0] / vals[:, 1], force ** 2 - 16.0, rtol=1e-9, atol=1e-9)
     sets = unsafe_sets(glider)
     assert sorted(sets) == ["foot force", "nose"]
-    env = {x: val for x, val in zip(glider.q, glider.q0)} | {x: 0.0 for x in glider.v}
-    assert all(u.Evaluate(env) < 0 for us in sets.values() for u in us)   # the rest is safe
+    rest = np.zeros((1, len(pm.x)))
+    for polys in (unsafe_polynomials(glider, sets), proved_polynomials(glider, sets)):
+        assert all(evaluate(u, pm.x, rest)[0] < 0 for us in polys.values() for u in us)
     with pytest.raises(cs.ModelError, match="positive"):
         foot_overload(glider, limit=0.0)
 

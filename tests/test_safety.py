@@ -8,12 +8,13 @@ from pydrake.symbolic import Expression, Polynomial
 
 import contactsos as cs
 from contactsos.analysis.common import candidate
-from contactsos.analysis.safety import unsafe_polynomials
+from contactsos.analysis.safety import proved_polynomials, unsafe_polynomials
 from contactsos.conditions import lifted_variables
 from contactsos.conditions import lyapunov_conditions
 from contactsos.examples import bean_bag, perching_glider
-from contactsos.examples.perching_glider import (figure5_slices, foot_overload, nose_gap,
-                                                 unsafe_sets)
+from contactsos.examples.perching_glider import (FOOT_FORCE_PIECES, figure5_slices,
+                                                 foot_force, foot_overload,
+                                                 foot_overload_cover, nose_gap, unsafe_sets)
 from contactsos.plot import save_safety_slices, slice_grid
 from contactsos.poly import evaluate
 from contactsos.simulate import compile_function
@@ -155,6 +156,76 @@ def test_lifted_conditions_are_the_cleared_ones_over_det_H(glider):
         W[:, z_cols] = np.linalg.solve(H.transpose(2, 0, 1), f[..., None])[..., 0]
         assert np.allclose(evaluate(lifted.p, lifted.indeterminates, W) * D,
                            evaluate(cleared.p, pm.x, X), rtol=1e-8, atol=1e-10)
+
+
+def _direct_foot_force(glider, Q, V):
+    N, D = foot_force(glider)
+    n0, n1, d = compile_function(glider, [N[0], N[1], D])(Q, V).T
+    return np.hypot(n0, n1) / d
+
+
+def test_foot_force_cover_holds_the_force_set(glider):
+    """Every sampled state whose foot force (evaluated directly, N/D) reaches the limit L lies
+    in a piece of the half-plane cover, and a piece holds no state below L cos(π/K)."""
+    L = glider.parameters["foot_force_limit"]
+    for K in (4, 64):
+        cover = foot_overload_cover(glider, pieces=K)
+        pieces = proved_polynomials(glider, {"F": cover})
+        assert len(pieces) == K and all(len(us) == 1 for us in pieces.values())
+        Q, V = _glider_states(glider, 20_000, 11)
+        X = glider.poly.states(Q, V)
+        u = np.column_stack([evaluate(us[0], glider.poly.x, X) for us in pieces.values()])
+        force = _direct_foot_force(glider, Q, V)
+        over = force >= L
+        assert over.sum() > 1000 and np.all(u[over].max(axis=1) >= 0)
+        assert np.all(force[u.max(axis=1) >= 0] >= L * np.cos(np.pi / K) * (1 - 1e-9))
+        assert np.any((u.max(axis=1) >= 0) & ~over)         # conservative, not exact
+    with pytest.raises(cs.ModelError, match="pieces ≥ 3"):
+        foot_overload_cover(glider, pieces=2)
+
+
+def test_glider_foot_force_set_is_proved_by_its_cover(glider):
+    """Both failure modes, the foot-force set through a 16-piece cover: a small G_I verifies
+    (every piece proved, the result records the pieces), and G_I past the force set's first
+    contact is not verified (an 8-piece cover; `make test-slow` runs the 64-piece default)."""
+    sets = {"nose": unsafe_sets(glider)["nose"],
+            "foot force": foot_overload_cover(glider, pieces=16)}
+    r = cs.verify_safety(glider, sets, degree=3, quadratic_in_v=True, max_iters=1,
+                         rho_max=0.02)
+    assert r.verified, r.reason
+    assert r.stats["energy_levels"]["foot force"] < r.stats["energy_levels"]["nose"]
+    assert sorted(r.stats["unsafe"]) == sorted(["nose"] + [f"foot force [{k}/16]"
+                                                           for k in range(16)])
+    bad = cs.verify_safety(glider, {"foot force": foot_overload_cover(glider, pieces=8)},
+                           degree=3, quadratic_in_v=True, max_iters=1, rho_max=1.2 * 0.246)
+    assert bad.stats["first_contact"]["foot force"] == pytest.approx(0.246, abs=0.003)
+    assert not bad.verified
+
+
+@pytest.fixture(scope="module")
+def glider_both(glider):
+    """Program (34) with both failure modes, the foot-force set by its 64-piece cover."""
+    return cs.verify_safety(glider, unsafe_sets(glider), degree=3, quadratic_in_v=True,
+                            max_iters=8)
+
+
+@pytest.mark.slow
+def test_glider_energy_degree_V_recovers_the_foot_force_energy_bound(glider, glider_both):
+    """With the foot force binding (its energy level 0.0756 J < the nose's 0.142 J), the
+    energy-degree V verifies within a few percent of the largest G_I inside it, and no
+    sampled state with V < 1 is in either set (the force evaluated directly, N/D)."""
+    st = glider_both.stats
+    assert glider_both.verified, glider_both.reason
+    assert st["energy_levels"]["foot force"] == pytest.approx(0.0756, abs=0.001)
+    assert 0.95 * st["energy_rho"] <= glider_both.rho <= 1.05 * st["energy_rho"]
+    Q, V = _glider_states(glider, 200_000, 8, spread=(1.0, 3.0))
+    X = glider.poly.states(Q, V)
+    inside = (evaluate(glider_both.V, glider.poly.x, X) < 1) & glider_both.admissible(Q, V)
+    gap = compile_function(glider, [nose_gap(glider)])(Q, V)[:, 0]
+    force = _direct_foot_force(glider, Q, V)
+    L = glider.parameters["foot_force_limit"]
+    assert inside.sum() > 1000
+    assert not np.any(inside & ((gap <= 0) | (force >= L)))
 
 
 def test_glider_nose_set_meeting_G_I_is_infeasible(glider):

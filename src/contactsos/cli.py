@@ -334,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "the glider's general cubic is ill-conditioned)")
     sf.add_argument("--unsafe", default=None,
                     help="comma-separated names of the example's unsafe sets (default all; the "
-                         "glider's 'foot force' needs a 150-wide Gram block: hours)")
+                         "glider's 'foot force' is proved through its 64 half-plane pieces)")
     sf.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     sf.add_argument("--max-iters", type=int, default=10)
     sf.add_argument("--out", default=None)

@@ -1,6 +1,6 @@
 """The flagship job (`make demo`): bean bag (global, §V-A), rimless wheel (regional, §V-B:
-bisection and alternation) and perching glider (safety (34) from the nose strike, §V-C, an
-energy-degree V; ≈ 2 min), with JSON certificates, slice figures and a Markdown report under
+bisection and alternation) and perching glider (safety (34) from the nose strike and the
+foot-force overload, §V-C, an energy-degree V; ≈ 10 min), with JSON certificates, slice figures and a Markdown report under
 `out/`. `quartic=True` adds the quartic-V alternation started from the quadratic one's
 certificate (minutes)."""
 
@@ -64,26 +64,29 @@ def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
         rows.append(_region_row(label, r, E_star))
         ok &= r.verified
     glider = perching_glider()
-    nose = {"nose": unsafe_sets(glider)["nose"]}
-    progress("perching glider, safety (34) from the nose strike, energy-degree V")
-    r = verify_safety(glider, nose, degree=3, quadratic_in_v=True, max_iters=8,
+    sets = unsafe_sets(glider)
+    progress("perching glider, safety (34): nose strike and foot force, energy-degree V")
+    r = verify_safety(glider, sets, degree=3, quadratic_in_v=True, max_iters=8,
                       progress=progress)
     progress(f"  {r.reason}")
     save(r, os.path.join(out, "perching_glider_safety.json"))
     if r.verified:
         save_safety_slices(r, os.path.join(out, "perching_glider_safety_fig5.png"),
-                           figure5_slices(glider), nose, r.stats.get("energy_level"))
-    rows.append(("perching glider", "safety (34), nose strike, energy-degree V", r.verified,
-                 f"{r.rho:.4g}" if r.rho else "—", "—", "—", "—", r.stats.get("largest_block"),
-                 r.stats.get("total_seconds", 0.0)))
+                           figure5_slices(glider), sets, r.stats.get("energy_level"))
+    rows.append(("perching glider", "safety (34), nose and foot force, energy-degree V",
+                 r.verified, f"{r.rho:.4g}" if r.rho else "—", "—", "—", "—",
+                 r.stats.get("largest_block"), r.stats.get("total_seconds", 0.0)))
     ok &= r.verified
-    glider_note = (f"Glider: G_I(ρ) first meets the nose set at ρ = "
-                   f"{r.stats['first_contact']['nose']:.3g}; V = E/E_s (E_s = "
-                   f"{r.stats.get('energy_level', float('nan')):.3g} J above the rest, the "
-                   "largest energy level clear of the nose set) would verify ρ = "
-                   f"{r.stats.get('energy_rho', float('nan')):.4g}. The foot-force set is not "
-                   "in this run (docs/benchmarks.md). Figure: perching_glider_safety_fig5.png "
-                   "(Fig. 5: gray = nose set, green = E = E_s).")
+    fc, levels = r.stats["first_contact"], r.stats.get("energy_levels", {})
+    glider_note = (f"Glider: G_I(ρ) first meets the nose set at ρ = {fc['nose']:.3g} and the "
+                   f"foot-force set at {fc['foot force']:.3g}; the energy reaches them at "
+                   f"{levels.get('nose', float('nan')):.3g} J and "
+                   f"{levels.get('foot force', float('nan')):.3g} J above the rest, so V = "
+                   f"E/E_s (E_s = {r.stats.get('energy_level', float('nan')):.3g} J) would "
+                   f"verify ρ = {r.stats.get('energy_rho', float('nan')):.4g}. The foot-force "
+                   "set is proved through a cover by 64 half-planes in the force "
+                   "(docs/benchmarks.md). Figure: perching_glider_safety_fig5.png (Fig. 5: "
+                   "gray = unsafe sets, green = E = E_s).")
     lines = ["# contactsos demo", "",
              "| system | program | verified | ρ | Trace G_I | sampled volume | "
              "max E / E* | largest Gram block | seconds |",

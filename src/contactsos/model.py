@@ -26,7 +26,7 @@ from scipy.optimize import linprog
 from .errors import ModelError
 from .poly import CircleIdeal, as_expression, evaluate, to_polynomial
 
-__all__ = ["Contact", "ContactSystem", "PolynomialModel", "from_lagrangian"]
+__all__ = ["Contact", "ContactSystem", "PolynomialModel", "from_lagrangian", "Cover"]
 
 
 def _expr_vector(x, what, n=None) -> tuple[Expression, ...]:
@@ -43,6 +43,22 @@ def _expr_matrix(x, rows, cols, what) -> np.ndarray:
     if arr.shape != (rows, cols):
         raise ModelError(f"{what} must be {rows}×{cols}, got shape {arr.shape}")
     return np.vectorize(as_expression, otypes=[object])(arr)
+
+
+@dataclass(frozen=True)
+class Cover:
+    """An unsafe set X_u = {u ≥ 0 for every item of `exact`} given with an outer cover
+    X_u ⊆ ∪_k {u ≥ 0 for every item of pieces[k]} by sets that are cheaper to prove:
+    safety (34) proves V ≥ 1 on every piece, which implies it on X_u; bounds, energy levels
+    and plots use `exact`. Items as for any unsafe set: expressions in q, v, Polynomials in
+    the analysis state x, or (numerator, denominator) pairs of either."""
+    exact: tuple
+    pieces: tuple
+
+    def __post_init__(self):
+        if not self.exact or not self.pieces or not all(self.pieces):
+            raise ModelError("a Cover needs the exact set's items and at least one piece, "
+                             "each with at least one item")
 
 
 @dataclass(frozen=True, eq=False)

@@ -139,9 +139,10 @@ def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
 
 
 def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_000,
-                     half_widths=None, tol=1e-7, seed=0, batches=60,
+                     half_widths=None, tol=1e-7, seed=0, batches=20,
                      auxiliary=()) -> SampleCheck:
-    """Check p ≥ −tol·max(1, max|p|) on ≥ n admissible samples (rejection from a box).
+    """Check p ≥ −tol·max(1, max|p|) on ≥ n admissible samples (rejection from a box), or
+    on those found among batches·n draws when the set is thin (`validate` draws more).
 
     p, inequalities, equalities: numeric Polynomials in `variables`;
     half_widths: {variable id: half-width of the sampling box} (default 1; θ ≤ π);
@@ -173,22 +174,23 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
                    and s.get_id() in index and w.get_id() in index]
     hfuns = ([compile_polynomial(h, variables) for h in equalities]
              if aux or moved_pairs else [])
+    gfuns = [compile_polynomial(g, variables) for g in inequalities]
+    efuns = [compile_polynomial(h, variables) for h in equalities]
+    pfun = compile_polynomial(p, variables)
     kept, worst, worst_pt, scale = 0, np.inf, (), 1.0
     for batch in range(batches):
         X = _draw(variables, pairs, half_widths, n, rng)
         if hfuns:
             X = _solve_auxiliary(X, aux, hfuns, moved_pairs)
-        mask = np.ones(n, dtype=bool)
-        for g in inequalities:
-            mask &= evaluate(g, variables, X) >= 0
-        for h in equalities:
-            mask &= np.abs(evaluate(h, variables, X)) <= 1e-9
-        if not mask.any():
+        for g in gfuns:          # each test on the samples that passed the ones before
+            X = X[g(X) >= 0]
+        for h in efuns:
+            X = X[np.abs(h(X)) <= 1e-9]
+        if not len(X):
             if kept == 0 and batch >= 2:
                 break            # three empty batches: the set is thin for this sampler
             continue
-        X = X[mask]
-        vals = evaluate(p, variables, X)
+        vals = pfun(X)
         kept += len(vals)
         scale = max(scale, float(np.max(np.abs(vals))))
         i = int(np.argmin(vals))

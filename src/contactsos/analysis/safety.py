@@ -8,9 +8,11 @@ anywhere on the wall). The certified set C, the component of Ω₁ ∩ A contain
 positively invariant and misses every X_u,j: no trajectory from G_I ∩ A reaches one.
 
 Unsafe sets are basic semialgebraic, X_u = {u_k ≥ 0}, given as expressions in q, v (sin/cos
-of angles allowed). A rational u_k = n_k/d_k is given as the pair (n_k, d_k) or as an
+of angles allowed) or Polynomials in the analysis state x. A rational u_k = n_k/d_k is given as the pair (n_k, d_k) or as an
 expression n/d; it is cleared by its denominator, whose positivity is checked on sampled
-configurations and velocities (ModelError otherwise).
+configurations and velocities (ModelError otherwise). A set given as a `model.Cover` is
+proved through its pieces (X_u ⊆ ∪ pieces, so V ≥ 1 on each implies V ≥ 1 on X_u): the
+glider's foot-force set by half-planes of degree 4 instead of ‖N‖² − L²D² of degree 7.
 
 Two reformulations keep the perching glider (§V-C) tractable and its programs feasible;
 both prove the same conditions (docs/benchmarks.md has the measurements):
@@ -37,31 +39,35 @@ from ..conditions import (Condition, boundary_condition, inner_condition, lifted
                           lyapunov_conditions, unsafe_condition)
 from ..certificate import polynomial_to_json
 from ..errors import ModelError
-from ..model import ContactSystem
+from ..model import ContactSystem, Cover
 from ..poly import as_expression, compile_polynomial, evaluate
 from ..sos import CompileOptions, SOSProblem
 from .certify import N_SAMPLES
-from .common import candidate, problem_mirror
+from .common import candidate, fixed_polynomial, problem_mirror
 from .region import _scaled, _scaled_widths, bisect_rho, default_shapes, power_of_two
 from .result import Result
 from .shapes import sampling_widths, shape_polynomial
 
-__all__ = ["verify_safety", "unsafe_polynomials", "first_contact", "unsafe_conditions"]
+__all__ = ["verify_safety", "unsafe_polynomials", "proved_polynomials", "first_contact",
+           "unsafe_conditions"]
 
 
 def _numerator(system: ContactSystem, item, what: str):
-    """A polynomial u with {item ≥ 0} = {u ≥ 0}: item itself, or a rational's numerator."""
+    """A polynomial u with {item ≥ 0} = {u ≥ 0}: item itself, or a rational's numerator.
+    Items (and a pair's parts) are expressions in q, v or Polynomials in x."""
     if isinstance(item, tuple) and len(item) == 2:
         num, den = item
+    elif isinstance(item, Polynomial):
+        return fixed_polynomial(system, item, what, shift=False)
     else:
         e = as_expression(item)
         if e.get_kind() == ExpressionKind.Div:
             num, den = e.Unapply()[1]
         else:
             return system.poly.convert(e, what)
-    D = system.poly.convert(den, f"denominator of {what}")
+    D = fixed_polynomial(system, den, f"denominator of {what}", shift=False)
     _check_positive(system, D, what)
-    return system.poly.convert(num, f"numerator of {what}")
+    return fixed_polynomial(system, num, f"numerator of {what}", shift=False)
 
 
 def _check_positive(system, D, what, n=20_000, seed=0):
@@ -77,19 +83,40 @@ def _check_positive(system, D, what, n=20_000, seed=0):
                          "(e.g. det H or its square) or give the set as a polynomial")
 
 
-def unsafe_polynomials(system: ContactSystem, unsafe) -> dict:
-    """{name: [u_k as Polynomials in x]} from {name: item or [items]} or one set's [items];
-    an item is an expression or a (numerator, denominator) pair."""
-    named = unsafe.items() if isinstance(unsafe, dict) else [("X_u", unsafe)]
-    out = {}
-    for name, items in named:
-        items = items if isinstance(items, list) else [items]
-        out[name] = [_numerator(system, it, f"unsafe set {name!r}[{k}]")
-                     for k, it in enumerate(items)]
-        if not out[name]:
-            raise ModelError(f"unsafe set {name!r} has no defining inequality")
-    if not out:
+def _named_sets(unsafe):
+    named = list(unsafe.items() if isinstance(unsafe, dict) else [("X_u", unsafe)])
+    if not named:
         raise ModelError("verify_safety needs at least one unsafe set")
+    return named
+
+
+def _set_polynomials(system: ContactSystem, name: str, items) -> list:
+    items = items if isinstance(items, list) else [items]
+    if not items:
+        raise ModelError(f"unsafe set {name!r} has no defining inequality")
+    return [_numerator(system, it, f"unsafe set {name!r}[{k}]") for k, it in enumerate(items)]
+
+
+def unsafe_polynomials(system: ContactSystem, unsafe) -> dict:
+    """{name: [u_k as Polynomials in x]} from {name: item, [items] or Cover} or one set's
+    [items]; an item is an expression or a (numerator, denominator) pair. A `Cover` gives its
+    exact set (for bounds and plots; `proved_polynomials` gives what is proved)."""
+    return {name: _set_polynomials(system, name, list(items.exact) if isinstance(items, Cover)
+                                   else items) for name, items in _named_sets(unsafe)}
+
+
+def proved_polynomials(system: ContactSystem, unsafe) -> dict:
+    """As `unsafe_polynomials`, with every `Cover` replaced by its pieces, named
+    "name [k/K]": the sets on which (34) proves V ≥ 1."""
+    out = {}
+    for name, items in _named_sets(unsafe):
+        if isinstance(items, Cover):
+            K = len(items.pieces)
+            out.update({f"{name} [{k}/{K}]": _set_polynomials(system, f"{name} [{k}/{K}]",
+                                                              list(p))
+                        for k, p in enumerate(items.pieces)})
+        else:
+            out[name] = _set_polynomials(system, name, items)
     return out
 
 
@@ -205,7 +232,8 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     twice that box, angles over the full turn."""
     if method != "bisection":
         raise ValueError(f"verify_safety supports method='bisection', got {method!r}")
-    sets = unsafe_polynomials(system, unsafe)
+    sets = unsafe_polynomials(system, unsafe)          # exact: bounds and energy levels
+    proved = proved_polynomials(system, unsafe)        # covers by their pieces: (34)
     d_inner, d_outer = default_shapes(system)
     shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
     g_O = None
@@ -219,9 +247,10 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     energy = {}
     if system.poly.energy is not None:
         E = system.poly.energy
-        level = min(first_contact(system, E, us) for us in sets.values())
+        levels = {name: first_contact(system, E, us) for name, us in sets.items()}
+        level = min(levels.values())
         if np.isfinite(level):
-            energy = {"energy_level": level,
+            energy = {"energy_level": level, "energy_levels": levels,
                       "energy_rho": first_contact(system, shape, [E - level])}
     widths = sampling_widths(system, g_O if g_O is not None else (1.0 / hi) * shape)
     options = _scaled(system, options, widths)
@@ -235,7 +264,8 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     if lift:    # eliminating z through a row of H z = f with a constant entry raises degrees
         options = dataclasses.replace(options, eliminate=False, scale=options.scale + tuple(
             (x.get_id(), _rest_scale(system)) for x in z))
-    mirror = problem_mirror(system, options, shape, g_O, *[u for us in sets.values() for u in us])
+    mirror = problem_mirror(system, options, shape, g_O,
+                            *[u for us in proved.values() for u in us])
     V, decision = candidate(system, degree, mirror=mirror)
     if quadratic_in_v:
         V, decision = _quadratic_in_velocity(system, V, decision)
@@ -246,12 +276,12 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
         if g_O is not None:
             conds.append(boundary_condition(system, V, g_O))
         conds.append(inner_condition(system, V, (1.0 / rho) * shape))
-        conds += unsafe_conditions(system, V, sets)
+        conds += unsafe_conditions(system, V, proved)
         return SOSProblem(conds, decision, mirror=mirror)
 
     found = bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
                        max_iters, tol, progress)
-    recorded = {name: [polynomial_to_json(u) for u in us] for name, us in sets.items()}
+    recorded = {name: [polynomial_to_json(u) for u in us] for name, us in proved.items()}
     return found.result("safety", system, V, shape, g_O, first_contact=bounds,
                         tightest=tightest, friction=friction, lift=lift,
                         quadratic_in_v=quadratic_in_v, unsafe=recorded, **energy)

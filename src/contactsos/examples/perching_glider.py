@@ -8,10 +8,12 @@ import numpy as np
 from pydrake.symbolic import Expression, Jacobian, Variable, cos, sin
 
 from ..errors import ModelError
-from ..model import Contact, ContactSystem, from_lagrangian
+from ..model import Contact, ContactSystem, Cover, from_lagrangian
 
-__all__ = ["perching_glider", "nose_gap", "foot_force", "foot_overload", "unsafe_sets",
-           "figure5_slices"]
+__all__ = ["perching_glider", "nose_gap", "foot_force", "foot_overload", "foot_overload_cover",
+           "unsafe_sets", "figure5_slices", "FOOT_FORCE_PIECES"]
+
+FOOT_FORCE_PIECES = 64      # half-planes covering the foot-force set (`foot_overload_cover`)
 
 
 def _points(q, p):
@@ -157,12 +159,45 @@ def foot_overload(glider: ContactSystem, limit: float | None = None) -> tuple[Ex
     return N[0] ** 2 + N[1] ** 2 - (limit * D) ** 2, D ** 2
 
 
-def unsafe_sets(glider: ContactSystem, limit: float | None = None) -> dict[str, list]:
-    """The two failure modes of §V-C as basic semialgebraic sets X_u = {u_k ≥ 0}, expressions
-    in q, v (sin/cos of the angles): {"nose": [−nose_gap], "foot force": [N/D]} with the
-    rational overload N/D of `foot_overload`; `verify_safety` clears D after checking D > 0."""
+def foot_overload_cover(glider: ContactSystem, pieces: int = FOOT_FORCE_PIECES,
+                        limit: float | None = None) -> Cover:
+    """The foot-force set {‖F‖ ≥ L} (`foot_overload`) with an outer cover by `pieces`
+    half-planes in F, {n_k·F ≥ L cos(π/K)}, n_k = (cos 2πk/K, sin 2πk/K): every F with
+    ‖F‖ ≥ L lies within π/K of some n_k, so n_k·F ≥ ‖F‖ cos(π/K) ≥ L cos(π/K). Proving V ≥ 1
+    on every piece proves it on the set — conservatively, as a piece also holds forces down
+    to L cos(π/K) (0.9988 L for K = 64). F is taken in the leg frame (‖F‖ is invariant),
+    where N = D·F has degree 4 instead of 5, so a piece is n_k·N − L cos(π/K)·D ≥ 0 of
+    degree 4 and needs Gram blocks of 23 instead of the ≥ 127 of ‖N‖² − L²D²
+    (docs/benchmarks.md). Both are scaled by D at the rest (≈ 3e-4) to O(1) coefficients,
+    without which the programs end NumericalError."""
+    limit = glider.parameters["foot_force_limit"] if limit is None else float(limit)
+    if int(pieces) != pieces or pieces < 3:
+        raise ModelError(f"a cover of {{‖F‖ ≥ L}} by half-planes needs pieces ≥ 3, got {pieces}")
     num, den = foot_overload(glider, limit)
-    return {"nose": [-nose_gap(glider)], "foot force": [num / den]}
+    N, D = foot_force(glider)
+    t1 = glider.q[0]
+    # the leg-frame force and D as Polynomials in x, converted once (≈ 0.4 s each)
+    pm = glider.poly
+    leg = [pm.convert(e, "foot force") for e in
+           (cos(t1) * N[0] + sin(t1) * N[1], -sin(t1) * N[0] + cos(t1) * N[1])]
+    D0 = D.Evaluate(dict(zip(glider.q, glider.q0)))
+    Dx = pm.convert((1 / D0) * D, "det H")
+    level = limit * math.cos(math.pi / pieces)
+    cover = []
+    for k in range(pieces):
+        a = 2 * math.pi * k / pieces
+        piece = (math.cos(a) / D0) * leg[0] + (math.sin(a) / D0) * leg[1] - level * Dx
+        cover.append((piece, Dx))
+    return Cover(exact=((num, den),), pieces=tuple((p,) for p in cover))
+
+
+def unsafe_sets(glider: ContactSystem, limit: float | None = None,
+                pieces: int = FOOT_FORCE_PIECES) -> dict:
+    """The two failure modes of §V-C as basic semialgebraic sets X_u = {u_k ≥ 0}, expressions
+    in q, v (sin/cos of the angles): {"nose": [−nose_gap], "foot force": Cover}, the rational
+    overload of `foot_overload` with the half-plane cover of `foot_overload_cover` by which
+    `verify_safety` proves it (D > 0 is checked there before it is cleared)."""
+    return {"nose": [-nose_gap(glider)], "foot force": foot_overload_cover(glider, pieces, limit)}
 
 
 def figure5_slices(glider: ContactSystem, half_angle: float = 0.6, half_rate: float = 4.0
