@@ -194,6 +194,8 @@ def test_glider_foot_force_set_is_proved_by_its_cover(glider):
                          rho_max=0.02)
     assert r.verified, r.reason
     assert r.stats["energy_levels"]["foot force"] < r.stats["energy_levels"]["nose"]
+    assert sorted(r.stats["unsafe_margins"]) == ["foot force", "nose"]
+    assert r.stats["binding"] == "foot force"
     assert sorted(r.stats["unsafe"]) == sorted(["nose"] + [f"foot force [{k}/16]"
                                                            for k in range(16)])
     bad = cs.verify_safety(glider, {"foot force": foot_overload_cover(glider, pieces=8)},

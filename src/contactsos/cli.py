@@ -179,7 +179,7 @@ def cmd_verify_safety(args):
     _print_result(result, args.out, f"{system.name}_safety")
     st = result.stats
     print(f"  first contact of G_I(ρ) with each unsafe set: {st.get('first_contact')}"
-          f"; tightest: {st.get('tightest')}")
+          f"; tightest: {st.get('tightest')}; closest to V = 1 (sampled): {st.get('binding')}")
     if "energy_level" in st:
         print(f"  largest safe energy level E* = {st['energy_level']:.4g}; G_I(ρ) ⊆ {{E < E*}} "
               f"up to ρ = {st['energy_rho']:.4g}")

@@ -41,6 +41,7 @@ __all__ = ["Condition", "lyapunov_conditions", "lifted_variables", "boundary_con
 
 FRICTION_MODES = ("edges", "indeterminate")
 INNER_LABEL = "g_I ≤ 1"       # the label of G_I's constraint in `inner_condition`
+UNSAFE_PREFIX = "V ≥ 1 on unsafe set "   # an `unsafe_condition`'s name, before the set's
 
 
 @dataclass(frozen=True, eq=False)
@@ -264,6 +265,6 @@ def unsafe_condition(system: ContactSystem, V: Polynomial, unsafe, name: str) ->
     pm = system.poly
     g, l = _admissible(system)
     u = [pm.ideal.reduce(p) for p in unsafe]
-    return Condition(f"V ≥ 1 on unsafe set {name}", "unsafe", pm.ideal.reduce(V - 1),
+    return Condition(f"{UNSAFE_PREFIX}{name}", "unsafe", pm.ideal.reduce(V - 1),
                      tuple(g + u), (), tuple(pm.x), pm.ideal,
                      tuple(l + [f"{name}[{k}] ≥ 0" for k in range(len(u))]), (), "(34)")

@@ -40,8 +40,9 @@ import numpy as np
 from pydrake.symbolic import Expression, Polynomial, Variable
 
 from .certificate import load, polynomial_from_json
-from .conditions import (FRICTION_MODES, INNER_LABEL, boundary_condition, inner_condition,
-                         inner_containment_condition, lifted_variables, lyapunov_conditions)
+from .conditions import (FRICTION_MODES, INNER_LABEL, UNSAFE_PREFIX, boundary_condition,
+                         inner_condition, inner_containment_condition, lifted_variables,
+                         lyapunov_conditions)
 from .errors import CertificateError
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
@@ -277,7 +278,7 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
     missing = sorted(names - set(model))
     if missing:
         why = ("its unsafe sets are not recorded in the file; validate the Result from Python"
-               if any(m.startswith("V ≥ 1 on unsafe set") for m in missing) else
+               if any(m.startswith(UNSAFE_PREFIX) for m in missing) else
                "a mismatched file")
         raise CertificateError(f"{path} certifies conditions {missing} that the model does not "
                                f"produce for a {cert['kind']!r} result: {why}")

@@ -35,8 +35,8 @@ import numpy as np
 from pydrake.symbolic import ExpressionKind, Polynomial
 from scipy.optimize import minimize
 
-from ..conditions import (Condition, boundary_condition, inner_condition, lifted_variables,
-                          lyapunov_conditions, unsafe_condition)
+from ..conditions import (UNSAFE_PREFIX, Condition, boundary_condition, inner_condition,
+                          lifted_variables, lyapunov_conditions, unsafe_condition)
 from ..certificate import polynomial_to_json
 from ..errors import ModelError
 from ..model import ContactSystem, Cover
@@ -186,6 +186,21 @@ def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict) -> list[
     return out
 
 
+def _sampled_margins(verdict, sets) -> dict:
+    """{set: least sampled value of its proved V − 1} from the certificate's sampled checks
+    (a Cover's pieces pooled under its name): the set whose margin is smallest is the one
+    the certificate comes closest to — for the glider the foot force, though G_I meets the
+    nose set first."""
+    out = {}
+    for check in verdict.samples:
+        name = check.name.removeprefix(UNSAFE_PREFIX)
+        if name == check.name or not check.samples:
+            continue
+        base = name.rsplit(" [", 1)[0] if name not in sets else name
+        out[base] = min(out.get(base, np.inf), float(check.worst))
+    return out
+
+
 def _quadratic_in_velocity(system: ContactSystem, V: Polynomial, decision: list):
     """V restricted to V₀(q) + vᵀP(q)v — monomials of velocity degree 0 or 2, the energy's
     structure — with its remaining coefficients."""
@@ -217,7 +232,8 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     set, for a V of `degree`. `unsafe`: {name: [u_k, ...]} with X_u = {u_k ≥ 0} (see the
     module docstring for rational u_k). outer=None means G_O = ℝⁿ (the glider's choice).
     The bisection starts at the first-contact bound min{inner : A ∩ X_u} (reported per set
-    in stats["first_contact"], the tightest set named in stats["tightest"]). With an energy
+    in stats["first_contact"], the tightest set named in stats["tightest"]; the set the
+    certificate comes closest to, by sampled margins of V − 1, in stats["binding"]). With an energy
     E, stats["energy_level"] is the largest level E* whose sublevel set meets no unsafe set
     and stats["energy_rho"] the largest ρ with {inner < ρ} ∩ A ⊆ {E < E*}: what V = E/E*
     verifies (§V-C: a V of the energy's degree recovers it).
@@ -282,6 +298,9 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     found = bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
                        max_iters, tol, progress)
     recorded = {name: [polynomial_to_json(u) for u in us] for name, us in proved.items()}
+    margins = _sampled_margins(found.best[1], sets) if found.best else {}
     return found.result("safety", system, V, shape, g_O, first_contact=bounds,
-                        tightest=tightest, friction=friction, lift=lift,
+                        tightest=tightest, unsafe_margins=margins,
+                        binding=min(margins, key=margins.get) if margins else None,
+                        friction=friction, lift=lift,
                         quadratic_in_v=quadratic_in_v, unsafe=recorded, **energy)
