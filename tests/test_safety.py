@@ -12,8 +12,7 @@ from contactsos.analysis.safety import proved_polynomials, unsafe_polynomials
 from contactsos.conditions import lifted_variables
 from contactsos.conditions import lyapunov_conditions
 from contactsos.examples import bean_bag, perching_glider
-from contactsos.examples.perching_glider import (FOOT_FORCE_PIECES, figure5_slices,
-                                                 foot_force, foot_overload,
+from contactsos.examples.perching_glider import (figure5_slices, foot_force, foot_overload,
                                                  foot_overload_cover, nose_gap, unsafe_sets)
 from contactsos.plot import save_safety_slices, slice_grid
 from contactsos.poly import evaluate

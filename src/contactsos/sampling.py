@@ -13,7 +13,7 @@ import numpy as np
 
 from pydrake.symbolic import Polynomial
 
-from .poly import compile_polynomial, evaluate, quadratic_form_matrix
+from .poly import compile_polynomial, quadratic_form_matrix
 
 __all__ = ["SampleCheck", "sample_condition", "box_widths", "inner_box"]
 
