@@ -12,6 +12,7 @@ from contactsos.analysis.safety import proved_polynomials, unsafe_polynomials
 from contactsos.conditions import lifted_variables
 from contactsos.conditions import lyapunov_conditions
 from contactsos.examples import bean_bag, perching_glider
+from contactsos.model import Cover
 from contactsos.examples.perching_glider import (figure5_slices, foot_force, foot_overload,
                                                  foot_overload_cover, nose_gap, unsafe_sets)
 from contactsos.plot import save_safety_slices, slice_grid
@@ -181,6 +182,8 @@ def test_foot_force_cover_holds_the_force_set(glider):
         assert np.any((u.max(axis=1) >= 0) & ~over)         # conservative, not exact
     with pytest.raises(cs.ModelError, match="pieces ≥ 3"):
         foot_overload_cover(glider, pieces=2)
+    with pytest.raises(cs.ModelError, match="at least one piece"):
+        Cover(exact=(nose_gap(glider),), pieces=())
 
 
 def test_glider_foot_force_set_is_proved_by_its_cover(glider):
