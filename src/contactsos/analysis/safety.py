@@ -100,8 +100,8 @@ def _set_polynomials(system: ContactSystem, name: str, items) -> list:
 def unsafe_polynomials(system: ContactSystem, unsafe) -> dict:
     """{name: [u_k as Polynomials in x]} from {name: item, [items] or Cover} or one set's
     [items]; an item is an expression in q, v, a Polynomial in x, or a (numerator,
-    denominator) pair. A `Cover` gives its
-    exact set (for bounds and plots; `proved_polynomials` gives what is proved)."""
+    denominator) pair. A `Cover` gives its exact set (for bounds and plots;
+    `proved_polynomials` gives what is proved)."""
     return {name: _set_polynomials(system, name, list(items.exact) if isinstance(items, Cover)
                                    else items) for name, items in _named_sets(unsafe)}
 
