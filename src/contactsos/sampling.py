@@ -172,10 +172,9 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
     moved_pairs = [(index[s.get_id()], index[w.get_id()]) for s, w in pairs
                    if {s.get_id(), w.get_id()} & stuck
                    and s.get_id() in index and w.get_id() in index]
-    hfuns = ([compile_polynomial(h, variables) for h in equalities]
-             if aux or moved_pairs else [])
     gfuns = [compile_polynomial(g, variables) for g in inequalities]
     efuns = [compile_polynomial(h, variables) for h in equalities]
+    hfuns = efuns if aux or moved_pairs else []
     pfun = compile_polynomial(p, variables)
     kept, worst, worst_pt, scale = 0, np.inf, (), 1.0
     for batch in range(batches):

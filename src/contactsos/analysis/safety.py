@@ -8,9 +8,9 @@ anywhere on the wall). The certified set C, the component of Ω₁ ∩ A contain
 positively invariant and misses every X_u,j: no trajectory from G_I ∩ A reaches one.
 
 Unsafe sets are basic semialgebraic, X_u = {u_k ≥ 0}, given as expressions in q, v (sin/cos
-of angles allowed) or Polynomials in the analysis state x. A rational u_k = n_k/d_k is given as the pair (n_k, d_k) or as an
-expression n/d; it is cleared by its denominator, whose positivity is checked on sampled
-configurations and velocities (ModelError otherwise). A set given as a `model.Cover` is
+of angles allowed) or Polynomials in the analysis state x. A rational u_k = n_k/d_k is given
+as the pair (n_k, d_k) or as an expression n/d; it is cleared by its denominator, whose
+positivity is checked on sampled configurations and velocities (ModelError otherwise). A set given as a `model.Cover` is
 proved through its pieces (X_u ⊆ ∪ pieces, so V ≥ 1 on each implies V ≥ 1 on X_u): the
 glider's foot-force set by half-planes of degree 4 instead of ‖N‖² − L²D² of degree 7.
 
@@ -97,28 +97,34 @@ def _set_polynomials(system: ContactSystem, name: str, items) -> list:
     return [_numerator(system, it, f"unsafe set {name!r}[{k}]") for k, it in enumerate(items)]
 
 
+def _polynomial_sets(system: ContactSystem, unsafe, pieces: bool = True):
+    """(exact, proved): {name: [u_k]} of the sets as given, and of what (34) proves — every
+    `Cover` by its pieces, named "name [k/K]"; a plain set is converted once for both."""
+    exact, proved = {}, {}
+    for name, items in _named_sets(unsafe):
+        if not isinstance(items, Cover):
+            exact[name] = proved[name] = _set_polynomials(system, name, items)
+            continue
+        exact[name] = _set_polynomials(system, name, list(items.exact))
+        K = len(items.pieces)
+        for k, piece in enumerate(items.pieces if pieces else ()):
+            proved[f"{name} [{k}/{K}]"] = _set_polynomials(system, f"{name} [{k}/{K}]",
+                                                           list(piece))
+    return exact, proved
+
+
 def unsafe_polynomials(system: ContactSystem, unsafe) -> dict:
     """{name: [u_k as Polynomials in x]} from {name: item, [items] or Cover} or one set's
     [items]; an item is an expression in q, v, a Polynomial in x, or a (numerator,
     denominator) pair. A `Cover` gives its exact set (for bounds and plots;
     `proved_polynomials` gives what is proved)."""
-    return {name: _set_polynomials(system, name, list(items.exact) if isinstance(items, Cover)
-                                   else items) for name, items in _named_sets(unsafe)}
+    return _polynomial_sets(system, unsafe, pieces=False)[0]
 
 
 def proved_polynomials(system: ContactSystem, unsafe) -> dict:
     """As `unsafe_polynomials`, with every `Cover` replaced by its pieces, named
     "name [k/K]": the sets on which (34) proves V ≥ 1."""
-    out = {}
-    for name, items in _named_sets(unsafe):
-        if isinstance(items, Cover):
-            K = len(items.pieces)
-            out.update({f"{name} [{k}/{K}]": _set_polynomials(system, f"{name} [{k}/{K}]",
-                                                              list(p))
-                        for k, p in enumerate(items.pieces)})
-        else:
-            out[name] = _set_polynomials(system, name, items)
-    return out
+    return _polynomial_sets(system, unsafe)[1]
 
 
 def first_contact(system: ContactSystem, shape, sets, starts: int = 2000, seed: int = 0) -> float:
@@ -234,10 +240,11 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     module docstring for rational u_k). outer=None means G_O = ℝⁿ (the glider's choice).
     The bisection starts at the first-contact bound min{inner : A ∩ X_u} (reported per set
     in stats["first_contact"], the tightest set named in stats["tightest"]; the set the
-    certificate comes closest to, by sampled margins of V − 1, in stats["binding"]). With an energy
-    E, stats["energy_level"] is the largest level E* whose sublevel set meets no unsafe set
-    and stats["energy_rho"] the largest ρ with {inner < ρ} ∩ A ⊆ {E < E*}: what V = E/E*
-    verifies (§V-C: a V of the energy's degree recovers it).
+    certificate comes closest to, by sampled margins of V − 1, in stats["binding"]). With an
+    energy E, stats["energy_level"] is the largest level E* whose sublevel set meets no
+    unsafe set (per set: stats["energy_levels"]) and stats["energy_rho"] the largest ρ with
+    {inner < ρ} ∩ A ⊆ {E < E*}: what V = E/E* verifies (§V-C: a V of the energy's degree
+    recovers it).
 
     quadratic_in_v: search V = V₀(q) + vᵀP(q)v only, the energy's structure (degree 3 is the
     glider's energy degree). Odd velocity terms, which conditions holding for all v force
@@ -249,8 +256,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     twice that box, angles over the full turn."""
     if method != "bisection":
         raise ValueError(f"verify_safety supports method='bisection', got {method!r}")
-    sets = unsafe_polynomials(system, unsafe)          # exact: bounds and energy levels
-    proved = proved_polynomials(system, unsafe)        # covers by their pieces: (34)
+    sets, proved = _polynomial_sets(system, unsafe)    # exact: bounds, energy; proved: (34)
     d_inner, d_outer = default_shapes(system)
     shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
     g_O = None
