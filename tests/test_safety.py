@@ -17,7 +17,8 @@ from contactsos.examples.perching_glider import (figure5_slices, foot_force, foo
                                                  foot_overload_cover, nose_gap, unsafe_sets)
 from contactsos.plot import save_safety_slices, slice_grid
 from contactsos.poly import evaluate
-from contactsos.simulate import compile_function
+from contactsos.simcheck import escape_bound
+from contactsos.simulate import compile_function, simulate
 
 
 @pytest.fixture(scope="module")
@@ -61,6 +62,25 @@ def test_unsafe_set_meeting_G_I_is_not_verified(bag):
     r = cs.verify_safety(bag, {"high": [z - 1.0]}, inner=E, degree=2, max_iters=1,
                          rho_max=1.2 * bag.parameters["m"] * bag.parameters["g"])
     assert not r.verified and r.history[0]["status"] in ("infeasible", "numerical error")
+
+
+def test_unsafe_set_is_proved_on_G_O(bag):
+    """With a G_O, V ≥ 1 is proved on A ∩ G_O ∩ X_u only (V ≥ 1 on ∂G_O keeps C inside
+    G_O): the energy bound m g is still reached with G_O = {E ≤ 2 m g}, and no sampled state
+    of G_O with V < 1 is unsafe."""
+    E, z = _energy(bag)
+    mg = bag.parameters["m"] * bag.parameters["g"]
+    r = cs.verify_safety(bag, {"high": [z - 1.0]}, inner=E, outer=E / (2 * mg), degree=2,
+                         max_iters=8)
+    assert r.verified, r.reason
+    assert 0.95 * mg <= r.rho <= mg
+    cond = next(c for c in r.solution.program.records if c.name == "V ≥ 1 on unsafe set high")
+    assert "g_O ≤ 1" in cond.original.labels
+    rng = np.random.default_rng(1)
+    X = np.column_stack([rng.uniform(0, 3, 200_000), rng.uniform(-8, 8, (200_000, 2))])
+    pm = bag.poly
+    inside = (evaluate(r.V, pm.x, X) < 1) & (evaluate(r.g_O, pm.x, X) <= 1)
+    assert inside.sum() > 1000 and not np.any(inside & (X[:, 0] >= 1.0))
 
 
 def test_rational_unsafe_set_is_cleared_exactly(bag):
@@ -204,6 +224,28 @@ def test_glider_foot_force_set_is_proved_by_its_cover(glider):
                            degree=3, quadratic_in_v=True, max_iters=1, rho_max=1.2 * 0.246)
     assert bad.stats["first_contact"]["foot force"] == pytest.approx(0.246, abs=0.003)
     assert not bad.verified
+
+
+def test_glider_escape_bound_is_a_start_that_reaches_an_unsafe_set(glider):
+    """The simulated bound is the g_I of a start in G_I(ρ) ∩ A whose trajectory, simulated
+    again, reaches the nose or the force limit (evaluated directly, N/D) — below the
+    first-contact bound 0.246 and above the energy's 0.040; no start in G_I(0.03), which the
+    energy-degree V certifies, escapes."""
+    sets = unsafe_sets(glider, pieces=4)
+    r = escape_bound(glider, sets, 0.25, n=300, rounds=2, T=1.0, workers=1)
+    assert 0.04 < r.rho < 0.25 and r.unsafe in sets and len(r.rounds) == 2
+    q0, v0 = np.array(r.q0), np.array(r.v0)
+    g_I = compile_function(glider, [glider.shapes["inner"], glider.contacts[0].phi])
+    level, phi = g_I(q0[None], v0[None])[0]
+    assert level == pytest.approx(r.rho) and phi >= 0
+    tr = simulate(glider, q0, v0, T=1.0)
+    gap = compile_function(glider, [nose_gap(glider)])(tr.q, tr.v)[:, 0]
+    force = _direct_foot_force(glider, tr.q, tr.v)
+    assert np.any((gap <= 0) | (force >= glider.parameters["foot_force_limit"]))
+    safe = escape_bound(glider, sets, 0.03, n=300, rounds=1, T=1.0, workers=1)
+    assert safe.rho == np.inf and safe.q0 is None and safe.rounds == ((0.03, 300, 0),)
+    with pytest.raises(cs.ContactSOSError, match="n, rounds"):
+        escape_bound(glider, sets, 0.03, n=0)
 
 
 @pytest.fixture(scope="module")

@@ -260,11 +260,16 @@ def inner_containment_condition(system: ContactSystem, V: Polynomial, g_I: Polyn
                      tuple(l + ["V ≥ 1"] + l_reg), (), "(33)")
 
 
-def unsafe_condition(system: ContactSystem, V: Polynomial, unsafe, name: str) -> Condition:
-    """V ≥ 1 on A ∩ X_u with X_u = {u_k ≥ 0} (34)."""
+def unsafe_condition(system: ContactSystem, V: Polynomial, unsafe, name: str,
+                     region: Polynomial = None) -> Condition:
+    """V ≥ 1 on A ∩ X_u with X_u = {u_k ≥ 0} (34); on A ∩ G_O ∩ X_u when `region` = g_O is
+    given, which suffices: V ≥ 1 on ∂G_O keeps the certified component C inside G_O, so
+    C ∩ X_u ⊆ G_O ∩ X_u, where V ≥ 1."""
     pm = system.poly
     g, l = _admissible(system)
+    g_reg, l_reg = _region(region)
     u = [pm.ideal.reduce(p) for p in unsafe]
     return Condition(f"{UNSAFE_PREFIX}{name}", "unsafe", pm.ideal.reduce(V - 1),
-                     tuple(g + u), (), tuple(pm.x), pm.ideal,
-                     tuple(l + [f"{name}[{k}] ≥ 0" for k in range(len(u))]), (), "(34)")
+                     tuple(g + u + [pm.ideal.reduce(r) for r in g_reg]), (), tuple(pm.x),
+                     pm.ideal,
+                     tuple(l + [f"{name}[{k}] ≥ 0" for k in range(len(u))] + l_reg), (), "(34)")

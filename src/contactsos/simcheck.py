@@ -32,12 +32,12 @@ from .certificate import check_model, polynomial_from_json
 from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
 from .plot import coordinate_index, slice_states
-from .poly import evaluate
+from .poly import compile_polynomial, evaluate
 from .simulate import Status as SimStatus, compile_function, simulate_many
 from .sos import Status
 
 __all__ = ["CONVERGED", "NOT_CONVERGED", "FAILED", "INADMISSIBLE", "NOT_RUN", "LABELS",
-           "EmpiricalRegion", "Escape", "SimulationReport",
+           "EmpiricalRegion", "Escape", "EscapeBound", "SimulationReport", "escape_bound",
            "empirical_region", "overlay_region", "plot_trajectory",
            "validate_by_simulation", "certificate_result"]
 
@@ -536,3 +536,119 @@ def _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance, 
         converged=sum(r[3] for _, r in done),
         at_rest=sum(r[4] == SimStatus.AT_REST.value for _, r in done), T=T, dt=dt,
         acceptance=acceptance, seconds=seconds, interrupted=interrupted)
+
+
+# ------------------------------------------------------------ safety: an upper bound
+@dataclass(frozen=True, eq=False)
+class EscapeBound:
+    """What `escape_bound` found. rho: the least g_I(x₀) over simulated starts x₀ ∈ A whose
+    trajectory entered an unsafe set (inf if none did): no certificate of (34) verifies
+    G_I(ρ) for ρ > rho, as G_I(ρ) ∩ A then holds a start that reaches X_u — numerical
+    evidence (a time-stepped trajectory, confirmed at dt/2), not a proof. start: that x₀
+    (q0, v0), entering `unsafe` at time t. rounds: (ρ sampled, trajectories, escapes) per
+    round."""
+    system: str
+    rho: float
+    q0: tuple | None
+    v0: tuple | None
+    unsafe: str | None
+    t: float | None
+    rounds: tuple
+    T: float
+    dt: float
+    seconds: float
+    interrupted: bool = False
+
+    def summary(self) -> str:
+        head = (f"{self.system}: simulated escape bound ρ = {self.rho:.4g}" if self.q0 else
+                f"{self.system}: no simulated start reached an unsafe set")
+        lines = [head + (" (interrupted)" if self.interrupted else "")]
+        if self.q0:
+            lines.append(f"  from q0 = {np.round(self.q0, 6).tolist()}, v0 = "
+                         f"{np.round(self.v0, 6).tolist()}: enters {self.unsafe!r} at "
+                         f"t = {self.t:.3g} s")
+        lines += [f"  G_I({r:.4g}): {m} trajectories of {self.T:g} s, {e} escapes"
+                  for r, m, e in self.rounds]
+        return "\n".join(lines)
+
+
+def _entries(system, sets):
+    """summarize(trajectories) -> per trajectory (time, set name) of its first sample in an
+    unsafe set {u_k ≥ 0 for every k}, or None."""
+    pm = system.poly
+    tests = {name: [compile_polynomial(u, pm.x) for u in us] for name, us in sets.items()}
+
+    def summarize(trajs):
+        out = []
+        for tr in trajs:
+            X = pm.states(tr.q, tr.v)
+            hits = []
+            for name, fs in tests.items():
+                inside = np.all([f(X) >= 0 for f in fs], axis=0)
+                if inside.any():
+                    hits.append((float(tr.t[int(np.argmax(inside))]), name))
+            out.append(min(hits) if hits else None)
+        return out
+    return summarize
+
+
+def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: int = 2000,
+                 rounds: int = 6, T: float = 3.0, dt: float = 1e-3, seed: int = 0,
+                 workers: int = 2, progress=None) -> EscapeBound:
+    """An upper bound on the ρ that program (34) can verify, by simulation: sample n states
+    uniformly in {inner < ρ} ∩ A, simulate them for T, and take the least inner(x₀) of a
+    start that enters an unsafe set (its escape confirmed at dt/2); resample below it, for
+    up to `rounds` rounds or until no sampled start escapes. `unsafe` as for
+    `verify_safety` (a `Cover` is tested through its exact set); `inner` defaults to the
+    system's "inner" shape. Beside the first-contact bound (G_I meets X_u) it brackets the
+    true optimum from above with states that do reach X_u — the glider's 0.12 against the
+    energy's 0.040 (docs/benchmarks.md)."""
+    from .analysis.region import default_shapes
+    from .analysis.safety import unsafe_polynomials
+    from .analysis.shapes import shape_polynomial
+    start = time.perf_counter()
+    if not (isinstance(n, int) and n >= 1 and isinstance(rounds, int) and rounds >= 1
+            and np.isfinite(rho) and rho > 0):
+        raise ContactSOSError(f"need integers n, rounds ≥ 1 and a finite ρ > 0; got n = {n!r}, "
+                              f"rounds = {rounds!r}, ρ = {rho!r}")
+    pm = system.poly
+    shape = shape_polynomial(system, default_shapes(system)[0] if inner is None else inner,
+                             "inner")
+    g = compile_polynomial(shape, pm.x)
+    sets = unsafe_polynomials(system, unsafe)
+    summarize = _entries(system, sets)
+    kwargs = dict(T=T, dt=dt, chatter_window=None, rest_tol=REST_TOL)
+    rng = np.random.default_rng(seed)
+    say = _say(progress)
+    best, done, interrupted = None, [], False
+    try:
+        for _ in range(rounds):
+            def inside(S, rho=rho):
+                Q, V = S[:, :system.n], S[:, system.n:]
+                return (g(pm.states(Q, V)) < rho) & _admissible(system, Q, V)
+            Q0, V0, _ = _sample(system, inside, n, rng, None)
+            hits = [None] * n
+            for first, chunk in _chunks(system, Q0, V0, kwargs, summarize, workers, 125):
+                hits[first:first + len(chunk)] = chunk
+            found = [i for i, h in enumerate(hits) if h is not None]
+            done.append((rho, n, len(found)))
+            levels = g(pm.states(Q0, V0))
+            confirmed = None
+            for i in sorted(found, key=lambda i: levels[i])[:3]:
+                again = summarize(simulate_many(system, Q0[i:i + 1], V0[i:i + 1], T, dt / 2,
+                                                chatter_window=None, rest_tol=REST_TOL))[0]
+                if again is not None:
+                    confirmed = (float(levels[i]), tuple(Q0[i]), tuple(V0[i])) + again
+                    break
+            say(f"escape-bound: G_I({rho:.4g}): {len(found)} of {n} escape"
+                + (f"; least confirmed g_I = {confirmed[0]:.4g}" if confirmed else "")
+                + f" ({time.perf_counter() - start:.0f} s)")
+            if confirmed is None:
+                break
+            best, rho = confirmed, confirmed[0]
+    except KeyboardInterrupt:
+        interrupted = True
+        say("escape-bound: interrupted; reporting the rounds done")
+    rho_b, q0, v0, t, name = best if best else (np.inf, None, None, None, None)
+    return EscapeBound(system.name, rho_b, q0, v0, name, t, tuple(done), T, dt,
+                       time.perf_counter() - start, interrupted)

@@ -172,11 +172,12 @@ def _degree_in(m, ids: set) -> int:
     return sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
 
 
-def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict) -> list[Condition]:
-    """V ≥ 1 on A ∩ X_u,j (34) for every unsafe set, each proved as (1 + ‖y‖²)^k (V − 1) ≥ 0
-    with the smallest k ≥ 0 that lets the weighted V match the growth of its u_k in the
-    non-angle coordinates y (module docstring): an equivalent condition, as the weight is
-    positive."""
+def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict,
+                      region: Polynomial = None) -> list[Condition]:
+    """V ≥ 1 on A ∩ X_u,j (34) (∩ G_O for `region` = g_O) for every unsafe set, each proved
+    as (1 + ‖y‖²)^k (V − 1) ≥ 0 with the smallest k ≥ 0 that lets the weighted V match the
+    growth of its u_k in the non-angle coordinates y (module docstring): an equivalent
+    condition, as the weight is positive."""
     pm = system.poly
     angle_ids = {x.get_id() for pair in pm.ideal.pairs for x in pair}
     y = [x for x in pm.x if x.get_id() not in angle_ids]
@@ -184,7 +185,7 @@ def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict) -> list[
     norm = sum((Polynomial(x * x) for x in y), Polynomial(1.0))
     out = []
     for name, us in sets.items():
-        cond = unsafe_condition(system, V, us, name)
+        cond = unsafe_condition(system, V, us, name, region)
         k = math.ceil(max(_degree_in(u, ids) - _degree_in(V, ids) for u in us) / 2)
         if k > 0:
             cond = dataclasses.replace(cond, p=pm.ideal.reduce(norm ** k * cond.p),
@@ -299,7 +300,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
         if g_O is not None:
             conds.append(boundary_condition(system, V, g_O))
         conds.append(inner_condition(system, V, (1.0 / rho) * shape))
-        conds += unsafe_conditions(system, V, proved)
+        conds += unsafe_conditions(system, V, proved, g_O)
         return SOSProblem(conds, decision, mirror=mirror)
 
     found = bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
