@@ -7,6 +7,7 @@ import pytest
 from pydrake.symbolic import Expression, Polynomial
 
 import contactsos as cs
+from contactsos.cli import main
 from contactsos.analysis.common import candidate
 from contactsos.analysis.safety import proved_polynomials, unsafe_polynomials
 from contactsos.conditions import lifted_variables
@@ -248,6 +249,15 @@ def test_glider_escape_bound_is_a_start_that_reaches_an_unsafe_set(glider):
         escape_bound(glider, sets, 0.03, n=0)
 
 
+def test_cli_verify_safety_with_an_energy_G_O(capsys):
+    args = ["verify-safety", "perching-glider", "--unsafe", "nose", "--max-iters", "1",
+            "--rho-max", "0.02"]
+    assert main(args + ["--outer-energy", "0.1"]) == 0
+    assert "verified" in capsys.readouterr().out
+    assert main(args + ["--outer-energy", "-1"]) == 2
+    assert "--outer-energy -1" in capsys.readouterr().err
+
+
 @pytest.fixture(scope="module")
 def glider_both(glider):
     """Program (34) with both failure modes, the foot-force set by its 64-piece cover."""
@@ -272,6 +282,27 @@ def test_glider_energy_degree_V_recovers_the_foot_force_energy_bound(glider, gli
     L = glider.parameters["foot_force_limit"]
     assert inside.sum() > 1000
     assert not np.any(inside & ((gap <= 0) | (force >= L)))
+
+
+@pytest.mark.slow
+def test_glider_general_quartic_with_an_energy_G_O_beats_the_energy(glider):
+    """§V-C's quartic: with G_O = {E ≤ 0.1 J} a general quartic V verifies ρ = 0.041, past
+    the exact energy bound 0.0404 (no energy level certifies it); its certified set holds
+    states above the largest safe energy level and none in either set (the force evaluated
+    directly, N/D). ≈ 18 min."""
+    r = cs.verify_safety(glider, unsafe_sets(glider), outer=(1 / 0.1) * glider.poly.energy,
+                         degree=4, rho_max=0.041, max_iters=1)
+    assert r.verified, r.reason
+    assert r.rho > r.stats["energy_rho"] == pytest.approx(0.0404, abs=0.0005)
+    Q, V = _glider_states(glider, 400_000, 9, spread=(0.8, 4.0))
+    X, pm = glider.poly.states(Q, V), glider.poly
+    inside = ((evaluate(r.V, pm.x, X) < 1) & (evaluate(r.g_O, pm.x, X) <= 1)
+              & r.admissible(Q, V))
+    E = evaluate(pm.energy, pm.x, X)
+    assert np.any(inside & (E > r.stats["energy_level"]))
+    gap = compile_function(glider, [nose_gap(glider)])(Q, V)[:, 0]
+    force = _direct_foot_force(glider, Q, V)
+    assert not np.any(inside & ((gap <= 0) | (force >= glider.parameters["foot_force_limit"])))
 
 
 def test_glider_nose_set_meeting_G_I_is_infeasible(glider):

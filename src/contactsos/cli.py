@@ -174,8 +174,15 @@ def cmd_verify_safety(args):
             raise ContactSOSError(f"unknown unsafe sets {missing}; {args.example} has "
                                   f"{sorted(sets)}")
         sets = {n: sets[n] for n in wanted}
-    result = verify_safety(system, sets, degree=args.degree, quadratic_in_v=args.quadratic_in_v,
-                           solver=args.solver, max_iters=args.max_iters, progress=print)
+    outer = None
+    if args.outer_energy is not None:
+        if system.poly.energy is None or not args.outer_energy > 0:
+            raise ContactSOSError(f"--outer-energy {args.outer_energy}: needs a level > 0 (J "
+                                  f"above the rest) and an example with an energy")
+        outer = (1.0 / args.outer_energy) * system.poly.energy
+    result = verify_safety(system, sets, outer=outer, degree=args.degree,
+                           quadratic_in_v=args.quadratic_in_v, solver=args.solver,
+                           max_iters=args.max_iters, rho_max=args.rho_max, progress=print)
     _print_result(result, args.out, f"{system.name}_safety")
     st = result.stats
     print(f"  first contact of G_I(ρ) with each unsafe set: {st.get('first_contact')}"
@@ -183,6 +190,10 @@ def cmd_verify_safety(args):
     if "energy_level" in st:
         print(f"  largest safe energy level E* = {st['energy_level']:.4g}; G_I(ρ) ⊆ {{E < E*}} "
               f"up to ρ = {st['energy_rho']:.4g}")
+    if args.escape_bound:
+        from .simcheck import escape_bound
+        bound = escape_bound(system, sets, st["first_contact"][st["tightest"]], progress=print)
+        print(bound.summary())
     if args.out and result.V is not None and args.example == "perching-glider":
         from .examples.perching_glider import figure5_slices
         from .plot import save_safety_slices
@@ -335,6 +346,15 @@ def build_parser() -> argparse.ArgumentParser:
     sf.add_argument("--unsafe", default=None,
                     help="comma-separated names of the example's unsafe sets (default all; the "
                          "glider's 'foot force' is proved through its 64 half-plane pieces)")
+    sf.add_argument("--outer-energy", type=float, default=None, metavar="E_O",
+                    help="G_O = {E ≤ E_O} (J above the rest) instead of the whole space: V̇ ≤ 0 "
+                         "and V ≥ 1 on X_u are then needed only there (the glider's quartic "
+                         "beats the energy this way)")
+    sf.add_argument("--rho-max", type=float, default=None,
+                    help="the first ρ to try (default: the first-contact bound)")
+    sf.add_argument("--escape-bound", action="store_true",
+                    help="also simulate an upper bound on ρ: the least g_I of a start whose "
+                         "trajectory reaches an unsafe set (simcheck.escape_bound)")
     sf.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     sf.add_argument("--max-iters", type=int, default=10)
     sf.add_argument("--out", default=None)
