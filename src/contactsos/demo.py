@@ -1,6 +1,7 @@
 """The flagship job (`make demo`): bean bag (global, §V-A), rimless wheel (regional, §V-B:
 bisection and alternation) and perching glider (safety (34) from the nose strike and the
-foot-force overload, §V-C, an energy-degree V; ≈ 10 min), with JSON certificates, slice
+foot-force overload, §V-C, an energy-degree V, and a simulated upper bound on its ρ;
+≈ 12 min), with JSON certificates, slice
 figures and a Markdown report under `out/`. `quartic=True` adds the quartic-V alternation started from the quadratic one's
 certificate (minutes)."""
 
@@ -16,6 +17,7 @@ from .certificate import save
 from .examples import bean_bag, perching_glider, rimless_wheel
 from .examples.perching_glider import figure5_slices, unsafe_sets
 from .plot import save_safety_slices, save_slice
+from .simcheck import escape_bound
 
 
 def _region_row(label, r, E_star):
@@ -78,6 +80,8 @@ def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
                  r.stats.get("largest_block"), r.stats.get("total_seconds", 0.0)))
     ok &= r.verified
     fc, levels = r.stats["first_contact"], r.stats.get("energy_levels", {})
+    progress("perching glider: simulated upper bound on ρ (starts that reach an unsafe set)")
+    escape = escape_bound(glider, sets, fc[r.stats["tightest"]], progress=progress)
     glider_note = (f"Glider: G_I(ρ) first meets the nose set at ρ = {fc['nose']:.3g} and the "
                    f"foot-force set at {fc['foot force']:.3g}; the energy reaches them at "
                    f"{levels.get('nose', float('nan')):.3g} J and "
@@ -85,7 +89,9 @@ def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
                    f"E/E_s (E_s = {r.stats.get('energy_level', float('nan')):.3g} J) would "
                    f"verify ρ = {r.stats.get('energy_rho', float('nan')):.4g}. The foot-force "
                    "set is proved through a cover by 64 half-planes in the force "
-                   "(docs/benchmarks.md). Figure: perching_glider_safety_fig5.png (Fig. 5: "
+                   "(docs/benchmarks.md). By simulation (simcheck.escape_bound), a start at "
+                   f"g_I = {escape.rho:.4g} reaches {escape.unsafe!r}: no certificate of (34) "
+                   f"verifies ρ beyond it. Figure: perching_glider_safety_fig5.png (Fig. 5: "
                    "gray = unsafe sets, green = E = E_s).")
     lines = ["# contactsos demo", "",
              "| system | program | verified | ρ | Trace G_I | sampled volume | "
