@@ -628,8 +628,12 @@ def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: in
                 return (g(pm.states(Q, V)) < rho) & _admissible(system, Q, V)
             Q0, V0, _ = _sample(system, inside, n, rng, None)
             hits = [None] * n
-            for first, chunk in _chunks(system, Q0, V0, kwargs, summarize, workers, 125):
-                hits[first:first + len(chunk)] = chunk
+            runs = _chunks(system, Q0, V0, kwargs, summarize, workers, 125)
+            try:
+                for first, chunk in runs:
+                    hits[first:first + len(chunk)] = chunk
+            finally:
+                runs.close()            # stops the worker processes
             found = [i for i, h in enumerate(hits) if h is not None]
             done.append((rho, n, len(found)))
             levels = g(pm.states(Q0, V0))
