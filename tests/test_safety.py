@@ -249,6 +249,18 @@ def test_glider_escape_bound_is_a_start_that_reaches_an_unsafe_set(glider):
         escape_bound(glider, sets, 0.03, n=0)
 
 
+def test_escape_bound_interrupted_keeps_its_rounds(glider):
+    said = []
+
+    def stop(message):              # Ctrl-C after the first round's report
+        said.append(message)
+        if len(said) == 1:
+            raise KeyboardInterrupt
+    r = escape_bound(glider, unsafe_sets(glider, pieces=4), 0.25, n=100, T=0.5, workers=1,
+                     progress=stop)
+    assert r.interrupted and len(r.rounds) == 1 and "interrupted" in r.summary()
+
+
 def test_cli_verify_safety_with_an_energy_G_O(capsys):
     args = ["verify-safety", "perching-glider", "--unsafe", "nose", "--max-iters", "1",
             "--rho-max", "0.02"]
