@@ -65,7 +65,7 @@ def test_unsafe_set_meeting_G_I_is_not_verified(bag):
     assert not r.verified and r.history[0]["status"] in ("infeasible", "numerical error")
 
 
-def test_unsafe_set_is_proved_on_G_O(bag):
+def test_unsafe_set_is_proved_on_G_O(bag, tmp_path):
     """With a G_O, V ≥ 1 is proved on A ∩ G_O ∩ X_u only (V ≥ 1 on ∂G_O keeps C inside
     G_O): the energy bound m g is still reached with G_O = {E ≤ 2 m g}, and no sampled state
     of G_O with V < 1 is unsafe."""
@@ -82,6 +82,9 @@ def test_unsafe_set_is_proved_on_G_O(bag):
     pm = bag.poly
     inside = (evaluate(r.V, pm.x, X) < 1) & (evaluate(r.g_O, pm.x, X) <= 1)
     assert inside.sum() > 1000 and not np.any(inside & (X[:, 0] >= 1.0))
+    from contactsos.validate import check_file           # the file re-proves it on G_O too
+    report = check_file(r.save(tmp_path / "bag_safety_GO.json"), n_samples=2000)
+    assert report.verified, report.summary()
 
 
 def test_rational_unsafe_set_is_cleared_exactly(bag):

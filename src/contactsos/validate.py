@@ -238,7 +238,7 @@ def _model_conditions(cert, system, V, g_O, g_I, names, lift=()) -> dict:
         from .analysis.safety import unsafe_conditions
         sets = {name: [polynomial_from_json(u, system.poly.x) for u in us]
                 for name, us in stats["unsafe"].items()}
-        shaped += unsafe_conditions(system, V, sets)
+        shaped += unsafe_conditions(system, V, sets, g_O)
     for c in shaped:
         out[c.name] = c
     for friction in FRICTION_MODES:       # the names tell the friction model apart
