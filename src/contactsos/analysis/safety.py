@@ -1,7 +1,7 @@
 """Safety verification, program (34), by bisection on the inner scale ρ.
 
   (9) and (19)–(25) on A (∩ G_O);  V ≥ 1 on A ∩ {g_O = 1} when G_O is given;
-  V ≤ 1 on A ∩ {inner ≤ ρ};        V ≥ 1 on A ∩ X_u,j for every unsafe set j.
+  V ≤ 1 on A ∩ {inner ≤ ρ};        V ≥ 1 on A (∩ G_O) ∩ X_u,j for every unsafe set j.
 
 V need not be positive definite (§IV-C): the rests may form a set (a tail that sticks
 anywhere on the wall). The certified set C, the component of Ω₁ ∩ A containing the rest, is
@@ -238,7 +238,9 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
                   n_samples: int = N_SAMPLES, progress=None) -> Result:
     """Program (34): the largest {inner < ρ} ∩ A from which no trajectory reaches an unsafe
     set, for a V of `degree`. `unsafe`: {name: [u_k, ...]} with X_u = {u_k ≥ 0} (see the
-    module docstring for rational u_k). outer=None means G_O = ℝⁿ (the glider's choice).
+    module docstring for rational u_k). outer=None means G_O = ℝⁿ (the paper's choice for
+    the glider); with a G_O, V ≥ 1 on X_u is proved on A ∩ G_O only (`unsafe_condition`) —
+    how the glider's general quartic gets past the energy (outer = E/0.1 J).
     The bisection starts at the first-contact bound min{inner : A ∩ X_u} (reported per set
     in stats["first_contact"], the tightest set named in stats["tightest"]; the set the
     certificate comes closest to, by sampled margins of V − 1, in stats["binding"]). With an

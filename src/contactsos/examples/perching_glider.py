@@ -72,7 +72,9 @@ def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0
     variables: 6 (s₁, w₁, s₂, w₂, θ̂₁˙, θ̂₂˙). H depends on θ̂₂, so H⁻¹ = adj(H)/det H (§V-C).
 
     Shapes: "inner" is the paper's g_I = 2(1 − c₁) + 2(1 − c₂) + 0.1‖v‖² (G_I(ρ) = {g_I < ρ});
-    G_O = ℝ⁴ (no "outer")."""
+    G_O = ℝ⁴ (no "outer"), as the paper. A general quartic V needs a bounded G_O to get past
+    the energy: {E ≤ 0.1 J} (`verify_safety(outer=E/0.1)`; it holds G_I(ρ) ∩ A up to
+    ρ = 0.064 and stays below the nose's 0.142 J; docs/benchmarks.md)."""
     p = {"l_leg": l_leg, "l_tail": l_tail, "l_nose": l_nose, "c_body": c_body,
          "m_leg": m_leg, "m_body": m_body, "I_leg": I_leg, "I_body": I_body, "k": k, "b": b,
          "rest_angle": rest_angle, "mu": mu, "foot_force_limit": foot_force_limit, "g": g}
