@@ -271,6 +271,8 @@ def test_cli_verify_safety_with_an_energy_G_O(capsys):
     assert "verified" in capsys.readouterr().out
     assert main(args + ["--outer-energy", "-1"]) == 2
     assert "--outer-energy -1" in capsys.readouterr().err
+    assert main(args[:-1] + ["-0.5"]) == 2
+    assert "rho_max = -0.5" in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")
