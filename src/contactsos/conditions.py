@@ -270,6 +270,5 @@ def unsafe_condition(system: ContactSystem, V: Polynomial, unsafe, name: str,
     g_reg, l_reg = _region(region)
     u = [pm.ideal.reduce(p) for p in unsafe]
     return Condition(f"{UNSAFE_PREFIX}{name}", "unsafe", pm.ideal.reduce(V - 1),
-                     tuple(g + u + [pm.ideal.reduce(r) for r in g_reg]), (), tuple(pm.x),
-                     pm.ideal,
+                     tuple(g + u + g_reg), (), tuple(pm.x), pm.ideal,
                      tuple(l + [f"{name}[{k}] ≥ 0" for k in range(len(u))] + l_reg), (), "(34)")

@@ -1,9 +1,9 @@
 """The flagship job (`make demo`): bean bag (global, §V-A), rimless wheel (regional, §V-B:
 bisection and alternation) and perching glider (safety (34) from the nose strike and the
 foot-force overload, §V-C, an energy-degree V, and a simulated upper bound on its ρ;
-≈ 12 min), with JSON certificates, slice
-figures and a Markdown report under `out/`. `quartic=True` adds the quartic-V alternation started from the quadratic one's
-certificate (minutes)."""
+≈ 12 min), with JSON certificates, slice figures and a Markdown report under `out/`.
+`quartic=True` adds the quartic-V alternation started from the quadratic one's certificate
+(minutes)."""
 
 from __future__ import annotations
 

@@ -27,7 +27,10 @@ import numpy as np
 from pydrake.symbolic import Expression, Variable
 
 from .analysis.control import controller_function
+from .analysis.region import default_shapes
 from .analysis.result import Result
+from .analysis.safety import unsafe_polynomials
+from .analysis.shapes import shape_polynomial
 from .certificate import check_model, polynomial_from_json
 from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
@@ -603,9 +606,6 @@ def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: in
     system's "inner" shape. Beside the first-contact bound (G_I meets X_u) it brackets the
     true optimum from above with states that do reach X_u — the glider's 0.12 against the
     energy's 0.040 (docs/benchmarks.md)."""
-    from .analysis.region import default_shapes
-    from .analysis.safety import unsafe_polynomials
-    from .analysis.shapes import shape_polynomial
     start = time.perf_counter()
     if not (isinstance(n, int) and n >= 1 and isinstance(rounds, int) and rounds >= 1
             and np.isfinite(rho) and rho > 0):
@@ -621,12 +621,13 @@ def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: in
     rng = np.random.default_rng(seed)
     say = _say(progress)
     best, done, interrupted = None, [], False
+
+    def inside(S, rho):
+        Q, V = S[:, :system.n], S[:, system.n:]
+        return (g(pm.states(Q, V)) < rho) & _admissible(system, Q, V)
     try:
         for _ in range(rounds):
-            def inside(S, rho=rho):
-                Q, V = S[:, :system.n], S[:, system.n:]
-                return (g(pm.states(Q, V)) < rho) & _admissible(system, Q, V)
-            Q0, V0, _ = _sample(system, inside, n, rng, None)
+            Q0, V0, _ = _sample(system, lambda S: inside(S, rho), n, rng, None)
             hits = [None] * n
             runs = _chunks(system, Q0, V0, kwargs, summarize, workers, 125)
             try:
