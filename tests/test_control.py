@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from pydrake.symbolic import Polynomial
+from pydrake.symbolic import Polynomial, sin
 
 import contactsos as cs
 from contactsos.analysis.control import (
@@ -194,6 +194,42 @@ def test_controller_errors(pendulum):
         cs.design_controller(bean_bag())
     with pytest.raises(ValueError, match="eps"):
         cs.design_controller(pendulum, eps=-1)
+    with pytest.raises(ValueError, match="mechanical"):
+        cs.design_controller(pendulum, structure="energy")
+    with pytest.raises(cs.ModelError, match="structure='general'"):
+        cs.design_controller(pendulum, initial=[-thd ** 2 * sin(pendulum.q[0]) - thd],
+                             structure="mechanical")
+
+
+def _velocity_degree(m, system):
+    ids = {v.get_id() for v in system.poly.velocities}
+    return sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
+
+
+def test_mechanical_structure_designs_with_velocity_degree_one_bases(designed, pendulum):
+    """structure="mechanical": V = V₀(q) + r(q)θ̇ + pθ̇², u = u₀(q) + k(q)θ̇ and multiplier
+    velocity degrees held to their condition's. H is constant and C free of θ̇, so V̇ has
+    velocity degree 2: σ₀ of the continuous condition needs velocity degree ≤ 1 only, where
+    the general design's has 2. The design is still verified and grows G_I."""
+    r = cs.design_controller(pendulum, initial=pd_controller(pendulum), max_iters=2,
+                             structure="mechanical", **FAST)
+    assert r.verified and r.stats["structure"] == "mechanical", r.reason
+    for m in r.V.monomial_to_coefficient_map():
+        dv = _velocity_degree(m, pendulum)
+        assert dv <= 1 or (dv == 2 and m.total_degree() == 2), m
+    assert all(_velocity_degree(m, pendulum) <= 1
+               for m in r.controller[0].monomial_to_coefficient_map())
+
+    def sigma0(result):
+        (rec,) = [r for r in result.solution.program.records if r.name == "continuous dynamics"]
+        return rec.sigma0.basis
+
+    general = sigma0(designed[0])
+    assert max(_velocity_degree(m, pendulum) for m in sigma0(r)) == 1
+    assert max(_velocity_degree(m, pendulum) for m in general) >= 2
+    assert len(sigma0(r)) < len(general)
+    traces = _traces(r)
+    assert traces[-1] < 0.5 * traces[0]
 
 
 def test_controller_function_evaluates_the_polynomials(designed, pendulum):

@@ -209,6 +209,22 @@ def test_multiplier_degree_override_raises_the_identity_degree():
         cs.verify_global(bag, "energy", certificates={"continuous": Putinar(degree=6)})
 
 
+def test_graded_cap_holds_multipliers_to_the_condition_degree():
+    """p = 2 − v² ≥ 0 on {1 − v⁴ ≥ 0}: p is not SOS, but p = σ₀ + ½(1 − v⁴) is (σ₀'s v⁴
+    cancels the multiplier's). Capping the v-degree at p's (CompileOptions.graded) removes
+    that multiplier and σ₀'s v²: a restriction, and this program is no longer verified."""
+    from contactsos.sos import CompileOptions
+    v = Variable("v")
+    cond = Condition("toy", "test", Polynomial(2 - v ** 2), (Polynomial(1 - v ** 4),), (),
+                     (v,), labels=("1 − v⁴ ≥ 0",))
+    free = compile_problem(SOSProblem([cond]))
+    capped = compile_problem(SOSProblem([cond]), CompileOptions(graded=((v.get_id(),),)))
+    assert capped.size.decision_variables < free.size.decision_variables
+    assert max(m.total_degree() for m in capped.records[0].sigma0.basis) == 1
+    assert certify(free.solve(), n_samples=1000).verified
+    assert not certify(capped.solve(), n_samples=1000).verified
+
+
 def test_presolve_eliminates_an_equality_only_when_the_degree_does_not_grow():
     """z = s³ (a Taylor-expanded gap φ = 0) is kept as an equality; z = 2s is substituted."""
     from contactsos.conditions import Condition

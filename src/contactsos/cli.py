@@ -125,7 +125,7 @@ def cmd_design(args):
                                initial=initial, eps=args.eps, max_iters=args.max_iters,
                                solver=args.solver, checkpoint=args.checkpoint,
                                n_samples=args.samples, iterate_samples=args.samples // 10,
-                               progress=print)
+                               structure=args.structure, progress=print)
     _print_result(result, args.out, f"{system.name}_controller")
     if args.out and result.V is not None:
         from .analysis.control import controller_function
@@ -286,6 +286,7 @@ def _example_arguments(parser, help=None):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .analysis.control import STRUCTURES
     from .sos.solvers import SOLVERS
     p = argparse.ArgumentParser(prog="contactsos", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -312,6 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--eps", type=float, default=0.01,
                     help="stop when Trace G_I falls by less than this fraction")
     ds.add_argument("--max-iters", type=int, default=50)
+    ds.add_argument("--structure", default="general", choices=sorted(STRUCTURES),
+                    help="mechanical: V = V0(q) + r(q)'v + v'Pv, u = u0(q) + K(q)v, multiplier "
+                         "velocity degrees held to their condition's (fast when H is constant)")
     ds.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     ds.add_argument("--checkpoint", default=None,
                     help="JSON written after every iteration; resumes when it exists")

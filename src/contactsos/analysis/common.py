@@ -15,7 +15,7 @@ from ..sos.check import gram_polynomial, numeric_polynomial
 from ..sos.symmetry import Mirror
 from .certify import N_SAMPLES, certify, numeric_solution_env
 
-__all__ = ["candidate", "fixed_polynomial", "solve_certified", "numeric", "problem_mirror",
+__all__ = ["candidate", "degree_in", "velocity_restricted", "fixed_polynomial", "solve_certified", "numeric", "problem_mirror",
            "multiplier_polynomials"]
 
 
@@ -43,6 +43,25 @@ def candidate(system: ContactSystem, degree: int, name: str = "V",
     coeffs = [Variable(f"{name}{k}") for k in range(len(monos))]
     V = Polynomial({m: Expression(c) for m, c in zip(monos, coeffs)})
     return V, coeffs
+
+
+def degree_in(m, ids: set) -> int:
+    """Degree of a monomial, or of a polynomial's monomials, in the variables `ids`."""
+    if isinstance(m, Polynomial):
+        return max((degree_in(mono, ids) for mono in m.monomial_to_coefficient_map()),
+                   default=0)
+    return sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
+
+
+def velocity_restricted(system: ContactSystem, P: Polynomial, decision: list, keep
+                        ) -> tuple[Polynomial, list]:
+    """P's monomials m with keep(velocity degree of m, total degree of m), and the decision
+    variables still used (a structure for V or u: the energy's, `MECHANICAL`, ...)."""
+    ids = {v.get_id() for v in system.poly.velocities}
+    kept = {m: c for m, c in P.monomial_to_coefficient_map().items()
+            if keep(degree_in(m, ids), m.total_degree())}
+    used = {v.get_id() for c in kept.values() for v in c.GetVariables()}
+    return Polynomial(kept), [d for d in decision if d.get_id() in used]
 
 
 def fixed_polynomial(system: ContactSystem, V, what="V", shift=True) -> Polynomial:

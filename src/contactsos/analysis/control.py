@@ -61,7 +61,7 @@ from .alternation import (FINAL_TRIES, _accept, _inner_within, _shape_matrix, _v
                           outer_multiplier_table)
 from .certify import N_SAMPLES
 from .common import (candidate, fixed_polynomial, multiplier_polynomials, numeric,
-                     solve_certified)
+                     solve_certified, velocity_restricted)
 from .region import outer_conditions, region_setup
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
@@ -73,6 +73,24 @@ __all__ = ["design_controller", "certify_controller",
 
 CHECKPOINT_SCHEMA = "contactsos-control-checkpoint/1"
 INNER, INNER_LABEL = "V ≤ 1 on G_I", "g_I ≤ 1"     # G_I ∩ A ⊆ Ω₁ and its constraint's label
+# structure → (V's monomials, u's monomials) kept, by (velocity degree, total degree)
+STRUCTURES = {
+    "general": (lambda dv, d: True, lambda dv, d: True),
+    # V = V₀(q) + r(q)ᵀv + vᵀPv, P constant; u = u₀(q) + K(q)v
+    "mechanical": (lambda dv, d: dv <= 1 or (dv == 2 and d == 2), lambda dv, d: dv <= 1),
+}
+
+
+def _structure(system: ContactSystem, structure: str, options: CompileOptions):
+    """(V's filter, u's filter, options) for a `structure` (design_controller's docstring):
+    "mechanical" also holds every multiplier's velocity degree to its condition's."""
+    if structure not in STRUCTURES:
+        raise ValueError(f"structure={structure!r}: choose one of {sorted(STRUCTURES)}")
+    keep_V, keep_u = STRUCTURES[structure]
+    velocities = tuple(v.get_id() for v in system.poly.velocities)
+    if structure != "general" and velocities not in options.graded:
+        options = dataclasses.replace(options, graded=options.graded + (velocities,))
+    return keep_V, keep_u, options
 
 
 # ----------------------------------------------------------------------- controllers
@@ -193,17 +211,20 @@ def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
                        V_degree: int = 4, solver: str = "clarabel", eps: float = 1e-3,
                        friction: str = "edges", options: CompileOptions | None = None,
                        solver_options=None, n_samples: int = N_SAMPLES, history=(),
-                       stats=None, reason: str = "") -> Result:
+                       stats=None, reason: str = "", structure: str = "general") -> Result:
     """The closed-loop certificate (33) with (35) for a given u, G_I, G_O and V — every
     multiplier free — solved and checked independently; V None: a V of V_degree is searched
-    too (INITIALIZE's program on these shapes). Verified means the closed loop u keeps the
-    component of Ω₁ ∩ A at the rest invariant, with G_I ∩ G_O ∩ A inside it."""
+    too (INITIALIZE's program on these shapes), of the given `structure`
+    (`design_controller`). Verified means the closed loop u keeps the component of Ω₁ ∩ A at
+    the rest invariant, with G_I ∩ G_O ∩ A inside it."""
     t0 = time.perf_counter()
     u = controller_polynomials(system, controller)
     shape, g_On, options, widths, mirror = region_setup(system, g_I, g_O, options)
+    keep_V, _, options = _structure(system, structure, options)
     if V is None:
         mirror, _ = _control_mirror(system, mirror, u)
-        V, decision = candidate(system, V_degree, mirror=mirror)
+        V, decision = velocity_restricted(system, *candidate(system, V_degree, mirror=mirror),
+                                          keep_V)
     else:
         V, decision = fixed_polynomial(system, V, "V", shift=False), []
         mirror, _ = _control_mirror(system, mirror, u, V)
@@ -244,8 +265,8 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
                       checkpoint=None, init_scale: float = 0.25,
                       positivity_eps: float = 1e-3, friction: str = "edges",
                       options: CompileOptions | None = None, solver_options: dict | None = None,
-                      n_samples: int = N_SAMPLES, iterate_samples: int = N_SAMPLES // 10
-                      ) -> Result:
+                      n_samples: int = N_SAMPLES, iterate_samples: int = N_SAMPLES // 10,
+                      structure: str = "general") -> Result:
     """Algorithm 1 (module docstring): a feedback u(x) of degree `u_degree` (u(0) = 0) and a
     V of degree `V_degree` certifying the closed loop on G_I ∩ G_O ∩ A.
 
@@ -258,12 +279,20 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
         resumes from it (same model and settings, else CertificateError).
     n_samples, iterate_samples: sampled points per condition behind the reported
         certificate, resp. behind an intermediate iterate (its Gram check is the same).
+    structure: "general" searches every monomial of V and u. "mechanical" searches
+        V = V₀(q) + r(q)ᵀv + vᵀPv (P constant, V₀ of V_degree, r one less) and
+        u = u₀(q) + K(q)v, and holds every multiplier's velocity degree to its condition's
+        (`CompileOptions.graded`). When H is constant and C has no velocity terms (the
+        balancing robot), V̇ along (35) then has velocity degree 2, so σ₀ needs a basis of
+        velocity degree ≤ 1: the robot's largest Gram block 100 → 60 (docs/benchmarks.md).
+        A restriction: the energy has this form, a general quartic V need not.
     Returns Result(kind="control") with `controller` (Polynomials in system.poly.x), V,
     g_I, g_O; `history` holds every step, `stats["iterations"]` the iterations run."""
     if not (eps >= 0 and 0 < init_scale <= 1 and max_iters >= 0):
         raise ValueError("need eps ≥ 0, 0 < init_scale ≤ 1 and max_iters ≥ 0")
     t_start = time.perf_counter()
     shape, g_O0, options, widths, mirror = region_setup(system, inner, outer, options)
+    keep_V, keep_u, options = _structure(system, structure, options)
     x = list(system.poly.x)
     u0 = controller_polynomials(system, initial)
     G_O0, S = quadratic_matrix(system, g_O0), quadratic_matrix(system, shape)
@@ -274,14 +303,17 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
     mirror, parities = _control_mirror(system, mirror, u0)
     signs = [-1 if mirror and xi.get_id() in mirror.flip else 1 for xi in x]
     U, u_dec = controller_candidate(system, u_degree, parities, mirror)
+    restricted = [velocity_restricted(system, P, u_dec, keep_u) for P in U]
+    U, u_dec = [P for P, _ in restricted], [d for _, ds in restricted for d in ds]
     for j, (P, C) in enumerate(zip(u0, U)):
         if not _in_basis(P, C):
             raise ModelError(f"initial controller[{j}] has terms outside the searched "
-                             f"controllers of degree ≤ {u_degree}: raise u_degree")
-    V, v_dec = candidate(system, V_degree, mirror=mirror)
+                             f"{structure} controllers of degree ≤ {u_degree}: raise u_degree"
+                             + ("" if structure == "general" else " or use structure='general'"))
+    V, v_dec = velocity_restricted(system, *candidate(system, V_degree, mirror=mirror), keep_V)
     settings = {"u_degree": u_degree, "V_degree": V_degree, "positivity_eps": positivity_eps,
                 "friction": friction, "mirror": mirror is not None,
-                "weights": weights.tolist()}
+                "weights": weights.tolist(), "structure": structure}
     say = progress or (lambda *_: None)
     history: list = []
 
@@ -354,11 +386,13 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
     say(f"control design stopped: {stop}")
     iterations = [h for h in history if h["step"] == "iteration"]
     stats = {"iterations": len(iterations), "resumed": resumed, "stopped": stop,
+             "structure": structure,
              "termination_eps": eps,
              "initial_trace_GI": best["initial_cost"], "gammas": [h["gamma"] for h in iterations],
              "iteration_seconds": [h["seconds"] for h in iterations]}
     solve_kw = dict(V_degree=V_degree, solver=solver, eps=positivity_eps, friction=friction,
-                    options=options, solver_options=solver_options, n_samples=n_samples)
+                    options=options, solver_options=solver_options, n_samples=n_samples,
+                    structure=structure)
     final = _final(system, trail or [best], stats, stop, solve_kw, say, history)
     return dataclasses.replace(
         final, status=Status.INTERRUPTED if status is Status.INTERRUPTED else final.status,

@@ -43,7 +43,7 @@ from ..model import ContactSystem, Cover
 from ..poly import as_expression, compile_polynomial, evaluate
 from ..sos import CompileOptions, SOSProblem
 from .certify import N_SAMPLES
-from .common import candidate, fixed_polynomial, problem_mirror
+from .common import candidate, degree_in, fixed_polynomial, problem_mirror, velocity_restricted
 from .region import _scaled, _scaled_widths, bisect_rho, default_shapes, power_of_two
 from .result import Result
 from .shapes import sampling_widths, shape_polynomial
@@ -164,14 +164,6 @@ def first_contact(system: ContactSystem, shape, sets, starts: int = 2000, seed: 
     return float(best)
 
 
-def _degree_in(m, ids: set) -> int:
-    """Degree of a monomial, or of a polynomial's monomials, in the variables `ids`."""
-    if isinstance(m, Polynomial):
-        return max((_degree_in(mono, ids) for mono in m.monomial_to_coefficient_map()),
-                   default=0)
-    return sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
-
-
 def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict,
                       region: Polynomial = None) -> list[Condition]:
     """V ≥ 1 on A ∩ X_u,j (34) (∩ G_O for `region` = g_O) for every unsafe set, each proved
@@ -186,7 +178,7 @@ def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict,
     out = []
     for name, us in sets.items():
         cond = unsafe_condition(system, V, us, name, region)
-        k = math.ceil(max(_degree_in(u, ids) - _degree_in(V, ids) for u in us) / 2)
+        k = math.ceil(max(degree_in(u, ids) - degree_in(V, ids) for u in us) / 2)
         if k > 0:
             cond = dataclasses.replace(cond, p=pm.ideal.reduce(norm ** k * cond.p),
                                        equation=f"(34), weighted by (1 + ‖y‖²)^{k}")
@@ -207,16 +199,6 @@ def _sampled_margins(verdict, sets) -> dict:
         base = name.rsplit(" [", 1)[0] if name not in sets else name
         out[base] = min(out.get(base, np.inf), float(check.worst))
     return out
-
-
-def _quadratic_in_velocity(system: ContactSystem, V: Polynomial, decision: list):
-    """V restricted to V₀(q) + vᵀP(q)v — monomials of velocity degree 0 or 2, the energy's
-    structure — with its remaining coefficients."""
-    ids = {v.get_id() for v in system.poly.velocities}
-    kept = {m: c for m, c in V.monomial_to_coefficient_map().items()
-            if _degree_in(m, ids) in (0, 2)}
-    used = {v.get_id() for c in kept.values() for v in c.GetVariables()}
-    return Polynomial(kept), [d for d in decision if d.get_id() in used]
 
 
 def _rest_scale(system: ContactSystem) -> float:
@@ -296,7 +278,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
                             *[u for us in proved.values() for u in us])
     V, decision = candidate(system, degree, mirror=mirror)
     if quadratic_in_v:
-        V, decision = _quadratic_in_velocity(system, V, decision)
+        V, decision = velocity_restricted(system, V, decision, lambda dv, d: dv in (0, 2))
 
     def problem_at(rho):
         conds = lyapunov_conditions(system, V, region=g_O, positivity=None, friction=friction,

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.solvers import MathematicalProgram
-from pydrake.symbolic import Expression, Monomial, MonomialBasis, Polynomial, Variables
+from pydrake.symbolic import Monomial, MonomialBasis, Polynomial, Variables
 
 from ..conditions import Condition
 from ..poly import as_expression, is_constant, substitute
@@ -71,6 +71,9 @@ class CompileOptions:
                                   # linear φ_i, too weak near the rest's corner of A
     symmetry: bool = True         # use the problem's mirror (when it has one)
     newton: bool = True           # prune bases along gradings (`_prune_by_gradings`)
+    graded: tuple = ()            # groups of variable ids (e.g. the velocities): along each
+                                  # group's degree no term exceeds the condition's own
+                                  # (`_cap_by_gradings`), a restriction
     face: frozenset = frozenset() # (condition, multiplier label, str(monomial)) left out of
                                   # the Gram bases: a restriction (see `face_of`)
     center: float = 0.0           # feasibility programs: maximise a common margin
@@ -296,9 +299,13 @@ class _Term:
     partner: int = -1
 
 
+def _mono_grade(m: Monomial, weights: dict) -> float:
+    return sum(weights.get(v.get_id(), 0) * k for v, k in m.get_powers().items())
+
+
 def _grade(p: Polynomial, weights: dict) -> float:
     """Largest weighted degree of p's monomials with a nonzero coefficient."""
-    return max((sum(weights.get(v.get_id(), 0) * k for v, k in m.get_powers().items())
+    return max((_mono_grade(m, weights)
                 for m, c in p.monomial_to_coefficient_map().items() if not _is_zero(c)),
                default=-np.inf)
 
@@ -329,7 +336,7 @@ def _prune_by_gradings(p: Polynomial, plan: list, graded_vars) -> None:
                 if not basis:
                     reach.append(-np.inf)
                     continue
-                top_b = max(_grade(Polynomial({m: Expression(1.0)}), weights) for m in basis)
+                top_b = max(_mono_grade(m, weights) for m in basis)
                 factor = 1 if t.kind == "free" else 2
                 reach.append(factor * top_b + _grade(t.g, weights))
             top = max(reach + [_grade(p, weights)])
@@ -346,15 +353,34 @@ def _prune_by_gradings(p: Polynomial, plan: list, graded_vars) -> None:
                         continue
                     half = (top - _grade(t.g, weights)) / (1 if t.kind == "free" else 2)
                     keep = tuple(m for m in t.basis
-                                 if _grade(Polynomial({m: Expression(1.0)}), weights) < half)
+                                 if _mono_grade(m, weights) < half)
                     if len(keep) < len(t.basis):
                         t.basis, changed = keep, True
+
+
+def _cap_by_gradings(p: Polynomial, plan: list, groups) -> None:
+    """Multiplier degrees no higher than needed, along each group's degree ω: with D the
+    ω-degree of p (and of the fixed terms) rounded up to even, keep the basis monomials b with 2ω(b) + ω(g) ≤ D (SOS
+    terms, σ₀ with g = 1) or ω(b) + ω(h) ≤ D (free terms). A restriction: it rules out
+    certificates whose terms cancel above p's degree. With the velocities as the group and
+    a V whose V̇ has velocity degree 2, σ₀ needs velocity degree ≤ 1."""
+    for ids in groups:
+        weights = {i: 1 for i in ids}
+        d = max([_grade(p, weights), 0] + [_grade(t.fixed * t.g, weights)
+                                             for t in plan if t.kind == "fixed"])
+        top = int(np.ceil(d)) + int(np.ceil(d)) % 2
+        for t in plan:
+            if t.kind not in ("sos", "free") or not t.basis:
+                continue
+            factor = 2 if t.kind == "sos" else 1
+            room = top - max(_grade(t.g, weights), 0)
+            t.basis = tuple(m for m in t.basis if factor * _mono_grade(m, weights) <= room)
 
 
 def _top_is_positive_constant(g: Polynomial, weights: dict) -> bool:
     """g's top ω-part is a positive number (g = 1 for σ₀): such terms cannot cancel."""
     top = [(m, c) for m, c in g.monomial_to_coefficient_map().items() if not _is_zero(c)
-           and _grade(Polynomial({m: Expression(1.0)}), weights) == _grade(g, weights)]
+           and _mono_grade(m, weights) == _grade(g, weights)]
     return (len(top) == 1 and top[0][0].total_degree() == 0 and is_constant(top[0][1])
             and top[0][1].Evaluate() > 0)
 
@@ -514,6 +540,7 @@ class CompiledProgram:
             if parity:
                 basis = tuple(m for m in basis if self.mirror.sign(m) == parity)
             plan.append(_Term("free", lab, h, basis))
+        _cap_by_gradings(pre.p, plan, opts.graded)
         if opts.newton:
             angle_ids = {v.get_id() for pair in pre.ideal.pairs for v in pair}
             _prune_by_gradings(pre.p, plan, [v for v in variables
