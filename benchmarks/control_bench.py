@@ -1,12 +1,13 @@
 """Control design (Algorithm 1) and contact scaling: SDP sizes, build vs solve seconds.
 
     python benchmarks/control_bench.py robot [--taylor] [--iterations K] [--V-degree D]
+                                             [--structure general|mechanical]
     python benchmarks/control_bench.py contacts [--max-m 6] [--solve-up-to 3]
 
 robot:    K iterations (default 1) of `design_controller` (cubic u, V of degree D, default 4)
           on the balancing robot (§V-D, exact model; --taylor: the cubic Taylor form,
           compiled without the elimination of φ_i = 0, which raises the degree there), one
-          row per SOS program.
+          row per SOS program; --structure as `design_controller`'s.
 contacts: a planar bench (q = x, z, θ; centre of mass h above m feet spread under it, all
           touching flat ground at the rest) with m = 1…6 feet, program (33) at a fixed inner
           scale with a quadratic V. Theorem 4's formulation — one continuous condition (9) and
@@ -36,6 +37,7 @@ from pydrake.symbolic import Polynomial, Variable, cos, sin
 
 from contactsos import Contact, ContactSystem
 from contactsos.analysis.common import candidate
+from contactsos.analysis.control import STRUCTURES
 from contactsos.analysis.region import region_program, region_setup
 from contactsos.conditions import Condition
 from contactsos.sos import CompileOptions, SOSProblem, compile_problem
@@ -45,7 +47,7 @@ NO_SYMMETRY = CompileOptions(symmetry=False)
 
 
 # ------------------------------------------------------------------- balancing robot
-def robot(iterations: int, taylor: bool, degree: int):
+def robot(iterations: int, taylor: bool, degree: int, structure: str):
     from contactsos.analysis.control import design_controller
     from contactsos.examples import balancing_robot
     from contactsos.examples.balancing_robot import pd_controller
@@ -53,10 +55,11 @@ def robot(iterations: int, taylor: bool, degree: int):
     t0 = time.perf_counter()
     r = design_controller(system, V_degree=degree, initial=pd_controller(system),
                           max_iters=iterations, options=CompileOptions(eliminate=not taylor),
+                          structure=structure,
                           progress=lambda s: print("  " + s, flush=True))
     total = time.perf_counter() - t0
     print(f"\n## balancing robot ({system.name}, {len(system.poly.x)} polynomial variables), "
-          f"{'cubic Taylor form' if taylor else 'exact model'}\n")
+          f"{'cubic Taylor form' if taylor else 'exact model'}, structure {structure}\n")
     print("| step | PSD blocks | largest | variables | build s | solve s | status |")
     print("|---|---|---|---|---|---|---|")
     for h in r.history:
@@ -244,12 +247,13 @@ def main():
     ap.add_argument("--taylor", action="store_true")
     ap.add_argument("--iterations", type=int, default=1)
     ap.add_argument("--V-degree", type=int, default=4)
+    ap.add_argument("--structure", default="general", choices=sorted(STRUCTURES))
     ap.add_argument("--max-m", type=int, default=6)
     ap.add_argument("--solve-up-to", type=int, default=2)
     ap.add_argument("--compile-all", type=int, default=2)
     args = ap.parse_args()
     if args.what == "robot":
-        robot(args.iterations, args.taylor, args.V_degree)
+        robot(args.iterations, args.taylor, args.V_degree, args.structure)
     else:
         contacts(args.max_m, args.solve_up_to, args.compile_all)
 

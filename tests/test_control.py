@@ -210,26 +210,30 @@ def test_mechanical_structure_designs_with_velocity_degree_one_bases(designed, p
     """structure="mechanical": V = V₀(q) + r(q)θ̇ + pθ̇², u = u₀(q) + k(q)θ̇ and multiplier
     velocity degrees held to their condition's. H is constant and C free of θ̇, so V̇ has
     velocity degree 2: σ₀ of the continuous condition needs velocity degree ≤ 1 only, where
-    the general design's has 2. The design is still verified and grows G_I."""
+    the general program's has 2. The design is verified (its final V general) and grows
+    G_I; the mechanical certificate of its controller is verified too."""
     r = cs.design_controller(pendulum, initial=pd_controller(pendulum), max_iters=2,
                              structure="mechanical", **FAST)
     assert r.verified and r.stats["structure"] == "mechanical", r.reason
-    for m in r.V.monomial_to_coefficient_map():
-        dv = _velocity_degree(m, pendulum)
-        assert dv <= 1 or (dv == 2 and m.total_degree() == 2), m
     assert all(_velocity_degree(m, pendulum) <= 1
                for m in r.controller[0].monomial_to_coefficient_map())
+    traces = _traces(r)
+    assert traces[-1] < 0.5 * traces[0]
+    mech = certify_controller(pendulum, r.controller, None, r.g_I, r.g_O,
+                              structure="mechanical", n_samples=SAMPLES)
+    assert mech.verified, mech.reason
+    for m in mech.V.monomial_to_coefficient_map():
+        dv = _velocity_degree(m, pendulum)
+        assert dv <= 1 or (dv == 2 and m.total_degree() == 2), m
 
     def sigma0(result):
         (rec,) = [r for r in result.solution.program.records if r.name == "continuous dynamics"]
         return rec.sigma0.basis
 
-    general = sigma0(designed[0])
-    assert max(_velocity_degree(m, pendulum) for m in sigma0(r)) == 1
-    assert max(_velocity_degree(m, pendulum) for m in general) >= 2
-    assert len(sigma0(r)) < len(general)
-    traces = _traces(r)
-    assert traces[-1] < 0.5 * traces[0]
+    for general in (designed[0], r):
+        assert max(_velocity_degree(m, pendulum) for m in sigma0(general)) >= 2
+        assert len(sigma0(mech)) < len(sigma0(general))
+    assert max(_velocity_degree(m, pendulum) for m in sigma0(mech)) == 1
 
 
 def test_controller_function_evaluates_the_polynomials(designed, pendulum):

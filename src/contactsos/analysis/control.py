@@ -284,15 +284,18 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
         u = u₀(q) + K(q)v, and holds every multiplier's velocity degree to its condition's
         (`CompileOptions.graded`). When H is constant and C has no velocity terms (the
         balancing robot), V̇ along (35) then has velocity degree 2, so σ₀ needs a basis of
-        velocity degree ≤ 1: the robot's largest Gram block 100 → 60 (docs/benchmarks.md).
-        A restriction: the energy has this form, a general quartic V need not.
+        velocity degree ≤ 1: the robot's largest Gram block 100 → 61 (docs/benchmarks.md).
+        A restriction: the energy has this form, a general quartic V need not. It governs
+        INITIALIZE and the iterations; the final certificate searches a general V (a
+        superset: the robot's mechanical final program had no interior, NumericalError,
+        where the general one on the same u, G_I, G_O is SOLVED).
     Returns Result(kind="control") with `controller` (Polynomials in system.poly.x), V,
     g_I, g_O; `history` holds every step, `stats["iterations"]` the iterations run."""
     if not (eps >= 0 and 0 < init_scale <= 1 and max_iters >= 0):
         raise ValueError("need eps ≥ 0, 0 < init_scale ≤ 1 and max_iters ≥ 0")
     t_start = time.perf_counter()
     shape, g_O0, options, widths, mirror = region_setup(system, inner, outer, options)
-    keep_V, keep_u, options = _structure(system, structure, options)
+    keep_V, keep_u, iterate_options = _structure(system, structure, options)
     x = list(system.poly.x)
     u0 = controller_polynomials(system, initial)
     G_O0, S = quadratic_matrix(system, g_O0), quadratic_matrix(system, shape)
@@ -318,7 +321,7 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
     history: list = []
 
     def solve(problem, step, it):
-        sol, verdict, stats = solve_certified(problem, solver, options, solver_options,
+        sol, verdict, stats = solve_certified(problem, solver, iterate_options, solver_options,
                                               iterate_samples, widths, iterate=True)
         entry = {"iteration": it, "step": step, "status": sol.status.value,
                  "checked": verdict.verified, "solve_seconds": stats["solve_seconds_total"],
@@ -391,8 +394,7 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
              "initial_trace_GI": best["initial_cost"], "gammas": [h["gamma"] for h in iterations],
              "iteration_seconds": [h["seconds"] for h in iterations]}
     solve_kw = dict(V_degree=V_degree, solver=solver, eps=positivity_eps, friction=friction,
-                    options=options, solver_options=solver_options, n_samples=n_samples,
-                    structure=structure)
+                    options=options, solver_options=solver_options, n_samples=n_samples)
     final = _final(system, trail or [best], stats, stop, solve_kw, say, history)
     return dataclasses.replace(
         final, status=Status.INTERRUPTED if status is Status.INTERRUPTED else final.status,
