@@ -11,7 +11,7 @@ from pydrake.symbolic import Polynomial, sin
 
 import contactsos as cs
 from contactsos.analysis.control import (
-    certify_controller, controller_function, controller_polynomials, input_parities,
+    certify_controller, closed_loop_problem, controller_function, controller_polynomials, input_parities,
     load_checkpoint,
 )
 from contactsos.examples import balancing_robot, bean_bag, wall_pendulum
@@ -20,7 +20,7 @@ from contactsos.examples.wall_pendulum import pd_controller
 from contactsos.poly import evaluate
 from contactsos.simcheck import validate_by_simulation
 from contactsos.simulate import simulate
-from contactsos.sos import Status
+from contactsos.sos import Status, compile_problem
 from contactsos.sos.symmetry import Mirror
 
 SAMPLES = 5_000
@@ -236,6 +236,22 @@ def test_mechanical_structure_designs_with_velocity_degree_one_bases(designed, p
     assert max(_velocity_degree(m, pendulum) for m in sigma0(mech)) == 1
 
 
+def test_robot_mechanical_structure_shrinks_the_largest_block():
+    """The balancing robot's INITIALIZE program (PD loop, quartic V, exact model): the
+    general V needs σ₀ of the continuous condition over 200 monomials (100 + 100 by the
+    mirror); the mechanical structure over velocity degree ≤ 1 only (docs/benchmarks.md)."""
+    robot = balancing_robot()
+    u = controller_polynomials(robot, robot_pd(robot))
+    sizes = {}
+    for structure in ("general", "mechanical"):
+        problem, options, *_ = closed_loop_problem(robot, u, None, None, None,
+                                                   structure=structure)
+        sizes[structure] = compile_problem(problem, options).size
+    assert sizes["general"].largest_block == 100
+    assert sizes["mechanical"].largest_block <= 61
+    assert sizes["mechanical"].decision_variables < 0.5 * sizes["general"].decision_variables
+
+
 def test_controller_function_evaluates_the_polynomials(designed, pendulum):
     r, _ = designed
     u = controller_function(pendulum, r.controller)
@@ -271,3 +287,18 @@ def test_cli_design(tmp_path, capsys):
                  "--samples", "2000"]) == 0
     assert main(["design", "bean-bag"]) == 2
     assert "no inputs" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_robot_mechanical_design_is_verified_and_holds_in_simulation():
+    """Issue 7 on the balancing robot: two mechanical iterations (cubic u, quartic V) from
+    the PD loop, the final certificate with a general V; the closed loop from the certified
+    inner set stays in Ω₁ in simulation (≈ 15 min)."""
+    robot = balancing_robot()
+    r = cs.design_controller(robot, initial=robot_pd(robot), max_iters=2,
+                             structure="mechanical")
+    assert r.verified and r.status is Status.SOLVED, r.reason
+    traces = _traces(r)
+    assert traces[-1] < 0.6 * traces[0]
+    report = validate_by_simulation(robot, r, n=50, T=5.0, workers=2)
+    assert report.passed and report.worst_V <= 1, report.summary()

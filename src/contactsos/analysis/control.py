@@ -66,7 +66,7 @@ from .region import outer_conditions, region_setup
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
 
-__all__ = ["design_controller", "certify_controller",
+__all__ = ["design_controller", "certify_controller", "closed_loop_problem",
            "controller_candidate", "controller_function", "controller_polynomials",
            "input_parities",
            "load_checkpoint", "CHECKPOINT_SCHEMA"]
@@ -207,6 +207,27 @@ def _control_mirror(system, mirror, controller, *fixed):
 
 
 # ------------------------------------------------------------------------- final step
+def closed_loop_problem(system: ContactSystem, u: list, V, g_I, g_O, *, V_degree: int = 4,
+                        eps: float = 1e-3, friction: str = "edges",
+                        options: CompileOptions | None = None, structure: str = "general"):
+    """(33) with (35) for the closed loop u (Polynomials in x) on the shapes g_I, g_O, every
+    multiplier free; V None: a V of V_degree and `structure` is searched. Returns the
+    SOSProblem, its compile options, the sampling half-widths, V and g_I, g_O as
+    Polynomials."""
+    shape, g_On, options, widths, mirror = region_setup(system, g_I, g_O, options)
+    keep_V, _, options = _structure(system, structure, options)
+    if V is None:
+        mirror, _ = _control_mirror(system, mirror, u)
+        V, decision = velocity_restricted(system, *candidate(system, V_degree, mirror=mirror),
+                                          keep_V)
+    else:
+        V, decision = fixed_polynomial(system, V, "V", shift=False), []
+        mirror, _ = _control_mirror(system, mirror, u, V)
+    conds = outer_conditions(system, V, g_On, eps, friction, controller=u)
+    conds.append(inner_condition(system, V, shape))
+    return SOSProblem(conds, decision, mirror=mirror), options, widths, V, shape, g_On
+
+
 def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
                        V_degree: int = 4, solver: str = "clarabel", eps: float = 1e-3,
                        friction: str = "edges", options: CompileOptions | None = None,
@@ -219,20 +240,12 @@ def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
     the rest invariant, with G_I ∩ G_O ∩ A inside it."""
     t0 = time.perf_counter()
     u = controller_polynomials(system, controller)
-    shape, g_On, options, widths, mirror = region_setup(system, g_I, g_O, options)
-    keep_V, _, options = _structure(system, structure, options)
-    if V is None:
-        mirror, _ = _control_mirror(system, mirror, u)
-        V, decision = velocity_restricted(system, *candidate(system, V_degree, mirror=mirror),
-                                          keep_V)
-    else:
-        V, decision = fixed_polynomial(system, V, "V", shift=False), []
-        mirror, _ = _control_mirror(system, mirror, u, V)
-    conds = outer_conditions(system, V, g_On, eps, friction, controller=u)
-    conds.append(inner_condition(system, V, shape))
-    sol, verdict, st = solve_certified(SOSProblem(conds, decision, mirror=mirror), solver,
-                                       options, solver_options, n_samples, widths)
-    if decision:
+    problem, options, widths, V, shape, g_On = closed_loop_problem(
+        system, u, V, g_I, g_O, V_degree=V_degree, eps=eps, friction=friction,
+        options=options, structure=structure)
+    sol, verdict, st = solve_certified(problem, solver, options, solver_options, n_samples,
+                                       widths)
+    if problem.decision_variables:
         V = numeric(sol, V) if sol.has_values else None
     st = dict(st, **(stats or {}), eps=eps, certify_seconds=time.perf_counter() - t0)
     if verdict.verified:
