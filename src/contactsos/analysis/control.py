@@ -73,6 +73,7 @@ __all__ = ["design_controller", "certify_controller", "closed_loop_problem",
 
 CHECKPOINT_SCHEMA = "contactsos-control-checkpoint/1"
 INNER, INNER_LABEL = "V ≤ 1 on G_I", "g_I ≤ 1"     # G_I ∩ A ⊆ Ω₁ and its constraint's label
+GAMMA_SETTLED = 1e-3        # |γ − 1| below which ITERATIONA skips max γ (`_iteration`)
 # structure → (V's monomials, u's monomials) kept, by (velocity degree, total degree)
 STRUCTURES = {
     "general": (lambda dv, d: True, lambda dv, d: True),
@@ -369,8 +370,10 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
         trail = [dict(best)]           # every accepted complete iterate, for the final step
         for it in range(best["iteration"] + 1, max_iters + 1):
             t_it, start_cost = time.perf_counter(), best["cost"]
+            gammas = [h["gamma"] for h in history if h["step"] == "iteration"]
+            settled = bool(gammas) and abs(gammas[-1] - 1) < GAMMA_SETTLED
             step = _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror,
-                              positivity_eps, friction, solve, say)
+                              positivity_eps, friction, solve, say, settled)
             for state in step["states"]:
                 best.update(state)
                 trail.append(dict(best))
@@ -465,9 +468,12 @@ def _initialize(system, V, v_dec, u0, shape, g_O0, weights, init_scale, eps, fri
 
 
 def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps, friction,
-               solve, say) -> dict:
+               solve, say, settled=False) -> dict:
     """ITERATIONA then ITERATIONB. Returns the accepted iterates ("states", updates of the
-    state), the γ found, and why to stop ("" to go on)."""
+    state), the γ found, and why to stop ("" to go on). settled: the last γ was within
+    GAMMA_SETTLED of 1, so A solves its feasibility form at once (any γ, u, G_O): max γ
+    then sits on a degenerate face (the robot's ended NumericalError after 88 s) and B
+    rescales V anyway."""
     x = list(system.poly.x)
     n = len(x)
     Vb, G_I = best["V"], best["G_I"]
@@ -482,8 +488,10 @@ def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps
     problem = SOSProblem(conds, [gamma] + u_dec + GO_vars,
                          fixed_outer_multipliers(conds, best["outer"]), GO_blocks, ties,
                          cost=-gamma, mirror=mirror)
-    sol, verdict, entry = solve(problem, "A", it)
-    if not verdict.verified:    # the max-γ face too degenerate: any feasible γ, u, G_O
+    verdict = None
+    if not settled:
+        sol, verdict, entry = solve(problem, "A", it)
+    if verdict is None or not verdict.verified:   # max γ degenerate: any feasible γ, u, G_O
         sol, verdict, entry = solve(dataclasses.replace(problem, cost=None),
                                     "A (feasibility)", it)
     gam = float(_value(np.array([gamma], dtype=object), sol)[0]) if verdict.verified else 0.0
