@@ -14,6 +14,7 @@ from contactsos.analysis.control import (
     certify_controller, closed_loop_problem, controller_function, controller_polynomials, input_parities,
     load_checkpoint,
 )
+from contactsos.analysis.common import degree_in
 from contactsos.examples import balancing_robot, bean_bag, wall_pendulum
 from contactsos.examples.balancing_robot import pd_controller as robot_pd
 from contactsos.examples.wall_pendulum import pd_controller
@@ -202,8 +203,7 @@ def test_controller_errors(pendulum):
 
 
 def _velocity_degree(m, system):
-    ids = {v.get_id() for v in system.poly.velocities}
-    return sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
+    return degree_in(m, {v.get_id() for v in system.poly.velocities})
 
 
 def test_mechanical_structure_designs_with_velocity_degree_one_bases(designed, pendulum):

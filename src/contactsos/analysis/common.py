@@ -15,7 +15,8 @@ from ..sos.check import gram_polynomial, numeric_polynomial
 from ..sos.symmetry import Mirror
 from .certify import N_SAMPLES, certify, numeric_solution_env
 
-__all__ = ["candidate", "degree_in", "velocity_restricted", "fixed_polynomial", "solve_certified", "numeric", "problem_mirror",
+__all__ = ["candidate", "degree_in", "velocity_restricted", "fixed_polynomial",
+           "solve_certified", "numeric", "problem_mirror",
            "multiplier_polynomials"]
 
 
@@ -56,7 +57,7 @@ def degree_in(m, ids: set) -> int:
 def velocity_restricted(system: ContactSystem, P: Polynomial, decision: list, keep
                         ) -> tuple[Polynomial, list]:
     """P's monomials m with keep(velocity degree of m, total degree of m), and the decision
-    variables still used (a structure for V or u: the energy's, `MECHANICAL`, ...)."""
+    variables still used: a structure for V or u (the energy's, `control.STRUCTURES`)."""
     ids = {v.get_id() for v in system.poly.velocities}
     kept = {m: c for m, c in P.monomial_to_coefficient_map().items()
             if keep(degree_in(m, ids), m.total_degree())}
