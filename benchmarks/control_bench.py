@@ -2,12 +2,16 @@
 
     python benchmarks/control_bench.py robot [--taylor] [--iterations K] [--V-degree D]
                                              [--structure general|mechanical]
+    python benchmarks/control_bench.py structures
     python benchmarks/control_bench.py contacts [--max-m 6] [--solve-up-to 3]
 
 robot:    K iterations (default 1) of `design_controller` (cubic u, V of degree D, default 4)
           on the balancing robot (§V-D, exact model; --taylor: the cubic Taylor form,
           compiled without the elimination of φ_i = 0, which raises the degree there), one
           row per SOS program; --structure as `design_controller`'s.
+structures: the balancing robot's closed-loop program (33) with (35) for the PD loop on
+          the example's shapes, a quartic V searched, once per structure (general, then
+          mechanical) in the same run: sizes, build and solve seconds, status.
 contacts: a planar bench (q = x, z, θ; centre of mass h above m feet spread under it, all
           touching flat ground at the rest) with m = 1…6 feet, program (33) at a fixed inner
           scale with a quadratic V. Theorem 4's formulation — one continuous condition (9) and
@@ -74,6 +78,25 @@ def robot(iterations: int, taylor: bool, degree: int, structure: str):
               f"{st['solve_seconds_total']:.1f} | {st['status']} |")
     print(f"\n{r.reason}; iterations {st.get('iterations', 0)}, seconds per iteration "
           f"{[round(s) for s in st.get('iteration_seconds', [])]}, total {total:.0f} s")
+
+
+def structures():
+    from contactsos.analysis.common import solve_certified
+    from contactsos.analysis.control import closed_loop_problem, controller_polynomials
+    from contactsos.examples import balancing_robot
+    from contactsos.examples.balancing_robot import pd_controller
+    system = balancing_robot()
+    u = controller_polynomials(system, pd_controller(system))
+    print("\n| structure | PSD blocks | largest | variables | build s | solve s | status |")
+    print("|---|---|---|---|---|---|---|")
+    for structure in STRUCTURES:
+        problem, options, widths, *_ = closed_loop_problem(system, u, None, None, None,
+                                                           structure=structure)
+        sol, verdict, st = solve_certified(problem, "clarabel", options, None, 10_000, widths)
+        print(f"| {structure} | {len(st['psd_blocks'])} | {st['largest_block']} | "
+              f"{st['decision_variables']} | {st['build_seconds']:.1f} | "
+              f"{st['solve_seconds_total']:.1f} | {sol.status.value}"
+              f"{', checked' if verdict.verified else ''} |", flush=True)
 
 
 # ------------------------------------------------------------------------ the bench
@@ -243,7 +266,7 @@ def contacts(max_m: int, solve_up_to: int, compile_all: int):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("robot", "contacts"))
+    ap.add_argument("what", choices=("robot", "structures", "contacts"))
     ap.add_argument("--taylor", action="store_true")
     ap.add_argument("--iterations", type=int, default=1)
     ap.add_argument("--V-degree", type=int, default=4)
@@ -254,6 +277,8 @@ def main():
     args = ap.parse_args()
     if args.what == "robot":
         robot(args.iterations, args.taylor, args.V_degree, args.structure)
+    elif args.what == "structures":
+        structures()
     else:
         contacts(args.max_m, args.solve_up_to, args.compile_all)
 
