@@ -10,9 +10,10 @@ import pytest
 from pydrake.symbolic import Polynomial, sin
 
 import contactsos as cs
+from contactsos.analysis import control
 from contactsos.analysis.control import (
-    certify_controller, closed_loop_problem, controller_function, controller_polynomials, input_parities,
-    load_checkpoint,
+    certify_controller, closed_loop_problem, controller_function, controller_polynomials,
+    input_parities, load_checkpoint,
 )
 from contactsos.analysis.common import degree_in
 from contactsos.examples import balancing_robot, bean_bag, wall_pendulum
@@ -159,6 +160,14 @@ def test_checkpoint_of_other_settings_or_model_or_corrupted_is_refused(tmp_path,
     cs.design_controller(pendulum, initial=pd, max_iters=0, checkpoint=path, **FAST)
     with pytest.raises(cs.CertificateError, match="other design settings.*u_degree"):
         cs.design_controller(pendulum, u_degree=2, initial=pd, checkpoint=path)
+    with pytest.raises(cs.CertificateError, match="other design settings.*structure"):
+        cs.design_controller(pendulum, initial=pd, checkpoint=path, structure="mechanical")
+    # a checkpoint from before `structure` existed resumes as the general structure
+    old = json.loads(path.read_text())
+    del old["settings"]["structure"]
+    old["sha256"] = control._digest({k: v for k, v in old.items() if k != "sha256"})
+    path.write_text(json.dumps(old))
+    assert load_checkpoint(path, pendulum, {**old["settings"], "structure": "general"})
     other = wall_pendulum(mu=0.5)
     with pytest.raises(cs.CertificateError, match="not 'wall_pendulum'|hash"):
         cs.design_controller(other, initial=pd_controller(other), checkpoint=path)
@@ -214,7 +223,7 @@ def test_mechanical_structure_designs_with_velocity_degree_one_bases(designed, p
     G_I; the mechanical certificate of its controller is verified too."""
     r = cs.design_controller(pendulum, initial=pd_controller(pendulum), max_iters=2,
                              structure="mechanical", **FAST)
-    assert r.verified and r.stats["structure"] == "mechanical", r.reason
+    assert r.verified and r.stats["iterate_structure"] == "mechanical", r.reason
     assert all(_velocity_degree(m, pendulum) <= 1
                for m in r.controller[0].monomial_to_coefficient_map())
     traces = _traces(r)

@@ -237,7 +237,8 @@ def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
     """The closed-loop certificate (33) with (35) for a given u, G_I, G_O and V — every
     multiplier free — solved and checked independently; V None: a V of V_degree is searched
     too (INITIALIZE's program on these shapes), of the given `structure`
-    (`design_controller`). Verified means the closed loop u keeps the component of Ω₁ ∩ A at
+    (`design_controller`; "mechanical" also caps every multiplier's velocity degree, with
+    a given V too). Verified means the closed loop u keeps the component of Ω₁ ∩ A at
     the rest invariant, with G_I ∩ G_O ∩ A inside it."""
     t0 = time.perf_counter()
     u = controller_polynomials(system, controller)
@@ -371,7 +372,7 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
         for it in range(best["iteration"] + 1, max_iters + 1):
             t_it, start_cost = time.perf_counter(), best["cost"]
             gammas = [h["gamma"] for h in history if h["step"] == "iteration"]
-            settled = bool(gammas) and abs(gammas[-1] - 1) < GAMMA_SETTLED
+            settled = any(abs(g - 1) < GAMMA_SETTLED for g in gammas)   # stays settled
             step = _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror,
                               positivity_eps, friction, solve, say, settled)
             for state in step["states"]:
@@ -405,7 +406,7 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
     say(f"control design stopped: {stop}")
     iterations = [h for h in history if h["step"] == "iteration"]
     stats = {"iterations": len(iterations), "resumed": resumed, "stopped": stop,
-             "structure": structure,
+             "iterate_structure": structure,      # the final V is general
              "termination_eps": eps,
              "initial_trace_GI": best["initial_cost"], "gammas": [h["gamma"] for h in iterations],
              "iteration_seconds": [h["seconds"] for h in iterations]}
@@ -470,10 +471,10 @@ def _initialize(system, V, v_dec, u0, shape, g_O0, weights, init_scale, eps, fri
 def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps, friction,
                solve, say, settled=False) -> dict:
     """ITERATIONA then ITERATIONB. Returns the accepted iterates ("states", updates of the
-    state), the γ found, and why to stop ("" to go on). settled: the last γ was within
-    GAMMA_SETTLED of 1, so A solves its feasibility form at once (any γ, u, G_O): max γ
-    then sits on a degenerate face (the robot's ended NumericalError after 88 s) and B
-    rescales V anyway."""
+    state), the γ found, and why to stop ("" to go on). settled: an earlier γ was within
+    GAMMA_SETTLED of 1, so A solves its feasibility form at once (any γ, u, G_O; the
+    history names the step "A (feasibility)"): max γ then sits on a degenerate face (the
+    robot's ended NumericalError after 88 s) and B rescales V anyway."""
     x = list(system.poly.x)
     n = len(x)
     Vb, G_I = best["V"], best["G_I"]
@@ -566,9 +567,10 @@ def load_checkpoint(path, system: ContactSystem, settings: dict) -> dict:
         raise CertificateError(f"checkpoint {path} is for model {data['system']['name']!r} "
                                f"(hash {data['system']['fingerprint']}), not {system.name!r} "
                                f"(hash {system.fingerprint})")
-    if data["settings"] != settings:
-        diff = sorted(k for k in set(settings) | set(data["settings"])
-                      if settings.get(k) != data["settings"].get(k))
+    saved = {"structure": "general", **data["settings"]}   # files from before `structure`
+    if saved != settings:
+        diff = sorted(k for k in set(settings) | set(saved)
+                      if settings.get(k) != saved.get(k))
         raise CertificateError(f"checkpoint {path} was written with other design settings "
                                f"({', '.join(diff)}); use the same ones to resume or delete it")
     x = system.poly.x

@@ -360,10 +360,11 @@ def _prune_by_gradings(p: Polynomial, plan: list, graded_vars) -> None:
 
 def _cap_by_gradings(p: Polynomial, plan: list, groups) -> None:
     """Multiplier degrees no higher than needed, along each group's degree ω: with D the
-    ω-degree of p (and of the fixed terms) rounded up to even, keep the basis monomials b with 2ω(b) + ω(g) ≤ D (SOS
-    terms, σ₀ with g = 1) or ω(b) + ω(h) ≤ D (free terms). A restriction: it rules out
-    certificates whose terms cancel above p's degree. With the velocities as the group and
-    a V whose V̇ has velocity degree 2, σ₀ needs velocity degree ≤ 1."""
+    ω-degree of p (and of the fixed terms) rounded up to even, keep the basis monomials b
+    with 2ω(b) + ω(g) ≤ D (SOS terms, σ₀ with g = 1) or ω(b) + ω(h) ≤ D (free terms). A
+    restriction: it rules out certificates whose terms cancel above p's degree. With the
+    velocities as the group and a V whose V̇ has velocity degree 2, σ₀ needs velocity
+    degree ≤ 1."""
     for ids in groups:
         weights = {i: 1 for i in ids}
         d = max([_grade(p, weights), 0] + [_grade(t.fixed * t.g, weights)
