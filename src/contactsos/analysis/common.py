@@ -15,7 +15,7 @@ from ..sos.check import gram_polynomial, numeric_polynomial
 from ..sos.symmetry import Mirror
 from .certify import N_SAMPLES, certify, numeric_solution_env
 
-__all__ = ["candidate", "degree_in", "velocity_restricted", "fixed_polynomial",
+__all__ = ["candidate", "degree_in", "kept_monomials", "fixed_polynomial",
            "solve_certified", "numeric", "problem_mirror",
            "multiplier_polynomials"]
 
@@ -31,16 +31,18 @@ def problem_mirror(system: ContactSystem, options: CompileOptions | None, *fixed
 
 
 def candidate(system: ContactSystem, degree: int, name: str = "V",
-              mirror: Mirror | None = None) -> tuple[Polynomial, list]:
+              mirror: Mirror | None = None, keep=None) -> tuple[Polynomial, list]:
     """A polynomial of the given degree in the analysis state with unknown coefficients,
     no constant term (V(0) = 0), in the quotient basis (at most linear in each w);
-    with a mirror, only its invariant monomials."""
+    with a mirror, only its invariant monomials; with `keep`, only the monomials
+    `kept_monomials` keeps."""
     if degree < 1:
         raise ValueError(f"a Lyapunov candidate needs degree ≥ 1, got {degree}")
     pm = system.poly
     monos = [m for m in MonomialBasis(Variables(list(pm.x)), degree)
              if m.total_degree() > 0 and pm.ideal.is_standard(m)
              and (mirror is None or mirror.sign(m) > 0)]
+    monos = kept_monomials(system, monos, keep)
     coeffs = [Variable(f"{name}{k}") for k in range(len(monos))]
     V = Polynomial({m: Expression(c) for m, c in zip(monos, coeffs)})
     return V, coeffs
@@ -54,15 +56,13 @@ def degree_in(m, ids: set) -> int:
     return sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
 
 
-def velocity_restricted(system: ContactSystem, P: Polynomial, decision: list, keep
-                        ) -> tuple[Polynomial, list]:
-    """P's monomials m with keep(velocity degree of m, total degree of m), and the decision
-    variables still used: a structure for V or u (the energy's, `control.STRUCTURES`)."""
+def kept_monomials(system: ContactSystem, monos: list, keep) -> list:
+    """The monomials m with keep(velocity degree of m, total degree of m) (all for keep
+    None): a structure for V or u (the energy's, `control.STRUCTURES`)."""
+    if keep is None:
+        return list(monos)
     ids = {v.get_id() for v in system.poly.velocities}
-    kept = {m: c for m, c in P.monomial_to_coefficient_map().items()
-            if keep(degree_in(m, ids), m.total_degree())}
-    used = {v.get_id() for c in kept.values() for v in c.GetVariables()}
-    return Polynomial(kept), [d for d in decision if d.get_id() in used]
+    return [m for m in monos if keep(degree_in(m, ids), m.total_degree())]
 
 
 def fixed_polynomial(system: ContactSystem, V, what="V", shift=True) -> Polynomial:

@@ -60,8 +60,8 @@ from .alternation import (FINAL_TRIES, _accept, _inner_within, _shape_matrix, _v
                           _weighted_trace, fixed_outer_multipliers, improve_trace, initialize,
                           outer_multiplier_table)
 from .certify import N_SAMPLES
-from .common import (candidate, fixed_polynomial, multiplier_polynomials, numeric,
-                     solve_certified, velocity_restricted)
+from .common import (candidate, fixed_polynomial, kept_monomials, multiplier_polynomials,
+                     numeric, solve_certified)
 from .region import outer_conditions, region_setup
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
@@ -152,15 +152,17 @@ def input_parities(system: ContactSystem, mirror: Mirror | None) -> list[int] | 
 
 
 def controller_candidate(system: ContactSystem, degree: int, parities=None,
-                         mirror: Mirror | None = None, name: str = "u"
+                         mirror: Mirror | None = None, name: str = "u", keep=None
                          ) -> tuple[list[Polynomial], list]:
     """u_k(x) with unknown coefficients over the standard monomials of degree 1..`degree`
-    (u(0) = 0), restricted to parity parities[k] under the mirror when given."""
+    (u(0) = 0), restricted to parity parities[k] under the mirror when given and to the
+    monomials `kept_monomials` keeps."""
     if degree < 1:
         raise ValueError(f"a feedback law needs degree ≥ 1, got {degree}")
     pm = system.poly
-    monos = [m for m in MonomialBasis(Variables(list(pm.x)), degree)
-             if m.total_degree() > 0 and pm.ideal.is_standard(m)]
+    monos = kept_monomials(system, [m for m in MonomialBasis(Variables(list(pm.x)), degree)
+                                    if m.total_degree() > 0 and pm.ideal.is_standard(m)],
+                           keep)
     u, variables = [], []
     for k in range(pm.B.shape[1]):
         mk = [m for m in monos if parities is None or mirror.sign(m) == parities[k]]
@@ -219,8 +221,7 @@ def closed_loop_problem(system: ContactSystem, u: list, V, g_I, g_O, *, V_degree
     keep_V, _, options = _structure(system, structure, options)
     if V is None:
         mirror, _ = _control_mirror(system, mirror, u)
-        V, decision = velocity_restricted(system, *candidate(system, V_degree, mirror=mirror),
-                                          keep_V)
+        V, decision = candidate(system, V_degree, mirror=mirror, keep=keep_V)
     else:
         V, decision = fixed_polynomial(system, V, "V", shift=False), []
         mirror, _ = _control_mirror(system, mirror, u, V)
@@ -320,15 +321,13 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
     weights = np.sqrt(np.diag(np.linalg.inv(G_O0)))
     mirror, parities = _control_mirror(system, mirror, u0)
     signs = [-1 if mirror and xi.get_id() in mirror.flip else 1 for xi in x]
-    U, u_dec = controller_candidate(system, u_degree, parities, mirror)
-    restricted = [velocity_restricted(system, P, u_dec, keep_u) for P in U]
-    U, u_dec = [P for P, _ in restricted], [d for _, ds in restricted for d in ds]
+    U, u_dec = controller_candidate(system, u_degree, parities, mirror, keep=keep_u)
     for j, (P, C) in enumerate(zip(u0, U)):
         if not _in_basis(P, C):
             raise ModelError(f"initial controller[{j}] has terms outside the searched "
                              f"{structure} controllers of degree ≤ {u_degree}: raise u_degree"
                              + ("" if structure == "general" else " or use structure='general'"))
-    V, v_dec = velocity_restricted(system, *candidate(system, V_degree, mirror=mirror), keep_V)
+    V, v_dec = candidate(system, V_degree, mirror=mirror, keep=keep_V)
     settings = {"u_degree": u_degree, "V_degree": V_degree, "positivity_eps": positivity_eps,
                 "friction": friction, "mirror": mirror is not None,
                 "weights": weights.tolist(), "structure": structure}

@@ -43,7 +43,7 @@ from ..model import ContactSystem, Cover
 from ..poly import as_expression, compile_polynomial, evaluate
 from ..sos import CompileOptions, SOSProblem
 from .certify import N_SAMPLES
-from .common import candidate, degree_in, fixed_polynomial, problem_mirror, velocity_restricted
+from .common import candidate, degree_in, fixed_polynomial, problem_mirror
 from .region import _scaled, _scaled_widths, bisect_rho, default_shapes, power_of_two
 from .result import Result
 from .shapes import sampling_widths, shape_polynomial
@@ -276,9 +276,8 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
             (x.get_id(), _rest_scale(system)) for x in z))
     mirror = problem_mirror(system, options, shape, g_O,
                             *[u for us in proved.values() for u in us])
-    V, decision = candidate(system, degree, mirror=mirror)
-    if quadratic_in_v:
-        V, decision = velocity_restricted(system, V, decision, lambda dv, d: dv in (0, 2))
+    V, decision = candidate(system, degree, mirror=mirror,
+                            keep=(lambda dv, d: dv in (0, 2)) if quadratic_in_v else None)
 
     def problem_at(rho):
         conds = lyapunov_conditions(system, V, region=g_O, positivity=None, friction=friction,

@@ -367,9 +367,10 @@ def _cap_by_gradings(p: Polynomial, plan: list, groups) -> None:
     degree ≤ 1."""
     for ids in groups:
         weights = {i: 1 for i in ids}
-        d = max([_grade(p, weights), 0] + [_grade(t.fixed * t.g, weights)
-                                             for t in plan if t.kind == "fixed"])
-        top = int(np.ceil(d)) + int(np.ceil(d)) % 2
+        # a product's degree is the sum of its factors' (no expansion needed)
+        d = int(max([_grade(p, weights), 0] + [_grade(t.fixed, weights) + _grade(t.g, weights)
+                                                 for t in plan if t.kind == "fixed"]))
+        top = d + d % 2
         for t in plan:
             if t.kind not in ("sos", "free") or not t.basis:
                 continue
