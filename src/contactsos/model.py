@@ -14,12 +14,14 @@ rest state is the origin, and s² + w² − 2w = 0 is kept as an exact quotient-
 from __future__ import annotations
 
 import hashlib
+import math
+import numbers
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 from pydrake.symbolic import (
-    Expression, Jacobian, Polynomial, SinCos, Substitute, Variable,
+    Expression, ExpressionKind, Jacobian, Polynomial, SinCos, Substitute, Variable,
 )
 from scipy.optimize import linprog
 
@@ -29,11 +31,56 @@ from .poly import CircleIdeal, as_expression, evaluate, to_polynomial
 __all__ = ["Contact", "ContactSystem", "PolynomialModel", "from_lagrangian", "Cover"]
 
 
+def _is_real(x) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
+def _has_nonfinite(e: Expression) -> bool:
+    """True when a numeric constant of `e` is ±inf or NaN (Drake keeps inf · z as is)."""
+    stack = [e]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, numbers.Real):
+            if not math.isfinite(x):
+                return True
+        elif isinstance(x, Expression):
+            kind = x.get_kind()
+            if kind == ExpressionKind.Constant:
+                if not math.isfinite(x.Evaluate()):
+                    return True
+            elif kind == ExpressionKind.NaN:
+                return True
+            elif kind != ExpressionKind.Var:
+                stack.extend(x.Unapply()[1])
+    return False
+
+
+def _finite_expression(e, what) -> Expression:
+    """`e` (an Expression, Variable or real number) as an Expression whose numeric
+    coefficients are all finite; ModelError saying which entry is wrong otherwise."""
+    if isinstance(e, (Expression, Variable)):
+        out = as_expression(e)
+        if _has_nonfinite(out):
+            raise ModelError(f"{what} = {out} holds a coefficient that is inf or NaN: every "
+                             "number in the model must be finite (check the parameters it "
+                             "was built from)")
+        return out
+    if isinstance(e, Polynomial):
+        return _finite_expression(e.ToExpression(), what)
+    if not _is_real(e):
+        raise ModelError(f"{what} is {e!r} ({type(e).__name__}): give a pydrake expression "
+                         "in q, v or a real number")
+    if not math.isfinite(float(e)):
+        raise ModelError(f"{what} is {e!r}: every number in the model must be finite (check "
+                         "the parameters it was built from)")
+    return as_expression(e)
+
+
 def _expr_vector(x, what, n=None) -> tuple[Expression, ...]:
     arr = np.atleast_1d(np.asarray(x, dtype=object)).ravel()
     if n is not None and arr.size != n:
         raise ModelError(f"{what} must have {n} entries, got {arr.size}")
-    return tuple(as_expression(e) for e in arr)
+    return tuple(_finite_expression(e, f"{what}[{i}]") for i, e in enumerate(arr))
 
 
 def _expr_matrix(x, rows, cols, what) -> np.ndarray:
@@ -42,7 +89,59 @@ def _expr_matrix(x, rows, cols, what) -> np.ndarray:
         arr = arr.reshape(1, -1)
     if arr.shape != (rows, cols):
         raise ModelError(f"{what} must be {rows}×{cols}, got shape {arr.shape}")
-    return np.vectorize(as_expression, otypes=[object])(arr)
+    out = np.empty(arr.shape, dtype=object)
+    for idx in np.ndindex(arr.shape):
+        out[idx] = _finite_expression(arr[idx], f"{what}{list(idx)}")
+    return out
+
+
+def _check_distinct(q, v, u) -> None:
+    """Each Variable plays one role: a coordinate, a velocity or an input, once."""
+    seen = {}
+    for what, group in (("q", q), ("v", v), ("u", u)):
+        for i, var in enumerate(group):
+            role = f"{what}[{i}]"
+            if var.get_id() in seen:
+                raise ModelError(
+                    f"the Variable {var.get_name()} is both {seen[var.get_id()]} and {role}: "
+                    "every coordinate, velocity and input needs a Variable of its own (the "
+                    f"velocity of q[i] is a separate Variable, e.g. Variable('"
+                    f"{var.get_name()}d'))")
+            seen[var.get_id()] = role
+
+
+def _coordinates(items, what, q) -> tuple:
+    """`angles`, `ignore` or `mirror`: Variables among q."""
+    out = tuple(items)
+    ids = {x.get_id() for x in q}
+    for var in out:
+        if not isinstance(var, Variable) or var.get_id() not in ids:
+            raise ModelError(f"{var!r} in {what}= is not one of q = {list(q)}: give "
+                             f"the system's own coordinate Variables ({IDENTITY}).")
+    return out
+
+
+IDENTITY = "Variables are matched by identity, not by name"
+IDENTITY_HINT = f"{IDENTITY}: build the model from its own q and v"
+V_HINT = f"{IDENTITY}: build V from this system's q and v (system.q, system.v)"
+
+
+def _foreign(e: Expression, allowed: dict, what: str, may_use: str,
+             hint: str = IDENTITY_HINT) -> None:
+    """ModelError naming the variables of `e` whose ids are not keys of `allowed`."""
+    bad = [x for x in e.GetVariables() if x.get_id() not in allowed]
+    if not bad:
+        return
+    names = {x.get_name() for x in allowed.values()}
+    twins = sorted({x.get_name() for x in bad if x.get_name() in names})
+    twin = ("" if not twins else
+            f" ({', '.join(twins)}: the name of one of the system's variables, but another "
+            "Variable, e.g. from another instance of the example)" if len(twins) == 1 else
+            f" ({', '.join(twins)}: names of the system's variables, but other Variables, "
+            "e.g. from another instance of the example)")
+    raise ModelError(f"{what} depends on {sorted(x.get_name() for x in bad)}, which "
+                     f"{'is' if len(bad) == 1 else 'are'} not among {may_use}{twin}. "
+                     f"{hint}.")
 
 
 @dataclass(frozen=True)
@@ -79,9 +178,10 @@ class Contact:
     J_f: object = None
 
     def __post_init__(self):
-        if not np.isfinite(self.mu) or self.mu < 0:
-            raise ModelError(f"contact {self.name!r}: friction coefficient μ = {self.mu} "
-                             "must be a finite number ≥ 0 (use μ = 0 for frictionless).")
+        if not _is_real(self.mu) or not math.isfinite(float(self.mu)) or self.mu < 0:
+            raise ModelError(f"contact {self.name!r}: friction coefficient μ = {self.mu!r} "
+                             "must be a finite real number ≥ 0 (use μ = 0 for "
+                             "frictionless).")
         if self.mu > 0 and self.tangent is None and self.J_f is None:
             raise ModelError(f"contact {self.name!r} has μ = {self.mu} > 0 but no tangent: "
                              "give `tangent=` (the contact point's tangential coordinate) "
@@ -131,19 +231,26 @@ class ContactSystem:
         if n == 0 or len(self.v) != n:
             raise ModelError(f"q and v must have the same positive length; got {len(self.q)} "
                              f"and {len(self.v)}")
-        for var in self.q + self.v:
-            if not isinstance(var, Variable):
-                raise ModelError(f"q and v must hold pydrake Variables; got {var!r}")
+        self.u = tuple(u) if u is not None else ()
+        for what, group in (("q", self.q), ("v", self.v), ("u", self.u)):
+            for var in group:
+                if not isinstance(var, Variable):
+                    raise ModelError(f"{what} must hold pydrake Variables; got {var!r}")
+        _check_distinct(self.q, self.v, self.u)
         self.n = n
+        in_q = {x.get_id(): x for x in self.q}
+        in_qv = {**in_q, **{x.get_id(): x for x in self.v}}
         self.H = _expr_matrix(H, n, n, "H")
         self.C = np.array(_expr_vector(C, "C", n), dtype=object)
-        self.u = tuple(u) if u is not None else ()
         if B is None:
             if self.u:
                 raise ModelError("inputs u were given without B; pass B (n×len(u))")
             self.B = np.zeros((n, 0), dtype=object)
         else:
             self.B = _expr_matrix(B, n, len(self.u), "B")
+        for what, arr in (("H", self.H), ("C", self.C), ("B", self.B)):
+            for idx in np.ndindex(arr.shape):
+                _foreign(arr[idx], in_qv, f"{what}{list(idx)}", "the system's q and v")
         self.contacts = tuple(contacts)
         for i, c in enumerate(self.contacts):
             if not isinstance(c, Contact):
@@ -152,37 +259,59 @@ class ContactSystem:
         if len(set(names)) != len(names):
             raise ModelError(f"contact names must be distinct: {names}")
         self.contact_names = tuple(names)
-        self.angles = tuple(angles)
-        self.ignore = tuple(ignore)
+        for c, cname in zip(self.contacts, names):
+            _foreign(_finite_expression(c.phi, f"φ of {cname}"), in_q, f"φ of {cname}",
+                     "the system's q (a gap is a function of the configuration)")
+        self.angles = _coordinates(angles, "angles", self.q)
+        self.ignore = _coordinates(ignore, "ignore", self.q)
         qids = [x.get_id() for x in self.q]
-        for var in self.angles + self.ignore:
-            if var.get_id() not in qids:
-                raise ModelError(f"{var} in angles/ignore is not one of q = {list(self.q)}")
-        self.energy = as_expression(energy) if energy is not None else None
+        self.energy = (_finite_expression(energy, "energy") if energy is not None else None)
+        if self.energy is not None:
+            _foreign(self.energy, in_qv, "energy", "the system's q and v")
         self.name = name
         self.parameters = dict(parameters or {})
         self.shapes = dict(shapes or {})
+        for key, shape in self.shapes.items():
+            if isinstance(shape, (Expression, Variable)) or _is_real(shape):
+                _foreign(_finite_expression(shape, f"shape {key!r}"), in_qv,
+                         f"shape {key!r}", "the system's q and v")
         self.q0 = self._as_q_array(equilibrium if equilibrium is not None else np.zeros(n))
-        self.mirror = tuple(mirror)
+        if not np.all(np.isfinite(self.q0)):
+            raise ModelError(f"the equilibrium {self.q0.tolist()} must be finite numbers")
+        self.mirror = _coordinates(mirror, "mirror", self.q)
         for var in self.mirror:
-            if var.get_id() not in qids:
-                raise ModelError(f"mirror coordinate {var} is not one of q = {list(self.q)}")
             if self.q0[qids.index(var.get_id())] != 0.0:
                 raise ModelError(f"mirror coordinate {var} is "
                                  f"{self.q0[qids.index(var.get_id())]} at the equilibrium; a "
                                  "reflection q → −q must fix the rest (shift the coordinate)")
         self.J, self.J_f = self._jacobians()
+        for J, Jf, cname in zip(self.J, self.J_f, names):
+            for e in J:
+                _foreign(e, in_q, f"J of {cname}", "the system's q")
+            for e in Jf.ravel():
+                _foreign(e, in_q, f"J_f (tangent) of {cname}", "the system's q")
         self.check_equilibrium()
 
     # ------------------------------------------------------------------ inputs
     def _as_q_array(self, q) -> np.ndarray:
         if isinstance(q, dict):
+            if not all(isinstance(k, Variable) for k in q):
+                raise ModelError(f"a configuration dict is keyed by the system's Variables "
+                                 f"(q = {list(self.q)}); got keys {list(q)}")
             ids = {k.get_id(): val for k, val in q.items()}
             missing = [x for x in self.q if x.get_id() not in ids]
             if missing:
-                raise ModelError(f"configuration misses values for {missing}")
-            return np.array([float(ids[x.get_id()]) for x in self.q])
-        arr = np.asarray(q, dtype=float).ravel()
+                raise ModelError(f"configuration misses values for {missing} "
+                                 f"({IDENTITY})")
+            try:
+                return np.array([float(ids[x.get_id()]) for x in self.q])
+            except (TypeError, ValueError):
+                raise ModelError(f"a configuration needs real numbers; got {q}") from None
+        try:
+            arr = np.asarray(q, dtype=float).ravel()
+        except (TypeError, ValueError):
+            raise ModelError(f"a configuration needs {self.n} real numbers (q = "
+                             f"{list(self.q)}), got {q!r}") from None
         if arr.size != self.n:
             raise ModelError(f"a configuration needs {self.n} values (q = {list(self.q)}), "
                              f"got {arr.size}")
@@ -219,7 +348,8 @@ class ContactSystem:
             elif c.J_f is not None:
                 Jf.append(_expr_matrix(c.J_f, k, self.n, f"J_f of {name}"))
             else:
-                Jf.append(Jacobian(list(_expr_vector(c.tangent, "tangent")), self.q))
+                Jf.append(Jacobian(list(_expr_vector(c.tangent, f"tangent of {name}")),
+                                   self.q))
         return tuple(J), tuple(Jf)
 
     # ------------------------------------------------------------- evaluation
@@ -329,7 +459,7 @@ class PolynomialModel:
     def __init__(self, system: ContactSystem):
         self.system = system
         coords, positions, pairs = [], [], []
-        sub_shift, sub_sincos = {}, {}
+        sub_shift, sub_sincos, angle_of = {}, {}, {}
         ignored_ids = {x.get_id() for x in system.ignore}
         angle_ids = {x.get_id() for x in system.angles}
         for i, qi in enumerate(system.q):
@@ -338,6 +468,7 @@ class PolynomialModel:
             elif qi.get_id() in angle_ids:
                 s, w = Variable(f"s_{qi.get_name()}"), Variable(f"w_{qi.get_name()}")
                 t = Variable(f"d_{qi.get_name()}")
+                angle_of[t.get_id()] = qi
                 sub_shift[qi] = t + system.q0[i]
                 sub_sincos[t] = (s, w)
                 coords.append(PositionCoord(qi, i, "angle", (s, w)))
@@ -354,6 +485,7 @@ class PolynomialModel:
         self.x = self.positions + self.velocities
         self.ideal = CircleIdeal(pairs)
         self._sub_shift = sub_shift
+        self._angle_of = angle_of
         self._c_vars = {t.get_id(): (t, Variable("c"), sw) for t, sw in sub_sincos.items()}
         self._ignored = [c.q for c in coords if c.kind == "ignored"]
 
@@ -382,9 +514,22 @@ class PolynomialModel:
         self.mirror = self._mirror_signs()
 
     # ---------------------------------------------------------------- convert
-    def convert(self, expr, what: str = "expression") -> Polynomial:
-        """An expression in the system's q, v (sin/cos of angles allowed) → Polynomial in x."""
-        e = as_expression(expr)
+    def convert(self, expr, what: str = "expression", inputs: bool = False) -> Polynomial:
+        """An expression in the system's q, v (sin/cos of angles allowed; the inputs u too
+        with `inputs`) → Polynomial in x (and u). ModelError for a variable that is not the
+        system's (matched by identity: the same name from another instance is another
+        variable), for an angle that enters other than through sin/cos, and for a term that
+        is not polynomial after the substitution."""
+        system = self.system
+        if isinstance(expr, Polynomial):
+            expr = expr.ToExpression()
+        if not isinstance(expr, (Expression, Variable)) and not _is_real(expr):
+            raise ModelError(f"{what} is {expr!r} ({type(expr).__name__}): give a pydrake "
+                             "expression in the system's q and v")
+        e = _finite_expression(expr, what)
+        allowed = {x.get_id(): x for x in system.q + system.v + (system.u if inputs else ())}
+        _foreign(e, allowed, what, "the system's q, v" + (" and u" if inputs else ""),
+                 V_HINT)
         for var in e.GetVariables():
             if any(var.get_id() == x.get_id() for x in self._ignored):
                 raise ModelError(f"{what} depends on the ignored coordinate {var}: only "
@@ -394,7 +539,18 @@ class PolynomialModel:
         for t, c, (s, w) in self._c_vars.values():
             e = Substitute(e, {t: SinCos(s, c)})
             e = e.Substitute({c: 1 - w})
-        return _prune(self.ideal.reduce(to_polynomial(e, self.x, what)))
+        left = {x.get_id() for x in e.GetVariables()}
+        for t, _, _ in self._c_vars.values():
+            if t.get_id() in left:
+                th = self._angle_of[t.get_id()]
+                raise ModelError(
+                    f"{what} depends on the declared angle {th} other than through sin/cos "
+                    f"(e.g. linearly, as a joint limit {th}_max − {th}): angles become s = "
+                    f"sin, c = cos, so {th} itself has no polynomial form. Write it with "
+                    f"sin/cos (e.g. sin({th}_max) − sin({th}), which has the same sign for "
+                    f"|{th}|, |{th}_max| < π/2), or do not declare {th} in angles=.")
+        indeterminates = self.x + (system.u if inputs else ())
+        return _prune(self.ideal.reduce(to_polynomial(e, indeterminates, what)))
 
     def _vector(self, arr, what) -> np.ndarray:
         return np.array([self.convert(e, f"{what}[{i}]") for i, e in enumerate(arr)],

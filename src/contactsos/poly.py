@@ -54,10 +54,21 @@ def find_nonpolynomial(expr: Expression) -> Expression | None:
     return expr
 
 
-def to_polynomial(expr, indeterminates, what: str = "expression") -> Polynomial:
+def to_polynomial(expr, indeterminates, what: str = "expression",
+                  coefficients=()) -> Polynomial:
     """Convert `expr` to a Polynomial in `indeterminates`; ModelError naming the first
-    non-polynomial term otherwise."""
+    non-polynomial term otherwise, and naming the variables that are neither indeterminates
+    nor declared `coefficients` (decision variables): Drake would silently read them as
+    coefficients, and evaluation would fail much later ("environment does not have an
+    entry for ...")."""
     expr = as_expression(expr)
+    known = {v.get_id() for v in indeterminates} | {v.get_id() for v in coefficients}
+    stray = sorted(v.get_name() for v in expr.GetVariables() if v.get_id() not in known)
+    if stray:
+        raise ModelError(
+            f"{what} depends on {stray}, which are not among its variables "
+            f"{[v.get_name() for v in indeterminates]}. Variables are matched by identity, "
+            "not by name: build it from the system's own q and v (system.q, system.v).")
     bad = find_nonpolynomial(expr)
     if bad is not None:
         raise ModelError(

@@ -9,11 +9,21 @@ from pydrake.symbolic import Expression, Variable, cos, sin
 from ..errors import ModelError
 from ..model import Contact, ContactSystem
 from ..taylor import taylor_about_rest, taylor_system
+from ._params import checked, finite, integer, interval, nonnegative, positive
 from ._pivot import on_lowest_contact, tipping_barrier
 
 __all__ = ["balancing_robot", "pd_controller", "closed_loop_energy", "robot_slices"]
 
 
+@checked(m_base=positive("the base's mass in kg"),
+         I_base=positive("the base's moment of inertia in kg m²"),
+         l=positive("the spoke length in m"),
+         alpha=interval(0.0, math.pi / 2, "the half-angle between the legs in rad"),
+         m_torso=positive("the torso's mass in kg"),
+         l_torso=positive("the torso mass's distance from the hip in m"),
+         I_torso=nonnegative("the torso's own moment of inertia in kg m²"), g=positive("gravity in m/s²"), mu=nonnegative("the Coulomb friction coefficient"),
+         kp=finite("the PD stiffness in N m/rad"), kd=nonnegative("the PD damping in N m s"),
+         taylor_order=integer(1, "the Taylor order, or None for the exact model"))
 def balancing_robot(m_base: float = 1.0, I_base: float = 0.1, l: float = 1.0,
                     alpha: float = math.pi / 8, m_torso: float = 1.0, l_torso: float = 0.5,
                     I_torso: float = 0.0, g: float = 9.81, mu: float = 1.0,

@@ -5,8 +5,10 @@ from __future__ import annotations
 from pydrake.symbolic import Variable
 
 from ..model import Contact, ContactSystem
+from ._params import checked, nonnegative, positive
 
 
+@checked(m=positive("the mass in kg"), g=positive("gravity in m/s²"), mu=nonnegative("the Coulomb friction coefficient"))
 def bean_bag(m: float = 1.0, g: float = 9.81, mu: float = 0.5) -> ContactSystem:
     """q = (y, z), φ = z, tangent y; m ÿ = λ_T, m z̈ = −m g + λ_N.
 

@@ -5,8 +5,10 @@ from __future__ import annotations
 from pydrake.symbolic import Variable
 
 from ..model import Contact, ContactSystem
+from ._params import checked, nonnegative, positive
 
 
+@checked(m=positive("the mass in kg"), g=positive("gravity in m/s²"), mu=nonnegative("the Coulomb friction coefficient"))
 def bean_bag_3d(m: float = 1.0, g: float = 9.81, mu: float = 0.5) -> ContactSystem:
     """q = (x, y, z), φ = z, tangents (x, y) (Contact.dim = 2: λ_T ∈ ℝ², conditions (26)–(29),
     by default at the cone's edge circle, `conditions`);

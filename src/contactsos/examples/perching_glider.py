@@ -9,6 +9,7 @@ from pydrake.symbolic import Expression, Jacobian, Variable, cos, sin
 
 from ..errors import ModelError
 from ..model import Contact, ContactSystem, Cover, from_lagrangian
+from ._params import checked, finite, nonnegative, positive
 
 __all__ = ["perching_glider", "nose_gap", "foot_force", "foot_overload", "foot_overload_cover",
            "unsafe_sets", "figure5_slices", "FOOT_FORCE_PIECES"]
@@ -35,6 +36,16 @@ def _times(M, x):
     return [sum((a * b for a, b in zip(row, x)), Expression(0.0)) for row in M]
 
 
+@checked(l_leg=positive("the leg's length in m"), l_tail=positive("the tail's length in m"),
+         l_nose=positive("the nose's length in m"),
+         c_body=finite("the body's centre of mass ahead of the hip in m"),
+         m_leg=positive("the leg's mass in kg"), m_body=positive("the body's mass in kg"),
+         I_leg=positive("the leg's moment of inertia in kg m²"),
+         I_body=positive("the body's moment of inertia in kg m²"),
+         k=positive("the hip spring's stiffness in N m/rad"),
+         b=nonnegative("the hip damper in N m s/rad"),
+         rest_angle=finite("the leg's rest angle from the vertical in rad"),
+         mu=nonnegative("the Coulomb friction coefficient"), foot_force_limit=positive("the spines' force limit in N"), g=positive("gravity in m/s²"))
 def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0.35,
                     c_body: float = 0.03, m_leg: float = 0.03, m_body: float = 0.37,
                     I_leg: float = 0.03 * 0.25 ** 2 / 12, I_body: float = 0.012,

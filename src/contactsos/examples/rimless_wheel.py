@@ -6,11 +6,17 @@ import math
 
 from pydrake.symbolic import Variable, cos, sin
 
+from ..errors import ModelError
 from ..model import Contact, ContactSystem
+from ._params import checked, interval, nonnegative, positive
 
 GRID = 1024    # foot offsets on the 2⁻¹⁰ m grid (docstring)
 
 
+@checked(m=positive("the mass in kg"), l=positive("the spoke length in m"),
+         I=positive("the moment of inertia about the hub in kg m²"),
+         alpha=interval(0.0, math.pi / 2, "the half-angle between neighbouring spokes in rad"),
+         g=positive("gravity in m/s²"), mu=nonnegative("the Coulomb friction coefficient"))
 def rimless_wheel(m: float = 1.0, l: float = 1.0, I: float = 0.1, alpha: float = math.pi / 8,
                   g: float = 9.81, mu: float = 1.0) -> ContactSystem:
     """q = (x, z, θ), v = (ẋ, ż, θ̇); hub at (x, z), feet at (x + l sin(θ ± α), z − l cos(θ ± α)).
@@ -35,6 +41,11 @@ def rimless_wheel(m: float = 1.0, l: float = 1.0, I: float = 0.1, alpha: float =
     flight, no loss in a pivoting impact), and only then is its exact certificate
     (`sos.exact`) consistent (docs/exact_rimless_wheel.md)."""
     h, r = (round(l * f(alpha) * GRID) / GRID for f in (math.cos, math.sin))
+    if h == 0 or r == 0:
+        raise ModelError(f"rimless_wheel: the feet sit on the 2⁻¹⁰ m grid, and l = {l!r}, "
+                         f"α = {alpha!r} put a foot offset (l cos α = {l * math.cos(alpha):.3g}, "
+                         f"l sin α = {l * math.sin(alpha):.3g} m) on 0: use l sin α and "
+                         "l cos α ≥ 2⁻¹¹ m (a longer spoke or an α farther from 0 and π/2)")
     l, alpha = math.hypot(h, r), math.atan2(r, h)
     x, z, th = Variable("x"), Variable("z"), Variable("theta")
     xd, zd, thd = Variable("xd"), Variable("zd"), Variable("thetad")

@@ -7,9 +7,14 @@ import math
 from pydrake.symbolic import Variable, cos, sin
 
 from ..model import Contact, ContactSystem, from_lagrangian
+from ._params import checked, nonnegative, positive
 from ._pivot import on_lowest_contact, tipping_barrier
 
 
+@checked(m=positive("the mass in kg"), h=positive("the centre of mass's height above the feet in m"),
+         r=positive("the radius of the feet's circle in m"),
+         I_h=positive("the moment of inertia about a horizontal axis in kg m²"),
+         I_z=positive("the moment of inertia about the vertical in kg m²"), g=positive("gravity in m/s²"), mu=nonnegative("the Coulomb friction coefficient"))
 def stool(m: float = 2.0, h: float = 0.36, r: float = 0.2, I_h: float = 0.04,
           I_z: float = 0.04, g: float = 9.81, mu: float = 0.5) -> ContactSystem:
     """q = (x, y, z, θ, φ): centre of mass (x, y, z) and attitude R = R_y(θ) R_x(φ) (pitch θ,

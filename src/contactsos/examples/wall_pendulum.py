@@ -8,10 +8,16 @@ from pydrake.symbolic import Expression, Variable, cos, sin
 
 from ..errors import ModelError
 from ..model import Contact, ContactSystem
+from ._params import checked, finite, interval, nonnegative, positive
 
 __all__ = ["wall_pendulum", "pd_controller"]
 
 
+@checked(m=positive("the mass in kg"), l=positive("the rod's length in m"),
+         lean=interval(0.0, math.pi / 2, "the rest's lean towards the wall in rad"),
+         mu=nonnegative("the Coulomb friction coefficient"), g=positive("gravity in m/s²"),
+         kp=finite("the PD stiffness in N m/rad"), kd=nonnegative("the PD damping in N m s"),
+         outer_angle=interval(0.0, math.pi, "the outer shape's reach in rad", hi_closed=True))
 def wall_pendulum(m: float = 1.0, l: float = 1.0, lean: float = 0.1, mu: float = 0.3,
                   g: float = 9.81, kp: float | None = None, kd: float = 1.0,
                   outer_angle: float = 1.0) -> ContactSystem:
