@@ -6,10 +6,13 @@ interface (QDLDL, one thread), used for "clarabel" when the package is missing.
 
 A solve returns a `Status` read from the solver's own report, not Drake's `is_success()`
 (which is true for SCS "solved inaccurate" and Clarabel "AlmostSolved"). Solvers that can
-abort the process (CSDP) run in a forked child, so a crash becomes `Status.CRASHED`."""
+abort the process (CSDP) run in a forked child, so a crash becomes `Status.CRASHED`; bad
+input — an unknown solver or option, an option of the wrong type — is no crash: it raises
+SolverError in the caller (options are checked before the fork, `check_options`)."""
 
 from __future__ import annotations
 
+import difflib
 import enum
 import multiprocessing as mp
 import os
@@ -24,7 +27,7 @@ from pydrake.solvers import (
 from ..errors import SolverError
 from .conic import clarabel_available, solve_clarabel
 
-__all__ = ["Status", "SOLVERS", "available_solvers", "run_solver"]
+__all__ = ["Status", "SOLVERS", "available_solvers", "check_options", "run_solver"]
 
 
 class Status(enum.Enum):
@@ -66,6 +69,59 @@ def _solver(name: str):
         raise SolverError(f"solver {name!r} is not usable here ({why}); available: "
                           f"{available_solvers()}")
     return s
+
+
+def clarabel_settings() -> list[str]:
+    """The names the `clarabel` package's DefaultSettings takes (its solver options)."""
+    import clarabel
+    settings = clarabel.DefaultSettings()
+    return sorted(k for k in dir(settings)
+                  if not k.startswith("_") and not callable(getattr(settings, k)))
+
+
+def _unknown(name: str, key, known: list[str]) -> SolverError:
+    close = difflib.get_close_matches(str(key), known, n=3)
+    hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
+    return SolverError(f"unknown option {key!r} for solver {name!r}{hint} Known options: "
+                       f"{', '.join(known)}")
+
+
+def check_options(name: str, options) -> None:
+    """SolverError, before any solve, for solver options the solver would refuse: not a
+    dict of str keys, an unknown Clarabel setting (the package's names, `clarabel`) or a
+    value of the wrong type. For Drake's interfaces the value types are checked here and
+    unknown names by Drake in the solve, which `run_solver` reports as SolverError too."""
+    if options is None:
+        return
+    if not isinstance(options, dict):
+        raise SolverError(f"solver_options must be a dict {{name: value}}, got "
+                          f"{type(options).__name__}")
+    for key in options:
+        if not isinstance(key, str):
+            raise SolverError(f"solver option names are strings; got {key!r}")
+    if _direct(name):
+        import clarabel
+        known = clarabel_settings()
+        settings = clarabel.DefaultSettings()
+        for key, val in options.items():
+            if key not in known:
+                raise _unknown(name, key, known)
+            try:
+                setattr(settings, key, val)
+            except (TypeError, ValueError, OverflowError) as exc:
+                raise SolverError(f"solver option {key}={val!r} for {name!r}: {exc}") from None
+        return
+    solver = _solver(name)
+    opts = SolverOptions()
+    for key, val in options.items():
+        try:
+            opts.SetOption(solver.solver_id(), key, val)
+        except (TypeError, ValueError) as exc:
+            raise SolverError(f"solver option {key}={val!r} for {name!r}: values are "
+                              f"numbers or strings ({exc})") from None
+
+
+UNRECOGNIZED = "were not recognized"      # Drake's message for unknown option names
 
 
 CLARABEL = {"Solved": Status.SOLVED, "AlmostSolved": Status.INACCURATE,
@@ -112,7 +168,13 @@ def _solve_here(prog, name, options):
     for key, val in (options or {}).items():
         opts.SetOption(solver.solver_id(), key, val)
     t = time.perf_counter()
-    result = solver.Solve(prog, None, opts)
+    try:
+        result = solver.Solve(prog, None, opts)
+    except RuntimeError as exc:
+        if UNRECOGNIZED in str(exc):
+            raise SolverError(f"{exc} (solver {name!r}: check the spelling of "
+                              "solver_options' names against the solver's settings)") from None
+        raise
     seconds = time.perf_counter() - t
     status, raw = _status(name, result)
     x = result.GetSolution(prog.decision_variables()) if status not in (
@@ -124,6 +186,8 @@ def _solve_here(prog, name, options):
 def _child(conn, prog, name, options):
     try:
         conn.send(("ok", _solve_here(prog, name, options)))
+    except SolverError as exc:    # bad input (an option): the parent raises it again
+        conn.send(("solver-error", str(exc)))
     except BaseException as exc:  # the parent reports it; nothing may escape a fork
         conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
     finally:
@@ -140,8 +204,9 @@ def run_solver(prog, name: str = "clarabel", options: dict | None = None,
 
     isolate: run in a forked child so that a solver abort (CSDP's exit, a segfault on a
     degenerate program) cannot take the caller down; default on (≈ 10 ms a solve)."""
-    _solver(name)  # validate the name before forking
+    _solver(name)  # validate the name and the options before forking
     name = name.lower()
+    check_options(name, options)
     if prog.num_vars() == 0:  # nothing to decide (every condition was trivial)
         return Status.SOLVED, "empty program: nothing to solve", np.zeros(0), 0.0, 0.0
     if isolate is None:
@@ -165,6 +230,8 @@ def run_solver(prog, name: str = "clarabel", options: dict | None = None,
         proc.join()
         raise
     proc.join()
+    if kind == "solver-error":
+        raise SolverError(payload)
     if kind == "error":
         return Status.CRASHED, payload, None, float("nan"), time.perf_counter() - t
     return payload
