@@ -1,19 +1,169 @@
 """Command line: `contactsos list | verify-global | verify | design | verify-safety | check |
-report | demo | simulate | validate-sim`."""
+report | demo | simulate | validate-sim`.
+
+Exit status: 0 verified, 1 not verified, 2 bad input (one line on stderr, never a traceback;
+an unexpected exception is reported as an internal error, also with 2 — never 1, which
+would claim "not verified"), 130 interrupted (what finished is saved first). A certificate
+file that already exists is replaced only by a result at least as strong; a weaker one is
+written beside it as <stem>.new.json."""
 
 from __future__ import annotations
 
 import argparse
 import inspect
 import json
+import math
 import os
 import sys
+import tempfile
+import traceback
 
 from .errors import ContactSOSError
 
 EXIT_NOT_VERIFIED = 1
 EXIT_ERROR = 2
+EXIT_INTERRUPTED = 130
 SIM_GRID = 9        # simulated initial states per axis of a "simulate" slice (Fig. 7b)
+DEBUG_ENV = "CONTACTSOS_DEBUG"
+
+
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
+
+
+def _say(text) -> None:
+    """One line on stderr."""
+    print(_one_line(text), file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------- argument types
+def _number(text, kind, want):
+    try:
+        value = kind(text)
+    except (TypeError, ValueError):
+        raise argparse.ArgumentTypeError(f"{text!r} is not {want}") from None
+    if kind is float and not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not {want}")
+    return value
+
+
+def positive_int(text) -> int:
+    """argparse type: an integer ≥ 1."""
+    value = _number(text, int, "an integer ≥ 1")
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 1, got {text!r}")
+    return value
+
+
+def nonnegative_int(text) -> int:
+    """argparse type: an integer ≥ 0."""
+    value = _number(text, int, "an integer ≥ 0")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}")
+    return value
+
+
+def finite_float(text) -> float:
+    """argparse type: a finite number (no nan, no inf)."""
+    return _number(text, float, "a finite number")
+
+
+def positive_float(text) -> float:
+    """argparse type: a finite number > 0."""
+    value = _number(text, float, "a finite number > 0")
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return value
+
+
+def nonnegative_float(text) -> float:
+    """argparse type: a finite number ≥ 0."""
+    value = _number(text, float, "a finite number ≥ 0")
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number ≥ 0, got {text!r}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line: "contactsos: error: <command>: <message>"."""
+
+    def error(self, message):
+        command = self.prog.removeprefix("contactsos").strip()
+        where = f"{command}: " if command else ""
+        self.exit(EXIT_ERROR, f"contactsos: error: {where}{_one_line(message)} (see "
+                              f"`{self.prog} --help`)\n")
+
+
+# ------------------------------------------------------------------ outputs
+def _writable_dir(path, flag="--out") -> str:
+    """Create the folder `path` and prove it writable (a temporary file created and
+    deleted), before any work: ContactSOSError naming `flag` otherwise."""
+    try:
+        os.makedirs(path, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=path, prefix=".contactsos-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ContactSOSError(f"{flag} {path}: cannot write there ({exc.strerror or exc}); "
+                              "choose a folder you can write") from None
+    return path
+
+
+def _writable_file(path, flag) -> str:
+    """`path` can be written as a file: not a folder, in a writable (created) folder."""
+    if os.path.isdir(path):
+        raise ContactSOSError(f"{flag} {path} is a folder; give a file name")
+    _writable_dir(os.path.dirname(os.path.abspath(path)), flag)
+    return path
+
+
+def _check_outputs(args) -> None:
+    """Every place the command will write, checked before it runs (no solve is wasted on an
+    output that cannot be written)."""
+    if getattr(args, "out", None):
+        _writable_dir(args.out, "--out")
+    for attr, flag in (("json", "--json"), ("checkpoint", "--checkpoint")):
+        if getattr(args, attr, None):
+            _writable_file(getattr(args, attr), flag)
+
+
+class _PipeSafe:
+    """sys.stdout that survives its reader going away (`contactsos list | head -1`): on a
+    BrokenPipeError the stream is pointed at os.devnull and the command goes on, so it still
+    finishes its work, writes its files and returns its real exit code."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.diverted = False
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._divert()
+            return len(text)
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._divert()
+
+    def _divert(self):
+        self.diverted = True
+        try:
+            fd = self._stream.fileno()
+        except (AttributeError, OSError, ValueError):
+            fd = None
+        if fd is not None:       # the stream's own buffer then drains into os.devnull
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, fd)
+            os.close(devnull)
+        else:
+            self._stream = open(os.devnull, "w", encoding="utf-8")
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 def _examples():
@@ -42,7 +192,7 @@ def _system(name, params=()):
 
 
 def _print_result(result, out_dir, stem):
-    from .certificate import save
+    """Print the result; with `out_dir`, save it (`_save_guarded`) and return the path."""
     print(f"{result.system.name}: {'VERIFIED' if result.verified else 'NOT VERIFIED'} "
           f"— {result.reason}")
     st = result.stats
@@ -59,8 +209,95 @@ def _print_result(result, out_dir, stem):
               f"residual {row.get('residual', float('nan')):.2g}, worst sample "
               f"{row.get('worst_sample', float('nan')):.3g} over {row.get('samples', 0)}")
     if out_dir:
-        path = save(result, os.path.join(out_dir, f"{stem}.json"))
-        print(f"  wrote {path}")
+        return _save_guarded(result, os.path.join(out_dir, f"{stem}.json"))
+    return None
+
+
+def _weaker(new: dict, old: dict) -> str | None:
+    """Why the existing certificate `old` (a file's dict) is stronger than the new result
+    `new` (`certificate.result_to_dict`), so that it must be kept; None when `new` may
+    replace it. A verified file beats a not-verified one; of two verified files of the same
+    kind and model, the larger `rho` wins when both have one (bisection, safety), else the
+    smaller `stats["trace_GI"]` when both have one (alternation, control); otherwise (global)
+    the new verified result replaces the old one."""
+    if not old.get("verified"):
+        return None
+    if not new.get("verified"):
+        return "it is verified and the new result is not"
+    if old.get("kind") != new.get("kind"):
+        return (f"it is a verified {old.get('kind')} certificate, the new result a "
+                f"{new.get('kind')} one")
+    f_old = (old.get("system") or {}).get("fingerprint")
+    f_new = (new.get("system") or {}).get("fingerprint")
+    if f_old != f_new:
+        return (f"it is verified for another model (hash {f_old}, the new result's {f_new}: "
+                "other parameters)")
+    r_old, r_new = _number_or_none(old.get("rho")), _number_or_none(new.get("rho"))
+    if r_old is not None and r_new is not None:
+        return (f"its rho = {r_old:.6g} is larger than the new rho = {r_new:.6g}"
+                if r_new < r_old else None)
+    t_old = _number_or_none((old.get("stats") or {}).get("trace_GI"))
+    t_new = _number_or_none((new.get("stats") or {}).get("trace_GI"))
+    if t_old is not None and t_new is not None:
+        return (f"its Trace G_I = {t_old:.6g} is smaller (a larger inner set) than the new "
+                f"{t_new:.6g}" if t_new > t_old else None)
+    return None
+
+
+def _number_or_none(x):
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) \
+        and math.isfinite(x) else None
+
+
+def _beside(path, suffix=".new") -> str:
+    stem, ext = os.path.splitext(path)
+    return f"{stem}{suffix}{ext}"
+
+
+def _save_guarded(result, path) -> str:
+    """Save `result` at `path` unless a stronger certificate is there (`_weaker`) or a file
+    that cannot be read as one (kept untouched): then beside it, <stem>.new.json. Returns
+    the path written."""
+    from .certificate import load, result_to_dict, write_atomic
+    new = result_to_dict(result)
+    reason = None
+    if os.path.lexists(path):
+        try:
+            old = load(path)
+        except Exception as exc:          # unreadable: absent, but not ours to delete
+            reason = f"it cannot be read as a certificate ({_one_line(exc)})"
+        else:
+            reason = _weaker(new, old)
+    target = path if reason is None else _beside(path)
+    write_atomic(target, json.dumps(new, indent=1, ensure_ascii=False))
+    if reason is None:
+        print(f"  wrote {target}")
+    else:
+        print(f"  kept {path}: {reason}; wrote the new result to {target}")
+    return target
+
+
+def _figure_path(saved, out_dir, name) -> str:
+    """A figure beside the saved certificate: <name>.new.png when the certificate went to
+    <stem>.new.json (the kept certificate's figure is not replaced either)."""
+    path = os.path.join(out_dir, name)
+    return _beside(path) if saved and saved.endswith(".new.json") else path
+
+
+def _exit_code(result, saved=None) -> int:
+    """0 verified, 1 not verified; 130 with one line on stderr when interrupted (after what
+    finished was saved)."""
+    from .sos.solvers import Status
+    if result.status is Status.INTERRUPTED:
+        where = f"; what finished is saved in {saved}" if saved else ""
+        _say(f"contactsos: interrupted (Ctrl-C){where}")
+        return EXIT_INTERRUPTED
+    return 0 if result.verified else EXIT_NOT_VERIFIED
+
+
+def _interrupted(result) -> bool:
+    from .sos.solvers import Status
+    return result.status is Status.INTERRUPTED
 
 
 def cmd_list(args):
@@ -78,8 +315,8 @@ def cmd_verify_global(args):
         raise ContactSOSError("--V takes 'energy' on the command line; use the Python API "
                               "for other candidates")
     result = verify_global(system, V, degree=args.degree, solver=args.solver)
-    _print_result(result, args.out, f"{system.name}_global")
-    return 0 if result.verified else EXIT_NOT_VERIFIED
+    saved = _print_result(result, args.out, f"{system.name}_global")
+    return _exit_code(result, saved)
 
 
 def cmd_verify(args):
@@ -87,10 +324,11 @@ def cmd_verify(args):
     system = _system(args.example, args.param)
     result = verify_region(system, degree=args.degree, method=args.method, solver=args.solver,
                            max_iters=args.max_iters, progress=print)
-    _print_result(result, args.out, system.name)
-    if args.out and result.V is not None:
-        _save_figure(args.example, result, os.path.join(args.out, system.name + "_slice.png"))
-    return 0 if result.verified else EXIT_NOT_VERIFIED
+    saved = _print_result(result, args.out, system.name)
+    if args.out and result.V is not None and not _interrupted(result):
+        _save_figure(args.example, result,
+                     _figure_path(saved, args.out, system.name + "_slice.png"))
+    return _exit_code(result, saved)
 
 
 def _save_figure(example, result, path, controller=None):
@@ -124,15 +362,15 @@ def cmd_design(args):
     result = design_controller(system, u_degree=args.u_degree, V_degree=args.V_degree,
                                initial=initial, eps=args.eps, max_iters=args.max_iters,
                                solver=args.solver, checkpoint=args.checkpoint,
-                               n_samples=args.samples, iterate_samples=args.samples // 10,
+                               n_samples=args.samples, iterate_samples=max(1, args.samples // 10),
                                structure=args.structure, progress=print)
-    _print_result(result, args.out, f"{system.name}_controller")
-    if args.out and result.V is not None:
+    saved = _print_result(result, args.out, f"{system.name}_controller")
+    if args.out and result.V is not None and not _interrupted(result):
         from .analysis.control import controller_function
         _save_figure(args.example, result,
-                     os.path.join(args.out, system.name + "_controller_slice.png"),
+                     _figure_path(saved, args.out, system.name + "_controller_slice.png"),
                      controller_function(system, result.controller))
-    return 0 if result.verified else EXIT_NOT_VERIFIED
+    return _exit_code(result, saved)
 
 
 def cmd_check(args):
@@ -176,14 +414,16 @@ def cmd_verify_safety(args):
         sets = {n: sets[n] for n in wanted}
     outer = None
     if args.outer_energy is not None:
-        if system.poly.energy is None or not args.outer_energy > 0:
+        if system.poly.energy is None:
             raise ContactSOSError(f"--outer-energy {args.outer_energy}: needs a level > 0 (J "
                                   f"above the rest) and an example with an energy")
         outer = (1.0 / args.outer_energy) * system.poly.energy
     result = verify_safety(system, sets, outer=outer, degree=args.degree,
                            quadratic_in_v=args.quadratic_in_v, solver=args.solver,
                            max_iters=args.max_iters, rho_max=args.rho_max, progress=print)
-    _print_result(result, args.out, f"{system.name}_safety")
+    saved = _print_result(result, args.out, f"{system.name}_safety")
+    if _interrupted(result):
+        return _exit_code(result, saved)
     st = result.stats
     print(f"  first contact of G_I(ρ) with each unsafe set: {st.get('first_contact')}"
           f"; tightest: {st.get('tightest')}; closest to V = 1 (sampled): {st.get('binding')}")
@@ -197,10 +437,10 @@ def cmd_verify_safety(args):
     if args.out and result.V is not None and args.example == "perching-glider":
         from .examples.perching_glider import figure5_slices
         from .plot import save_safety_slices
-        path = os.path.join(args.out, f"{system.name}_safety_fig5.png")
+        path = _figure_path(saved, args.out, f"{system.name}_safety_fig5.png")
         save_safety_slices(result, path, figure5_slices(system), sets, st.get("energy_level"))
         print(f"  wrote {path}")
-    return 0 if result.verified else EXIT_NOT_VERIFIED
+    return _exit_code(result, saved)
 
 
 def _initial_state(system, text):
@@ -225,6 +465,8 @@ def _initial_state(system, text):
             state = np.array([float(t) for t in items])
     except ValueError:
         raise ContactSOSError(f"--x0: {text!r} holds a value that is not a number") from None
+    if not np.all(np.isfinite(state)):
+        raise ContactSOSError(f"--x0: {text!r} holds a value that is not finite (nan or inf)")
     return state[:system.n], state[system.n:]
 
 
@@ -274,7 +516,9 @@ def cmd_validate_sim(args):
             json.dump(report.as_dict(), fh, indent=1, ensure_ascii=False)
         print(f"  wrote {args.json}")
     if report.interrupted:
-        return 130
+        _say("contactsos: interrupted (Ctrl-C); the summary above covers the trajectories "
+             "that finished")
+        return EXIT_INTERRUPTED
     return 0 if report.passed else EXIT_NOT_VERIFIED
 
 
@@ -288,44 +532,45 @@ def _example_arguments(parser, help=None):
 def build_parser() -> argparse.ArgumentParser:
     from .analysis.control import STRUCTURES
     from .sos.solvers import SOLVERS
-    p = argparse.ArgumentParser(prog="contactsos", description=__doc__)
+    p = _Parser(prog="contactsos", description=__doc__,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list the example systems").set_defaults(fn=cmd_list)
     g = sub.add_parser("verify-global", help="program (30): global Lyapunov certificate")
     _example_arguments(g)
     g.add_argument("--V", default=None, help="'energy' to check the total energy")
-    g.add_argument("--degree", type=int, default=2, help="degree of the searched V")
+    g.add_argument("--degree", type=positive_int, default=2, help="degree of the searched V")
     g.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     g.add_argument("--out", default=None, help="folder for the JSON certificate")
     g.set_defaults(fn=cmd_verify_global)
     r = sub.add_parser("verify", help="program (33): regional certificate")
     _example_arguments(r)
-    r.add_argument("--degree", type=int, default=2)
+    r.add_argument("--degree", type=positive_int, default=2)
     r.add_argument("--method", default="bisection", choices=["bisection", "alternation"])
     r.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
-    r.add_argument("--max-iters", type=int, default=20)
+    r.add_argument("--max-iters", type=positive_int, default=20)
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
     ds = sub.add_parser("design", help="Algorithm 1: a feedback law and its certificate")
     _example_arguments(ds, "an example with inputs (wall-pendulum, balancing-robot)")
-    ds.add_argument("--u-degree", type=int, default=3)
-    ds.add_argument("--V-degree", type=int, default=4)
-    ds.add_argument("--eps", type=float, default=0.01,
+    ds.add_argument("--u-degree", type=positive_int, default=3)
+    ds.add_argument("--V-degree", type=positive_int, default=4)
+    ds.add_argument("--eps", type=nonnegative_float, default=0.01,
                     help="stop when Trace G_I falls by less than this fraction")
-    ds.add_argument("--max-iters", type=int, default=50)
+    ds.add_argument("--max-iters", type=positive_int, default=50)
     ds.add_argument("--structure", default="general", choices=sorted(STRUCTURES),
                     help="mechanical: V = V0(q) + r(q)'v + v'Pv, u = u0(q) + K(q)v, multiplier "
                          "velocity degrees held to their condition's (fast when H is constant)")
     ds.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     ds.add_argument("--checkpoint", default=None,
                     help="JSON written after every iteration; resumes when it exists")
-    ds.add_argument("--samples", type=int, default=100_000,
+    ds.add_argument("--samples", type=positive_int, default=100_000,
                     help="admissible samples per condition behind the certificate")
     ds.add_argument("--out", default=None)
     ds.set_defaults(fn=cmd_design)
     c = sub.add_parser("check", help="re-validate a certificate file (no solver run)")
     c.add_argument("file")
-    c.add_argument("--samples", type=int, default=100_000,
+    c.add_argument("--samples", type=positive_int, default=100_000,
                    help="admissible samples per condition")
     c.add_argument("--exact", default="auto", choices=["auto", "yes", "no"],
                    help="exact rational certificate: where Löfberg's test fails (auto)")
@@ -334,7 +579,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="slice figures and a one-page Markdown summary")
     rp.add_argument("file")
     rp.add_argument("--out", default="out")
-    rp.add_argument("--samples", type=int, default=100_000)
+    rp.add_argument("--samples", type=positive_int, default=100_000)
     rp.set_defaults(fn=cmd_report)
     d = sub.add_parser("demo", help="the flagship job: bean bag and rimless wheel")
     d.add_argument("--out", default="out")
@@ -343,24 +588,24 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(fn=cmd_demo)
     sf = sub.add_parser("verify-safety", help="program (34): safe set of initial states")
     _example_arguments(sf, "an example with unsafe sets (perching-glider)")
-    sf.add_argument("--degree", type=int, default=3, help="degree of V (3: the glider's energy)")
+    sf.add_argument("--degree", type=positive_int, default=3, help="degree of V (3: the glider's energy)")
     sf.add_argument("--quadratic-in-v", action=argparse.BooleanOptionalAction, default=True,
                     help="search V = V0(q) + v'P(q)v only, the energy's structure (default; "
                          "the glider's general cubic is ill-conditioned)")
     sf.add_argument("--unsafe", default=None,
                     help="comma-separated names of the example's unsafe sets (default all; the "
                          "glider's 'foot force' is proved through its 64 half-plane pieces)")
-    sf.add_argument("--outer-energy", type=float, default=None, metavar="E_O",
+    sf.add_argument("--outer-energy", type=positive_float, default=None, metavar="E_O",
                     help="G_O = {E ≤ E_O} (J above the rest) instead of the whole space: V̇ ≤ 0 "
                          "and V ≥ 1 on X_u are then needed only there (the glider's quartic "
                          "beats the energy this way)")
-    sf.add_argument("--rho-max", type=float, default=None,
+    sf.add_argument("--rho-max", type=positive_float, default=None,
                     help="the first ρ to try (default: the first-contact bound)")
     sf.add_argument("--escape-bound", action="store_true",
                     help="also simulate an upper bound on ρ: the least g_I of a start whose "
                          "trajectory reaches an unsafe set (simcheck.escape_bound)")
     sf.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
-    sf.add_argument("--max-iters", type=int, default=10)
+    sf.add_argument("--max-iters", type=positive_int, default=10)
     sf.add_argument("--out", default=None)
     sf.set_defaults(fn=cmd_verify_safety)
     s = sub.add_parser("simulate", help="time-step an example, plot its trajectory")
@@ -368,36 +613,71 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--x0", required=True,
                    help="initial state: name=value,... over q and v (others at rest), or "
                         "2n numbers (q, then v)")
-    s.add_argument("--T", type=float, default=3.0, help="horizon in seconds")
-    s.add_argument("--dt", type=float, default=1e-3)
+    s.add_argument("--T", type=positive_float, default=3.0, help="horizon in seconds")
+    s.add_argument("--dt", type=positive_float, default=1e-3)
     s.add_argument("--certificate", default=None, help="a certificate file: also plot V")
     s.add_argument("--out", default="out", help="folder for the trajectory PNG")
     s.set_defaults(fn=cmd_simulate)
     vs = sub.add_parser("validate-sim", help="check a certificate file by simulation")
     vs.add_argument("file")
-    vs.add_argument("--n", type=int, default=1000, help="trajectories")
-    vs.add_argument("--T", type=float, default=3.0, help="horizon in seconds")
-    vs.add_argument("--dt", type=float, default=1e-3)
-    vs.add_argument("--tol", type=float, default=1e-3, help="integration tolerance on V")
-    vs.add_argument("--level", type=float, default=None,
+    vs.add_argument("--n", type=positive_int, default=1000, help="trajectories")
+    vs.add_argument("--T", type=positive_float, default=3.0, help="horizon in seconds")
+    vs.add_argument("--dt", type=positive_float, default=1e-3)
+    vs.add_argument("--tol", type=positive_float, default=1e-3,
+                    help="integration tolerance on V")
+    vs.add_argument("--level", type=positive_float, default=None,
                     help="sublevel set {V ≤ level} for a global certificate (default 1)")
-    vs.add_argument("--seed", type=int, default=0)
-    vs.add_argument("--workers", type=int, default=2)
+    vs.add_argument("--seed", type=nonnegative_int, default=0)
+    vs.add_argument("--workers", type=positive_int, default=2)
     vs.add_argument("--json", default=None, help="also write the report as JSON")
     vs.set_defaults(fn=cmd_validate_sim)
     return p
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one command; returns its exit status (module docstring). Nothing escapes as a
+    traceback: bad input is one line "contactsos: error: ...", an unexpected exception one
+    line "contactsos: internal error: ..." (the traceback with CONTACTSOS_DEBUG=1), both
+    exit 2; Ctrl-C exits 130. stdout may close early (`| head`): the command goes on."""
+    stdout = sys.stdout
+    sys.stdout = _PipeSafe(stdout)
     try:
-        return args.fn(args)
-    except ContactSOSError as exc:
-        print(f"contactsos: error: {exc}", file=sys.stderr)
-        return EXIT_ERROR
+        return _run(argv)
+    finally:
+        try:
+            sys.stdout.flush()
+        except (OSError, ValueError):
+            pass
+        sys.stdout = stdout
+
+
+def _run(argv) -> int:
+    debug = bool(os.environ.get(DEBUG_ENV))
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:            # argparse: --help (0) or a usage error (2)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None
+                                                           else EXIT_ERROR)
     except KeyboardInterrupt:
-        print("contactsos: interrupted", file=sys.stderr)
-        return 130
+        _say("contactsos: interrupted (Ctrl-C); nothing was run")
+        return EXIT_INTERRUPTED
+    try:
+        _check_outputs(args)
+        return args.fn(args)
+    except KeyboardInterrupt:
+        _say("contactsos: interrupted (Ctrl-C) before a result was ready; nothing was saved")
+        return EXIT_INTERRUPTED
+    except (ContactSOSError, ValueError) as exc:
+        if debug:
+            traceback.print_exc()
+        _say(f"contactsos: error: {exc}")
+        return EXIT_ERROR
+    except Exception as exc:
+        if debug:
+            traceback.print_exc()
+        _say(f"contactsos: internal error: {type(exc).__name__}: {exc} (set {DEBUG_ENV}=1 "
+             "for the traceback)")
+        return EXIT_ERROR
 
 
 if __name__ == "__main__":
