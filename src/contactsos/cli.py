@@ -414,7 +414,7 @@ def cmd_verify_safety(args):
         sets = {n: sets[n] for n in wanted}
     outer = None
     if args.outer_energy is not None:
-        if system.poly.energy is None:
+        if system.poly.energy is None or not args.outer_energy > 0:
             raise ContactSOSError(f"--outer-energy {args.outer_energy}: needs a level > 0 (J "
                                   f"above the rest) and an example with an energy")
         outer = (1.0 / args.outer_energy) * system.poly.energy
@@ -595,11 +595,11 @@ def build_parser() -> argparse.ArgumentParser:
     sf.add_argument("--unsafe", default=None,
                     help="comma-separated names of the example's unsafe sets (default all; the "
                          "glider's 'foot force' is proved through its 64 half-plane pieces)")
-    sf.add_argument("--outer-energy", type=positive_float, default=None, metavar="E_O",
+    sf.add_argument("--outer-energy", type=finite_float, default=None, metavar="E_O",
                     help="G_O = {E ≤ E_O} (J above the rest) instead of the whole space: V̇ ≤ 0 "
                          "and V ≥ 1 on X_u are then needed only there (the glider's quartic "
                          "beats the energy this way)")
-    sf.add_argument("--rho-max", type=positive_float, default=None,
+    sf.add_argument("--rho-max", type=finite_float, default=None,
                     help="the first ρ to try (default: the first-contact bound)")
     sf.add_argument("--escape-bound", action="store_true",
                     help="also simulate an upper bound on ρ: the least g_I of a start whose "
