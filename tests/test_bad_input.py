@@ -17,7 +17,7 @@ from pydrake.symbolic import Variable, sin
 
 import contactsos as cs
 from contactsos import cli
-from contactsos.certificate import load, result_to_dict
+from contactsos.certificate import load, result_to_dict, weaker
 from contactsos.examples import EXAMPLES, bean_bag, rimless_wheel
 from contactsos.sos.solvers import Status, run_solver
 
@@ -313,9 +313,11 @@ def _cert(verified=True, kind="region", rho=None, trace=None, fingerprint="f"):
     (_cert(False, kind="global"), _cert(True, kind="global"), "verified"),
     (_cert(True, rho=0.9, fingerprint="g"), _cert(True, rho=0.7), "another model"),
     (_cert(True, kind="control", trace=1.0), _cert(True, kind="region", rho=0.7), "region"),
+    (_cert(True, rho=0.7), dict(_cert(True, rho=0.7), exact={}), "exact certificate"),
+    (dict(_cert(True, rho=0.7), exact={}), _cert(True, rho=0.7), None),
 ])
 def test_weaker(new, old, keep):
-    reason = cli._weaker(new, old)
+    reason = weaker(new, old)
     assert (reason is None) if keep is None else (keep in reason)
 
 
@@ -376,8 +378,8 @@ def test_interrupted_result_is_saved_then_130(tmp_path, monkeypatch, capsys):
 def test_result_to_dict_feeds_weaker(tmp_path):
     r = cs.verify_global(bean_bag(), "energy")
     new = result_to_dict(r)
-    assert cli._weaker(new, new) is None
-    assert cli._weaker(dict(new, verified=False), new) is not None
+    assert weaker(new, new) is None
+    assert weaker(dict(new, verified=False), new) is not None
 
 
 # ---------------------------------------------------------------- fuzzing the command line

@@ -36,7 +36,7 @@ def test_round_trip_is_exact(saved):
     data = cs.load(path)
     assert data["schema"] == SCHEMA and data["verified"] is True
     assert data["system"]["fingerprint"] == bag.fingerprint
-    V = polynomial_from_json(data["V"], bag.poly.x)
+    V = polynomial_from_json(data["claim"]["V"], bag.poly.x)
     assert all(c.Evaluate() == 0.0 for c in (V - r.V).monomial_to_coefficient_map().values())
     idents, _ = identities(r.solution)
     written = {e["name"]: e for e in data.conditions}

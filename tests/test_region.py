@@ -73,16 +73,23 @@ def test_quadratic_region_is_proved_in_exact_arithmetic(wheel_quadratic):
 
 
 def test_quadratic_region_file_is_proved_by_check(wheel_quadratic, tmp_path):
-    """`contactsos check FILE` proves the same from the file alone: V's printed floats are
-    the exact system's starting point, not a constraint (the tight conditions hold for them
-    only up to rounding)."""
+    """`contactsos check FILE` proves the same from the file alone once the file records the
+    exact V: the tight conditions hold for V's printed floats only up to rounding, so the
+    exact V differs from them, and a proof is about the V the file carries."""
+    from contactsos.certificate import record_exact
     from contactsos.validate import check_file
     _, r = wheel_quadratic
-    r.save(tmp_path / "wheel.json")
-    v = check_file(tmp_path / "wheel.json", n_samples=2000)
-    assert v.verified and v.proved, v.reason
+    path = tmp_path / "wheel.json"
+    r.save(path)
+    v = check_file(path, n_samples=2000)
+    assert v.verified and not v.proved and "--record-exact" in v.reason, v.reason
     scale = max(abs(c.Evaluate()) for c in r.V.monomial_to_coefficient_map().values())
-    assert v.exact.passed and v.exact.shared_change < 1e-2 * scale
+    assert v.V_exact and v.exact.shared_change < 1e-2 * scale
+    record_exact(path, v)
+    again = check_file(path, n_samples=2000)
+    assert again.verified and again.proved, again.reason
+    named = lambda terms: [(str(m), c) for m, c in terms]
+    assert named(again.V_exact) == named(v.V_exact) and "exact V" in again.reason
 
 
 def test_result_speaks_system_coordinates(wheel_quadratic):

@@ -222,8 +222,8 @@ def test_glider_foot_force_set_is_proved_by_its_cover(glider):
     assert r.stats["energy_levels"]["foot force"] < r.stats["energy_levels"]["nose"]
     assert sorted(r.stats["unsafe_margins"]) == ["foot force", "nose"]
     assert r.stats["binding"] == "foot force"
-    assert sorted(r.stats["unsafe"]) == sorted(["nose"] + [f"foot force [{k}/16]"
-                                                           for k in range(16)])
+    assert sorted(n for n, _ in r.claim.unsafe) == sorted(["nose"] + [f"foot force [{k}/16]"
+                                                                      for k in range(16)])
     bad = cs.verify_safety(glider, {"foot force": foot_overload_cover(glider, pieces=8)},
                            degree=3, quadratic_in_v=True, max_iters=1, rho_max=1.2 * 0.246)
     assert bad.stats["first_contact"]["foot force"] == pytest.approx(0.246, abs=0.003)

@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 
 import contactsos as cs  # noqa: E402
 from contactsos.analysis.result import Result  # noqa: E402
-from contactsos.certificate import load, save  # noqa: E402
+from contactsos.certificate import _digest, load, save  # noqa: E402
 from contactsos.cli import main  # noqa: E402
 from contactsos.examples import bean_bag, rimless_wheel  # noqa: E402
 from contactsos.plot import plot_slice, slice_grid, slice_states  # noqa: E402
@@ -119,7 +119,7 @@ def test_wrong_lyapunov_function_is_flagged(wrong_bag):
     system, result = wrong_bag
     report = validate_by_simulation(system, result, n=300, T=1.0)
     assert not report.passed and len(report.escapes) > 10 and report.worst_V > 1.2
-    assert all(e.reason.startswith("V > 1") for e in report.escapes)
+    assert all(e.reason.startswith(("V > 1", "V rose")) for e in report.escapes)
     assert all(e.v0[1] > 0 for e in report.escapes)      # rising: V̇ = m g ż > 0
     assert "FAILED" in report.summary()
 
@@ -148,8 +148,11 @@ def test_certificate_file_gives_the_same_report(bag, tmp_path):
     with pytest.raises(cs.CertificateError, match="parameters or dynamics"):
         validate_by_simulation(bean_bag(mu=0.9), load(path), n=10)
     broken = json.loads(path.read_text())
-    del broken["V"]
-    with pytest.raises(cs.CertificateError, match="malformed"):
+    del broken["claim"]["V"]
+    with pytest.raises(cs.CertificateError, match="checksum"):
+        validate_by_simulation(system, broken, n=10)
+    broken["sha256"] = _digest(broken)
+    with pytest.raises(cs.CertificateError, match="V is missing"):
         validate_by_simulation(system, broken, n=10)
 
 

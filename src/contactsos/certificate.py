@@ -1,17 +1,21 @@
-"""Certificate files: a versioned JSON record of a result (schema `contactsos/2`).
+"""Certificate files: a versioned JSON record of a result (schema `contactsos/3`).
 
-A file holds the system's name, parameters and model hash; V, g_I, g_O, ρ, the controller;
-the solver and timings; the validation report; and the certificate itself: for every
-condition the presolved p and each multiplier's basis monomials with its Gram matrix (τ: its
+A file holds the system's name, parameters and model hash; the *claim* — V, g_I, g_O, the
+inner form, the controller, the positivity margin eps, the friction form, the lift and the
+unsafe sets: everything that decides what must be proved (`conditions.Claim`) — and, when
+the exact step moved V, the exact V with rational coefficients; ρ with the inner shape it
+scales; the solver and its timings; and the certificate itself: for every condition the
+presolved p and each multiplier's basis monomials with its Gram matrix (τ: its
 coefficients), plus the compile options that fix the presolve (elimination, quotient ring,
-scaling). `contactsos check FILE` re-expands the conditions from the model the file names and
-re-proves every identity from these matrices, with no solver (`validate.check_file`).
+scaling). `contactsos check FILE` rebuilds the complete list of conditions from the model
+and the claim and re-proves each from these matrices, with no solver (`validate`).
 
 Floats are written with repr, so the round trip is exact; a SHA-256 of the content detects
-corruption and edits. `load` refuses — with a CertificateError that says what to do — a
-missing, truncated, corrupted or edited file, another schema (contactsos/1 files predate the
-Gram matrices), or, when a system is given, another model. `load` never writes; `save` writes a
-temporary file and renames it into place, so an existing file is never half-overwritten."""
+corruption (it is a checksum, not a signature: anyone can recompute it, so nothing read
+here is trusted beyond its form). Reading is strict: every field has its type and range
+checked, and a malformed one raises a CertificateError that names it. `load` never writes;
+`save` writes a temporary file and renames it into place, so an existing file is never
+half-overwritten."""
 
 from __future__ import annotations
 
@@ -20,21 +24,28 @@ import json
 import math
 import os
 import tempfile
+from fractions import Fraction
 
 import numpy as np
 from pydrake.symbolic import Expression, Monomial, Polynomial
 
-from .errors import CertificateError
+from .conditions import Claim
+from .errors import CertificateError, ContactSOSError
 from .sos.check import Block, identities, numeric_polynomial
 from .sos.program import CompileOptions
 
 __all__ = ["SCHEMA", "Certificate", "polynomial_to_json", "polynomial_from_json",
-           "result_to_dict", "save", "load"]
+           "rational_to_json", "rational_from_json", "claim_to_json", "exact_to_json",
+           "result_to_dict", "save", "save_guarded", "weaker", "beside", "load", "from_dict",
+           "record_exact", "write_atomic", "SCALE_RANGE"]
 
-SCHEMA = "contactsos/2"
-_REQUIRED = ("kind", "system", "V", "status", "verified", "program", "sha256")
+SCHEMA = "contactsos/3"
+_REQUIRED = ("kind", "system", "claim", "status", "verified", "program", "sha256")
+SCALE_RANGE = (2.0 ** -20, 2.0 ** 20)   # a recorded state scale d must lie here: far from
+                                        # the under- and overflow that could zero a term
 
 
+# ------------------------------------------------------------------ polynomials
 def polynomial_to_json(p: Polynomial | None):
     if p is None:
         return None
@@ -49,21 +60,139 @@ def _monomial_to_json(mono: Monomial) -> dict:
     return {v.get_name(): int(k) for v, k in mono.get_powers().items()}
 
 
-def _monomial_from_json(powers: dict, by_name: dict) -> Monomial:
-    try:
-        return Monomial({by_name[n]: int(k) for n, k in powers.items()}) if powers \
-            else Monomial()
-    except KeyError as exc:
-        raise CertificateError(f"the certificate names a variable {exc} that the system's "
-                               f"state {sorted(by_name)} does not have") from None
+def _monomial_from_json(powers, by_name: dict, what: str = "a monomial") -> Monomial:
+    if not isinstance(powers, dict):
+        raise CertificateError(f"{what}: a monomial must be a mapping variable → power, got "
+                               f"{powers!r}")
+    out = {}
+    for name, k in powers.items():
+        if name not in by_name:
+            raise CertificateError(f"{what} names a variable {name!r} that the system's "
+                                   f"state {sorted(by_name)} does not have")
+        if not (isinstance(k, int) and not isinstance(k, bool) and 0 <= k <= 64):
+            raise CertificateError(f"{what}: the power of {name!r} must be an integer in "
+                                   f"[0, 64], got {k!r}")
+        if k:
+            out[by_name[name]] = k
+    return Monomial(out) if out else Monomial()
 
 
-def polynomial_from_json(terms, variables) -> Polynomial:
+def _finite(value, what: str) -> float:
+    if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value)):
+        raise CertificateError(f"{what} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _terms(terms, what: str) -> list:
+    if not isinstance(terms, list) or not all(isinstance(t, list) and len(t) == 2
+                                              for t in terms):
+        raise CertificateError(f"{what} must be a list of [monomial, coefficient] pairs")
+    return terms
+
+
+def polynomial_from_json(terms, variables, what: str = "a polynomial") -> Polynomial:
+    """Strict: every monomial over `variables` (by name), every coefficient finite."""
     by_name = {v.get_name(): v for v in variables}
-    return Polynomial({_monomial_from_json(powers, by_name): Expression(float(coeff))
-                       for powers, coeff in terms})
+    out = Polynomial()
+    for powers, coeff in _terms(terms, what):
+        mono = _monomial_from_json(powers, by_name, what)
+        out += Polynomial({mono: Expression(_finite(coeff, f"a coefficient of {what}"))})
+    return out
 
 
+def rational_to_json(terms) -> list:
+    """((Monomial, Fraction), ...) → [[monomial, "p/q"], ...]."""
+    return [[_monomial_to_json(m), _fraction_text(c)] for m, c in terms]
+
+
+def _fraction(text, what: str) -> Fraction:
+    try:
+        value = Fraction(text) if isinstance(text, str) else None
+    except (ValueError, ZeroDivisionError):
+        value = None
+    if value is None:
+        raise CertificateError(f"{what}: an exact value must be a string 'p/q', got {text!r}")
+    return value
+
+
+def _fraction_text(c: Fraction) -> str:
+    return f"{c.numerator}/{c.denominator}"
+
+
+def rational_from_json(terms, variables, what: str = "an exact polynomial") -> tuple:
+    by_name = {v.get_name(): v for v in variables}
+    return tuple((_monomial_from_json(powers, by_name, what), _fraction(coeff, what))
+                 for powers, coeff in _terms(terms, what))
+
+
+def exact_to_json(V_exact, report) -> dict:
+    """A passed exact certificate (`sos.exact.ExactReport` with its rational blocks) and the
+    exact V it is for (None: the certificate's float V, exactly)."""
+    blocks = lambda r: [{"label": b.label, "kind": b.kind,
+                         "basis": [_monomial_to_json(m) for m in b.basis],
+                         "value": ([[_fraction_text(v) for v in row] for row in b.value]
+                                   if b.kind == "sos" else [_fraction_text(v) for v in b.value])}
+                        for b in r.blocks]
+    return {"V": None if V_exact is None else rational_to_json(V_exact),
+            "conditions": [{"name": r.name, "blocks": blocks(r)} for r in report.records
+                           if r.blocks]}
+
+
+# ------------------------------------------------------------------ claims
+def claim_to_json(claim: Claim) -> dict:
+    return {"kind": claim.kind, "V": polynomial_to_json(claim.V),
+            "g_O": polynomial_to_json(claim.g_O), "g_I": polynomial_to_json(claim.g_I),
+            "inner": claim.inner,
+            "controller": (None if claim.controller is None else
+                           [polynomial_to_json(u) for u in claim.controller]),
+            "eps": claim.eps, "friction": claim.friction, "lift": claim.lift,
+            "unsafe": [[name, [polynomial_to_json(u) for u in us]]
+                       for name, us in claim.unsafe]}
+
+
+def _claim_from_json(data, kind: str, x) -> Claim:
+    if not isinstance(data, dict):
+        raise CertificateError("the field 'claim' must be a mapping")
+    poly = lambda key: (None if data.get(key) is None else
+                        polynomial_from_json(data[key], x, f"the claim's {key}"))
+    V = poly("V")
+    if V is None or all(c.Evaluate() == 0 for c in V.monomial_to_coefficient_map().values()):
+        raise CertificateError("the claim's V is missing or identically zero: nothing is "
+                               "certified")
+    controller = data.get("controller")
+    if controller is not None:
+        if not isinstance(controller, list):
+            raise CertificateError("the claim's controller must be a list of polynomials")
+        controller = tuple(polynomial_from_json(u, x, f"the claim's controller[{k}]")
+                           for k, u in enumerate(controller))
+    unsafe = data.get("unsafe") or []
+    if not isinstance(unsafe, list) or not all(
+            isinstance(s, list) and len(s) == 2 and isinstance(s[0], str)
+            and isinstance(s[1], list) and s[1] for s in unsafe):
+        raise CertificateError("the claim's unsafe sets must be [[name, [u_k, ...]], ...]")
+    if len({name for name, _ in unsafe}) != len(unsafe):
+        raise CertificateError("the claim names an unsafe set twice")
+    unsafe = tuple((name, tuple(polynomial_from_json(u, x, f"unsafe set {name!r}")
+                                for u in us)) for name, us in unsafe)
+    eps = data.get("eps")
+    if eps is not None:
+        eps = _finite(eps, "the claim's eps")
+    lift = data.get("lift", False)
+    if not isinstance(lift, bool):
+        raise CertificateError(f"the claim's lift must be true or false, got {lift!r}")
+    if data.get("kind") != kind:
+        raise CertificateError(f"the claim's kind {data.get('kind')!r} is not the file's "
+                               f"{kind!r}")
+    try:
+        return Claim(kind, V, g_O=poly("g_O"), g_I=poly("g_I"), inner=data.get("inner"),
+                     controller=controller, eps=eps, friction=data.get("friction"),
+                     lift=lift, unsafe=unsafe)
+    except ContactSOSError as exc:
+        raise CertificateError(f"the file's claim is ill-formed: {exc}") from None
+
+
+# ------------------------------------------------------------------ writing
 def _clean(obj):
     if isinstance(obj, dict):
         return {str(k): _clean(v) for k, v in obj.items()}
@@ -104,9 +233,12 @@ def _program_to_dict(solution) -> dict:
 
 
 def result_to_dict(result, validation=None) -> dict:
-    """The file's content; `validation`: a `validate.Validation` to record with it."""
+    """The file's content; `validation`: a `validate.Validation` to record with it (its
+    exact V, when it has one, becomes the file's)."""
     sys = result.system
     solution = result.solution
+    claim = result.claim
+    exact = getattr(validation, "exact", None)
     data = _clean({
         "schema": SCHEMA,
         "kind": result.kind,
@@ -116,18 +248,18 @@ def result_to_dict(result, validation=None) -> dict:
         "verified": result.verified,
         "status": result.status.value,
         "reason": result.reason,
-        "V": polynomial_to_json(result.V),
-        "g_I": polynomial_to_json(result.g_I),
-        "g_O": polynomial_to_json(result.g_O),
+        "claim": None if claim is None else claim_to_json(claim),
+        "exact": (exact_to_json(validation.V_exact, exact)
+                  if validation is not None and validation.proved and exact is not None
+                  and exact.passed else None),
+        "shape": polynomial_to_json(result.shape),
         "rho": result.rho,
         "bracket": result.bracket,
-        "controller": [polynomial_to_json(u) for u in result.controller]
-        if result.controller else None,
         "stats": result.stats,
         "history": list(result.history),
         "report": result.report(),
         "program": (_program_to_dict(solution) if solution is not None and solution.has_values
-                    else None),
+                    and claim is not None else None),
         "validation": validation.as_dict() if validation is not None else None,
     })
     data["sha256"] = _digest(data)
@@ -164,40 +296,223 @@ def save(result, path, validation=None) -> str:
                                          ensure_ascii=False))
 
 
+def weaker(new: dict, old: dict) -> str | None:
+    """Why the existing certificate `old` (a file's dict) is stronger than the new result
+    `new` (`result_to_dict`), so that it must be kept; None when `new` may replace it. A
+    verified file beats a not-verified one; a verified file of another kind or model is
+    kept; of two verified files of the same kind and model, the larger `rho` wins when both
+    have one (bisection, safety), else the smaller `stats["trace_GI"]` when both have one
+    (alternation, control); at equal strength a file that records an exact certificate
+    beats one that does not."""
+    if not old.get("verified"):
+        return None
+    if not new.get("verified"):
+        return "it is verified and the new result is not"
+    if old.get("kind") != new.get("kind"):
+        return (f"it is a verified {old.get('kind')} certificate, the new result a "
+                f"{new.get('kind')} one")
+    f_old = (old.get("system") or {}).get("fingerprint")
+    f_new = (new.get("system") or {}).get("fingerprint")
+    if f_old != f_new:
+        return (f"it is verified for another model (hash {f_old}, the new result's {f_new}: "
+                "other parameters)")
+    r_old, r_new = _number_or_none(old.get("rho")), _number_or_none(new.get("rho"))
+    t_old = _number_or_none((old.get("stats") or {}).get("trace_GI"))
+    t_new = _number_or_none((new.get("stats") or {}).get("trace_GI"))
+    if r_old is not None and r_new is not None and r_new != r_old:
+        return (f"its rho = {r_old:.6g} is larger than the new rho = {r_new:.6g}"
+                if r_new < r_old else None)
+    if t_old is not None and t_new is not None and t_new != t_old:
+        return (f"its Trace G_I = {t_old:.6g} is smaller (a larger inner set) than the new "
+                f"{t_new:.6g}" if t_new > t_old else None)
+    if old.get("exact") is not None and new.get("exact") is None:
+        return "it records an exact certificate and the new result does not"
+    return None
+
+
+def _number_or_none(x):
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) \
+        and math.isfinite(x) else None
+
+
+def save_guarded(result, path, validation=None) -> tuple[str, str | None]:
+    """Save `result` at `path` unless a stronger certificate is there (`weaker`) or a file
+    that cannot be read as one (kept untouched): then beside it, as <stem>.new.json.
+    Returns (the path written, why the existing file was kept or None)."""
+    new = result_to_dict(result, validation)
+    reason = None
+    if os.path.lexists(path):
+        try:
+            old = load(path)
+        except (ContactSOSError, OSError) as exc:   # unreadable: not ours to delete
+            reason = f"it cannot be read as a certificate ({str(exc).splitlines()[0]})"
+        else:
+            reason = weaker(new, old)
+    target = path if reason is None else beside(path)
+    write_atomic(target, json.dumps(new, indent=1, ensure_ascii=False))
+    return target, reason
+
+
+def beside(path, suffix=".new") -> str:
+    """<stem><suffix><ext>: where a result goes that may not replace the file at `path`."""
+    stem, ext = os.path.splitext(os.fspath(path))
+    return f"{stem}{suffix}{ext}"
+
+
+def record_exact(path, validation) -> str:
+    """Rewrite the certificate file at `path` with the exact certificate a `check_file`
+    found (`validate.Validation`: its passed exact report and exact V), re-signed: a
+    stronger file, whose proof is then about the V it carries and re-checks in ℚ alone."""
+    exact = validation.exact
+    if exact is None or not exact.passed:
+        raise CertificateError(f"{path}: there is no passed exact certificate to record "
+                               f"({validation.reason})")
+    data = dict(load(path))
+    data["exact"] = exact_to_json(validation.V_exact, exact)
+    data["sha256"] = _digest(data)
+    return write_atomic(path, json.dumps(data, indent=1, ensure_ascii=False))
+
+
+# ------------------------------------------------------------------ reading
 class Certificate(dict):
-    """A loaded and checked certificate file: the JSON mapping, plus typed accessors."""
+    """A loaded certificate file: the JSON mapping, plus strict typed accessors. Nothing it
+    returns is trusted: `validate.check_certificate` re-derives what must be proved."""
+
+    path = "the certificate"
 
     def system(self):
         """The built-in example the file names, with its recorded parameters (CertificateError
-        for an unknown system or another model)."""
+        for an unknown system, malformed parameters or another model)."""
         from .examples import EXAMPLES
-        name = self["system"].get("name")
+        info = self["system"]
+        name, params = info.get("name"), info.get("parameters")
         makers = {fn().name: fn for fn in EXAMPLES.values()}
         if name not in makers:
             raise CertificateError(f"the certificate is for {name!r}, which is not a built-in "
                                    "example; load it with load(path, system) from Python")
-        system = makers[name](**self["system"].get("parameters", {}))
-        check_model(self, system, getattr(self, "path", "the certificate"))
+        if not isinstance(params, dict):
+            raise CertificateError(f"{self.path}: the system's parameters must be a mapping "
+                                   f"name → number, got {params!r}")
+        try:
+            system = makers[name](**{k: _finite(v, f"parameter {k!r}")
+                                     for k, v in params.items()})
+        except TypeError as exc:
+            raise CertificateError(f"{self.path}: parameters {sorted(params)} do not fit "
+                                   f"{name!r} ({exc})") from None
+        except ContactSOSError as exc:
+            raise CertificateError(f"{self.path}: its parameters build no valid model: "
+                                   f"{exc}") from None
+        check_model(self, system, self.path)
         return system
 
-    def polynomial(self, key: str, variables) -> Polynomial | None:
-        return polynomial_from_json(self[key], variables) if self.get(key) else None
+    def claim(self, system) -> Claim:
+        """The claim, over `system`'s analysis state (strictly parsed and validated)."""
+        check_state(self, system, self.path)
+        return _claim_from_json(self["claim"], self["kind"], system.poly.x)
+
+    def section(self, key: str) -> dict:
+        """The mapping under `key` ({} when absent or null; CertificateError otherwise)."""
+        value = self.get(key)
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            raise CertificateError(f"{self.path}: the field {key!r} must be a mapping, got "
+                                   f"{type(value).__name__}")
+        return value
+
+    @property
+    def has_exact(self) -> bool:
+        """Whether the file records an exact certificate (`exact_to_json`)."""
+        return self.get("exact") is not None
+
+    def exact_V(self, system) -> tuple | None:
+        """The exact V ((Monomial, Fraction), ...) of the recorded exact certificate, or None
+        (none recorded, or it is for the float V itself)."""
+        exact = self.section("exact")
+        if not exact:
+            return None
+        V = exact.get("V")
+        return None if V is None else rational_from_json(V, system.poly.x, "the exact V")
+
+    def exact_blocks(self, condition) -> tuple:
+        """The recorded exact blocks (`sos.exact.ExactBlock`) of one condition, monomials read
+        over the re-expanded condition's indeterminates; () when none is recorded."""
+        from .sos.exact import ExactBlock
+        entries = self.section("exact").get("conditions", [])
+        if not isinstance(entries, list):
+            raise CertificateError(f"{self.path}: exact.conditions must be a list")
+        mine = [e for e in entries if isinstance(e, dict) and e.get("name") == condition.name]
+        if len(mine) > 1:
+            raise CertificateError(f"{self.path}: the exact certificate lists "
+                                   f"{condition.name!r} twice")
+        by_name = {v.get_name(): v for v in condition.indeterminates}
+        what = f"the exact certificate of {condition.name!r}"
+        out = []
+        for b in (mine[0].get("blocks", []) if mine else []):
+            if not (isinstance(b, dict) and b.get("kind") in ("sos", "free")
+                    and isinstance(b.get("label"), str) and isinstance(b.get("basis"), list)
+                    and isinstance(b.get("value"), list)):
+                raise CertificateError(f"{what}: a malformed block {b!r:.80}")
+            basis = tuple(_monomial_from_json(m, by_name, what) for m in b["basis"])
+            n = len(basis)
+            if b["kind"] == "sos":
+                rows = b["value"]
+                if len(rows) != n or not all(isinstance(r, list) and len(r) == n for r in rows):
+                    raise CertificateError(f"{what}: a Gram matrix of the wrong shape")
+                value = tuple(tuple(_fraction(v, what) for v in r) for r in rows)
+            else:
+                if len(b["value"]) != n:
+                    raise CertificateError(f"{what}: a τ of the wrong length")
+                value = tuple(_fraction(v, what) for v in b["value"])
+            out.append(ExactBlock(b["label"], b["kind"], basis, value))
+        return tuple(out)
+
+    def shape(self, system) -> Polynomial | None:
+        return (None if self.get("shape") is None else
+                polynomial_from_json(self["shape"], system.poly.x, "the inner shape"))
+
+    def number(self, key: str) -> float | None:
+        return None if self.get(key) is None else _finite(self[key], f"the field {key!r}")
 
     @property
     def conditions(self) -> list:
-        return (self["program"] or {}).get("conditions", [])
+        """The certified conditions' entries, each a mapping with a distinct 'name'."""
+        entries = self.section("program").get("conditions", [])
+        if not isinstance(entries, list) or not all(
+                isinstance(e, dict) and isinstance(e.get("name"), str)
+                and isinstance(e.get("trivial", ""), str) for e in entries):
+            raise CertificateError(f"{self.path}: program.conditions must be a list of "
+                                   "entries with a 'name' and a 'trivial' text")
+        names = [e["name"] for e in entries]
+        if len(set(names)) != len(names):
+            raise CertificateError(f"{self.path} lists a condition twice")
+        return entries
 
     def compile_options(self, variables) -> CompileOptions:
-        """The presolve options of the certified program (scaling by variable name)."""
-        opts = (self["program"] or {}).get("options", {})
+        """The presolve options of the certified program (scaling by variable name), each
+        value checked: booleans, and scales d finite with SCALE_RANGE[0] ≤ d ≤ SCALE_RANGE[1]
+        (x = d·x̂ is then an exact change of variables that zeroes no term)."""
+        opts = self.section("program").get("options", {})
         by_name = {v.get_name(): v for v in variables}
-        try:
-            scale = tuple((by_name[n].get_id(), float(d)) for n, d in opts.get("scale", []))
-        except KeyError as exc:
-            raise CertificateError(f"the certificate scales a variable {exc} the system does "
-                                   "not have") from None
-        return CompileOptions(eliminate=bool(opts.get("eliminate", True)),
-                              quotient=bool(opts.get("quotient", True)), scale=scale)
+        if not isinstance(opts, dict):
+            raise CertificateError(f"{self.path}: program.options must be a mapping")
+        flags = {k: opts.get(k, True) for k in ("eliminate", "quotient")}
+        if not all(isinstance(v, bool) for v in flags.values()):
+            raise CertificateError(f"{self.path}: options eliminate/quotient must be true or "
+                                   f"false, got {flags}")
+        scale = []
+        for item in opts.get("scale", []):
+            if not (isinstance(item, list) and len(item) == 2 and item[0] in by_name):
+                raise CertificateError(f"{self.path}: a scale entry {item!r} names no "
+                                       f"variable of {sorted(by_name)}")
+            d = _finite(item[1], f"the scale of {item[0]}")
+            if not SCALE_RANGE[0] <= d <= SCALE_RANGE[1]:
+                raise CertificateError(f"{self.path}: the scale of {item[0]} is {d!r}; a "
+                                       f"state scale must lie in [2^-20, 2^20]")
+            scale.append((by_name[item[0]].get_id(), d))
+        if len({vid for vid, _ in scale}) != len(scale):
+            raise CertificateError(f"{self.path}: a variable is scaled twice")
+        return CompileOptions(scale=tuple(scale), **flags)
 
     def blocks(self, entry: dict, condition) -> tuple:
         """The multipliers of one condition entry as `sos.check.Block`s; each multiplies the
@@ -207,7 +522,10 @@ class Certificate(dict):
                    "fixed": dict(zip(condition.labels, condition.inequalities)),
                    "free": dict(zip(condition.eq_labels, condition.equalities))}
         out = []
-        for b in entry.get("blocks", []):
+        blocks = entry.get("blocks", [])
+        if not isinstance(blocks, list):
+            raise CertificateError(f"condition {entry['name']!r}: blocks must be a list")
+        for b in blocks:
             try:
                 kind, label = b["kind"], b["label"]
                 basis = tuple(_monomial_from_json(m, by_name) for m in b["basis"])
@@ -220,9 +538,10 @@ class Certificate(dict):
                 else:
                     value = np.asarray(b["value"], dtype=float)
                     shape = (len(basis), len(basis)) if kind == "sos" else (len(basis),)
-                    if value.shape != shape:
-                        raise ValueError(f"value of shape {value.shape}, expected {shape}")
-            except (KeyError, TypeError, ValueError) as exc:
+                    if value.shape != shape or not np.all(np.isfinite(value)):
+                        raise ValueError(f"value of shape {value.shape}, expected a finite "
+                                         f"{shape}")
+            except (KeyError, TypeError, ValueError, CertificateError) as exc:
                 raise CertificateError(
                     f"condition {entry.get('name')!r}: malformed multiplier "
                     f"{b.get('label') if isinstance(b, dict) else b!r} ({type(exc).__name__}: "
@@ -239,8 +558,15 @@ def check_model(data: dict, system, path):
             f"{system.fingerprint}): parameters or dynamics differ.")
 
 
+def check_state(data: dict, system, path):
+    state = [x.get_name() for x in system.poly.x]
+    if data["system"].get("state") != state:
+        raise CertificateError(f"{path} is over the state {data['system'].get('state')}, "
+                               f"not {system.name}'s {state}")
+
+
 def load(path, system=None) -> Certificate:
-    """Read and check a certificate file; with `system`, refuse another model."""
+    """Read and check a certificate file's form; with `system`, refuse another model."""
     try:
         with open(path, encoding="utf-8") as fh:
             data = json.load(fh)
@@ -251,11 +577,18 @@ def load(path, system=None) -> Certificate:
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise CertificateError(f"{path} is not a valid certificate: corrupted or truncated "
                                f"JSON ({exc}). Re-run the analysis to write it again.") from None
+    return from_dict(data, path, system)
+
+
+def from_dict(data, path="the certificate", system=None) -> Certificate:
+    """A certificate mapping (a file's content, or `result_to_dict`'s) with its form checked."""
     if not isinstance(data, dict) or "schema" not in data:
         raise CertificateError(f"{path} has no 'schema' field: not a contactsos certificate")
     if data["schema"] != SCHEMA:
-        why = (" (it predates the Gram matrices needed to re-prove the identities)"
-               if data["schema"] == "contactsos/1" else "")
+        why = {"contactsos/1": " (it predates the Gram matrices needed to re-prove the "
+                               "identities)",
+               "contactsos/2": " (it predates the recorded claim: which conditions it must "
+                               "prove could not be re-derived)"}.get(data["schema"], "")
         raise CertificateError(f"{path} has schema {data['schema']!r}{why}; this version "
                                f"reads {SCHEMA!r}. Re-run the analysis and save it again.")
     for key in _REQUIRED:
@@ -264,6 +597,8 @@ def load(path, system=None) -> Certificate:
     if data["sha256"] != _digest(data):
         raise CertificateError(f"{path} does not match its checksum: the file was corrupted "
                                "or edited after it was written. Re-run the analysis.")
+    if not isinstance(data["system"], dict) or not isinstance(data["system"].get("name"), str):
+        raise CertificateError(f"{path}: the field 'system' must name the model")
     if system is not None:
         check_model(data, system, path)
     cert = Certificate(data)

@@ -47,41 +47,23 @@ def _number(text, kind, want):
     return value
 
 
-def positive_int(text) -> int:
-    """argparse type: an integer ≥ 1."""
-    value = _number(text, int, "an integer ≥ 1")
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 1, got {text!r}")
-    return value
+def _ranged(name, kind, low, strict: bool, want: str):
+    """An argparse type `name`: a finite `kind` (int or float) ≥ low (> low when `strict`;
+    no bound for low None)."""
+    def parse(text):
+        value = _number(text, kind, want)
+        if low is not None and (value <= low if strict else value < low):
+            raise argparse.ArgumentTypeError(f"must be {want}, got {text!r}")
+        return value
+    parse.__name__ = name
+    return parse
 
 
-def nonnegative_int(text) -> int:
-    """argparse type: an integer ≥ 0."""
-    value = _number(text, int, "an integer ≥ 0")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 0, got {text!r}")
-    return value
-
-
-def finite_float(text) -> float:
-    """argparse type: a finite number (no nan, no inf)."""
-    return _number(text, float, "a finite number")
-
-
-def positive_float(text) -> float:
-    """argparse type: a finite number > 0."""
-    value = _number(text, float, "a finite number > 0")
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
-    return value
-
-
-def nonnegative_float(text) -> float:
-    """argparse type: a finite number ≥ 0."""
-    value = _number(text, float, "a finite number ≥ 0")
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number ≥ 0, got {text!r}")
-    return value
+positive_int = _ranged("positive_int", int, 1, False, "an integer ≥ 1")
+nonnegative_int = _ranged("nonnegative_int", int, 0, False, "an integer ≥ 0")
+finite_float = _ranged("finite_float", float, None, False, "a finite number")
+positive_float = _ranged("positive_float", float, 0.0, True, "a finite number > 0")
+nonnegative_float = _ranged("nonnegative_float", float, 0.0, False, "a finite number ≥ 0")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -213,63 +195,11 @@ def _print_result(result, out_dir, stem):
     return None
 
 
-def _weaker(new: dict, old: dict) -> str | None:
-    """Why the existing certificate `old` (a file's dict) is stronger than the new result
-    `new` (`certificate.result_to_dict`), so that it must be kept; None when `new` may
-    replace it. A verified file beats a not-verified one; of two verified files of the same
-    kind and model, the larger `rho` wins when both have one (bisection, safety), else the
-    smaller `stats["trace_GI"]` when both have one (alternation, control); otherwise (global)
-    the new verified result replaces the old one."""
-    if not old.get("verified"):
-        return None
-    if not new.get("verified"):
-        return "it is verified and the new result is not"
-    if old.get("kind") != new.get("kind"):
-        return (f"it is a verified {old.get('kind')} certificate, the new result a "
-                f"{new.get('kind')} one")
-    f_old = (old.get("system") or {}).get("fingerprint")
-    f_new = (new.get("system") or {}).get("fingerprint")
-    if f_old != f_new:
-        return (f"it is verified for another model (hash {f_old}, the new result's {f_new}: "
-                "other parameters)")
-    r_old, r_new = _number_or_none(old.get("rho")), _number_or_none(new.get("rho"))
-    if r_old is not None and r_new is not None:
-        return (f"its rho = {r_old:.6g} is larger than the new rho = {r_new:.6g}"
-                if r_new < r_old else None)
-    t_old = _number_or_none((old.get("stats") or {}).get("trace_GI"))
-    t_new = _number_or_none((new.get("stats") or {}).get("trace_GI"))
-    if t_old is not None and t_new is not None:
-        return (f"its Trace G_I = {t_old:.6g} is smaller (a larger inner set) than the new "
-                f"{t_new:.6g}" if t_new > t_old else None)
-    return None
-
-
-def _number_or_none(x):
-    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) \
-        and math.isfinite(x) else None
-
-
-def _beside(path, suffix=".new") -> str:
-    stem, ext = os.path.splitext(path)
-    return f"{stem}{suffix}{ext}"
-
-
 def _save_guarded(result, path) -> str:
-    """Save `result` at `path` unless a stronger certificate is there (`_weaker`) or a file
-    that cannot be read as one (kept untouched): then beside it, <stem>.new.json. Returns
-    the path written."""
-    from .certificate import load, result_to_dict, write_atomic
-    new = result_to_dict(result)
-    reason = None
-    if os.path.lexists(path):
-        try:
-            old = load(path)
-        except Exception as exc:          # unreadable: absent, but not ours to delete
-            reason = f"it cannot be read as a certificate ({_one_line(exc)})"
-        else:
-            reason = _weaker(new, old)
-    target = path if reason is None else _beside(path)
-    write_atomic(target, json.dumps(new, indent=1, ensure_ascii=False))
+    """Save `result` at `path` unless a stronger certificate is there (`certificate.
+    save_guarded`); print where it went. Returns the path written."""
+    from .certificate import save_guarded
+    target, reason = save_guarded(result, path)
     if reason is None:
         print(f"  wrote {target}")
     else:
@@ -281,7 +211,8 @@ def _figure_path(saved, out_dir, name) -> str:
     """A figure beside the saved certificate: <name>.new.png when the certificate went to
     <stem>.new.json (the kept certificate's figure is not replaced either)."""
     path = os.path.join(out_dir, name)
-    return _beside(path) if saved and saved.endswith(".new.json") else path
+    from .certificate import beside
+    return beside(path) if saved and saved.endswith(".new.json") else path
 
 
 def _exit_code(result, saved=None) -> int:
@@ -314,7 +245,8 @@ def cmd_verify_global(args):
     if V is not None and V != "energy":
         raise ContactSOSError("--V takes 'energy' on the command line; use the Python API "
                               "for other candidates")
-    result = verify_global(system, V, degree=args.degree, solver=args.solver)
+    result = verify_global(system, V, degree=args.degree, solver=args.solver,
+                           options=_options(args))
     saved = _print_result(result, args.out, f"{system.name}_global")
     return _exit_code(result, saved)
 
@@ -323,7 +255,7 @@ def cmd_verify(args):
     from .analysis import verify_region
     system = _system(args.example, args.param)
     result = verify_region(system, degree=args.degree, method=args.method, solver=args.solver,
-                           max_iters=args.max_iters, progress=print)
+                           max_iters=args.max_iters, options=_options(args), progress=print)
     saved = _print_result(result, args.out, system.name)
     if args.out and result.V is not None and not _interrupted(result):
         _save_figure(args.example, result,
@@ -363,7 +295,8 @@ def cmd_design(args):
                                initial=initial, eps=args.eps, max_iters=args.max_iters,
                                solver=args.solver, checkpoint=args.checkpoint,
                                n_samples=args.samples, iterate_samples=max(1, args.samples // 10),
-                               structure=args.structure, progress=print)
+                               structure=args.structure, options=_options(args),
+                               progress=print)
     saved = _print_result(result, args.out, f"{system.name}_controller")
     if args.out and result.V is not None and not _interrupted(result):
         from .analysis.control import controller_function
@@ -382,7 +315,23 @@ def cmd_check(args):
         with open(args.json, "w") as fh:
             json.dump(validation.as_dict(), fh, indent=1, ensure_ascii=False)
         print(f"  wrote {args.json}")
+    if args.record_exact:
+        _record_exact(args.file, validation)
     return 0 if validation.verified else EXIT_NOT_VERIFIED
+
+
+def _record_exact(path, validation):
+    """--record-exact: write the exact certificate found into the file (a stronger file: its
+    proof is then about the V it carries), when it passed and the file lacks one."""
+    from .certificate import load, record_exact
+    if load(path).has_exact:
+        print(f"  {path} already records its exact certificate")
+    elif validation.verified and validation.exact is not None and validation.exact.passed:
+        record_exact(path, validation)
+        print(f"  recorded the exact certificate in {path}: `contactsos check` now proves "
+              "it in exact arithmetic alone")
+    else:
+        print(f"  no exact certificate to record ({validation.reason})")
 
 
 def cmd_report(args):
@@ -420,7 +369,8 @@ def cmd_verify_safety(args):
         outer = (1.0 / args.outer_energy) * system.poly.energy
     result = verify_safety(system, sets, outer=outer, degree=args.degree,
                            quadratic_in_v=args.quadratic_in_v, solver=args.solver,
-                           max_iters=args.max_iters, rho_max=args.rho_max, progress=print)
+                           max_iters=args.max_iters, rho_max=args.rho_max,
+                           options=_options(args), progress=print)
     saved = _print_result(result, args.out, f"{system.name}_safety")
     if _interrupted(result):
         return _exit_code(result, saved)
@@ -522,11 +472,22 @@ def cmd_validate_sim(args):
     return 0 if report.passed else EXIT_NOT_VERIFIED
 
 
-def _example_arguments(parser, help=None):
-    """The example's name and its --param overrides (`_system`)."""
+def _example_arguments(parser, help=None, analysis=True):
+    """The example's name and its --param overrides (`_system`); for an analysis, the size
+    guard --max-block."""
     parser.add_argument("example", help=help)
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                         help="an example parameter, e.g. mu=0.1 (repeatable)")
+    if analysis:
+        parser.add_argument("--max-block", type=positive_int, default=None, metavar="N",
+                            help="refuse a program whose predicted largest Gram block is wider "
+                                 "(default 150; sizes are printed when it is refused)")
+
+
+def _options(args):
+    """CompileOptions from --max-block (None: the defaults)."""
+    from .sos import CompileOptions
+    return None if args.max_block is None else CompileOptions(max_block=args.max_block)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -575,6 +536,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--exact", default="auto", choices=["auto", "yes", "no"],
                    help="exact rational certificate: where Löfberg's test fails (auto)")
     c.add_argument("--json", default=None, help="also write the report as JSON here")
+    c.add_argument("--record-exact", action="store_true",
+                   help="write the exact certificate found (rational Gram matrices, and the "
+                        "exact V when the proof moved V) into the file")
     c.set_defaults(fn=cmd_check)
     rp = sub.add_parser("report", help="slice figures and a one-page Markdown summary")
     rp.add_argument("file")
@@ -609,7 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
     sf.add_argument("--out", default=None)
     sf.set_defaults(fn=cmd_verify_safety)
     s = sub.add_parser("simulate", help="time-step an example, plot its trajectory")
-    _example_arguments(s)
+    _example_arguments(s, analysis=False)
     s.add_argument("--x0", required=True,
                    help="initial state: name=value,... over q and v (others at rest), or "
                         "2n numbers (q, then v)")

@@ -27,19 +27,29 @@ on its boundary. So this is (26)–(29) exactly, with no free λ_T and no degree
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.symbolic import Polynomial, Variable
 
+from .errors import ModelError
 from .model import ContactSystem
 from .poly import CircleIdeal
 
-__all__ = ["Condition", "lyapunov_conditions", "lifted_variables", "boundary_condition",
-           "inner_condition", "inner_containment_condition", "unsafe_condition",
-           "quadratic_form", "FRICTION_MODES"]
+__all__ = ["Condition", "Claim", "claim_conditions", "lyapunov_conditions",
+           "lifted_variables", "boundary_condition", "inner_condition",
+           "inner_containment_condition", "unsafe_condition", "unsafe_conditions",
+           "quadratic_form", "FRICTION_MODES", "KINDS", "INNER_FORMS", "EPS_MIN"]
 
 FRICTION_MODES = ("edges", "indeterminate")
+KINDS = ("global", "region", "safety", "control")
+INNER_FORMS = ("sublevel", "containment")
+EPS_MIN = 1e-6        # least positivity margin relative to ‖V‖_max that a check accepts:
+                      # ten times the identity tolerance (`sos.check.RES_TOL`), which could
+                      # absorb a smaller one
 INNER_LABEL = "g_I ≤ 1"       # the label of G_I's constraint in `inner_condition`
 UNSAFE_PREFIX = "V ≥ 1 on unsafe set "   # an `unsafe_condition`'s name, before the set's
 
@@ -98,9 +108,16 @@ def _region(region):
     return [1 - region], ["g_O ≤ 1"]
 
 
+_LIFTED = weakref.WeakKeyDictionary()
+
+
 def lifted_variables(system: ContactSystem) -> tuple:
-    """Indeterminates z = H⁻¹f for `lyapunov_conditions(lift=...)`, one per velocity."""
-    return tuple(Variable(f"z_{v.get_name()}") for v in system.poly.velocities)
+    """Indeterminates z = H⁻¹f for `lyapunov_conditions(lift=...)`, one per velocity; the
+    same Variables on every call for one system, so that compile options keyed by their ids
+    (a scale of z) fit every condition built with them."""
+    if system not in _LIFTED:
+        _LIFTED[system] = tuple(Variable(f"z_{v.get_name()}") for v in system.poly.velocities)
+    return _LIFTED[system]
 
 
 def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynomial = None,
@@ -272,3 +289,118 @@ def unsafe_condition(system: ContactSystem, V: Polynomial, unsafe, name: str,
     return Condition(f"{UNSAFE_PREFIX}{name}", "unsafe", pm.ideal.reduce(V - 1),
                      tuple(g + u + g_reg), (), tuple(pm.x), pm.ideal,
                      tuple(l + [f"{name}[{k}] ≥ 0" for k in range(len(u))] + l_reg), (), "(34)")
+
+
+def _degree_in(p: Polynomial, ids: set) -> int:
+    return max((sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
+                for m in p.monomial_to_coefficient_map()), default=0)
+
+
+def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict,
+                      region: Polynomial = None) -> list[Condition]:
+    """V ≥ 1 on A ∩ X_u,j (34) (∩ G_O for `region` = g_O) for every unsafe set, each proved
+    as (1 + ‖y‖²)^k (V − 1) ≥ 0 with the smallest k ≥ 0 that lets the weighted V match the
+    growth of its u_k in the non-angle coordinates y: an equivalent condition, as the weight
+    is positive. Without it no certificate can exist when some u_k outgrows V (σ_k u_k
+    would have to stay below V − 1 as ‖y‖ → ∞ on X_u)."""
+    pm = system.poly
+    angle_ids = {x.get_id() for pair in pm.ideal.pairs for x in pair}
+    y = [x for x in pm.x if x.get_id() not in angle_ids]
+    ids = {x.get_id() for x in y}
+    norm = sum((Polynomial(x * x) for x in y), Polynomial(1.0))
+    out = []
+    for name, us in sets.items():
+        cond = unsafe_condition(system, V, us, name, region)
+        k = math.ceil(max(_degree_in(u, ids) - _degree_in(V, ids) for u in us) / 2)
+        if k > 0:
+            cond = dataclasses.replace(cond, p=pm.ideal.reduce(norm ** k * cond.p),
+                                       equation=f"(34), weighted by (1 + ‖y‖²)^{k}")
+        out.append(cond)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Claim:
+    """What a certificate asserts: the function, the sets and every setting that changes
+    what must be proved. `claim_conditions` turns it into the complete list of conditions,
+    so an analysis and the independent check (`validate`) build the same list from it.
+
+    kind "global" (30): every sublevel set of V on A is positively invariant and
+        V·(1 + ‖x‖²) ≥ eps·‖x‖²;
+    kind "region" (33): the component C of Ω₁ ∩ A at the rest is invariant, C ⊆ G_O, V ≥
+        eps·‖x‖² on A ∩ G_O, and G_I ∩ A ⊆ Ω₁ ("sublevel": V ≤ 1 on A ∩ G_I) or
+        G_I ∩ G_O ∩ A ⊆ Ω₁ ("containment": g_I ≥ 1 on A ∩ G_O ∖ Ω₁);
+    kind "control": as "region" for the closed loop u = `controller` (35);
+    kind "safety" (34): C invariant (within G_O when given), G_I ∩ A ⊆ Ω₁, and V ≥ 1 on
+        every set of `unsafe`, ((name, (u_k, ...)), ...) with X_u = {u_k ≥ 0}.
+    V, g_O, g_I, controller are Polynomials in the analysis state; V may hold decision
+    variables while an analysis searches it. eps is the absolute positivity margin
+    (None for safety, which needs no positivity); lift: H⁻¹ lifted to indeterminates."""
+    kind: str
+    V: Polynomial
+    g_O: Polynomial | None = None
+    g_I: Polynomial | None = None
+    inner: str | None = None
+    controller: tuple | None = None
+    eps: float | None = None
+    friction: str = "edges"
+    lift: bool = False
+    unsafe: tuple = ()
+
+    def __post_init__(self):
+        for problem in self.problems():
+            raise ModelError(f"an ill-formed {self.kind!r} claim: {problem}")
+
+    def problems(self) -> list[str]:
+        """What makes this claim ill-formed (empty when it is well formed)."""
+        k = self.kind
+        if k not in KINDS:
+            return [f"kind must be one of {KINDS}, got {k!r}"]
+        out = []
+        if self.friction not in FRICTION_MODES:
+            out.append(f"friction must be one of {FRICTION_MODES}, got {self.friction!r}")
+        if k == "safety":
+            if self.eps is not None:
+                out.append("a safety claim has no positivity margin (eps must be None)")
+            if not self.unsafe:
+                out.append("a safety claim needs at least one unsafe set")
+        else:
+            eps = self.eps
+            if not (isinstance(eps, (int, float)) and not isinstance(eps, bool)
+                    and math.isfinite(eps) and eps > 0):
+                out.append(f"the positivity margin eps must be a finite number > 0, got "
+                           f"{eps!r}")
+            if self.unsafe:
+                out.append("only a safety claim has unsafe sets")
+        if k == "global":
+            if self.g_O is not None or self.g_I is not None or self.inner is not None:
+                out.append("a global claim has no G_O, G_I or inner form")
+        else:
+            if self.g_I is None or self.inner not in INNER_FORMS:
+                out.append(f"needs g_I and an inner form in {INNER_FORMS}, got "
+                           f"{self.inner!r}")
+            if k in ("region", "control") and self.g_O is None:
+                out.append("needs g_O")
+            if self.inner == "containment" and (k != "region" or self.g_O is None):
+                out.append("the containment form is a region claim's with a g_O")
+        if (k == "control") != (self.controller is not None):
+            out.append("a controller belongs to (and only to) a control claim")
+        return out
+
+
+def claim_conditions(system: ContactSystem, claim: Claim) -> list[Condition]:
+    """Every condition that proves `claim` (Theorem 4 per contact, positivity, ∂G_O, the
+    inner inclusion, each unsafe set), with distinct names."""
+    positivity = {"global": "global", "safety": None}.get(claim.kind, "local")
+    z = lifted_variables(system) if claim.lift else ()
+    out = lyapunov_conditions(system, claim.V, region=claim.g_O, controller=claim.controller,
+                              eps=claim.eps or 0.0, positivity=positivity,
+                              friction=claim.friction, lift=z)
+    if claim.g_O is not None:
+        out.append(boundary_condition(system, claim.V, claim.g_O))
+    if claim.inner == "sublevel":
+        out.append(inner_condition(system, claim.V, claim.g_I))
+    elif claim.inner == "containment":
+        out.append(inner_containment_condition(system, claim.V, claim.g_I, claim.g_O))
+    out += unsafe_conditions(system, claim.V, dict(claim.unsafe), claim.g_O)
+    return out

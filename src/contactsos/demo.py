@@ -13,11 +13,12 @@ import time
 
 from .analysis import verify_global, verify_region, verify_safety
 from .analysis.metrics import region_metrics
-from .certificate import save
+from .certificate import save_guarded
 from .examples import bean_bag, perching_glider, rimless_wheel
 from .examples.perching_glider import figure5_slices, unsafe_sets
 from .plot import save_safety_slices, save_slice
 from .simcheck import escape_bound
+from .validate import validate
 
 
 def _region_row(label, r, E_star):
@@ -29,6 +30,23 @@ def _region_row(label, r, E_star):
             r.stats.get("largest_block"), r.stats.get("total_seconds", 0.0))
 
 
+def _save(r, path, progress, validation=None):
+    """Save unless a stronger certificate is at `path` (`certificate.save_guarded`)."""
+    target, kept = save_guarded(r, path, validation)
+    if kept:
+        progress(f"  kept {path}: {kept}; wrote this run's result to {target}")
+
+
+def _save_proved(r, path, progress):
+    """Save a verified result with its validation: when the exact step proves it, the file
+    carries the exact certificate, and `contactsos check` re-proves it in ℚ alone."""
+    validation = validate(r) if r.verified else None
+    if validation is not None:
+        progress(f"  validated: {'proved' if validation.proved else 'verified'} — "
+                 f"{validation.reason}")
+    _save(r, path, progress, validation)
+
+
 def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
     os.makedirs(out, exist_ok=True)
     rows, ok = [], True
@@ -37,7 +55,7 @@ def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
     for label, kwargs in (("energy", {"V": "energy"}), ("quartic search", {"degree": 4})):
         r = verify_global(bag, **kwargs)
         progress(f"bean bag, {label}: {r.reason}")
-        save(r, os.path.join(out, f"bean_bag_{label.split()[0]}.json"))
+        _save_proved(r, os.path.join(out, f"bean_bag_{label.split()[0]}.json"), progress)
         rows.append(("bean bag", f"global (30), {label}", r.verified, "—", "—", "—", "—",
                      r.stats.get("largest_block"), r.stats.get("solve_seconds", 0.0)))
         ok &= r.verified
@@ -60,7 +78,10 @@ def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
         r = verify_region(wheel, progress=progress, **kwargs)
         previous = r
         progress(f"  {r.reason}")
-        save(r, os.path.join(out, f"{stem}.json"))
+        if kwargs.get("method") == "alternation":
+            _save(r, os.path.join(out, f"{stem}.json"), progress)
+        else:
+            _save_proved(r, os.path.join(out, f"{stem}.json"), progress)
         if r.verified:
             save_slice(r, os.path.join(out, f"{stem}_slice.png"))
         rows.append(_region_row(label, r, E_star))
@@ -71,7 +92,7 @@ def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
     r = verify_safety(glider, sets, degree=3, quadratic_in_v=True, max_iters=8,
                       progress=progress)
     progress(f"  {r.reason}")
-    save(r, os.path.join(out, "perching_glider_safety.json"))
+    _save(r, os.path.join(out, "perching_glider_safety.json"), progress)
     if r.verified:
         save_safety_slices(r, os.path.join(out, "perching_glider_safety_fig5.png"),
                            figure5_slices(glider), sets, r.stats.get("energy_level"))

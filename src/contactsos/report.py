@@ -38,8 +38,29 @@ def _level(validation) -> str:
             else "NOT verified")
 
 
+def _claim_line(claim) -> str:
+    """The settings that define what was proved (`conditions.Claim`)."""
+    if claim is None:
+        return "—"
+    parts = [f"kind {claim.kind}", f"friction {claim.friction}"]
+    if claim.eps is not None:
+        parts.append(f"positivity margin eps = {claim.eps:.3g}")
+    if claim.inner:
+        parts.append(f"inner form {claim.inner}")
+    if claim.lift:
+        parts.append("H⁻¹ lifted")
+    if claim.controller is not None:
+        parts.append(f"closed loop with {len(claim.controller)} input(s)")
+    if claim.unsafe:
+        parts.append(f"{len(claim.unsafe)} unsafe set(s) ({', '.join(n for n, _ in claim.unsafe[:4])}"
+                     + ("…" if len(claim.unsafe) > 4 else "") + ")")
+    return "; ".join(parts)
+
+
 def _fmt(x, spec=".3g") -> str:
-    return "—" if x is None else format(x, spec)
+    """A recorded number, or "—" for anything else (telemetry is the file's word)."""
+    ok = isinstance(x, (int, float)) and not isinstance(x, bool)
+    return format(x, spec) if ok else "—"
 
 
 def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
@@ -60,28 +81,32 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
         save_slice(result, fig, axes=axes)
         written.append(fig)
         figures.append(os.path.basename(fig))
-    st = cert.get("stats") or {}
-    blocks = st.get("psd_blocks") or []
+    st = cert.section("stats")
+    blocks = st.get("psd_blocks") if isinstance(st.get("psd_blocks"), list) else []
     lines = [f"# {system.name}: {cert['kind']} certificate", "",
              f"- file: `{os.fspath(path)}` (schema {cert['schema']}, model hash "
              f"`{system.fingerprint}`), parameters "
              + ", ".join(f"{k} = {v:.6g}" for k, v in system.parameters.items()),
-             f"- recorded: **{'verified' if cert['verified'] else 'not verified'}** — "
-             f"{cert.get('reason', '')}",
              f"- re-checked from the file alone: **{_level(validation)}** — "
              f"{validation.reason} ({validation.seconds:.1f} s)",
-             f"- ρ = {_fmt(cert.get('rho'), '.6g')}"
-             + (f", bracket [{cert['bracket'][0]:.6g}, {cert['bracket'][1]:.6g}]"
-                if cert.get("bracket") else ""),
+             f"- the file's own word (not trusted): "
+             f"{'verified' if cert['verified'] else 'not verified'} — "
+             f"{cert.get('reason', '')}",
+             f"- ρ = {_fmt(validation.rho, '.6g')}"
+             + (" (re-derived: g_I = inner shape / ρ)" if validation.rho is not None else "")
+             + (f"; the analysis's bracket [{cert['bracket'][0]:.6g}, "
+                f"{cert['bracket'][1]:.6g}] (its upper end is the solver's failure, not "
+                "checked)" if validation.rho is not None and cert.get("bracket") else ""),
+             f"- claim: {_claim_line(validation.claim)}",
              f"- SDP: {len(blocks)} PSD blocks (largest {st.get('largest_block', '—')}), "
              f"{st.get('decision_variables', '—')} variables, "
              f"{st.get('equality_rows', '—')} equality rows; solver {st.get('solver', '—')} "
              f"({st.get('raw', '—')})",
              f"- time: build {_fmt(st.get('build_seconds'), '.2f')} s, solve "
              f"{_fmt(st.get('solve_seconds'), '.2f')} s"
-             + (f", all attempts {st['solve_seconds_total']:.2f} s"
+             + (f", all attempts {_fmt(st['solve_seconds_total'], '.2f')} s"
                 if "solve_seconds_total" in st else "")
-             + (f", whole analysis {st['total_seconds']:.1f} s"
+             + (f", whole analysis {_fmt(st['total_seconds'], '.1f')} s"
                 if "total_seconds" in st else ""),
              "", "## Validation", "",
              "Margin: λ_min of σ₀'s Gram matrix; N₀ε+δ: what it must cover for Löfberg's "

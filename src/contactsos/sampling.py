@@ -140,9 +140,11 @@ def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
 
 def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_000,
                      half_widths=None, tol=1e-7, seed=0, batches=20,
-                     auxiliary=()) -> SampleCheck:
-    """Check p ≥ −tol·max(1, max|p|) on ≥ n admissible samples (rejection from a box), or
-    on those found among batches·n draws when the set is thin (`validate` draws more).
+                     auxiliary=(), floor: float = 0.0) -> SampleCheck:
+    """Check p ≥ −tol·max(max|p|, floor) on ≥ n admissible samples (rejection from a box),
+    or on those found among batches·n draws when the set is thin (`validate` draws more):
+    relative to the sampled values' own size, or to `floor` (the size of V, as for the
+    identity, `sos.check.scale_floor`), so that scaling p does not change the verdict.
 
     p, inequalities, equalities: numeric Polynomials in `variables`;
     half_widths: {variable id: half-width of the sampling box} (default 1; θ ≤ π);
@@ -176,7 +178,7 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
     efuns = [compile_polynomial(h, variables) for h in equalities]
     hfuns = efuns if aux or moved_pairs else []
     pfun = compile_polynomial(p, variables)
-    kept, worst, worst_pt, scale = 0, np.inf, (), 1.0
+    kept, worst, worst_pt, scale = 0, np.inf, (), float(floor)
     for batch in range(batches):
         X = _draw(variables, pairs, half_widths, n, rng)
         if hfuns:

@@ -5,8 +5,10 @@
 set; `overlay_region` marks them on a `plot.plot_slice` axis (red stars: converged).
 
 `validate_by_simulation` draws random initial states in a certified set and checks that the
-trajectories keep the certificate's promise: V(x(t)) ≤ level + tol at every sample, G_O is
-never left (regional results), no unsafe set is entered (safety results). It accepts a
+trajectories keep the certificate's promise: V never rises — V(x(t)) ≤ V(x(0)) and ≤ level,
+each up to tol times V's scale on the sampled set (max(level, max V(x(0)))), so the test
+means the same for V and 10⁻⁹·V — G_O is never left (regional results), no unsafe set is
+entered (safety results). It accepts a
 `Result` or the dict of a certificate file (`certificate.load`).
 
 Trajectories run in batches (`simulate_many`) on `workers` forked processes. A trajectory
@@ -31,7 +33,7 @@ from .analysis.region import default_shapes
 from .analysis.result import Result
 from .analysis.safety import unsafe_polynomials
 from .analysis.shapes import shape_polynomial
-from .certificate import check_model, polynomial_from_json
+from .certificate import Certificate, check_model, from_dict
 from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
 from .plot import coordinate_index, slice_states
@@ -316,25 +318,17 @@ def certificate_result(system: ContactSystem, certificate) -> Result:
     if not isinstance(certificate, dict):
         raise ContactSOSError(f"expected a Result or a certificate dict (certificate.load), "
                               f"got {type(certificate).__name__}")
+    cert = certificate if isinstance(certificate, Certificate) else from_dict(certificate)
+    check_model(cert, system, cert.path)
+    claim = cert.claim(system)
     try:
-        _check_fingerprint(system, certificate["system"].get("fingerprint"),
-                           certificate["system"].get("name"))
-        if not certificate["V"]:
-            raise CertificateError("the certificate holds no V: nothing to validate")
-        x = system.poly.x
-        shapes = {k: polynomial_from_json(certificate[k], x) if certificate.get(k) else None
-                  for k in ("g_I", "g_O")}
-        controller = tuple(polynomial_from_json(u, x)
-                           for u in certificate.get("controller") or ())
-        return Result(certificate["kind"], system, bool(certificate["verified"]),
-                      Status(certificate["status"]), certificate.get("reason", ""),
-                      polynomial_from_json(certificate["V"], x), rho=certificate.get("rho"),
-                      controller=controller or None, **shapes)
-    except CertificateError:
-        raise
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise CertificateError(f"malformed certificate ({type(exc).__name__}: {exc}); use "
-                               "the dict returned by contactsos.certificate.load") from None
+        status = Status(cert["status"])
+    except ValueError:
+        raise CertificateError(f"{cert.path}: unknown status {cert['status']!r}") from None
+    return Result(cert["kind"], system, bool(cert["verified"]), status,
+                  str(cert.get("reason", "")), claim.V, rho=cert.number("rho"),
+                  g_I=claim.g_I, g_O=claim.g_O, controller=claim.controller, claim=claim,
+                  shape=cert.shape(system))
 
 
 def _unsafe_tests(system, unsafe) -> list[Callable]:
@@ -434,8 +428,9 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
 
     certificate: a `Result`, or the dict of a certificate file (`certificate.load(path)`).
     Sampled set: G_I ∩ A ∩ Ω₁ (`Result.inner_contains`) when the certificate has g_I; else
-    {V ≤ level} ∩ A (level default 1). Checked at every sample: V ≤ level + tol (tol: the
-    integration tolerance; the worst V is reported), g_O ≤ 1 + tol when there is a G_O,
+    {V ≤ level} ∩ A (level default 1). Checked at every sample: V ≤ level and V ≤ V(x(0)),
+    each up to tol·s with s = max(level, max V(x(0))) (tol: the integration tolerance,
+    relative; the worst V is reported), g_O ≤ 1 + tol when there is a G_O,
     φ ≥ −penetration, and outside every `unsafe` set — callables f(Q, V) -> bool per
     row, or expressions u_k in q, v for X_u = {u_k ≥ 0} (required for safety results).
     controller: u(q, v) for a closed-loop certificate (kind "control"; default: the
@@ -476,12 +471,17 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
     Q0, V0, acceptance = _sample(system, inside, n, rng, bounds)
     x = system.poly.x
 
+    scale = max(lvl, float(np.max(np.abs(result.value(Q0, V0))))) if len(Q0) else lvl
+
     def summarize(trajs):
         out = []
         for tr in trajs:
             X = system.poly.states(tr.q, tr.v)
             values = evaluate(result.V, x, X)
-            checks = [(values > lvl + tol, f"V > {lvl:g} + {tol:g}")]
+            slack = tol * scale
+            checks = [(values > lvl + slack, f"V > {lvl:g}(1 + {tol:g})"),
+                      (values > values[0] + slack, f"V rose by more than {tol:g} of its "
+                                                   "scale")]
             if result.g_O is not None:
                 checks.append((evaluate(result.g_O, x, X) > 1 + tol, "left G_O"))
             for i, phi in enumerate(system.poly.phi):

@@ -1,61 +1,68 @@
-"""Validation of a result or a certificate file, condition by condition, without trusting
-the solver.
+"""The trust gate: whether a certificate — a Result or a file — proves its claim, decided
+without trusting the solver or the file.
 
-For every condition of Theorem 4 (and (33)'s boundary and inner conditions):
+The input may be forged. What must be proved is never read from it: the claim (V, g_I, g_O,
+the inner form, the controller, eps, the friction form, the lift, the unsafe sets) is
+turned into the complete list of conditions by `conditions.claim_conditions`, from the model
+— Theorem 4 per contact, positivity, ∂G_O, the inner inclusion, each unsafe set — and a
+certificate that lists one condition more or less is refused. Each condition is re-expanded
+and presolved here (elimination, quotient ring, the recorded state scaling, each value
+range-checked), so which conditions are trivial is re-derived; only the multipliers (Gram
+matrices, τ coefficients) come from the certificate, and they are checked, not believed:
 
-1. *Margin and residual* (`sos.check`): the certificate is projected onto the
-   coefficient-matching equalities; λ_min of σ₀'s Gram matrix Q₀ (the margin), the smallest
-   λ_min of the multipliers' Gram matrices, and ε = max |coefficient| of
-   p − Σ σ_k g_k − Σ τ_l h_l − σ₀ recomputed from the polynomials (mod the circle ideal).
+1. *Margin and residual* (`sos.check`): λ_min of σ₀'s Gram matrix Q₀ (the margin), the
+   multipliers' λ_min, and ε = max |coefficient| of p − Σ σ_k g_k − Σ τ_l h_l − σ₀
+   recomputed from the polynomials (mod the circle ideal); tolerances relative to the
+   identity's scale max(‖p‖, ‖V‖), so scaling V or an identity changes no verdict.
 2. *Sufficient criterion* (Löfberg, "Pre- and post-processing sum-of-squares programs in
-   practice", IEEE TAC 54(5):1007–1011, 2009): if every multiplier Gram matrix has
-   λ_min ≥ δ_k, every monomial of the residual is a product b_i b_j of σ₀'s N₀ basis
-   monomials, and
+   practice", IEEE TAC 54(5):1007–1011, 2009): λ_min(Q₀) ≥ N₀·ε + δ₀ with every residual
+   monomial a product of σ₀'s basis monomials makes Q₀ + E ⪰ 0 an exact Gram matrix. Where it
+   fails (a degenerate face), `sos.exact` rounds to rationals and projects (Peyrl & Parrilo,
+   TCS 2008). A condition's identity is *proved* by either.
+3. *Samples*: p ≥ −10⁻⁷·max(max|p|, ‖V‖) on up to 10⁵ admissible points (`sampling`; the
+   count reached is reported per condition).
 
-       λ_min(Q₀) ≥ N₀·ε + δ₀,      δ = N·u·‖Q‖_F  (u the unit round-off),
-
-   then the residual is bᵀEb with ‖E‖₂ ≤ N₀ε and Q₀ + E ⪰ 0 is an exact Gram matrix:
-   the condition holds. Where it fails (a solution on a degenerate face, margin ≈ 0), the
-   identity can still be proved exactly: `sos.exact` rounds to rationals and projects
-   (Peyrl & Parrilo, TCS 2008). A condition's identity is *proved* by either.
-3. *Samples*: p ≥ −10⁻⁷·max(1, max|p|) on ≥ 10⁵ admissible points (`sampling`); on the
-   contact conditions φ_i = 0 holds exactly, the presolve having eliminated the translation
-   it fixes, so the samples lie on the boundary of A. A set with no admissible sample by
-   rejection (an equality such as g_O = 1 that is not eliminated) is reported not sampled.
-
-A condition *passes* when the tolerance test of step 1 passes and no sample is negative (the
-standard of the analyses' `verified`); it is *proved* when, in addition, its identity is
-proved by Löfberg's test or exactly. The result is verified when the solver reported success
-and every condition passes, and proved when every condition is. `check_file` does the same
-from a certificate file alone: the conditions are re-expanded from the model the file names,
-with the file's V, g_O, g_I and Gram matrices (its exact step lets V's coefficients move
-from the printed floats, within `sos.exact.SHARED_BOX`, as for a Result)."""
+A condition *passes* when test 1 passes and no sample is negative; it is *proved* when its
+identity is proved by test 2. The certificate is *verified* when every condition passes
+(and, for a Result, the solver reported success), and *proved* when every condition is
+proved — for the V the certificate carries: the file's V, or the exact V its recorded exact
+certificate is for (rational; within 2·`sos.exact.SHARED_BOX` of V relative to ‖V‖). A
+recorded exact certificate (rational Gram matrices) is checked in ℚ alone (`sos.exact.
+verify_exact`); without one, an exact certificate is searched for. When that needs V moved,
+the Validation carries the exact V and certificate found, but a file's proof is not counted
+until `certificate.record_exact` writes them in (`contactsos check --record-exact`).
+A positivity margin below `conditions.EPS_MIN`·‖V‖ is refused as too weak to show V
+positive definite. ρ is re-derived from g_I and the recorded inner shape, never read.
+docs/trust.md says what this does and does not guarantee."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 from pydrake.symbolic import Expression, Polynomial, Variable
 
-from .certificate import load, polynomial_from_json
-from .conditions import (FRICTION_MODES, INNER_LABEL, UNSAFE_PREFIX, boundary_condition,
-                         inner_condition, inner_containment_condition, lifted_variables,
-                         lyapunov_conditions)
+from .certificate import check_model, from_dict, load, result_to_dict
+from .conditions import EPS_MIN, INNER_LABEL, claim_conditions, lifted_variables
 from .errors import CertificateError
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
-from .sos.check import (Identity, check_identity, identities, numeric_polynomial,
-                        problem_psd_min, untie)
-from .sos.exact import ExactReport, exact_identities
-from .sos.program import presolve
+from .sos.check import Identity, check_identity, scale_floor, untie
+from .sos.exact import SHARED_BOX, ExactReport, exact_identities, verify_exact
+from .sos.program import ZERO, is_empty_set, presolve
 from .sos.symmetry import Mirror
 
-__all__ = ["ConditionValidation", "Validation", "validate", "check_file"]
+__all__ = ["ConditionValidation", "Validation", "validate", "check_file",
+           "check_certificate", "N_SAMPLES", "EXACT_MOVE"]
 
 N_SAMPLES = 100_000
 BATCHES = 120                # at most BATCHES·n candidate points per condition
+EXACT_MOVE = 2 * SHARED_BOX  # an exact V within this of V (relative to ‖V‖) is V's proof
+SAME_P = 1e-9                # a recorded p within this (relative) is the model's
 
 
 @dataclass(frozen=True)
@@ -87,13 +94,19 @@ class ConditionValidation:
 
 @dataclass(frozen=True)
 class Validation:
-    verified: bool             # solver success, tolerance tests and samples
-    proved: bool               # and every identity proved (Löfberg's test or exact)
+    """The gate's verdict. `V_exact`: ((Monomial, Fraction), ...), the exact V the proof is
+    about when it is not the certificate's float V; `rho`: re-derived from g_I and the inner
+    shape (None without a shape)."""
+    verified: bool             # every condition passes (and a Result's solver succeeded)
+    proved: bool               # and every identity proved, for the V the certificate carries
     reason: str
     conditions: tuple          # tuple[ConditionValidation]
     exact: ExactReport | None
     seconds: float
     source: str = ""           # "result" or the file checked
+    rho: float | None = None
+    V_exact: tuple | None = None
+    claim: object = None
 
     def failed(self) -> list:
         return [c for c in self.conditions if not c.passed]
@@ -103,17 +116,19 @@ class Validation:
 
     def as_dict(self) -> dict:
         return {"verified": self.verified, "proved": self.proved, "reason": self.reason,
-                "seconds": self.seconds,
-                "source": self.source, "conditions": self.report(),
+                "seconds": self.seconds, "source": self.source, "rho": self.rho,
+                "conditions": self.report(),
                 "exact": self.exact.as_dict() if self.exact is not None else None}
 
     def summary(self) -> str:
         """A table for the terminal."""
         level = ("VERIFIED AND PROVED" if self.proved else "VERIFIED, NOT PROVED"
                  if self.verified else "NOT VERIFIED")
-        lines = [f"{self.source}: {level} — {self.reason} ({self.seconds:.2f} s)",
-                 f"  {'condition':34s} {'margin':>10s} {'N₀ε+δ':>9s} {'residual':>9s} "
-                 f"{'Löfberg':>7s} {'exact':>5s} {'samples':>8s} {'worst':>10s}"]
+        lines = [f"{self.source}: {level} — {self.reason} ({self.seconds:.2f} s)"]
+        if self.rho is not None:
+            lines.append(f"  ρ = {self.rho:.6g} (re-derived: g_I = shape/ρ)")
+        lines.append(f"  {'condition':34s} {'margin':>10s} {'N₀ε+δ':>9s} {'residual':>9s} "
+                     f"{'Löfberg':>7s} {'exact':>5s} {'samples':>8s} {'worst':>10s}")
         for c in self.conditions:
             exact = "—" if c.exact is None else ("yes" if c.exact else "NO")
             lines.append(
@@ -133,192 +148,353 @@ class Validation:
         return "\n".join(lines)
 
 
-def _widths(system, cond, g_O, g_I, options) -> dict:
-    """The sampling box of a condition: G_I's for the inner conditions, else G_O's (θ through
-    its bound), divided by the program's scaling of each variable."""
-    from .analysis.shapes import sampling_widths
-    shape = g_I if g_I is not None and INNER_LABEL in cond.labels else g_O
-    widths = sampling_widths(system, shape)
-    scale = dict(options.scale) if options is not None else {}
-    return {vid: (w / scale[vid] if vid in scale else w) for vid, w in widths.items()}
+# ------------------------------------------------------------------ entry points
+def validate(result, n_samples: int = N_SAMPLES, exact: bool | None = None) -> Validation:
+    """Validate a Result: its certificate, in memory exactly as `save` would write it, goes
+    through the same gate as a file (`check_certificate`), and the solver must have
+    reported success. exact: True always computes the exact certificate, False never, None
+    (default) when some condition fails Löfberg's test; an exact V it finds (V moved) is
+    the Validation's `V_exact`, which `Result.save(path, validation)` records."""
+    t0 = time.perf_counter()
+    solution = result.solution
+    if solution is None or not solution.has_values or result.claim is None:
+        return Validation(False, False, f"not verified: no solved certificate ({result.reason})",
+                          (), None, time.perf_counter() - t0, "result")
+    cert = from_dict(result_to_dict(result), "result")
+    status_note = ("" if solution.status is Status.SOLVED else
+                   f"solver {solution.solver} reported {solution.status.value}")
+    return check_certificate(cert, result.system, n_samples, exact, "result", status_note,
+                             own_exact=True)
 
 
-def _sample(ident: Identity, env, widths, n) -> SampleCheck | None:
-    cond = ident.condition
-    if ident.trivial.startswith("the set is empty"):
+def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
+               system=None) -> Validation:
+    """Re-validate a certificate file without a solver (module docstring); `system`: the
+    model, when it is not a built-in example the file names."""
+    cert = load(path, system)
+    return check_certificate(cert, system or cert.system(), n_samples, exact, str(path))
+
+
+def check_certificate(cert, system, n_samples: int = N_SAMPLES, exact: bool | None = None,
+                      source: str = "the certificate", status_note: str = "",
+                      own_exact: bool = False) -> Validation:
+    """The gate on a loaded certificate (`certificate.Certificate`) for `system`.
+    own_exact: an exact V found here proves the certificate (a Result's: the Validation
+    carries it); otherwise (a file) only an exact V the file records does."""
+    t0 = time.perf_counter()
+    if not (isinstance(n_samples, int) and not isinstance(n_samples, bool) and n_samples >= 1):
+        raise ValueError(f"n_samples = {n_samples!r}: give an integer ≥ 1")
+    check_model(cert, system, source)
+    claim = cert.claim(system)
+    plan = _plan(cert, system, claim, source)
+    samples = [None if is_empty_set(i.trivial) else
+               _sample(i, plan.widths(i.condition), n_samples, plan.floor)
+               for i in plan.idents]
+    checks = [check_identity(i, {}, floor=plan.floor) for i in plan.idents]
+    report, V_exact, counts, note = None, None, True, ""
+    if cert.has_exact:
+        report, V_exact = _recorded_exact(plan, claim, cert, system)
+    elif exact or (exact is None and any(not c.strict for c in checks)):
+        report, V_exact, counts, note = _exact_step(plan, claim, own_exact)
+    parts = [status_note] if status_note else []
+    weak = _weakness(claim)
+    if weak:
+        parts.append(weak)
+    rows = _rows(plan.idents, checks, samples, report, counts, n_samples, V_exact is None)
+    parts += [f"{r.name}: {r.note}" for r in rows if not r.passed]
+    unsampled = [r.name for r, i in zip(rows, plan.idents)
+                 if not is_empty_set(i.trivial) and not r.samples]
+    return _verdict(rows, parts, unsampled, note, t0, source, plan, report, V_exact)
+
+
+# ------------------------------------------------------------------ the plan
+@dataclass
+class _Plan:
+    """What the gate checks: the claim's conditions presolved with the certificate's blocks."""
+    system: object
+    claim: object
+    options: object
+    mirror: object
+    idents: list
+    blocks: dict
+    floor: float
+    rho: float | None
+
+    def widths(self, cond) -> dict:
+        """The sampling box of a condition: G_I's for the inner conditions, else G_O's (θ
+        through its bound), divided by the program's scaling of each variable."""
+        from .analysis.shapes import sampling_widths
+        claim = self.claim
+        shape = (claim.g_I if claim.g_I is not None and INNER_LABEL in cond.labels
+                 else claim.g_O)
+        widths = sampling_widths(self.system, shape)
+        scale = dict(self.options.scale)
+        return {vid: (w / scale[vid] if vid in scale else w) for vid, w in widths.items()}
+
+
+def _plan(cert, system, claim, source) -> _Plan:
+    """Every condition the claim requires, presolved with the certificate's options, matched
+    one to one with the certificate's entries (CertificateError for a missing, extra or
+    mismatched one)."""
+    entries = {e["name"]: e for e in cert.conditions}
+    if not cert.section("program") or not entries:
+        raise CertificateError(f"{source} holds no certificate (the analysis did not solve): "
+                               "nothing to re-prove")
+    required = claim_conditions(system, claim)
+    names = [c.name for c in required]
+    missing = [n for n in names if n not in entries]
+    extra = sorted(set(entries) - set(names))
+    if missing or extra:
+        raise CertificateError(
+            f"{source} does not certify the conditions its {claim.kind!r} claim requires"
+            + (f"; missing: {missing}" if missing else "")
+            + (f"; not required: {extra}" if extra else "")
+            + ": an incomplete or mismatched file")
+    lift = lifted_variables(system) if claim.lift else ()
+    options = cert.compile_options(list(system.poly.x) + list(lift))
+    mirror = Mirror.from_signs(system.poly.mirror)     # a tied image is stored "fixed": untie
+    idents, blocks = [], {}
+    for cond in required:
+        entry = entries[cond.name]
+        pre, _, trivial = presolve(cond, options)
+        if trivial:                                     # re-derived, whatever the file says
+            idents.append(Identity(cond.name, pre if pre is not None else cond, (), trivial))
+            continue
+        if entry["trivial"]:
+            raise CertificateError(f"{source} calls {cond.name!r} trivial "
+                                   f"({entry['trivial']}), but the model's condition is not: "
+                                   "a mismatched or edited file")
+        _same_p(entry, pre, source)
+        blocks[cond.name] = cert.blocks(entry, pre)
+        idents.append(untie(Identity(cond.name, pre, blocks[cond.name]), mirror))
+    floor = scale_floor(claim.V, {}, options.scale)
+    return _Plan(system, claim, options, mirror, idents, blocks, floor,
+                 _derived_rho(cert, system, claim, source))
+
+
+def _same_p(entry, pre, source):
+    """The recorded p is the model's (else the file is of another ε, friction or options)."""
+    from .certificate import polynomial_from_json
+    if entry.get("p") is None:
+        raise CertificateError(f"{source}: condition {entry['name']!r} records no p")
+    recorded = polynomial_from_json(entry["p"], pre.indeterminates,
+                                    f"the p of {entry['name']!r}")
+    diff = (pre.p - recorded).monomial_to_coefficient_map().values()
+    scale = max([0.0] + [abs(c.Evaluate()) for c in pre.p.monomial_to_coefficient_map()
+                         .values()])
+    if any(abs(c.Evaluate()) > SAME_P * max(scale, 1e-300) for c in diff):
+        raise CertificateError(
+            f"{source}: condition {entry['name']!r} re-expanded from the model differs from "
+            "the one certified (another ε, friction model or compile options?); re-run the "
+            "analysis and save it again")
+
+
+def _derived_rho(cert, system, claim, source) -> float | None:
+    """ρ with g_I = shape/ρ, from the recorded inner shape; the recorded ρ and the bracket's
+    lower end must agree with it (CertificateError: an edited file)."""
+    shape, rho = cert.shape(system), cert.number("rho")
+    bracket = cert.get("bracket")
+    if shape is None:
+        if rho is not None or bracket is not None:
+            raise CertificateError(f"{source} records ρ without the inner shape it scales")
         return None
-    num = lambda p: numeric_polynomial(p, env)
-    return sample_condition(ident.name, num(cond.p), [num(g) for g in cond.inequalities],
-                            [num(h) for h in cond.equalities], cond.indeterminates,
-                            cond.ideal.pairs, n=n, half_widths=widths, batches=BATCHES,
-                            auxiliary=cond.auxiliary)
+    if claim.g_I is None:
+        raise CertificateError(f"{source} records an inner shape but no g_I")
+    S = shape.monomial_to_coefficient_map()
+    G = claim.g_I.monomial_to_coefficient_map()
+    top = max(S, key=lambda m: abs(S[m].Evaluate()))
+    if top not in G or G[top].Evaluate() == 0:
+        raise CertificateError(f"{source}: g_I is not a multiple of the inner shape")
+    derived = S[top].Evaluate() / G[top].Evaluate()
+    size = abs(S[top].Evaluate())
+    if not derived > 0 or set(S) != set(G) or any(
+            abs(S[m].Evaluate() - derived * G[m].Evaluate()) > 1e-12 * size for m in S):
+        raise CertificateError(f"{source}: g_I is not the inner shape divided by a ρ > 0")
+    if rho is None or abs(rho - derived) > 1e-12 * derived:
+        raise CertificateError(f"{source} records ρ = {rho}, but its g_I is the inner shape "
+                               f"divided by {derived:.6g}: an edited file")
+    if not (isinstance(bracket, list) and len(bracket) == 2
+            and abs(float(bracket[0]) - derived) <= 1e-12 * derived
+            and float(bracket[1]) >= float(bracket[0])):
+        raise CertificateError(f"{source}: the bracket {bracket} does not start at ρ = "
+                               f"{derived:.6g}")
+    return derived
 
 
-def _exact_note(report: ExactReport, name: str) -> str:
-    return report.record(name).note or "no exact certificate"
+def _weakness(claim) -> str:
+    """Why the claim is too weak to certify what its kind promises ("" when it is not)."""
+    if claim.eps is None:
+        return ""
+    size = max(abs(c.Evaluate()) for c in claim.V.monomial_to_coefficient_map().values())
+    if claim.eps < EPS_MIN * size:
+        return (f"the positivity margin eps = {claim.eps:.3g} is {claim.eps / size:.3g} of V's "
+                f"scale, below {EPS_MIN:g}: too small to show V positive definite")
+    return ""
 
 
-def _validate(idents, env, samples, n_samples, problem=None, exact=None, psd_min=np.inf,
-              status_note="", source="result", t0=None, exact_input=None) -> Validation:
-    """Combine the identity checks, the samples and (when asked or needed) the exact
-    certificate into one Validation. exact_input: () → (identities, env) for the exact step
-    when it differs from the checked ones (`check_file`: V's coefficients as unknowns)."""
-    checks = [check_identity(i, env) for i in idents]
-    need = any(not c.strict for c in checks)
-    report = None
-    if exact or (exact is None and need):
-        report = exact_identities(*(exact_input() if exact_input else (idents, env)), problem)
+def _sample(ident: Identity, widths, n, floor) -> SampleCheck:
+    cond = ident.condition
+    return sample_condition(ident.name, cond.p, list(cond.inequalities),
+                            list(cond.equalities), cond.indeterminates, cond.ideal.pairs, n=n,
+                            half_widths=widths, batches=BATCHES, auxiliary=cond.auxiliary,
+                            floor=floor)
+
+
+# ------------------------------------------------------------------ the exact step
+def _homogeneous_scale(claim) -> float:
+    """A power of two c with ‖c·V‖ ≈ 1 for a global claim, whose conditions are linear in
+    (V, eps) — so c·p, c·Q is the same claim, exactly — and 1 for the others (their level
+    sets fix V's scale): the exact step's roundings and faces are then scale-free."""
+    if claim.kind != "global":
+        return 1.0
+    size = max(abs(c.Evaluate()) for c in claim.V.monomial_to_coefficient_map().values())
+    return 2.0 ** -round(math.log2(size))
+
+
+def _times(ident: Identity, c: float) -> Identity:
+    """ident for c·V (c a power of two: exact): p and every multiplier times c."""
+    if ident.trivial or c == 1.0:
+        return ident
+    return Identity(ident.name, dataclasses.replace(ident.condition, p=c * ident.condition.p),
+                    _scaled_blocks(ident.blocks, c), ident.trivial)
+
+
+def _scaled_blocks(blocks, c: float) -> tuple:
+    return tuple(dataclasses.replace(b, value=(c * b.value if b.kind == "fixed"
+                                               else c * np.asarray(b.value))) for b in blocks)
+
+
+def _unscaled(report: ExactReport, c: float) -> ExactReport:
+    """An exact report of c·V's identities, for V's: every exact value divided by c."""
+    if c == 1.0:
+        return report
+    f = Fraction(c)
+    block = lambda b: dataclasses.replace(b, value=(
+        tuple(tuple(v / f for v in row) for row in b.value) if b.kind == "sos"
+        else tuple(v / f for v in b.value)))
+    records = tuple(dataclasses.replace(r, blocks=tuple(map(block, r.blocks)))
+                    for r in report.records)
+    return dataclasses.replace(report, records=records,
+                               shared=tuple((n, v / f) for n, v in report.shared),
+                               shared_change=report.shared_change / c)
+
+
+def _shared(plan: _Plan, claim, c: float = 1.0):
+    """The identities again with V = Σ c_k m_k, c_k unknowns starting at V's floats (of
+    c·V and c·eps, `_homogeneous_scale`); a condition trivial because p(V) ≡ 0 keeps an
+    identity with no multiplier, so the exact V must keep p ≡ 0 too. Returns (identities,
+    env, {monomial: c_k})."""
+    if c != 1.0:
+        claim = dataclasses.replace(claim, V=c * claim.V, eps=c * claim.eps)
+    terms = claim.V.monomial_to_coefficient_map()
+    cs = [Variable(f"V{k}") for k in range(len(terms))]
+    Vs = Polynomial({m: Expression(c) for m, c in zip(terms, cs)})
+    env = {c.get_id(): float(e.Evaluate()) for c, e in zip(cs, terms.values())}
+    conds = {c.name: c for c in claim_conditions(plan.system,
+                                                 dataclasses.replace(claim, V=Vs))}
+    out = []
+    for ident in plan.idents:
+        if ident.trivial and ident.trivial != ZERO:
+            out.append(ident)
+            continue
+        pre = presolve(conds[ident.name], plan.options)[0]
+        blocks = _scaled_blocks(plan.blocks.get(ident.name, ()), c)
+        out.append(untie(Identity(ident.name, pre, blocks), plan.mirror))
+    return out, env, dict(zip(terms, cs))
+
+
+def _recorded_exact(plan: _Plan, claim, cert, system):
+    """(report, exact V or None) of the certificate's recorded exact certificate, checked in
+    ℚ (`sos.exact.verify_exact`) for the exact V it records, or for V's floats."""
+    V_exact = cert.exact_V(system)
+    if V_exact is None:
+        idents, pins = plan.idents, []
+    else:
+        idents, _, var_of = _shared(plan, claim)
+        _check_exact_V(claim.V, V_exact, var_of)
+        pins = [(var_of[m], c) for m, c in V_exact]
+    recorded = {i.name: cert.exact_blocks(i.condition) for i in idents if not i.trivial}
+    return verify_exact(idents, pins, recorded), V_exact
+
+
+def _exact_step(plan: _Plan, claim, own_exact):
+    """(report, exact V or None, whether it proves the certificate, note): an exact
+    certificate searched for (`sos.exact`) — for V's floats first; when that fails, V may
+    move within the trust box, and the exact V found proves the certificate only if
+    `own_exact` (a Result's: the Validation carries it); a file must record it first
+    (`certificate.record_exact`)."""
+    c = _homogeneous_scale(claim)
+    report = _unscaled(exact_identities([_times(i, c) for i in plan.idents], {}), c)
+    if report.passed:
+        return report, None, True, ""
+    idents, env, var_of = _shared(plan, claim, c)
+    moved = _unscaled(exact_identities(idents, env), c)
+    if not moved.passed:       # V fixed, the identities were independent: their own passes
+        return report, None, True, ""
+    by_name = {v.get_name(): m for m, v in var_of.items()}
+    found = tuple((by_name[name], value) for name, value in moved.shared if name in by_name)
+    if own_exact:
+        return moved, found, True, ""
+    return moved, found, False, (
+        f"an exact V within {moved.shared_change:.2g} of the file's V is proved, but the "
+        "file does not record it (`contactsos check FILE --record-exact` writes it in)")
+
+
+def _check_exact_V(V, V_exact, var_of):
+    """A recorded exact V has V's monomials and lies within EXACT_MOVE of it (relative)."""
+    coeffs = V.monomial_to_coefficient_map()
+    size = max(abs(c.Evaluate()) for c in coeffs.values())
+    if {m for m, _ in V_exact} != set(var_of) or len(V_exact) != len(var_of):
+        raise CertificateError("the recorded exact V is over other monomials than V")
+    far = max(abs(float(c) - coeffs[m].Evaluate()) for m, c in V_exact)
+    if far > EXACT_MOVE * size:
+        raise CertificateError(f"the recorded exact V differs from V by {far:.3g} "
+                               f"({far / size:.3g} of V's scale, more than {EXACT_MOVE:g}): "
+                               "it is another function")
+
+
+# ------------------------------------------------------------------ the verdict
+def _rows(idents, checks, samples, report, counts, n_samples, floats) -> list:
+    """One ConditionValidation per identity; `counts`: whether the exact report's proofs
+    are about the V the certificate carries; `floats`: whether that V is the float one, so
+    that Löfberg's test (run on the floats) proves it too."""
     rows = []
     for ident, c, s in zip(idents, checks, samples):
-        ex = None if report is None or ident.trivial else report.record(ident.name).passed
+        settled = ident.trivial and (floats or ident.trivial != ZERO)   # p ≡ 0 for V's floats
+        lofberg = c.strict and (floats or bool(settled))                # says nothing of V_exact
+        ex = None if report is None or settled else (
+            report.record(ident.name).passed and counts)
         notes = [c.note] if c.note else []
         sampled = None if s is None or s.samples == 0 else s.passed
         if s is not None:
             if s.note:
                 notes.append(s.note)
-            elif s.samples < n_samples and s.samples:
-                notes.append(f"only {s.samples} admissible samples")
-        if not (c.strict or ex):
+            elif s.samples < n_samples:
+                notes.append(f"sampled at {s.samples} of the {n_samples} points asked for")
+        if not (lofberg or ex):
+            why = report.record(ident.name).note if ex is not None else ""
             notes.append("identity not proved: " + (
                 "margin below N₀ε + δ" if c.margin < c.bound else "Löfberg's test fails")
-                + ("" if ex is None else "; exact: " + _exact_note(report, ident.name)))
+                + (f"; exact: {why or 'no exact certificate'}" if ex is not None else ""))
         rows.append(ConditionValidation(
-            ident.name, c.margin, c.bound, c.residual, c.multiplier_min_eig, c.strict, ex,
+            ident.name, c.margin, c.bound, c.residual, c.multiplier_min_eig, lofberg, ex,
             s.samples if s else 0, s.worst if s else float("nan"), sampled,
             c.passed and sampled is not False, "; ".join(notes)))
-    parts = [f"{r.name}: {r.note}" for r in rows if not r.passed]
-    if psd_min < 0:
-        parts.append(f"a problem PSD matrix has λ_min = {psd_min:.3g}")
-    if status_note:
-        parts.insert(0, status_note)
-    unproved = [r.name for r in rows if r.passed and not r.proved]
+    return rows
+
+
+def _verdict(rows, parts, unsampled, note, t0, source, plan, report, V_exact) -> Validation:
     ok = not parts
+    unproved = [r.name for r in rows if r.passed and not r.proved]
+    sampled = (f"; {len(unsampled)} with no admissible sample ({', '.join(unsampled)})"
+               if unsampled else ", and sampled")
     if not ok:
         reason = "not verified: " + "; ".join(parts)
     elif unproved:
-        reason = (f"every condition within tolerance and sampled; {len(unproved)} of "
-                  f"{len(rows)} not proved ({', '.join(unproved)})")
+        reason = (f"every condition within tolerance{sampled}; {len(unproved)} of {len(rows)} "
+                  f"not proved ({', '.join(unproved)})" + (f": {note}" if note else ""))
     else:
-        reason = "every condition proved and sampled"
+        reason = "every condition proved" + sampled + (
+            "" if V_exact is None else " (for the exact V the certificate carries)")
     return Validation(ok, ok and not unproved, reason, tuple(rows), report,
-                      time.perf_counter() - (t0 or time.perf_counter()), source)
-
-
-def validate(result, n_samples: int = N_SAMPLES, exact: bool | None = None) -> Validation:
-    """Validate a Result (see the module docstring). exact: True always computes the exact
-    certificate, False never, None (default) when some condition fails Löfberg's test."""
-    t0 = time.perf_counter()
-    solution = result.solution
-    if solution is None or not solution.has_values:
-        return Validation(False, False, f"not verified: no solved certificate ({result.reason})",
-                          (), None, time.perf_counter() - t0)
-    status_note = ("" if solution.status is Status.SOLVED else
-                   f"solver {solution.solver} reported {solution.status.value}")
-    idents, env = identities(solution)
-    program = solution.program
-    samples = [_sample(i, env, _widths(result.system, i.condition, result.g_O, result.g_I,
-                                       program.options), n_samples) for i in idents]
-    return _validate(idents, env, samples, n_samples, program.problem, exact,
-                     problem_psd_min(program, env), status_note, "result", t0)
-
-
-def _model_conditions(cert, system, V, g_O, g_I, names, lift=()) -> dict:
-    """The conditions the file names, re-expanded from the model (by name); lift: the
-    variables z of a lifted H⁻¹ (`lyapunov_conditions`)."""
-    positivity = {"global": "global", "safety": None}.get(cert["kind"], "local")
-    stats = cert.get("stats") or {}
-    eps = float(stats.get("eps", 1e-3))
-    controller = ([polynomial_from_json(u, system.poly.x) for u in cert["controller"]]
-                  if cert.get("controller") else None)
-    out = {}
-    shaped = ([boundary_condition(system, V, g_O)] if g_O is not None else []) + (
-        [inner_condition(system, V, g_I), inner_containment_condition(system, V, g_I, g_O)]
-        if g_I is not None else [])
-    if cert["kind"] == "safety" and stats.get("unsafe"):     # (34): the recorded sets
-        from .analysis.safety import unsafe_conditions
-        sets = {name: [polynomial_from_json(u, system.poly.x) for u in us]
-                for name, us in stats["unsafe"].items()}
-        shaped += unsafe_conditions(system, V, sets, g_O)
-    for c in shaped:
-        out[c.name] = c
-    for friction in FRICTION_MODES:       # the names tell the friction model apart
-        for c in lyapunov_conditions(system, V, region=g_O, controller=controller, eps=eps,
-                                     positivity=positivity, friction=friction, lift=lift):
-            out.setdefault(c.name, c)
-        if names <= set(out):
-            break
-    return out
-
-
-def _same(a, b, tol=1e-9) -> bool:
-    diff = (a - b).monomial_to_coefficient_map().values()
-    scale = max([1.0] + [abs(c.Evaluate()) for c in a.monomial_to_coefficient_map().values()])
-    return all(abs(c.Evaluate()) <= tol * scale for c in diff)
-
-
-def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
-               system=None) -> Validation:
-    """Re-validate a certificate file without a solver: conditions re-expanded from the
-    model, identities re-proved from the file's Gram matrices, fresh samples. exact: as in
-    `validate`, with V's coefficients unknowns of the exact system near the file's values, as
-    for a Result (a tight condition holds only up to the rounding of V's printed floats);
-    its re-centring rounds (`sos.exact`) solve small SDPs. The report says how far the
-    exact V is from the file's (`ExactReport.shared_change`)."""
-    t0 = time.perf_counter()
-    cert = load(path, system)
-    system = system or cert.system()
-    x = system.poly.x
-    V, g_O, g_I = (cert.polynomial(k, x) for k in ("V", "g_O", "g_I"))
-    if not cert.conditions:
-        raise CertificateError(f"{path} holds no certificate (the analysis did not solve): "
-                               "nothing to re-prove")
-    names = {e["name"] for e in cert.conditions}
-    lift = lifted_variables(system) if (cert.get("stats") or {}).get("lift") else ()
-    model = _model_conditions(cert, system, V, g_O, g_I, names, lift)
-    missing = sorted(names - set(model))
-    if missing:
-        why = ("its unsafe sets are not recorded in the file; validate the Result from Python"
-               if any(m.startswith(UNSAFE_PREFIX) for m in missing) else
-               "a mismatched file")
-        raise CertificateError(f"{path} certifies conditions {missing} that the model does not "
-                               f"produce for a {cert['kind']!r} result: {why}")
-    options = cert.compile_options(list(x) + list(lift))
-    mirror = Mirror.from_signs(system.poly.mirror)   # a tied image is stored "fixed": untie
-    idents, samples, blocks = [], [], {}
-    for entry in cert.conditions:
-        pre, _, trivial = presolve(model[entry["name"]], options)
-        if entry.get("trivial"):
-            if not trivial:
-                raise CertificateError(f"{path} calls {entry['name']!r} trivial "
-                                       f"({entry['trivial']}), but the model's condition is "
-                                       "not: a mismatched or edited file")
-            ident = Identity(entry["name"], pre, (), trivial)
-        else:
-            recorded = entry.get("p")
-            if recorded is None or not _same(pre.p, polynomial_from_json(recorded,
-                                                                         pre.indeterminates)):
-                raise CertificateError(
-                    f"{path}: condition {entry['name']!r} re-expanded from the model differs "
-                    "from the one certified (another ε, friction model or compile options?); "
-                    "re-run the analysis and save it again")
-            blocks[entry["name"]] = cert.blocks(entry, pre)
-            ident = untie(Identity(entry["name"], pre, blocks[entry["name"]]), mirror)
-        idents.append(ident)
-        samples.append(_sample(ident, {}, _widths(system, pre, g_O, g_I, options), n_samples))
-
-    def shared_V():
-        """The identities again with V = Σ c_k m_k, c_k unknowns starting at the file's (a
-        second expansion, on demand: which conditions are trivial, e.g. V̇ ≡ 0 for a given
-        energy, is decided for the file's numeric V, as when it was saved)."""
-        terms = V.monomial_to_coefficient_map()
-        cs = [Variable(f"V{k}") for k in range(len(terms))]
-        Vs = Polynomial({m: Expression(c) for m, c in zip(terms, cs)})
-        env = {c.get_id(): float(e.Evaluate()) for c, e in zip(cs, terms.values())}
-        conds = _model_conditions(cert, system, Vs, g_O, g_I, names, lift)
-        out = [ident if ident.trivial else untie(Identity(
-            ident.name, presolve(conds[ident.name], options)[0], blocks[ident.name]), mirror)
-            for ident in idents]
-        return out, env
-
-    return _validate(idents, {}, samples, n_samples, None, exact, np.inf, "", str(path), t0,
-                     shared_V if V is not None else None)
+                      time.perf_counter() - t0, source, plan.rho, V_exact, plan.claim)

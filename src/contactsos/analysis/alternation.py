@@ -39,8 +39,9 @@ from ..model import ContactSystem
 from ..poly import as_expression
 from ..sos import CompileOptions, Putinar, SOSProblem, Status
 from .certify import N_SAMPLES, numeric_solution_env
-from .common import candidate, multiplier_polynomials, numeric, solve_certified
-from .region import outer_conditions, region_setup
+from .common import (candidate, check_arguments, claim_problem, guard_size,
+                     multiplier_polynomials, numeric, solve_certified)
+from .region import outer_conditions, region_claim, region_setup
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
 
@@ -114,6 +115,8 @@ def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, oute
     INITIALIZE; its (V, G_I, G_O) stays feasible for the first steps, so the alternation
     can only improve on it — how a quartic V is made to beat a quadratic one.
     `result.history` holds every half-step: cost, status, seconds."""
+    check_arguments(degree=degree, eps=eps, n_samples=n_samples, max_iters=max_iters, tol=tol)
+    guard_size(system, degree, options)
     run = _Alternation(system, degree, inner, outer, solver, eps, friction, options,
                        solver_options, n_samples, progress)
     best = run.initialize(init_scale) if initial is None else run.start_from(initial)
@@ -150,7 +153,7 @@ def initialize(system, V, v_dec, shape, g_O, rho0, solve_one, say, eps, friction
             rho0 *= 0.5
         conds = outer_conditions(system, V, g_O, eps, friction, controller=controller)
         conds.append(inner_condition(system, V, (1.0 / rho0) * shape))
-        sol, verdict, entry = solve_one(SOSProblem(conds, v_dec, mirror=mirror))
+        sol, verdict, entry = solve_one(SOSProblem(conds, v_dec, mirror=mirror, V=V))
         entry["rho0"] = rho0
         say(f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
             f"{'feasible' if verdict.verified else 'failed'} "
@@ -260,7 +263,7 @@ class _Alternation:
                 certs = (fixed_outer_multipliers(conds, outer_multiplier_table(last_v_sol))
                          if GO_vars else {})
                 problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
-                                     mirror=_still(self.mirror, Vn))
+                                     mirror=_still(self.mirror, Vn), V=Vn)
                 sol, verdict, entry = improve_trace(self.solve, problem, GI, self.weights,
                                                     best["cost"], f"G {it}")
                 if not _accept(verdict, sol, GI, self.weights, best, entry, self.say, it, "G"):
@@ -279,7 +282,7 @@ class _Alternation:
                                                          quadratic_form(GI, x), g_On))
                 certs = {CONTAINMENT: Putinar(fixed=((OMEGA, sigma_omega),))}
                 problem = SOSProblem(conds, self.v_dec + GI_vars, certs, GI_blocks,
-                                     mirror=_still(self.mirror, g_On))
+                                     mirror=_still(self.mirror, g_On), V=self.V)
                 sol, verdict, entry = improve_trace(self.solve, problem, GI, self.weights,
                                                     best["cost"], f"V {it}")
                 if not _accept(verdict, sol, GI, self.weights, best, entry, self.say, it, "V"):
@@ -317,10 +320,9 @@ class _Alternation:
         """The final program of iterate `it`: its V, G_I, G_O fixed, every multiplier free."""
         x = self.x
         g_O, g_I = quadratic_form(it["G_O"], x), quadratic_form(it["G_I"], x)
-        conds = outer_conditions(self.system, it["V"], g_O, self.eps, self.friction)
-        conds.append(inner_containment_condition(self.system, it["V"], g_I, g_O))
+        claim = region_claim(it["V"], g_O, g_I, self.eps, self.friction, inner="containment")
         sol, verdict, stats = solve_certified(
-            SOSProblem(conds, [], mirror=_still(self.mirror, it["V"], g_O, g_I)),
+            claim_problem(self.system, claim, mirror=_still(self.mirror, it["V"], g_O, g_I)),
             self.solver, self.options, self.solver_options, self.n_samples, self.widths)
         self.say(f"final certificate of {it['step']} (Trace G_I = {it['cost']:.5g}): "
                  f"{'verified' if verdict.verified else 'not verified'} "
@@ -342,10 +344,11 @@ class _Alternation:
         reason = (f"verified: alternation ({stop}); Trace G_I = {it['cost']:.5g} from "
                   f"{best['initial_cost']:.5g} (iterate {it['step']})" if verdict.verified
                   else f"{verdict.reason} (alternation: {stop})")
+        claim = sol.program.problem.claim
         return Result("region", self.system, verdict.verified,
                       status if status is Status.INTERRUPTED else sol.status, reason, it["V"],
-                      stats, verdict, sol, g_I=quadratic_form(it["G_I"], self.x),
-                      g_O=quadratic_form(it["G_O"], self.x), history=tuple(history))
+                      stats, verdict, sol, g_I=claim.g_I, g_O=claim.g_O,
+                      history=tuple(history), claim=claim)
 
     def polish(self, best, stop, status) -> Result:
         """No accepted iterate is strictly certifiable: keep the best iterate's shapes and
@@ -373,9 +376,8 @@ class _Alternation:
         reason = (f"verified: alternation ({stop}), then bisection on its G_I: "
                   f"ρ = {r.rho:.4g}, Trace G_I = {trace:.5g}" if r.verified else
                   f"{r.reason} (alternation: {stop}; bisection on its shapes failed too)")
-        return Result("region", self.system, r.verified, r.status, reason, r.V, stats,
-                      r.verdict, r.solution, r.rho, r.bracket, r.g_I, r.g_O,
-                      tuple(self.history) + r.history)
+        return dataclasses.replace(r, reason=reason, stats=stats,
+                                   history=tuple(self.history) + r.history)
 
     def keep_initial(self, best, stop, status, trace) -> Result:
         """The given verified result, when nothing the alternation certified improves on

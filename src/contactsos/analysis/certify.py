@@ -2,7 +2,8 @@
 
 1. the solver reported success (its own status, not Drake's `is_success()`),
 2. the projected certificate passes the Gram-margin / residual check (`sos.check`), and
-3. every condition holds on sampled admissible points (`sampling`).
+3. every condition holds on sampled admissible points (`sampling`; up to n_samples each,
+   the count reached named in the reason when a thin set gets fewer).
 
 Otherwise the reason names the failing condition and by how much."""
 
@@ -15,8 +16,8 @@ import numpy as np
 from ..conditions import INNER_LABEL as INNER
 from ..sampling import inner_box, sample_condition
 from ..sos import ProgramCheck, Status, check_solution
-from ..sos.check import decision_values, numeric_polynomial as _numeric
-from ..sos.program import Solution
+from ..sos.check import decision_values, numeric_polynomial as _numeric, scale_floor
+from ..sos.program import Solution, is_empty_set
 
 __all__ = ["Verdict", "certify", "numeric_solution_env", "N_SAMPLES"]
 
@@ -68,10 +69,11 @@ def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
     check = (check_solution(solution) if tol is None
              else check_solution(solution, tol, tol, fixed_ok=True))
     env = numeric_solution_env(solution)
+    floor = scale_floor(solution.program.problem.V, env, solution.program.options.scale)
     samples = []
     for rec in solution.program.records:
         cond = rec.condition
-        if rec.trivial.startswith("the set is empty"):
+        if is_empty_set(rec.trivial):
             continue
         gs = [_numeric(g, env) for g in cond.inequalities]
         widths = half_widths or {}
@@ -82,7 +84,7 @@ def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
             rec.name, _numeric(cond.p, env), gs,
             [_numeric(h, env) for h in cond.equalities], cond.indeterminates,
             cond.ideal.pairs, n=n_samples, half_widths=widths, seed=seed,
-            auxiliary=cond.auxiliary, **({} if tol is None else {"tol": tol})))
+            auxiliary=cond.auxiliary, floor=floor, **({} if tol is None else {"tol": tol})))
     bad_sos = check.failed()
     bad_samples = [s for s in samples if not s.passed]
     if bad_sos or bad_samples or not check.passed:
@@ -92,4 +94,7 @@ def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
         if check.psd_min_eig < 0 and not parts:
             parts.append(f"a region matrix has λ_min = {check.psd_min_eig:.3g}")
         return Verdict(False, "not verified: " + "; ".join(parts), check, tuple(samples))
-    return Verdict(True, "verified", check, tuple(samples))
+    thin = [f"{s.name} ({s.samples})" for s in samples if s.samples < n_samples]
+    return Verdict(True, "verified" + (f"; sampled at fewer than {n_samples} admissible "
+                                       f"points: {', '.join(thin)}" if thin else ""),
+                   check, tuple(samples))

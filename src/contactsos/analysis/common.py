@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from pydrake.symbolic import Expression, MonomialBasis, Polynomial, Variable, Variables
 
+from ..conditions import EPS_MIN, Claim, claim_conditions
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status, compile_problem
@@ -16,8 +18,52 @@ from ..sos.symmetry import Mirror
 from .certify import N_SAMPLES, certify, numeric_solution_env
 
 __all__ = ["candidate", "degree_in", "kept_monomials", "fixed_polynomial",
-           "solve_certified", "numeric", "problem_mirror",
-           "multiplier_polynomials"]
+           "solve_certified", "numeric", "problem_mirror", "multiplier_polynomials",
+           "check_arguments", "power_of_two", "size_of", "claim_problem", "numeric_claim",
+           "predicted_block", "guard_size"]
+
+
+def power_of_two(d: float) -> float:
+    """The power of two nearest d (> 0) in ratio: x = d·x̂ is then exact in binary floating
+    point, so a scaled program's compiled coefficients are the original's, exactly — what an
+    exact certificate (`sos.exact`) of a tight condition needs (docs/exact_rimless_wheel.md)."""
+    return 2.0 ** round(math.log2(d))
+
+
+def size_of(P: Polynomial) -> float:
+    """‖P‖_max: the largest coefficient magnitude (numeric P)."""
+    return max([0.0] + [abs(c.Evaluate()) for c in P.monomial_to_coefficient_map().values()])
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+
+
+def check_arguments(**given) -> None:
+    """Refuse, with a ModelError naming the fix, an analysis argument out of its range:
+    degree and n_samples (integers ≥ 1), max_iters (an integer ≥ 0), eps (a finite number
+    ≥ EPS_MIN), tol (a finite number in (0, 1)). None means "not given"."""
+    for name, v in given.items():
+        if v is None:
+            continue
+        if name in ("degree", "V_degree", "u_degree", "n_samples", "iterate_samples"):
+            if not (_is_int(v) and v >= 1):
+                raise ModelError(f"{name} = {v!r}: give an integer ≥ 1")
+        elif name == "max_iters":
+            if not (_is_int(v) and v >= 0):
+                raise ModelError(f"{name} = {v!r}: give an integer ≥ 0")
+        elif name == "eps":
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                    and math.isfinite(v) and v >= EPS_MIN):
+                raise ModelError(f"eps = {v!r}: the positivity margin must be a finite number "
+                                 f"≥ {EPS_MIN:g} (relative to V's scale; below that the check's "
+                                 "tolerance could absorb it and V would not be shown positive "
+                                 "definite)")
+        elif name == "tol":
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v < 1):
+                raise ModelError(f"tol = {v!r}: give a relative tolerance in (0, 1)")
+        else:
+            raise TypeError(f"check_arguments: unknown argument {name!r}")
 
 
 def problem_mirror(system: ContactSystem, options: CompileOptions | None, *fixed) -> Mirror | None:
@@ -28,6 +74,41 @@ def problem_mirror(system: ContactSystem, options: CompileOptions | None, *fixed
     if mirror is None or not (options or CompileOptions()).symmetry:
         return None
     return mirror if all(P is None or mirror.invariant(P) for P in fixed) else None
+
+
+def predicted_block(system: ContactSystem, degree: int, lift: bool = False) -> int:
+    """The σ₀ Gram block of the continuous condition (9) for a V of `degree`, from the bases
+    alone: p = −(∂V/∂pos·q̇·det H + ∂V/∂v·adj(H) f) has degree d_p = degree − 1 + max(deg q̇
+    + deg det H, deg adj(H)·C) (lifted: −(∂V/∂pos·q̇ + ∂V/∂v·z), one more variable per
+    velocity), so σ₀ spans the standard monomials of degree ≤ ⌈d_p/2⌉; halved under a
+    declared mirror (its parity split)."""
+    pm = system.poly
+    deg = lambda polys: max([0] + [P.TotalDegree() for P in polys])
+    if lift:
+        grow, variables = max(deg(pm.qdot.values()), 1), list(pm.x) + list(pm.velocities)
+    else:
+        grow = max(deg(pm.qdot.values()) + pm.detH.TotalDegree(), deg(pm.Hinv_times(pm.C)))
+        variables = list(pm.x)
+    half = -(-(degree - 1 + grow) // 2)
+    n = sum(1 for m in MonomialBasis(Variables(variables), half) if pm.ideal.is_standard(m))
+    return -(-n // 2) if pm.mirror else n
+
+
+def guard_size(system: ContactSystem, degree: int, options: CompileOptions | None,
+               lift: bool = False) -> None:
+    """Refuse, before anything is built, a V whose predicted largest Gram block exceeds
+    options.max_block (solve time grows like the block's sixth power)."""
+    limit = (options or CompileOptions()).max_block
+    block = predicted_block(system, degree, lift)
+    if block > limit:
+        coeffs = sum(1 for m in MonomialBasis(Variables(list(system.poly.x)), degree)
+                     if system.poly.ideal.is_standard(m)) - 1
+        raise ModelError(
+            f"a V of degree {degree} on {system.name} ({len(system.poly.x)} state variables, "
+            f"≈ {coeffs} coefficients) predicts Gram blocks ≈ {block} wide, past the limit "
+            f"{limit}: a solve would take hours to days (time grows like the block's sixth "
+            "power). Lower the degree, or raise CompileOptions(max_block=...) (CLI "
+            "--max-block) to try anyway.")
 
 
 def candidate(system: ContactSystem, degree: int, name: str = "V",
@@ -139,6 +220,27 @@ def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | 
     stats = dict(solution.stats, attempts=attempts,
                  solve_seconds_total=sum(a["solve_seconds"] for a in attempts))
     return solution, verdict, stats
+
+
+def claim_problem(system: ContactSystem, claim: Claim, decision=(), **fields) -> SOSProblem:
+    """The SOSProblem of `claim`'s complete conditions (`conditions.claim_conditions`), over
+    `decision` (the searched coefficients the claim's polynomials hold)."""
+    return SOSProblem(claim_conditions(system, claim), list(decision), V=claim.V, claim=claim,
+                      **fields)
+
+
+def numeric_claim(solution) -> Claim | None:
+    """The claim of a solved certificate program with the (projected) solution substituted,
+    or None when it has no claim or no values."""
+    claim = solution.program.problem.claim
+    if claim is None or not solution.has_values:
+        return None
+    env = numeric_solution_env(solution)
+    num = lambda P: None if P is None else numeric_polynomial(P, env)
+    return dataclasses.replace(
+        claim, V=num(claim.V), g_O=num(claim.g_O), g_I=num(claim.g_I),
+        controller=None if claim.controller is None else tuple(map(num, claim.controller)),
+        unsafe=tuple((name, tuple(map(num, us))) for name, us in claim.unsafe))
 
 
 def numeric(solution, P: Polynomial) -> Polynomial:

@@ -51,7 +51,7 @@ from pydrake.symbolic import (Expression, MonomialBasis, Polynomial, Variable, V
                               sin)
 
 from ..certificate import polynomial_from_json, polynomial_to_json, write_atomic
-from ..conditions import inner_condition, quadratic_form
+from ..conditions import Claim, inner_condition, quadratic_form
 from ..errors import CertificateError, ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, Putinar, SOSProblem, Status
@@ -60,8 +60,9 @@ from .alternation import (FINAL_TRIES, _accept, _inner_within, _shape_matrix, _v
                           _weighted_trace, fixed_outer_multipliers, improve_trace, initialize,
                           outer_multiplier_table)
 from .certify import N_SAMPLES
-from .common import (candidate, fixed_polynomial, kept_monomials, multiplier_polynomials,
-                     numeric, solve_certified)
+from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
+                     kept_monomials, multiplier_polynomials, numeric, numeric_claim,
+                     solve_certified)
 from .region import outer_conditions, region_setup
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
@@ -225,9 +226,10 @@ def closed_loop_problem(system: ContactSystem, u: list, V, g_I, g_O, *, V_degree
     else:
         V, decision = fixed_polynomial(system, V, "V", shift=False), []
         mirror, _ = _control_mirror(system, mirror, u, V)
-    conds = outer_conditions(system, V, g_On, eps, friction, controller=u)
-    conds.append(inner_condition(system, V, shape))
-    return SOSProblem(conds, decision, mirror=mirror), options, widths, V, shape, g_On
+    claim = Claim("control", V, g_O=g_On, g_I=shape, inner="sublevel", controller=tuple(u),
+                  eps=eps, friction=friction)
+    return (claim_problem(system, claim, decision, mirror=mirror), options, widths, V, shape,
+            g_On)
 
 
 def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
@@ -241,6 +243,7 @@ def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
     (`design_controller`; "mechanical" also caps every multiplier's velocity degree, with
     a given V too). Verified means the closed loop u keeps the component of Ω₁ ∩ A at
     the rest invariant, with G_I ∩ G_O ∩ A inside it."""
+    check_arguments(V_degree=V_degree, eps=eps, n_samples=n_samples)
     t0 = time.perf_counter()
     u = controller_polynomials(system, controller)
     problem, options, widths, V, shape, g_On = closed_loop_problem(
@@ -256,7 +259,8 @@ def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
     else:
         why = f"{verdict.reason} ({reason})" if reason else verdict.reason
     return Result("control", system, verdict.verified, sol.status, why, V, st, verdict, sol,
-                  g_I=shape, g_O=g_On, history=tuple(history), controller=tuple(u))
+                  g_I=shape, g_O=g_On, history=tuple(history), controller=tuple(u),
+                  claim=numeric_claim(sol))
 
 
 # ----------------------------------------------------------------------- Algorithm 1
@@ -307,6 +311,10 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
         where the general one on the same u, G_I, G_O is SOLVED).
     Returns Result(kind="control") with `controller` (Polynomials in system.poly.x), V,
     g_I, g_O; `history` holds every step, `stats["iterations"]` the iterations run."""
+    check_arguments(u_degree=u_degree, V_degree=V_degree, n_samples=n_samples,
+                    iterate_samples=iterate_samples)
+    check_arguments(eps=positivity_eps)
+    guard_size(system, V_degree, options)
     if not (eps >= 0 and 0 < init_scale <= 1 and max_iters >= 0):
         raise ValueError("need eps ≥ 0, 0 < init_scale ≤ 1 and max_iters ≥ 0")
     t_start = time.perf_counter()
@@ -487,7 +495,7 @@ def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps
     conds.append(inner_condition(system, Vb * gamma, quadratic_form(G_I, x)))
     problem = SOSProblem(conds, [gamma] + u_dec + GO_vars,
                          fixed_outer_multipliers(conds, best["outer"]), GO_blocks, ties,
-                         cost=-gamma, mirror=mirror)
+                         cost=-gamma, mirror=mirror, V=Vb)
     verdict = None
     if not settled:
         sol, verdict, entry = solve(problem, "A", it)
@@ -513,7 +521,7 @@ def _iteration(system, it, best, V, v_dec, U, u_dec, weights, signs, mirror, eps
     conds.append(inner_condition(system, V, quadratic_form(GI, x)))
     problem = SOSProblem(conds, v_dec + GI_vars,
                          {INNER: Putinar(fixed=((INNER_LABEL, sigma),))}, GI_blocks,
-                         mirror=mirror)
+                         mirror=mirror, V=V)
     sol, verdict, entry = improve_trace(lambda p, step: solve(p, step, it), problem, GI,
                                         weights, best["cost"], "B")
     if not _accept(verdict, sol, GI, weights, best, entry, say, it, "B"):

@@ -17,16 +17,17 @@ from dataclasses import dataclass, replace
 
 from pydrake.symbolic import Polynomial
 
-from ..conditions import boundary_condition, inner_condition, lyapunov_conditions
+from ..conditions import Claim, boundary_condition, lyapunov_conditions
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
 from .certify import N_SAMPLES
-from .common import candidate, numeric, problem_mirror, solve_certified
+from .common import (candidate, check_arguments, claim_problem, guard_size, numeric_claim,
+                     power_of_two, problem_mirror, solve_certified)
 from .result import Result
 from .shapes import containment_limit, sampling_widths, shape_polynomial
 
-__all__ = ["verify_region", "region_program", "outer_conditions", "region_setup", "bisect_rho",
-           "Bisection"]
+__all__ = ["verify_region", "region_program", "region_claim", "outer_conditions",
+           "region_setup", "bisect_rho", "Bisection"]
 
 
 def outer_conditions(system, V, g_O, eps=1e-3, friction="edges", controller=None):
@@ -38,12 +39,16 @@ def outer_conditions(system, V, g_O, eps=1e-3, friction="edges", controller=None
     return conds
 
 
+def region_claim(V, g_O, g_I, eps=1e-3, friction="edges", inner="sublevel") -> Claim:
+    """Program (33)'s claim: C invariant within G_O, G_I ∩ A ⊆ Ω₁ (`Claim`)."""
+    return Claim("region", V, g_O=g_O, g_I=g_I, inner=inner, eps=eps, friction=friction)
+
+
 def region_program(system, V, decision, g_O, shape, rho, eps=1e-3, friction="edges",
-                   mirror=None):
+                   mirror=None) -> SOSProblem:
     """Program (33) at a fixed inner scale: the SOSProblem for trial ρ."""
-    conds = outer_conditions(system, V, g_O, eps, friction)
-    conds.append(inner_condition(system, V, (1.0 / rho) * shape))
-    return SOSProblem(conds, decision, mirror=mirror)
+    return claim_problem(system, region_claim(V, g_O, (1.0 / rho) * shape, eps, friction),
+                         decision, mirror=mirror)
 
 
 def default_shapes(system: ContactSystem):
@@ -52,13 +57,6 @@ def default_shapes(system: ContactSystem):
     pm = system.poly
     unit = sum((Polynomial(x * x) for x in pm.x), Polynomial())
     return shapes.get("inner", unit), shapes.get("outer", unit)
-
-
-def power_of_two(d: float) -> float:
-    """The power of two nearest d (> 0) in ratio: x = d·x̂ is then exact in binary floating
-    point, so a scaled program's compiled coefficients are the original's, exactly — what an
-    exact certificate (`sos.exact`) of a tight condition needs (docs/exact_rimless_wheel.md)."""
-    return 2.0 ** round(math.log2(d))
 
 
 def _scaled(system, options, widths):
@@ -106,6 +104,8 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
     or from `initial`, a verified region result (a quadratic V's, to improve on it).
     What is certified is the connected component of Ω₁ ∩ A containing the rest
     (Theorem 2); `Result.inner_contains` tests its inner approximation G_I ∩ G_O ∩ A."""
+    check_arguments(degree=degree, eps=eps, n_samples=n_samples, max_iters=max_iters, tol=tol)
+    guard_size(system, degree, options)
     if method == "alternation":
         from .alternation import alternate_region
         return alternate_region(system, degree, inner=inner, outer=outer, solver=solver,
@@ -123,7 +123,7 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
                                                   friction, mirror),
                        hi, solver, options, solver_options, n_samples, widths, max_iters, tol,
                        progress)
-    return found.result("region", system, V, shape, g_O, eps=eps, friction=friction)
+    return found.result("region", system, shape, g_O, eps=eps, friction=friction)
 
 
 @dataclass(frozen=True)
@@ -136,7 +136,7 @@ class Bisection:
     status: Status
     seconds: float
 
-    def result(self, kind, system, V, shape, g_O, **extra) -> Result:
+    def result(self, kind, system, shape, g_O, **extra) -> Result:
         lo, hi = self.lo, self.hi
         if self.best is None:
             last = self.history[-1]["reason"] if self.history else ""
@@ -149,10 +149,11 @@ class Bisection:
         solution, verdict, stats = self.best
         stats = dict(stats, total_seconds=self.seconds, iterations=len(self.history), **extra)
         status = solution.status if self.status is Status.UNKNOWN else self.status
+        claim = numeric_claim(solution)
         return Result(kind, system, True, status,
                       f"verified for rho = {lo:.5g} (bracket [{lo:.5g}, {hi:.5g}])",
-                      numeric(solution, V), stats, verdict, solution, lo, (lo, hi),
-                      (1.0 / lo) * shape, g_O, self.history)
+                      claim.V, stats, verdict, solution, lo, (lo, hi), claim.g_I, g_O,
+                      self.history, claim=claim, shape=shape)
 
 
 def bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,

@@ -27,7 +27,11 @@ class Result:
     rho, bracket: bisection's verified ρ and [ρ_ok, ρ_fail].
     g_I, g_O:  the inner / outer shapes as Polynomials in x ({g ≤ 1} are G_I, G_O).
     history:   per-iteration records of an alternation or bisection.
-    stats:     SDP sizes, build and solve seconds, solver and its raw status."""
+    stats:     SDP sizes, build and solve seconds, solver and its raw status.
+    claim:     what the certificate asserts, with every setting that defines it
+               (`conditions.Claim`: V, g_O, g_I, the inner form, controller, eps, friction,
+               lift, unsafe sets): the independent check rebuilds the conditions from it.
+    shape:     the inner shape s with g_I = s/ρ (bisection), from which ρ is re-derived."""
     kind: str
     system: ContactSystem
     verified: bool
@@ -43,6 +47,8 @@ class Result:
     g_O: Polynomial | None = None
     history: tuple = ()
     controller: tuple | None = None
+    claim: object = None
+    shape: Polynomial | None = None
 
     def __repr__(self):
         extra = f", rho={self.rho:.4g}" if self.rho is not None else ""
@@ -114,6 +120,8 @@ class Result:
         return self.verdict.report() if self.verdict else []
 
     def save(self, path, validation=None) -> str:
-        """Write this result as a certificate file (`contactsos.certificate.save`)."""
+        """Write this result as a certificate file (`contactsos.certificate.save`); with its
+        `validate.validate(self)` Validation, the file also records the exact certificate
+        it found (and the exact V it is for), which `contactsos check` re-proves in ℚ."""
         from ..certificate import save
         return save(self, path, validation)

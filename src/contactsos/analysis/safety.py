@@ -29,22 +29,20 @@ both prove the same conditions (docs/benchmarks.md has the measurements):
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 from pydrake.symbolic import ExpressionKind, Polynomial
 from scipy.optimize import minimize
 
-from ..conditions import (UNSAFE_PREFIX, Condition, boundary_condition, inner_condition,
-                          lifted_variables, lyapunov_conditions, unsafe_condition)
-from ..certificate import polynomial_to_json
+from ..conditions import UNSAFE_PREFIX, Claim, lifted_variables, unsafe_conditions
 from ..errors import ModelError
 from ..model import ContactSystem, Cover
 from ..poly import as_expression, compile_polynomial, evaluate
-from ..sos import CompileOptions, SOSProblem
+from ..sos import CompileOptions
 from .certify import N_SAMPLES
-from .common import candidate, degree_in, fixed_polynomial, problem_mirror
-from .region import _scaled, _scaled_widths, bisect_rho, default_shapes, power_of_two
+from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
+                     power_of_two, problem_mirror)
+from .region import _scaled, _scaled_widths, bisect_rho, default_shapes
 from .result import Result
 from .shapes import sampling_widths, shape_polynomial
 
@@ -164,28 +162,6 @@ def first_contact(system: ContactSystem, shape, sets, starts: int = 2000, seed: 
     return float(best)
 
 
-def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict,
-                      region: Polynomial = None) -> list[Condition]:
-    """V ≥ 1 on A ∩ X_u,j (34) (∩ G_O for `region` = g_O) for every unsafe set, each proved
-    as (1 + ‖y‖²)^k (V − 1) ≥ 0 with the smallest k ≥ 0 that lets the weighted V match the
-    growth of its u_k in the non-angle coordinates y (module docstring): an equivalent
-    condition, as the weight is positive."""
-    pm = system.poly
-    angle_ids = {x.get_id() for pair in pm.ideal.pairs for x in pair}
-    y = [x for x in pm.x if x.get_id() not in angle_ids]
-    ids = {x.get_id() for x in y}
-    norm = sum((Polynomial(x * x) for x in y), Polynomial(1.0))
-    out = []
-    for name, us in sets.items():
-        cond = unsafe_condition(system, V, us, name, region)
-        k = math.ceil(max(degree_in(u, ids) - degree_in(V, ids) for u in us) / 2)
-        if k > 0:
-            cond = dataclasses.replace(cond, p=pm.ideal.reduce(norm ** k * cond.p),
-                                       equation=f"(34), weighted by (1 + ‖y‖²)^{k}")
-        out.append(cond)
-    return out
-
-
 def _sampled_margins(verdict, sets) -> dict:
     """{set: least sampled value of its proved V − 1} from the certificate's sampled checks
     (a Cover's pieces pooled under its name): the set whose margin is smallest is the one
@@ -239,6 +215,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     on q), z scaled by its size at the rest. Without G_O, translations and velocities are
     scaled by the half-widths of G_I at the bound (CompileOptions.scale) and sampled in
     twice that box, angles over the full turn."""
+    check_arguments(degree=degree, n_samples=n_samples, max_iters=max_iters, tol=tol)
     if method != "bisection":
         raise ValueError(f"verify_safety supports method='bisection', got {method!r}")
     if rho_max is not None and not (np.isfinite(rho_max) and rho_max > 0):
@@ -270,6 +247,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     widths = _scaled_widths(options, widths)
     if lift is None:
         lift = any(h.TotalDegree() > 0 for h in system.poly.H.ravel())
+    guard_size(system, degree, options, lift)
     z = lifted_variables(system) if lift else ()
     if lift:    # eliminating z through a row of H z = f with a constant entry raises degrees
         options = dataclasses.replace(options, eliminate=False, scale=options.scale + tuple(
@@ -279,21 +257,17 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     V, decision = candidate(system, degree, mirror=mirror,
                             keep=(lambda dv, d: dv in (0, 2)) if quadratic_in_v else None)
 
+    unsafe = tuple((name, tuple(us)) for name, us in proved.items())
+
     def problem_at(rho):
-        conds = lyapunov_conditions(system, V, region=g_O, positivity=None, friction=friction,
-                                    lift=z)
-        if g_O is not None:
-            conds.append(boundary_condition(system, V, g_O))
-        conds.append(inner_condition(system, V, (1.0 / rho) * shape))
-        conds += unsafe_conditions(system, V, proved, g_O)
-        return SOSProblem(conds, decision, mirror=mirror)
+        claim = Claim("safety", V, g_O=g_O, g_I=(1.0 / rho) * shape, inner="sublevel",
+                      friction=friction, lift=bool(lift), unsafe=unsafe)
+        return claim_problem(system, claim, decision, mirror=mirror)
 
     found = bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
                        max_iters, tol, progress)
-    recorded = {name: [polynomial_to_json(u) for u in us] for name, us in proved.items()}
     margins = _sampled_margins(found.best[1], sets) if found.best else {}
-    return found.result("safety", system, V, shape, g_O, first_contact=bounds,
+    return found.result("safety", system, shape, g_O, first_contact=bounds,
                         tightest=tightest, unsafe_margins=margins,
                         binding=min(margins, key=margins.get) if margins else None,
-                        friction=friction, lift=lift,
-                        quadratic_in_v=quadratic_in_v, unsafe=recorded, **energy)
+                        friction=friction, lift=lift, quadratic_in_v=quadratic_in_v, **energy)

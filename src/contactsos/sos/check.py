@@ -11,8 +11,16 @@ An identity is held as an `Identity` (the presolved condition plus numeric `Bloc
 from a compiled record (`identity`) or read back from a certificate file, so both are checked
 by the same `check_identity`.
 
-Tolerance test (`passed`): every multiplier Gram matrix and every problem PSD matrix has
-λ_min ≥ −psd_tol·max(1, ‖Q‖_max) and ε ≤ res_tol·max(1, ‖p‖_max).
+Tolerance test (`passed`), invariant to scaling the identity (p and every multiplier by the
+same factor) and to scaling each constraint g_k: with s = max(‖p‖_max, floor) the identity's
+scale (`floor`: a lower bound on it the caller derives from V, so that a p made small by
+cancellation is judged against the size of V, not of its own rounding),
+
+    ε ≤ res_tol·s,   λ_min(Q₀) ≥ −psd_tol·s,   λ_min(Q_k) ≥ −psd_tol·s/‖g_k‖_max,
+
+and every problem PSD matrix M has λ_min ≥ −psd_tol·‖M‖_max. The Gram matrices' own norms do
+not enter: a forged certificate cannot loosen its tolerance by inflating them. A p that
+vanishes numerically is true (0 ≥ 0) and needs no certificate.
 
 Sufficient test (`strict`; Löfberg, "Pre- and post-processing sum-of-squares programs in
 practice", IEEE TAC 54(5), 2009, §IV): with σ₀ = bᵀQ₀b over N₀ basis monomials (all Gram
@@ -32,6 +40,7 @@ rational arithmetic instead."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,7 +53,7 @@ from ..poly import as_expression
 from .symmetry import equal
 
 __all__ = ["ConditionCheck", "ProgramCheck", "Block", "Identity", "identity", "identities",
-           "mirrored", "check_identity", "check_record", "check_solution", "project",
+           "mirrored", "check_identity", "check_record", "check_solution", "project", "scale_floor",
            "numeric_polynomial", "gram_polynomial", "decision_values", "least_norm_correction",
            "problem_psd_min"]
 
@@ -275,9 +284,14 @@ def _covered(mono_set, basis, ideal) -> bool:
     return all(str(m) in products for m in mono_set)
 
 
+def _max_abs(p: Polynomial) -> float:
+    return max([0.0] + [abs(c.Evaluate()) for c in p.monomial_to_coefficient_map().values()])
+
+
 def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
-                   fixed_ok: bool = False) -> ConditionCheck:
-    """Recompute one identity at the decision values env ({variable id: value}). A fixed
+                   fixed_ok: bool = False, floor: float = 0.0) -> ConditionCheck:
+    """Recompute one identity at the decision values env ({variable id: value}); tolerances
+    relative to the identity's scale max(‖p‖_max, floor) (module docstring). A fixed
     multiplier of an inequality (held by an alternation) is not proved SOS here: it fails
     the check unless `fixed_ok` (its SOS proof is the previous half-step's)."""
     if ident.trivial:
@@ -287,7 +301,10 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
     ideal = cond.ideal if cond.ideal else None
     reduce = ideal.reduce if ideal else (lambda p: p)
     p = numeric_polynomial(cond.p, env)
-    scale = max([1.0] + [abs(c.Evaluate()) for c in p.monomial_to_coefficient_map().values()])
+    scale = max(_max_abs(p), floor)
+    if scale == 0.0:
+        return ConditionCheck(ident.name, np.inf, np.inf, 0.0, True, True,
+                              "p vanishes at these values")
     residual_poly = p
     magnitude = _l1(p)               # Σ |terms| of the expansion, for its rounding level
     min_mult, mult_strict = np.inf, True
@@ -295,24 +312,23 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
     unproved = [b.label for b in ident.blocks
                 if b.kind == "fixed" and b.label in cond.labels and not fixed_ok]
     for b in ident.blocks:
+        g = numeric_polynomial(b.g, env)
         if b.kind == "sos" and not b.is_sigma0:
             Q = np.asarray(b.value, dtype=float)
             lam = _min_eig(Q)
-            min_mult = min(min_mult, lam / max(1.0, np.max(np.abs(Q))))
+            min_mult = min(min_mult, lam * max(_max_abs(g), 1e-300) / scale)
             mult_strict = mult_strict and lam >= _eig_error(Q)
-        g = numeric_polynomial(b.g, env)
         term = b.polynomial()
         magnitude += _l1(term) * _l1(g)
         residual_poly = residual_poly - reduce(term * g)
     residual_poly = reduce(residual_poly)
     coeffs = {m: c.Evaluate() for m, c in residual_poly.monomial_to_coefficient_map().items()}
     residual = max([0.0] + [abs(c) for c in coeffs.values()])
-    margin, bound, q0_scale, strict = np.inf, 0.0, 1.0, False
+    margin, bound, strict = np.inf, 0.0, False
     if sigma0:
         Q0 = block_diag(*[np.asarray(b.value, dtype=float) for b in sigma0])
         basis0 = [m for b in sigma0 for m in b.basis]
         margin = _min_eig(Q0)
-        q0_scale = max(1.0, np.max(np.abs(Q0)))
         bound = len(basis0) * residual + _eig_error(Q0)
         noise = ROUNDING * UNIT_ROUNDOFF * magnitude
         strict = bool(mult_strict and margin >= bound and _covered(
@@ -320,19 +336,41 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
     elif mult_strict and residual == 0.0:
         strict = True
     strict = strict and not unproved
-    passed = (min_mult >= -psd_tol and margin >= -psd_tol * q0_scale
-              and residual <= res_tol * scale and not unproved)
+    finite = np.isfinite(residual) and not np.isnan(margin) and not np.isnan(min_mult)
+    passed = bool(finite and min_mult >= -psd_tol and margin >= -psd_tol * scale
+                  and residual <= res_tol * scale and not unproved)
     note = ""
     if not passed:
         parts = [f"the fixed multiplier of {lab} is not proved SOS" for lab in unproved]
+        if not finite:
+            parts.append("a multiplier holds a value that is not a finite number")
         if min_mult < -psd_tol:
-            parts.append(f"a multiplier Gram matrix has λ_min = {min_mult:.3g}")
-        if margin < -psd_tol * q0_scale:
-            parts.append(f"σ₀'s Gram matrix has λ_min = {margin:.3g}")
+            parts.append(f"a multiplier Gram matrix has λ_min = {min_mult:.3g} of the "
+                         "identity's scale")
+        if margin < -psd_tol * scale:
+            parts.append(f"σ₀'s Gram matrix has λ_min = {margin:.3g} "
+                         f"({margin / scale:.3g} of the identity's scale)")
         if residual > res_tol * scale:
-            parts.append(f"identity residual {residual:.3g}")
+            parts.append(f"identity residual {residual:.3g} ({residual / scale:.3g} of the "
+                         "identity's scale)")
         note = "; ".join(parts)
-    return ConditionCheck(ident.name, margin, min_mult, residual, strict, passed, note, bound)
+    return ConditionCheck(ident.name, margin, min_mult, residual, strict and finite, passed,
+                          note, bound)
+
+
+def scale_floor(V: Polynomial | None, env=None, scale=()) -> float:
+    """‖V‖_max at the decision values env, in the compiled frame x = d·x̂ of `scale`
+    ((variable id, d), ...): the floor of every identity's scale. The conditions are linear
+    in V, and a p that nearly cancels (V̇ ≈ 0 in flight for an energy-like V) is judged
+    against the size of V, not against its own rounding."""
+    if V is None:
+        return 0.0
+    d = dict(scale)
+    top = 0.0
+    for m, c in numeric_polynomial(V, env or {}).monomial_to_coefficient_map().items():
+        factor = math.prod(d.get(v.get_id(), 1.0) ** k for v, k in m.get_powers().items())
+        top = max(top, abs(c.Evaluate()) * factor)
+    return top
 
 
 def check_record(rec, env, psd_tol=PSD_TOL, res_tol=RES_TOL) -> ConditionCheck:
@@ -341,11 +379,12 @@ def check_record(rec, env, psd_tol=PSD_TOL, res_tol=RES_TOL) -> ConditionCheck:
 
 
 def problem_psd_min(program, env) -> float:
-    """Smallest λ_min / max(1, ‖M‖_max) over the problem's own PSD matrices (G_I, G_O)."""
+    """Smallest λ_min / ‖M‖_max over the problem's own PSD matrices (G_I, G_O)."""
     psd_min = np.inf
     for M in program.problem.psd:
         Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(np.asarray(M, dtype=object))
-        psd_min = min(psd_min, _min_eig(Q) / max(1.0, np.max(np.abs(Q))))
+        top = np.max(np.abs(Q)) if Q.size else 0.0
+        psd_min = min(psd_min, _min_eig(Q) / top if top > 0 else 0.0)
     return psd_min
 
 
@@ -357,7 +396,8 @@ def check_solution(solution, psd_tol=PSD_TOL, res_tol=RES_TOL, do_project=True,
     if not solution.has_values:
         return ProgramCheck((), -np.inf, False, False)
     idents, env = identities(solution, do_project)
-    checks = tuple(check_identity(i, env, psd_tol, res_tol, fixed_ok) for i in idents)
+    floor = scale_floor(program.problem.V, env, program.options.scale)
+    checks = tuple(check_identity(i, env, psd_tol, res_tol, fixed_ok, floor) for i in idents)
     psd_min = problem_psd_min(program, env)
     passed = all(c.passed for c in checks) and psd_min >= -psd_tol
     return ProgramCheck(checks, psd_min, do_project, passed)

@@ -54,13 +54,14 @@ from fractions import Fraction
 
 import numpy as np
 import scipy.sparse as sp
-from pydrake.symbolic import DecomposeAffineExpression
+from pydrake.symbolic import DecomposeAffineExpression, Polynomial
 
 from ..poly import CircleIdeal, as_expression
 from .check import identities, least_norm_correction
+from .program import ZERO
 
 __all__ = ["ExactBlock", "ExactRecord", "ExactReport", "exact_certificate", "exact_identities",
-           "ldl_pivots"]
+           "verify_exact", "ldl_pivots"]
 
 DIAG_TOL = 1e-7      # a Gram diagonal ≤ DIAG_TOL·max(1, max diag) is on the face's kernel
 BITS = 48            # rounding grid 2^-BITS for the free unknowns
@@ -72,9 +73,10 @@ BINDING = 10         # a record whose margin is this close to the common one bin
 RECENTRE_OPTIONS = {name: {"tol_feas": 1e-12, "tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12,
                            "max_iter": 400} for name in ("clarabel", "clarabel-drake")}
 SHARED_WEIGHT = 1e4  # in the least-norm correction, V's coefficients cost this much more
-SHARED_BOX = 1e-2    # re-centring moves a shared value by ≤ SHARED_BOX·max(1, |value|) (on
-                     # a binding margin it may end on the box's edge), the exact correction
-                     # by as much again
+SHARED_BOX = 1e-2    # re-centring moves a shared value v by ≤ SHARED_BOX·max(|v|,
+SHARED_FLOOR = 0.1   # SHARED_FLOOR·max |v|) (`_box`: scaling V scales the box; on a binding
+                     # margin it may end on the box's edge), the exact correction by as
+                     # much again
 
 
 @dataclass(frozen=True)
@@ -507,7 +509,7 @@ class _Built:
         return A, -np.array([float(row.get(None, 0)) for row in self.rows])
 
 
-def _build(idents, env, problem, faces=None) -> _Built:
+def _build(idents, env, problem, faces=None, pinned=()) -> _Built:
     shared = _Shared(env)
     system = _System(shared)
     eq_rows = []
@@ -518,6 +520,8 @@ def _build(idents, env, problem, faces=None) -> _Built:
                 shared.affine(as_expression(e))
         for var, _, _ in problem.bounds:
             shared.column(var)
+    for var, value in pinned:   # a shared value held at an exact rational: var − value = 0
+        eq_rows.append({shared.column(var): Fraction(1), None: -Fraction(value)})
     rings, seconds = {}, {}
     for k, ident in enumerate(idents):
         if ident.trivial:
@@ -566,16 +570,27 @@ def _attempt(built: _Built, x: np.ndarray, bits: int, anchor: dict):
                       f"certificate is not near an exact one")
     for c, v in d.items():
         u[c] += v
+    box = _box(built, anchor)
     for c in range(built.n_shared):
         var = built.shared.vars[c]
         v0 = anchor[var.get_id()]
-        if abs(float(u[c]) - v0) > 2 * SHARED_BOX * max(1.0, abs(v0)):   # see SHARED_BOX
+        if abs(float(u[c]) - v0) > 2 * box[c]:   # see SHARED_BOX
             return None, (f"the exact correction moves {var.get_name()} from {v0:.6g} to "
                           f"{float(u[c]):.6g}, beyond the trust box: on these faces the exact "
                           "equations admit no V near the numeric one (faces too small, or "
                           "tight conditions whose float coefficients agree only up to "
                           "rounding)")
     return u, ""
+
+
+def _box(built: _Built, anchor: dict) -> np.ndarray:
+    """The trust box's half-width per shared value: SHARED_BOX·max(|value|, SHARED_FLOOR·the
+    largest |value|) — relative to the value itself, so small coefficients stay small, and to
+    the shared values' scale, so that scaling V scales the box."""
+    values = np.array([abs(anchor[built.shared.vars[c].get_id()])
+                       for c in range(built.n_shared)])
+    top = float(values.max()) if len(values) else 0.0
+    return SHARED_BOX * np.maximum(values, SHARED_FLOOR * top if top > 0 else 1.0)
 
 
 def _resolve(built: _Built, solver: str, anchor: dict, floors: dict | None = None):
@@ -612,10 +627,10 @@ def _resolve(built: _Built, solver: str, anchor: dict, floors: dict | None = Non
             prog.AddLinearConstraint(S[0, 0] >= 0)
         else:
             prog.AddPositiveSemidefiniteConstraint(S)
+    box = _box(built, anchor)
     for c in range(built.n_shared):
         v = anchor[built.shared.vars[c].get_id()]
-        box = SHARED_BOX * max(1.0, abs(v))
-        prog.AddBoundingBoxConstraint(v - box, v + box, u[c])
+        prog.AddBoundingBoxConstraint(v - box[c], v + box[c], u[c])
     if floors is None:
         prog.AddBoundingBoxConstraint(-np.inf, 1.0, t)
         prog.AddLinearCost(-t)
@@ -655,10 +670,12 @@ def _lift(built: _Built, x: np.ndarray):
 
 
 def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = "clarabel",
-                     rounds: int = 6) -> ExactReport:
+                     rounds: int = 6, pinned=()) -> ExactReport:
     """Exact certificate of `idents` (sos.check.Identity) whose conditions may hold shared
     decision variables (start values env, {id: value}); problem: the SOSProblem whose own
-    equalities, PSD matrices and bounds the shared values must also satisfy.
+    equalities, PSD matrices and bounds the shared values must also satisfy; pinned:
+    ((Variable, Fraction), ...), shared values held exactly at the given rationals (a
+    certificate file's exact V: the proof is then about that V and no other).
 
     Round 1 rounds the given certificate on faces read from it. When that fails, the program
     is re-solved on the whole bases for the largest common margin t (`_resolve`): t > MARGIN
@@ -668,7 +685,7 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
     one."""
     t0 = time.perf_counter()
     numeric_env = env
-    built = _build(idents, env, problem)
+    built = _build(idents, env, problem, pinned=pinned)
     if built.n_shared == 0 and sum(not i.trivial for i in idents) > 1:
         # nothing shared (V fixed): the identities are independent, one failure stays local
         parts = [exact_identities((i,), env, problem, bits, solver, rounds) for i in idents]
@@ -681,7 +698,7 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
     records, passed, why = _outcome(built, u, note, problem)
     notes = [] if passed else [f"round 1: {why}"]
     if not passed:              # faces read from a degenerate solution are unreliable
-        built = _build(idents, env, problem, _full_faces(idents))
+        built = _build(idents, env, problem, _full_faces(idents), pinned)
     for rnd in range(2, rounds + 1):
         if passed:
             break
@@ -711,7 +728,7 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
                     " whose exact face this implementation does not find")
                 break
             idents, env = _lift(built, y)
-            built = _build(idents, env, problem, faces)
+            built = _build(idents, env, problem, faces, pinned)
             u, note = _attempt(built, built.start, bits, numeric_env)
         records, passed, why = _outcome(built, u, note, problem)
         repeated = notes[-1].endswith(why)
@@ -894,6 +911,70 @@ def _problem_checks(problem, shared, u) -> list:
         if x < Fraction(lo) or x > Fraction(hi):
             out.append(f"{var.get_name()} = {float(x)} is outside its bounds [{lo}, {hi}]")
     return out
+
+
+def verify_exact(idents, pinned, certificate: dict) -> ExactReport:
+    """Check a recorded exact certificate, with no rounding and no solver: every identity's
+    p — its shared Variables at the exact values `pinned` ((Variable, Fraction), ...) —
+    minus Σ (its ExactBlocks × their constraints) must vanish in ℚ (mod the circle ideal),
+    and every Gram matrix must pass exact LDLᵀ. certificate: {condition name: (ExactBlock,
+    ...)}, each block's constraint found in the identity's condition by its label (σ₀: 1).
+    A trivial identity with p ≡ 0 (reason `program.ZERO`) must stay ≡ 0 at these values."""
+    t0 = time.perf_counter()
+    shared = _Shared({})
+    value = {shared.column(var): Fraction(v) for var, v in pinned}
+    records = [_verify_recorded(ident, shared, value, certificate.get(ident.name))
+               for ident in idents]
+    return ExactReport(tuple(records), all(r.passed for r in records),
+                       time.perf_counter() - t0, 0, 0,
+                       tuple((var.get_name(), Fraction(v)) for var, v in pinned))
+
+
+def _verify_recorded(ident, shared: _Shared, value: dict, blocks) -> ExactRecord:
+    t = time.perf_counter()
+    if ident.trivial and ident.trivial != ZERO:
+        return ExactRecord(ident.name, True, None, (), 0, 0.0, ident.trivial)
+    cond = ident.condition
+    ring = _Ring(cond.indeterminates, cond.ideal.pairs if cond.ideal else ())
+    p = ring.polynomial(cond.p, shared)
+    if any(k not in value for lin in p.values() for k in lin if k is not None):
+        return ExactRecord(ident.name, False, None, (), 0, 0.0,
+                           "p holds decision variables the exact V does not fix")
+    polys = _evaluate(p, value)
+    targets = {"σ₀": Polynomial(1.0), **dict(zip(cond.labels, cond.inequalities))}
+    eq_targets = dict(zip(cond.eq_labels, cond.equalities))
+    residual, bad, pivots, faces, bits = dict(polys), [], [], [], 0
+    for b in blocks or ():
+        g_poly = (targets if b.kind == "sos" else eq_targets).get(b.label)
+        if g_poly is None or b.kind not in ("sos", "free"):
+            bad.append(f"a recorded block {b.label!r} ({b.kind}) multiplies no constraint")
+            continue
+        g = _numeric(ring.polynomial(g_poly, shared))
+        basis = [ring.exponent(m) for m in b.basis]
+        if b.kind == "free":
+            for e, c in zip(basis, b.value):
+                _sub(residual, ring.times(_monomial_poly(e), g), Fraction(c))
+            continue
+        Q = [[Fraction(v) for v in row] for row in b.value]
+        bits = max([bits] + [v.denominator.bit_length() for row in Q for v in row])
+        for i in range(len(basis)):
+            for j in range(i, len(basis)):
+                if Q[i][j]:
+                    prod = ring.times(_monomial_poly(tuple(x + y for x, y in zip(
+                        basis[i], basis[j]))), g)
+                    _sub(residual, prod, Q[i][j] * (1 if i == j else 2))
+        piv = ldl_pivots(Q)
+        faces.append((b.label, len(basis), len(basis)))
+        if piv is None or any(Q[i][j] != Q[j][i] for i in range(len(Q)) for j in range(i)):
+            bad.append(f"{b.label}: the recorded Gram matrix is not symmetric PSD")
+        else:
+            pivots += [p for p in piv if p > 0]
+    nonzero = [e for e, c in residual.items() if c != 0]
+    if nonzero:
+        bad.append(f"the exact identity has {len(nonzero)} nonzero coefficients "
+                   f"(e.g. at exponent {nonzero[0]})")
+    return ExactRecord(ident.name, not bad, min(pivots) if pivots else None, tuple(faces),
+                       bits, time.perf_counter() - t, "; ".join(bad), tuple(blocks or ()))
 
 
 def exact_certificate(solved, bits: int = BITS) -> ExactReport:

@@ -78,6 +78,8 @@ class CompileOptions:
                                   # the Gram bases: a restriction (see `face_of`)
     center: float = 0.0           # feasibility programs: maximise a common margin
                                   # t ∈ [0, center], every Gram Q − tI ⪰ 0 (a centred point)
+    max_block: int = 150          # refuse, before building, a V whose predicted largest
+                                  # Gram block is wider (`analysis.common.guard_size`)
 
 
 @dataclass
@@ -89,7 +91,11 @@ class SOSProblem:
     cost:       affine Expression to minimise (None: feasibility).
     bounds:     ((Variable, lo, hi), ...).
     mirror:     a `Mirror` under which the decision polynomials are invariant (V∘T = V), or
-                None; conditions are then matched into mirror orbits (exactly)."""
+                None; conditions are then matched into mirror orbits (exactly).
+    V:          the Lyapunov function the conditions are built from (symbolic while searched):
+                its size at the solution is each identity's scale floor (`sos.check`).
+    claim:      the `conditions.Claim` whose complete conditions these are, when they are
+                (a certificate's program; None for an alternation's intermediate step)."""
     conditions: list
     decision_variables: list = field(default_factory=list)
     certificates: dict = field(default_factory=dict)
@@ -98,6 +104,8 @@ class SOSProblem:
     cost: object = None
     bounds: list = field(default_factory=list)
     mirror: Mirror | None = None
+    V: Polynomial | None = None
+    claim: object = None
 
 
 @dataclass(frozen=True)
@@ -206,6 +214,16 @@ def _drop_constants(polys, labels, holds, failure):
     return kept, kept_labels, ""
 
 
+EMPTY = "the set is empty"          # how `presolve` names its trivial cases
+ZERO = "p is identically zero"
+NONNEGATIVE = "p is a nonnegative constant"
+
+
+def is_empty_set(trivial: str) -> bool:
+    """Whether a trivial reason says the condition's set is empty (nothing to sample)."""
+    return trivial.startswith(EMPTY)
+
+
 def presolve(cond: Condition, options: CompileOptions):
     """Eliminate linear equalities — y = r where h = a·y − a·r — unless substituting r raises
     the degree of p or of a constraint (a cubic r from a Taylor-expanded φ_i = 0 would turn
@@ -249,16 +267,16 @@ def presolve(cond: Condition, options: CompileOptions):
     keep_g, keep_l, empty_g = _drop_constants(gs, labels, lambda c: c >= 0, "< 0")
     keep_h, keep_hl, empty_h = _drop_constants(hs, eq_labels, lambda c: c == 0, "≠ 0")
     if empty_g or empty_h:
-        return None, tuple(eliminated), f"the set is empty ({empty_g or empty_h})"
+        return None, tuple(eliminated), f"{EMPTY} ({empty_g or empty_h})"
     if not ideal and cond.ideal:
         for gen in cond.ideal.generators():
             keep_h.append(gen)
             keep_hl.append("s² + c² = 1")
     reason = ""
     if all(_is_zero(c) for c in p.monomial_to_coefficient_map().values()):
-        reason = "p is identically zero"
+        reason = ZERO
     elif _numeric_constant(p) is not None and _numeric_constant(p) >= 0:
-        reason = "p is a nonnegative constant"
+        reason = NONNEGATIVE
     out = Condition(cond.name, cond.kind, p, tuple(keep_g), tuple(keep_h),
                     cond.indeterminates, cond.ideal if ideal else type(cond.ideal)(),
                     tuple(keep_l), tuple(keep_hl), cond.equation, cond.auxiliary)
