@@ -361,3 +361,50 @@ def test_no_mutation_verifies_a_false_claim(quartic_file, data):
         return
     if v.verified:
         assert _holds(forged), (where, how)
+
+
+_ARG = st.one_of(st.integers(-3, 5), st.floats(allow_nan=True, allow_infinity=True),
+                 st.sampled_from([None, "x", True, 2.5, 0, -1e-3, 1e-3]))
+
+
+@settings(max_examples=30, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(degree=_ARG, eps=_ARG, n_samples=_ARG, friction=st.sampled_from(
+    ["edges", "indeterminate", "x", None]), solver=st.sampled_from(["clarabel", "nope", 3]),
+    solver_options=st.sampled_from([None, {}, {"max_iter": 50}, {"bogus": 1},
+                                    {"max_iter": "many"}]))
+def test_fuzzed_api_arguments_give_results_or_typed_errors(degree, eps, n_samples, friction,
+                                                           solver, solver_options):
+    """Any argument either gives a Result or a ContactSOSError that names the fix."""
+    kwargs = {k: v for k, v in dict(degree=degree, eps=eps, n_samples=n_samples,
+                                    friction=friction, solver=solver,
+                                    solver_options=solver_options).items() if v is not None}
+    if isinstance(kwargs.get("n_samples"), int) and kwargs["n_samples"] > 2000:
+        kwargs["n_samples"] = 2000
+    try:
+        r = cs.verify_global(bean_bag(), **kwargs)
+    except cs.ContactSOSError as exc:
+        assert str(exc)
+        return
+    assert isinstance(r, cs.Result)
+
+
+def test_a_saved_zero_V_is_refused_by_check(tmp_path):
+    bag = bean_bag()
+    r = cs.verify_global(bag, 0 * bag.v[1])
+    assert not r.verified
+    path = r.save(tmp_path / "zero.json")
+    with pytest.raises(cs.CertificateError, match="identically zero"):
+        check_file(path, n_samples=100)
+
+
+def test_an_oversized_program_is_refused_before_it_is_built(capsys):
+    """Degree 10 on the rimless wheel predicts ≈ 357-wide Gram blocks: refused at once with
+    the sizes, unless the limit is raised."""
+    w = rimless_wheel()
+    with pytest.raises(cs.ModelError, match="degree 10.*≈ 357 wide.*max_block"):
+        cs.verify_region(w, 10)
+    with pytest.raises(cs.ModelError, match="past the limit 30"):
+        cs.verify_region(w, 4, options=CompileOptions(max_block=30))
+    assert main(["verify", "rimless-wheel", "--degree", "10"]) == 2
+    assert "--max-block" in capsys.readouterr().err

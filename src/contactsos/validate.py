@@ -48,7 +48,7 @@ from pydrake.symbolic import Expression, Polynomial, Variable
 
 from .certificate import check_model, from_dict, load, result_to_dict
 from .conditions import EPS_MIN, INNER_LABEL, claim_conditions, lifted_variables
-from .errors import CertificateError
+from .errors import CertificateError, ModelError
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
 from .sos.check import Identity, check_identity, scale_floor, untie
@@ -183,7 +183,7 @@ def check_certificate(cert, system, n_samples: int = N_SAMPLES, exact: bool | No
     carries it); otherwise (a file) only an exact V the file records does."""
     t0 = time.perf_counter()
     if not (isinstance(n_samples, int) and not isinstance(n_samples, bool) and n_samples >= 1):
-        raise ValueError(f"n_samples = {n_samples!r}: give an integer ≥ 1")
+        raise ModelError(f"n_samples = {n_samples!r}: give an integer ≥ 1")
     check_model(cert, system, source)
     claim = cert.claim(system)
     plan = _plan(cert, system, claim, source)

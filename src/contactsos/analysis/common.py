@@ -118,7 +118,7 @@ def candidate(system: ContactSystem, degree: int, name: str = "V",
     with a mirror, only its invariant monomials; with `keep`, only the monomials
     `kept_monomials` keeps."""
     if degree < 1:
-        raise ValueError(f"a Lyapunov candidate needs degree ≥ 1, got {degree}")
+        raise ModelError(f"a Lyapunov candidate needs degree ≥ 1, got {degree}")
     pm = system.poly
     monos = [m for m in MonomialBasis(Variables(list(pm.x)), degree)
              if m.total_degree() > 0 and pm.ideal.is_standard(m)

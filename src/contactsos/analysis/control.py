@@ -87,7 +87,7 @@ def _structure(system: ContactSystem, structure: str, options: CompileOptions):
     """(V's filter, u's filter, options) for a `structure` (design_controller's docstring):
     "mechanical" also holds every multiplier's velocity degree to its condition's."""
     if structure not in STRUCTURES:
-        raise ValueError(f"structure={structure!r}: choose one of {sorted(STRUCTURES)}")
+        raise ModelError(f"structure={structure!r}: choose one of {sorted(STRUCTURES)}")
     keep_V, keep_u = STRUCTURES[structure]
     velocities = tuple(v.get_id() for v in system.poly.velocities)
     if structure != "general" and velocities not in options.graded:
@@ -159,7 +159,7 @@ def controller_candidate(system: ContactSystem, degree: int, parities=None,
     (u(0) = 0), restricted to parity parities[k] under the mirror when given and to the
     monomials `kept_monomials` keeps."""
     if degree < 1:
-        raise ValueError(f"a feedback law needs degree ≥ 1, got {degree}")
+        raise ModelError(f"a feedback law needs degree ≥ 1, got {degree}")
     pm = system.poly
     monos = kept_monomials(system, [m for m in MonomialBasis(Variables(list(pm.x)), degree)
                                     if m.total_degree() > 0 and pm.ideal.is_standard(m)],
@@ -316,7 +316,7 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
     check_arguments(eps=positivity_eps)
     guard_size(system, V_degree, options)
     if not (eps >= 0 and 0 < init_scale <= 1 and max_iters >= 0):
-        raise ValueError("need eps ≥ 0, 0 < init_scale ≤ 1 and max_iters ≥ 0")
+        raise ModelError("need eps ≥ 0, 0 < init_scale ≤ 1 and max_iters ≥ 0")
     t_start = time.perf_counter()
     shape, g_O0, options, widths, mirror = region_setup(system, inner, outer, options)
     keep_V, keep_u, iterate_options = _structure(system, structure, options)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from ..conditions import Claim
+from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
 from .certify import N_SAMPLES
@@ -19,7 +20,7 @@ def _certificates(conds, certificates) -> dict:
     names = [c.name for c in conds]
     unknown = sorted(set(certificates or {}) - set(names))
     if unknown:
-        raise ValueError(f"certificates name no condition {unknown}; the conditions are "
+        raise ModelError(f"certificates name no condition {unknown}; the conditions are "
                          f"{names}")
     return dict(certificates or {})
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 from pydrake.symbolic import Polynomial
 
 from ..conditions import Claim, boundary_condition, lyapunov_conditions
+from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
 from .certify import N_SAMPLES
@@ -113,9 +114,9 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
                                 initial=initial, options=options, solver_options=solver_options,
                                 n_samples=n_samples, progress=progress)
     if method != "bisection":
-        raise ValueError(f"method must be 'bisection' or 'alternation', got {method!r}")
+        raise ModelError(f"method must be 'bisection' or 'alternation', got {method!r}")
     if initial is not None:
-        raise ValueError("initial= starts an alternation; use method='alternation'")
+        raise ModelError("initial= starts an alternation; use method='alternation'")
     shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options)
     hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
     V, decision = candidate(system, degree, mirror=mirror)

@@ -217,7 +217,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     twice that box, angles over the full turn."""
     check_arguments(degree=degree, n_samples=n_samples, max_iters=max_iters, tol=tol)
     if method != "bisection":
-        raise ValueError(f"verify_safety supports method='bisection', got {method!r}")
+        raise ModelError(f"verify_safety supports method='bisection', got {method!r}")
     if rho_max is not None and not (np.isfinite(rho_max) and rho_max > 0):
         raise ModelError(f"rho_max = {rho_max}: the first ρ to try must be a number > 0")
     sets, proved = _polynomial_sets(system, unsafe)    # exact: bounds, energy; proved: (34)
