@@ -2,6 +2,7 @@
 verified, through the API and the CLI; a mutated file never verifies a false claim."""
 
 import copy
+from pathlib import Path
 import json
 import math
 
@@ -110,9 +111,9 @@ def test_zero_scales_with_trivial_claims_are_refused(bag_file):
         e.update(trivial="p is identically zero")
         e.pop("blocks", None)
     data["program"]["options"]["scale"] = [[x.get_name(), 0.0] for x in bag.poly.x]
-    with pytest.raises(cs.CertificateError, match="scale of .* must lie"):
+    with pytest.raises(cs.CertificateError, match="scale of .* must be a power of two"):
         check_file(_forged(path, data), n_samples=100)
-    for bad in (2.0 ** -40, float("nan"), "1", -1.0):
+    for bad in (2.0 ** -40, float("nan"), "1", -1.0, 3.0, 10 ** 400):
         data["program"]["options"]["scale"] = [["zd", bad]]
         with pytest.raises(cs.CertificateError, match="scale"):
             check_file(_forged(path, data), n_samples=100)
@@ -408,3 +409,57 @@ def test_an_oversized_program_is_refused_before_it_is_built(capsys):
         cs.verify_region(w, 4, options=CompileOptions(max_block=30))
     assert main(["verify", "rimless-wheel", "--degree", "10"]) == 2
     assert "--max-block" in capsys.readouterr().err
+
+
+FORGED = Path(__file__).parent / "forged"
+
+
+def test_forged_files_of_the_adversarial_review_are_refused(capsys):
+    """tests/forged/README.md: a Gram matrix that is not symmetric is refused; a recorded
+    scale cannot move the frame the tolerances are judged in."""
+    with pytest.raises(cs.CertificateError, match="not symmetric"):
+        check_file(FORGED / "asymmetric_gram.json", n_samples=500)
+    v = check_file(FORGED / "inflating_scale.json", n_samples=500)
+    assert not v.verified and "continuous dynamics" in v.reason
+    assert main(["check", str(FORGED / "inflating_scale.json"), "--samples", "500"]) == 1
+    assert main(["check", str(FORGED / "asymmetric_gram.json"), "--samples", "500"]) == 2
+
+
+def _edit(data, path, value):
+    data = copy.deepcopy(data)
+    target = data
+    for key in path[:-1]:
+        target = target[key]
+    target[path[-1]] = value
+    return data
+
+
+@pytest.mark.parametrize("path, value", [
+    (("claim", "V", 0, 1), 10 ** 400), (("claim", "eps"), 10 ** 400), (("schema",), ["x"]),
+    (("program", "options", "scale"), 5), (("program", "options", "scale"), [[["yd"], 2.0]]),
+    (("program", "options", "scale"), [["yd", 2.0 ** 20]]), (("program",), 1.5),
+    (("claim", "V"), [[{"yd": 64}, 1.0]]), (("exact",), []),
+    (("exact",), {"V": [[{"yd": 2}, "1e400"]], "conditions": []}),
+    (("exact",), {"V": None, "conditions": [{"name": "V positive", "blocks": [
+        {"label": "σ₀", "kind": "sos", "basis": [{}], "value": [["1e999999999"]]}]}]}),
+])
+def test_malformed_numbers_are_typed_errors_or_not_verified(bag_file, path, value):
+    """Numbers past a float, huge powers, exponent strings (that could ask for an integer of
+    any size), containers where a value belongs: a CertificateError, never another error."""
+    _, _, file = bag_file
+    data = _edit(json.loads(file.read_text()), path, value)
+    try:
+        v = check_file(_forged(file, data), n_samples=100)
+    except cs.CertificateError:
+        return
+    assert not v.verified or not v.proved
+
+
+@pytest.mark.parametrize("bracket", [[0.7, "abc"], [0.7, None], [0.7, [1]], [0.7, "inf"]])
+def test_a_malformed_bracket_or_shape_is_refused(wheel_file, bracket):
+    _, _, path = wheel_file
+    data = json.loads(path.read_text())
+    with pytest.raises(cs.CertificateError, match="bracket"):
+        check_file(_forged(path, dict(data, bracket=bracket)), n_samples=100)
+    with pytest.raises(cs.CertificateError, match="shape"):
+        check_file(_forged(path, dict(data, shape=[])), n_samples=100)

@@ -23,6 +23,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import tempfile
 from fractions import Fraction
 
@@ -41,8 +42,10 @@ __all__ = ["SCHEMA", "Certificate", "polynomial_to_json", "polynomial_from_json"
 
 SCHEMA = "contactsos/3"
 _REQUIRED = ("kind", "system", "claim", "status", "verified", "program", "sha256")
-SCALE_RANGE = (2.0 ** -20, 2.0 ** 20)   # a recorded state scale d must lie here: far from
-                                        # the under- and overflow that could zero a term
+SCALE_RANGE = (2.0 ** -20, 2.0 ** 20)   # a recorded state scale d is a power of two here:
+                                        # an exact change of variables, far from the under-
+                                        # and overflow that could zero a term
+MAX_DEGREE = 32                         # of a recorded monomial (per variable and in all)
 
 
 # ------------------------------------------------------------------ polynomials
@@ -69,18 +72,26 @@ def _monomial_from_json(powers, by_name: dict, what: str = "a monomial") -> Mono
         if name not in by_name:
             raise CertificateError(f"{what} names a variable {name!r} that the system's "
                                    f"state {sorted(by_name)} does not have")
-        if not (isinstance(k, int) and not isinstance(k, bool) and 0 <= k <= 64):
+        if not (isinstance(k, int) and not isinstance(k, bool) and 0 <= k <= MAX_DEGREE):
             raise CertificateError(f"{what}: the power of {name!r} must be an integer in "
-                                   f"[0, 64], got {k!r}")
+                                   f"[0, {MAX_DEGREE}], got {str(k)[:20]!r}")
         if k:
             out[by_name[name]] = k
+    if sum(out.values()) > MAX_DEGREE:
+        raise CertificateError(f"{what}: a monomial of degree {sum(out.values())} > "
+                               f"{MAX_DEGREE}")
     return Monomial(out) if out else Monomial()
 
 
-def _finite(value, what: str) -> float:
-    if not (isinstance(value, (int, float)) and not isinstance(value, bool)
-            and math.isfinite(value)):
-        raise CertificateError(f"{what} must be a finite number, got {value!r}")
+def finite(value, what: str) -> float:
+    """A JSON number that is finite as a float (CertificateError otherwise)."""
+    try:
+        ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
+              and math.isfinite(float(value)))
+    except OverflowError:
+        ok = False
+    if not ok:
+        raise CertificateError(f"{what} must be a finite number, got {str(value)[:40]!r}")
     return float(value)
 
 
@@ -97,7 +108,7 @@ def polynomial_from_json(terms, variables, what: str = "a polynomial") -> Polyno
     out = Polynomial()
     for powers, coeff in _terms(terms, what):
         mono = _monomial_from_json(powers, by_name, what)
-        out += Polynomial({mono: Expression(_finite(coeff, f"a coefficient of {what}"))})
+        out += Polynomial({mono: Expression(finite(coeff, f"a coefficient of {what}"))})
     return out
 
 
@@ -106,13 +117,21 @@ def rational_to_json(terms) -> list:
     return [[_monomial_to_json(m), _fraction_text(c)] for m, c in terms]
 
 
+_RATIONAL = re.compile(r"-?[0-9]{1,4096}(/[0-9]{1,4096})?")
+
+
 def _fraction(text, what: str) -> Fraction:
-    try:
-        value = Fraction(text) if isinstance(text, str) else None
-    except (ValueError, ZeroDivisionError):
-        value = None
+    """An exact value written 'p/q' (integers of at most 4096 digits; no exponents, which
+    could ask for an integer of any size)."""
+    value = None
+    if isinstance(text, str) and _RATIONAL.fullmatch(text):
+        try:
+            value = Fraction(text)
+        except ZeroDivisionError:
+            value = None
     if value is None:
-        raise CertificateError(f"{what}: an exact value must be a string 'p/q', got {text!r}")
+        raise CertificateError(f"{what}: an exact value must be a string 'p/q' of integers, "
+                               f"got {str(text)[:40]!r}")
     return value
 
 
@@ -177,7 +196,7 @@ def _claim_from_json(data, kind: str, x) -> Claim:
                                 for u in us)) for name, us in unsafe)
     eps = data.get("eps")
     if eps is not None:
-        eps = _finite(eps, "the claim's eps")
+        eps = finite(eps, "the claim's eps")
     lift = data.get("lift", False)
     if not isinstance(lift, bool):
         raise CertificateError(f"the claim's lift must be true or false, got {lift!r}")
@@ -394,7 +413,7 @@ class Certificate(dict):
             raise CertificateError(f"{self.path}: the system's parameters must be a mapping "
                                    f"name → number, got {params!r}")
         try:
-            system = makers[name](**{k: _finite(v, f"parameter {k!r}")
+            system = makers[name](**{k: finite(v, f"parameter {k!r}")
                                      for k, v in params.items()})
         except TypeError as exc:
             raise CertificateError(f"{self.path}: parameters {sorted(params)} do not fit "
@@ -472,7 +491,7 @@ class Certificate(dict):
                 polynomial_from_json(self["shape"], system.poly.x, "the inner shape"))
 
     def number(self, key: str) -> float | None:
-        return None if self.get(key) is None else _finite(self[key], f"the field {key!r}")
+        return None if self.get(key) is None else finite(self[key], f"the field {key!r}")
 
     @property
     def conditions(self) -> list:
@@ -501,14 +520,18 @@ class Certificate(dict):
             raise CertificateError(f"{self.path}: options eliminate/quotient must be true or "
                                    f"false, got {flags}")
         scale = []
-        for item in opts.get("scale", []):
-            if not (isinstance(item, list) and len(item) == 2 and item[0] in by_name):
-                raise CertificateError(f"{self.path}: a scale entry {item!r} names no "
-                                       f"variable of {sorted(by_name)}")
-            d = _finite(item[1], f"the scale of {item[0]}")
-            if not SCALE_RANGE[0] <= d <= SCALE_RANGE[1]:
+        items = opts.get("scale", [])
+        if not isinstance(items, list):
+            raise CertificateError(f"{self.path}: options.scale must be a list")
+        for item in items:
+            if not (isinstance(item, list) and len(item) == 2 and isinstance(item[0], str)
+                    and item[0] in by_name):
+                raise CertificateError(f"{self.path}: a scale entry {str(item)[:40]!r} names "
+                                       f"no variable of {sorted(by_name)}")
+            d = finite(item[1], f"the scale of {item[0]}")
+            if not (SCALE_RANGE[0] <= d <= SCALE_RANGE[1] and math.frexp(d)[0] == 0.5):
                 raise CertificateError(f"{self.path}: the scale of {item[0]} is {d!r}; a "
-                                       f"state scale must lie in [2^-20, 2^20]")
+                                       f"state scale must be a power of two in [2^-20, 2^20]")
             scale.append((by_name[item[0]].get_id(), d))
         if len({vid for vid, _ in scale}) != len(scale):
             raise CertificateError(f"{self.path}: a variable is scaled twice")
@@ -541,7 +564,9 @@ class Certificate(dict):
                     if value.shape != shape or not np.all(np.isfinite(value)):
                         raise ValueError(f"value of shape {value.shape}, expected a finite "
                                          f"{shape}")
-            except (KeyError, TypeError, ValueError, CertificateError) as exc:
+                    if kind == "sos" and not np.array_equal(value, value.T):
+                        raise ValueError("a Gram matrix that is not symmetric")
+            except (KeyError, TypeError, ValueError, OverflowError, CertificateError) as exc:
                 raise CertificateError(
                     f"condition {entry.get('name')!r}: malformed multiplier "
                     f"{b.get('label') if isinstance(b, dict) else b!r} ({type(exc).__name__}: "
@@ -585,6 +610,8 @@ def from_dict(data, path="the certificate", system=None) -> Certificate:
     if not isinstance(data, dict) or "schema" not in data:
         raise CertificateError(f"{path} has no 'schema' field: not a contactsos certificate")
     if data["schema"] != SCHEMA:
+        if not isinstance(data["schema"], str):
+            raise CertificateError(f"{path}: the field 'schema' must be a string")
         why = {"contactsos/1": " (it predates the Gram matrices needed to re-prove the "
                                "identities)",
                "contactsos/2": " (it predates the recorded claim: which conditions it must "

@@ -46,12 +46,13 @@ from fractions import Fraction
 import numpy as np
 from pydrake.symbolic import Expression, Polynomial, Variable
 
-from .certificate import check_model, from_dict, load, result_to_dict
+from .certificate import check_model, finite as cert_number, from_dict, load, result_to_dict
+from .analysis.shapes import certificate_frame, sampling_widths
 from .conditions import EPS_MIN, INNER_LABEL, claim_conditions, lifted_variables
 from .errors import CertificateError, ModelError
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
-from .sos.check import Identity, check_identity, scale_floor, untie
+from .sos.check import Identity, check_identity, untie
 from .sos.exact import SHARED_BOX, ExactReport, exact_identities, verify_exact
 from .sos.program import ZERO, is_empty_set, presolve
 from .sos.symmetry import Mirror
@@ -181,26 +182,33 @@ def check_certificate(cert, system, n_samples: int = N_SAMPLES, exact: bool | No
     """The gate on a loaded certificate (`certificate.Certificate`) for `system`.
     own_exact: an exact V found here proves the certificate (a Result's: the Validation
     carries it); otherwise (a file) only an exact V the file records does."""
-    t0 = time.perf_counter()
     if not (isinstance(n_samples, int) and not isinstance(n_samples, bool) and n_samples >= 1):
         raise ModelError(f"n_samples = {n_samples!r}: give an integer ≥ 1")
+    try:
+        return _check(cert, system, n_samples, exact, source, status_note, own_exact)
+    except OverflowError as exc:          # e.g. a recorded power that overflows a float
+        raise CertificateError(f"{source} holds a number out of range ({exc})") from None
+
+
+def _check(cert, system, n_samples, exact, source, status_note, own_exact) -> Validation:
+    t0 = time.perf_counter()
     check_model(cert, system, source)
     claim = cert.claim(system)
     plan = _plan(cert, system, claim, source)
     samples = [None if is_empty_set(i.trivial) else
-               _sample(i, plan.widths(i.condition), n_samples, plan.floor)
-               for i in plan.idents]
-    checks = [check_identity(i, {}, floor=plan.floor) for i in plan.idents]
+               _sample(i, plan.widths(i.condition), n_samples, c.scale)
+               for i, c in zip(plan.idents, plan.checks)]
     report, V_exact, counts, note = None, None, True, ""
     if cert.has_exact:
-        report, V_exact = _recorded_exact(plan, claim, cert, system)
-    elif exact or (exact is None and any(not c.strict for c in checks)):
-        report, V_exact, counts, note = _exact_step(plan, claim, own_exact)
+        report, V_exact = _recorded_exact(plan, cert, system)
+    elif exact or (exact is None and any(not c.strict for c in plan.checks)):
+        report, V_exact, counts, note = _exact_step(plan, own_exact)
     parts = [status_note] if status_note else []
     weak = _weakness(claim)
     if weak:
         parts.append(weak)
-    rows = _rows(plan.idents, checks, samples, report, counts, n_samples, V_exact is None)
+    rows = _rows(plan.idents, plan.checks, samples, report, counts, n_samples,
+                 V_exact is None)
     parts += [f"{r.name}: {r.note}" for r in rows if not r.passed]
     unsampled = [r.name for r, i in zip(rows, plan.idents)
                  if not is_empty_set(i.trivial) and not r.samples]
@@ -210,20 +218,26 @@ def check_certificate(cert, system, n_samples: int = N_SAMPLES, exact: bool | No
 # ------------------------------------------------------------------ the plan
 @dataclass
 class _Plan:
-    """What the gate checks: the claim's conditions presolved with the certificate's blocks."""
+    """What the gate checks: the claim's conditions, presolved in the checker's frame, with
+    the certificate's multipliers. `idents`: V numeric (which conditions are trivial is
+    decided here); `symbolic`: V = Σ c_k m_k with c_k unknowns at V's floats (`env`,
+    `var_of`: monomial → c_k) — the tolerance tests' scale is what p is built from, and
+    the exact step may move or pin V; a condition trivial because p ≡ 0 keeps an identity
+    with no multiplier there, so an exact V must keep p ≡ 0 too. `checks`: the tolerance
+    and Löfberg tests (`sos.check.check_identity`)."""
     system: object
     claim: object
     options: object
-    mirror: object
     idents: list
-    blocks: dict
-    floor: float
+    symbolic: list
+    env: dict
+    var_of: dict
+    checks: list
     rho: float | None
 
     def widths(self, cond) -> dict:
         """The sampling box of a condition: G_I's for the inner conditions, else G_O's (θ
-        through its bound), divided by the program's scaling of each variable."""
-        from .analysis.shapes import sampling_widths
+        through its bound), divided by the frame's scaling of each variable."""
         claim = self.claim
         shape = (claim.g_I if claim.g_I is not None and INNER_LABEL in cond.labels
                  else claim.g_O)
@@ -231,11 +245,22 @@ class _Plan:
         scale = dict(self.options.scale)
         return {vid: (w / scale[vid] if vid in scale else w) for vid, w in widths.items()}
 
+    @property
+    def V_in_constraints(self) -> bool:
+        """Whether V enters a constraint (the containment form's V ≥ 1): then an exact V
+        cannot be solved for (the identity would be bilinear) and the exact step keeps V."""
+        ids = {c.get_id() for c in self.var_of.values()}
+        return any(v.get_id() in ids for i in self.symbolic if not i.trivial
+                   for g in i.condition.inequalities + i.condition.equalities
+                   for c in g.monomial_to_coefficient_map().values()
+                   for v in c.GetVariables())
+
 
 def _plan(cert, system, claim, source) -> _Plan:
-    """Every condition the claim requires, presolved with the certificate's options, matched
-    one to one with the certificate's entries (CertificateError for a missing, extra or
-    mismatched one)."""
+    """Every condition the claim requires, presolved in the frame the claim fixes
+    (`analysis.shapes.certificate_frame`), matched one to one with the certificate's entries
+    (CertificateError for a missing, extra or mismatched one); the certificate's multipliers
+    moved from the frame it was written in to this one (exact: powers of two)."""
     entries = {e["name"]: e for e in cert.conditions}
     if not cert.section("program") or not entries:
         raise CertificateError(f"{source} holds no certificate (the analysis did not solve): "
@@ -251,34 +276,77 @@ def _plan(cert, system, claim, source) -> _Plan:
             + (f"; not required: {extra}" if extra else "")
             + ": an incomplete or mismatched file")
     lift = lifted_variables(system) if claim.lift else ()
-    options = cert.compile_options(list(system.poly.x) + list(lift))
+    written = cert.compile_options(list(system.poly.x) + list(lift))
+    options = dataclasses.replace(written, scale=certificate_frame(system, claim))
+    ratio = _ratio(written.scale, options.scale)
     mirror = Mirror.from_signs(system.poly.mirror)     # a tied image is stored "fixed": untie
-    idents, blocks = [], {}
+    terms = claim.V.monomial_to_coefficient_map()
+    cs = [Variable(f"V{k}") for k in range(len(terms))]
+    env = {c.get_id(): float(e.Evaluate()) for c, e in zip(cs, terms.values())}
+    Vs = Polynomial({m: Expression(c) for m, c in zip(terms, cs)})
+    symbolic = {c.name: c for c in claim_conditions(system, dataclasses.replace(claim, V=Vs))}
+    idents, sym, checks = [], [], []
     for cond in required:
         entry = entries[cond.name]
         pre, _, trivial = presolve(cond, options)
         if trivial:                                     # re-derived, whatever the file says
-            idents.append(Identity(cond.name, pre if pre is not None else cond, (), trivial))
+            ident = Identity(cond.name, pre if pre is not None else cond, (), trivial)
+            idents.append(ident)
+            checks.append(check_identity(ident))
+            sym.append(ident if trivial != ZERO else Identity(
+                cond.name, presolve(symbolic[cond.name], options)[0]))
             continue
         if entry["trivial"]:
             raise CertificateError(f"{source} calls {cond.name!r} trivial "
                                    f"({entry['trivial']}), but the model's condition is not: "
                                    "a mismatched or edited file")
-        _same_p(entry, pre, source)
-        blocks[cond.name] = cert.blocks(entry, pre)
-        idents.append(untie(Identity(cond.name, pre, blocks[cond.name]), mirror))
-    floor = scale_floor(claim.V, {}, options.scale)
-    return _Plan(system, claim, options, mirror, idents, blocks, floor,
+        _same_p(entry, pre, ratio, source)
+        blocks = tuple(_reframed(b, ratio) for b in cert.blocks(entry, pre))
+        idents.append(untie(Identity(cond.name, pre, blocks), mirror))
+        sym.append(untie(Identity(cond.name, presolve(symbolic[cond.name], options)[0],
+                                  blocks), mirror))
+        checks.append(check_identity(sym[-1], env))
+    return _Plan(system, claim, options, idents, sym, env, dict(zip(terms, cs)), checks,
                  _derived_rho(cert, system, claim, source))
 
 
-def _same_p(entry, pre, source):
-    """The recorded p is the model's (else the file is of another ε, friction or options)."""
+def _ratio(written, frame) -> dict:
+    """{variable id: d_frame / d_written}: x̂_written = ratio·x̂_frame, per scaled variable."""
+    w, f = dict(written), dict(frame)
+    return {vid: f.get(vid, 1.0) / w.get(vid, 1.0) for vid in set(w) | set(f)}
+
+
+def _factor(m, ratio) -> float:
+    """m(x̂_written) = factor·m(x̂_frame) (an exact power of two)."""
+    return math.prod(ratio.get(v.get_id(), 1.0) ** k for v, k in m.get_powers().items())
+
+
+def _reframed_polynomial(P: Polynomial, ratio) -> Polynomial:
+    return Polynomial({m: Expression(c.Evaluate() * _factor(m, ratio))
+                       for m, c in P.monomial_to_coefficient_map().items()})
+
+
+def _reframed(block, ratio):
+    """A multiplier written in the certificate's frame, in the checker's: a Gram matrix over
+    b(x̂_written) = R·b(x̂_frame) is R Q R; τ's coefficients and a fixed polynomial's are
+    scaled per monomial alike (exact: every scale is a power of two)."""
+    if not ratio:
+        return block
+    if block.kind == "fixed":
+        return dataclasses.replace(block, value=_reframed_polynomial(block.value, ratio))
+    R = np.array([_factor(m, ratio) for m in block.basis])
+    value = R[:, None] * block.value * R[None, :] if block.kind == "sos" else R * block.value
+    return dataclasses.replace(block, value=value)
+
+
+def _same_p(entry, pre, ratio, source):
+    """The recorded p (in the certificate's frame) is the model's (else the file is of
+    another ε, friction or options)."""
     from .certificate import polynomial_from_json
     if entry.get("p") is None:
         raise CertificateError(f"{source}: condition {entry['name']!r} records no p")
-    recorded = polynomial_from_json(entry["p"], pre.indeterminates,
-                                    f"the p of {entry['name']!r}")
+    recorded = _reframed_polynomial(polynomial_from_json(
+        entry["p"], pre.indeterminates, f"the p of {entry['name']!r}"), ratio)
     diff = (pre.p - recorded).monomial_to_coefficient_map().values()
     scale = max([0.0] + [abs(c.Evaluate()) for c in pre.p.monomial_to_coefficient_map()
                          .values()])
@@ -302,6 +370,9 @@ def _derived_rho(cert, system, claim, source) -> float | None:
         raise CertificateError(f"{source} records an inner shape but no g_I")
     S = shape.monomial_to_coefficient_map()
     G = claim.g_I.monomial_to_coefficient_map()
+    if not S or not isinstance(bracket, list) or len(bracket) != 2:
+        raise CertificateError(f"{source}: an inner shape needs terms and a bracket [lo, hi]")
+    lo, hi = (cert_number(v, f"{source}: the bracket's ends") for v in bracket)
     top = max(S, key=lambda m: abs(S[m].Evaluate()))
     if top not in G or G[top].Evaluate() == 0:
         raise CertificateError(f"{source}: g_I is not a multiple of the inner shape")
@@ -313,9 +384,7 @@ def _derived_rho(cert, system, claim, source) -> float | None:
     if rho is None or abs(rho - derived) > 1e-12 * derived:
         raise CertificateError(f"{source} records ρ = {rho}, but its g_I is the inner shape "
                                f"divided by {derived:.6g}: an edited file")
-    if not (isinstance(bracket, list) and len(bracket) == 2
-            and abs(float(bracket[0]) - derived) <= 1e-12 * derived
-            and float(bracket[1]) >= float(bracket[0])):
+    if not (abs(lo - derived) <= 1e-12 * derived and hi >= lo):
         raise CertificateError(f"{source}: the bracket {bracket} does not start at ρ = "
                                f"{derived:.6g}")
     return derived
@@ -332,12 +401,12 @@ def _weakness(claim) -> str:
     return ""
 
 
-def _sample(ident: Identity, widths, n, floor) -> SampleCheck:
+def _sample(ident: Identity, widths, n, scale) -> SampleCheck:
     cond = ident.condition
     return sample_condition(ident.name, cond.p, list(cond.inequalities),
                             list(cond.equalities), cond.indeterminates, cond.ideal.pairs, n=n,
                             half_widths=widths, batches=BATCHES, auxiliary=cond.auxiliary,
-                            floor=floor)
+                            floor=scale)
 
 
 # ------------------------------------------------------------------ the exact step
@@ -351,17 +420,16 @@ def _homogeneous_scale(claim) -> float:
     return 2.0 ** -round(math.log2(size))
 
 
-def _times(ident: Identity, c: float) -> Identity:
-    """ident for c·V (c a power of two: exact): p and every multiplier times c."""
-    if ident.trivial or c == 1.0:
+def _times(ident: Identity, c: float, p=None) -> Identity:
+    """ident for c·V (c a power of two: exact): p (or the given p) and every multiplier
+    times c."""
+    if c == 1.0 or (ident.trivial and ident.trivial != ZERO):
         return ident
-    return Identity(ident.name, dataclasses.replace(ident.condition, p=c * ident.condition.p),
-                    _scaled_blocks(ident.blocks, c), ident.trivial)
-
-
-def _scaled_blocks(blocks, c: float) -> tuple:
-    return tuple(dataclasses.replace(b, value=(c * b.value if b.kind == "fixed"
-                                               else c * np.asarray(b.value))) for b in blocks)
+    cond = ident.condition
+    return Identity(ident.name, dataclasses.replace(cond, p=c * (cond.p if p is None else p)),
+                    tuple(dataclasses.replace(b, value=(c * b.value if b.kind == "fixed"
+                                                        else c * np.asarray(b.value)))
+                          for b in ident.blocks), ident.trivial)
 
 
 def _unscaled(report: ExactReport, c: float) -> ExactReport:
@@ -379,59 +447,37 @@ def _unscaled(report: ExactReport, c: float) -> ExactReport:
                                shared_change=report.shared_change / c)
 
 
-def _shared(plan: _Plan, claim, c: float = 1.0):
-    """The identities again with V = Σ c_k m_k, c_k unknowns starting at V's floats (of
-    c·V and c·eps, `_homogeneous_scale`); a condition trivial because p(V) ≡ 0 keeps an
-    identity with no multiplier, so the exact V must keep p ≡ 0 too. Returns (identities,
-    env, {monomial: c_k})."""
-    if c != 1.0:
-        claim = dataclasses.replace(claim, V=c * claim.V, eps=c * claim.eps)
-    terms = claim.V.monomial_to_coefficient_map()
-    cs = [Variable(f"V{k}") for k in range(len(terms))]
-    Vs = Polynomial({m: Expression(c) for m, c in zip(terms, cs)})
-    env = {c.get_id(): float(e.Evaluate()) for c, e in zip(cs, terms.values())}
-    conds = {c.name: c for c in claim_conditions(plan.system,
-                                                 dataclasses.replace(claim, V=Vs))}
-    out = []
-    for ident in plan.idents:
-        if ident.trivial and ident.trivial != ZERO:
-            out.append(ident)
-            continue
-        pre = presolve(conds[ident.name], plan.options)[0]
-        blocks = _scaled_blocks(plan.blocks.get(ident.name, ()), c)
-        out.append(untie(Identity(ident.name, pre, blocks), plan.mirror))
-    return out, env, dict(zip(terms, cs))
-
-
-def _recorded_exact(plan: _Plan, claim, cert, system):
+def _recorded_exact(plan: _Plan, cert, system):
     """(report, exact V or None) of the certificate's recorded exact certificate, checked in
     ℚ (`sos.exact.verify_exact`) for the exact V it records, or for V's floats."""
     V_exact = cert.exact_V(system)
     if V_exact is None:
         idents, pins = plan.idents, []
     else:
-        idents, _, var_of = _shared(plan, claim)
-        _check_exact_V(claim.V, V_exact, var_of)
-        pins = [(var_of[m], c) for m, c in V_exact]
+        if plan.V_in_constraints:
+            raise CertificateError("an exact V is recorded for a claim whose constraints "
+                                   "hold V (containment form): no such certificate is written")
+        _check_exact_V(plan.claim.V, V_exact, plan.var_of)
+        idents, pins = plan.symbolic, [(plan.var_of[m], c) for m, c in V_exact]
     recorded = {i.name: cert.exact_blocks(i.condition) for i in idents if not i.trivial}
     return verify_exact(idents, pins, recorded), V_exact
 
 
-def _exact_step(plan: _Plan, claim, own_exact):
+def _exact_step(plan: _Plan, own_exact):
     """(report, exact V or None, whether it proves the certificate, note): an exact
     certificate searched for (`sos.exact`) — for V's floats first; when that fails, V may
-    move within the trust box, and the exact V found proves the certificate only if
-    `own_exact` (a Result's: the Validation carries it); a file must record it first
-    (`certificate.record_exact`)."""
-    c = _homogeneous_scale(claim)
+    move within the trust box (unless V enters a constraint), and the exact V found proves
+    the certificate only if `own_exact` (a Result's: the Validation carries it); a file must
+    record it first (`certificate.record_exact`)."""
+    c = _homogeneous_scale(plan.claim)
     report = _unscaled(exact_identities([_times(i, c) for i in plan.idents], {}), c)
-    if report.passed:
+    if report.passed or plan.V_in_constraints:
         return report, None, True, ""
-    idents, env, var_of = _shared(plan, claim, c)
-    moved = _unscaled(exact_identities(idents, env), c)
+    env = {vid: c * v for vid, v in plan.env.items()}
+    moved = _unscaled(exact_identities([_times(i, c) for i in plan.symbolic], env), c)
     if not moved.passed:       # V fixed, the identities were independent: their own passes
         return report, None, True, ""
-    by_name = {v.get_name(): m for m, v in var_of.items()}
+    by_name = {v.get_name(): m for m, v in plan.var_of.items()}
     found = tuple((by_name[name], value) for name, value in moved.shared if name in by_name)
     if own_exact:
         return moved, found, True, ""

@@ -23,9 +23,9 @@ from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
 from .certify import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, guard_size, numeric_claim,
-                     power_of_two, problem_mirror, solve_certified)
+                     problem_mirror, solve_certified)
 from .result import Result
-from .shapes import containment_limit, sampling_widths, shape_polynomial
+from .shapes import containment_limit, frame_scale, sampling_widths, shape_polynomial
 
 __all__ = ["verify_region", "region_program", "region_claim", "outer_conditions",
            "region_setup", "bisect_rho", "Bisection"]
@@ -60,15 +60,13 @@ def default_shapes(system: ContactSystem):
     return shapes.get("inner", unit), shapes.get("outer", unit)
 
 
-def _scaled(system, options, widths):
-    """Scale translations and velocities by G_O's half-widths, each rounded to a power of two
-    (`power_of_two`): G_O is within a factor √2 of the unit ball in every axis."""
+def _scaled(system, options, shape):
+    """Options in the frame of `shape` (`shapes.frame_scale`: G_O within a factor √2 of the
+    unit ball in every axis), unless the options fix a scale of their own."""
     options = options or CompileOptions()
-    if options.scale or not widths:
+    if options.scale:
         return options
-    angle_ids = {v.get_id() for pair in system.poly.ideal.pairs for v in pair}
-    scale = tuple((vid, power_of_two(w)) for vid, w in widths.items() if vid not in angle_ids)
-    return replace(options, scale=scale)
+    return replace(options, scale=frame_scale(system, shape))
 
 
 def _scaled_widths(options, widths):
@@ -83,7 +81,7 @@ def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | 
     shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
     g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")
     widths = sampling_widths(system, g_O)
-    options = _scaled(system, options, widths)
+    options = _scaled(system, options, g_O)
     mirror = problem_mirror(system, options, shape, g_O)
     return shape, g_O, options, _scaled_widths(options, widths), mirror
 

@@ -41,10 +41,10 @@ from ..poly import as_expression, compile_polynomial, evaluate
 from ..sos import CompileOptions
 from .certify import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
-                     power_of_two, problem_mirror)
+                     problem_mirror)
 from .region import _scaled, _scaled_widths, bisect_rho, default_shapes
 from .result import Result
-from .shapes import sampling_widths, shape_polynomial
+from .shapes import lifted_scale, sampling_widths, shape_polynomial
 
 __all__ = ["verify_safety", "unsafe_polynomials", "proved_polynomials", "first_contact",
            "unsafe_conditions"]
@@ -177,17 +177,6 @@ def _sampled_margins(verdict, sets) -> dict:
     return out
 
 
-def _rest_scale(system: ContactSystem) -> float:
-    """max |H⁻¹f| at the rest over f = C and every contact's J_iᵀ, J_f,iᵀ (at least 1), as a
-    power of two: the typical size of the lifted z (the glider's ≈ 13 → 16), by which they
-    are scaled."""
-    pm = system.poly
-    rest = np.zeros((1, len(pm.x)))
-    at = lambda rows: np.array([[evaluate(P, pm.x, rest)[0] for P in row] for row in rows])
-    F = [pm.C] + list(pm.J) + [row for Jf in pm.J_f for row in Jf]
-    return power_of_two(max(1.0, float(np.max(np.abs(np.linalg.solve(at(pm.H), at(F).T))))))
-
-
 def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degree: int = 4,
                   method: str = "bisection", quadratic_in_v: bool = False,
                   lift: bool | None = None, solver: str = "clarabel", max_iters: int = 10,
@@ -239,8 +228,9 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
         if np.isfinite(level):
             energy = {"energy_level": level, "energy_levels": levels,
                       "energy_rho": first_contact(system, shape, [E - level])}
-    widths = sampling_widths(system, g_O if g_O is not None else (1.0 / hi) * shape)
-    options = _scaled(system, options, widths)
+    frame = g_O if g_O is not None else (1.0 / hi) * shape
+    widths = sampling_widths(system, frame)
+    options = _scaled(system, options, frame)
     if g_O is None:
         angles = {x.get_id() for pair in system.poly.ideal.pairs for x in pair}
         widths = {vid: 2 * w for vid, w in widths.items() if vid not in angles}
@@ -251,7 +241,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     z = lifted_variables(system) if lift else ()
     if lift:    # eliminating z through a row of H z = f with a constant entry raises degrees
         options = dataclasses.replace(options, eliminate=False, scale=options.scale + tuple(
-            (x.get_id(), _rest_scale(system)) for x in z))
+            (x.get_id(), lifted_scale(system)) for x in z))
     mirror = problem_mirror(system, options, shape, g_O,
                             *[u for us in proved.values() for u in us])
     V, decision = candidate(system, degree, mirror=mirror,

@@ -9,10 +9,12 @@ from ..errors import ModelError
 from ..model import ContactSystem
 from ..poly import quadratic_form_matrix
 from ..sampling import box_widths
-from .common import fixed_polynomial
+from ..conditions import lifted_variables
+from ..poly import evaluate
+from .common import fixed_polynomial, power_of_two
 
 __all__ = ["shape_polynomial", "quadratic_matrix", "diagonal_shape", "sampling_widths",
-           "containment_limit"]
+           "containment_limit", "frame_scale", "lifted_scale", "certificate_frame"]
 
 
 def shape_polynomial(system: ContactSystem, shape, what: str) -> Polynomial:
@@ -74,3 +76,35 @@ def containment_limit(system: ContactSystem, shape: Polynomial, g_O: Polynomial)
     L = np.linalg.cholesky(S)
     Li = np.linalg.inv(L)
     return float(1.0 / np.max(np.linalg.eigvalsh(Li @ O @ Li.T)))
+
+
+def frame_scale(system: ContactSystem, shape: Polynomial | None) -> tuple:
+    """((variable id, d), ...): every translation and velocity scaled by the half-width of
+    the box around {shape ≤ 1}, rounded to a power of two — the frame x = d·x̂ in which that
+    set is within √2 of the unit ball per axis, and whose change of variables is exact in
+    binary floating point (docs/exact_rimless_wheel.md). () without a bounded shape."""
+    angle_ids = {v.get_id() for pair in system.poly.ideal.pairs for v in pair}
+    return tuple((vid, power_of_two(w)) for vid, w in sampling_widths(system, shape).items()
+                 if vid not in angle_ids)
+
+
+def lifted_scale(system: ContactSystem) -> float:
+    """max |H⁻¹f| at the rest over f = C and every contact's J_iᵀ, J_f,iᵀ (at least 1), as a
+    power of two: the typical size of the lifted z (the glider's ≈ 13 → 16), by which they
+    are scaled."""
+    pm = system.poly
+    rest = np.zeros((1, len(pm.x)))
+    at = lambda rows: np.array([[evaluate(P, pm.x, rest)[0] for P in row] for row in rows])
+    F = [pm.C] + list(pm.J) + [row for Jf in pm.J_f for row in Jf]
+    return power_of_two(max(1.0, float(np.max(np.abs(np.linalg.solve(at(pm.H), at(F).T))))))
+
+
+def certificate_frame(system: ContactSystem, claim) -> tuple:
+    """The compiled frame in which the independent check judges a claim's identities:
+    `frame_scale` of its G_O (else its G_I), and the lifted z by `lifted_scale` — derived
+    from the claim, never read from the certificate, so that tolerances relative to each
+    identity's scale mean the same whatever frame the certificate was written in."""
+    frame = frame_scale(system, claim.g_O if claim.g_O is not None else claim.g_I)
+    if claim.lift:
+        frame += tuple((z.get_id(), lifted_scale(system)) for z in lifted_variables(system))
+    return frame

@@ -12,9 +12,10 @@ from a compiled record (`identity`) or read back from a certificate file, so bot
 by the same `check_identity`.
 
 Tolerance test (`passed`), invariant to scaling the identity (p and every multiplier by the
-same factor) and to scaling each constraint g_k: with s = max(‖p‖_max, floor) the identity's
-scale (`floor`: a lower bound on it the caller derives from V, so that a p made small by
-cancellation is judged against the size of V, not of its own rounding),
+same factor) and to scaling each constraint g_k: with s the identity's scale — the size of
+what p is built from (`construction_size`: p affine in V's coefficients, so a p made small
+by cancellation is judged against its ingredients, not its own rounding), or a `floor` the
+caller derives from V when p is numeric —
 
     ε ≤ res_tol·s,   λ_min(Q₀) ≥ −psd_tol·s,   λ_min(Q_k) ≥ −psd_tol·s/‖g_k‖_max,
 
@@ -47,7 +48,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import block_diag
 from scipy.sparse.linalg import lsqr
-from pydrake.symbolic import Polynomial
+from pydrake.symbolic import DecomposeAffineExpression, Polynomial
 
 from ..poly import as_expression
 from .symmetry import equal
@@ -73,6 +74,7 @@ class ConditionCheck:
     passed: bool                # the tolerance test holds
     note: str = ""
     bound: float = 0.0          # N₀·ε + δ₀: what the margin must cover for `strict`
+    scale: float = 0.0          # the identity's scale s, to which the tolerances are relative
 
     def as_dict(self) -> dict:
         return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
@@ -288,10 +290,29 @@ def _max_abs(p: Polynomial) -> float:
     return max([0.0] + [abs(c.Evaluate()) for c in p.monomial_to_coefficient_map().values()])
 
 
+def construction_size(p: Polynomial, env) -> float:
+    """max over p's monomials of |c₀| + Σ_j |a_j·v_j| for a coefficient c₀ + Σ_j a_j·v_j
+    affine in decision variables (their values in env): the size of what p is built from
+    before it cancels. For a condition linear in V (V's coefficients the variables), a p
+    that nearly vanishes (V̇ ≈ 0 in flight for an energy-like V) is judged against it; a
+    term of V that leaves p unchanged (a conserved quantity) does not enlarge it."""
+    top = 0.0
+    for c in p.monomial_to_coefficient_map().values():
+        variables = list(c.GetVariables())
+        if not variables:
+            top = max(top, abs(c.Evaluate()))
+            continue
+        coeffs, const = DecomposeAffineExpression(c, {v.get_id(): i
+                                                      for i, v in enumerate(variables)})
+        top = max(top, abs(float(const)) + sum(abs(a * env[v.get_id()])
+                                               for a, v in zip(coeffs, variables)))
+    return top
+
+
 def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
                    fixed_ok: bool = False, floor: float = 0.0) -> ConditionCheck:
     """Recompute one identity at the decision values env ({variable id: value}); tolerances
-    relative to the identity's scale max(‖p‖_max, floor) (module docstring). A fixed
+    relative to the identity's scale max(`construction_size`(p), floor) (module docstring). A fixed
     multiplier of an inequality (held by an alternation) is not proved SOS here: it fails
     the check unless `fixed_ok` (its SOS proof is the previous half-step's)."""
     if ident.trivial:
@@ -301,7 +322,7 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
     ideal = cond.ideal if cond.ideal else None
     reduce = ideal.reduce if ideal else (lambda p: p)
     p = numeric_polynomial(cond.p, env)
-    scale = max(_max_abs(p), floor)
+    scale = max(construction_size(cond.p, env), floor)
     if scale == 0.0:
         return ConditionCheck(ident.name, np.inf, np.inf, 0.0, True, True,
                               "p vanishes at these values")
@@ -355,7 +376,7 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
                          "identity's scale)")
         note = "; ".join(parts)
     return ConditionCheck(ident.name, margin, min_mult, residual, strict and finite, passed,
-                          note, bound)
+                          note, bound, scale)
 
 
 def scale_floor(V: Polynomial | None, env=None, scale=()) -> float:
