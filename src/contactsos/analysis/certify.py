@@ -68,6 +68,10 @@ def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
                        f"({solution.raw_status}): not verified", None, ())
     check = (check_solution(solution) if tol is None
              else check_solution(solution, tol, tol, fixed_ok=True))
+    if not check.passed:                # no samples can rescue it: spare their cost
+        parts = [f"{c.name}: {c.note}" for c in check.failed()] or [
+            f"a region matrix has λ_min = {check.psd_min_eig:.3g}"]
+        return Verdict(False, "not verified: " + "; ".join(parts), check, ())
     env = numeric_solution_env(solution)
     floor = scale_floor(solution.program.problem.V, env, solution.program.options.scale)
     samples = []
@@ -85,14 +89,10 @@ def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
             [_numeric(h, env) for h in cond.equalities], cond.indeterminates,
             cond.ideal.pairs, n=n_samples, half_widths=widths, seed=seed,
             auxiliary=cond.auxiliary, floor=floor, **({} if tol is None else {"tol": tol})))
-    bad_sos = check.failed()
     bad_samples = [s for s in samples if not s.passed]
-    if bad_sos or bad_samples or not check.passed:
-        parts = [f"{c.name}: {c.note}" for c in bad_sos]
-        parts += [f"{s.name}: {s.note} (x = {np.round(s.worst_point, 4).tolist()})"
-                  for s in bad_samples]
-        if check.psd_min_eig < 0 and not parts:
-            parts.append(f"a region matrix has λ_min = {check.psd_min_eig:.3g}")
+    if bad_samples:
+        parts = [f"{s.name}: {s.note} (x = {np.round(s.worst_point, 4).tolist()})"
+                 for s in bad_samples]
         return Verdict(False, "not verified: " + "; ".join(parts), check, tuple(samples))
     thin = [f"{s.name} ({s.samples})" for s in samples if s.samples < n_samples]
     return Verdict(True, "verified" + (f"; sampled at fewer than {n_samples} admissible "
