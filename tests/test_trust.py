@@ -423,6 +423,10 @@ def test_forged_files_of_the_adversarial_review_are_refused(capsys):
     assert not v.verified and "continuous dynamics" in v.reason
     assert main(["check", str(FORGED / "inflating_scale.json"), "--samples", "500"]) == 1
     assert main(["check", str(FORGED / "asymmetric_gram.json"), "--samples", "500"]) == 2
+    for name, condition in (("wide_outer_set_safety.json", "V ≥ 1 on unsafe set high"),
+                            ("wide_outer_set_region.json", "V ≤ 1 on G_I")):
+        v = check_file(FORGED / name, n_samples=2000)
+        assert not v.verified and condition in v.reason, name
 
 
 def _edit(data, path, value):

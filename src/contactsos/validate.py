@@ -47,7 +47,7 @@ import numpy as np
 from pydrake.symbolic import Expression, Polynomial, Variable
 
 from .certificate import check_model, finite as cert_number, from_dict, load, result_to_dict
-from .analysis.shapes import certificate_frame, sampling_widths
+from .analysis.shapes import sampling_widths
 from .conditions import EPS_MIN, INNER_LABEL, claim_conditions, lifted_variables
 from .errors import CertificateError, ModelError
 from .sampling import SampleCheck, sample_condition
@@ -218,32 +218,33 @@ def _check(cert, system, n_samples, exact, source, status_note, own_exact) -> Va
 # ------------------------------------------------------------------ the plan
 @dataclass
 class _Plan:
-    """What the gate checks: the claim's conditions, presolved in the checker's frame, with
-    the certificate's multipliers. `idents`: V numeric (which conditions are trivial is
-    decided here); `symbolic`: V = Σ c_k m_k with c_k unknowns at V's floats (`env`,
-    `var_of`: monomial → c_k) — the tolerance tests' scale is what p is built from, and
-    the exact step may move or pin V; a condition trivial because p ≡ 0 keeps an identity
-    with no multiplier there, so an exact V must keep p ≡ 0 too. `checks`: the tolerance
-    and Löfberg tests (`sos.check.check_identity`)."""
+    """What the gate checks: the claim's conditions, presolved in the state's own units
+    (`idents`: V numeric, so which conditions are trivial is decided here; `symbolic`:
+    V = Σ c_k m_k with c_k unknowns at V's floats, `env`, `var_of`: monomial → c_k), with
+    the certificate's multipliers. Tolerances are judged there, against what p is built
+    from (`sos.check.construction_size`): no frame the certificate records can move them. A
+    trivial condition that is not an empty set keeps a symbolic identity with no
+    multiplier, so that an exact V must keep it (p ≡ 0) too. `search`: the same pair in the
+    frame the certificate was written in (where its solver worked), for the exact step's
+    search; `to_checked`: the ratio that moves what it finds back (`_reframed`)."""
     system: object
     claim: object
-    options: object
     idents: list
     symbolic: list
     env: dict
     var_of: dict
     checks: list
     rho: float | None
+    search: tuple
+    to_checked: dict
 
     def widths(self, cond) -> dict:
         """The sampling box of a condition: G_I's for the inner conditions, else G_O's (θ
-        through its bound), divided by the frame's scaling of each variable."""
+        through its bound)."""
         claim = self.claim
         shape = (claim.g_I if claim.g_I is not None and INNER_LABEL in cond.labels
                  else claim.g_O)
-        widths = sampling_widths(self.system, shape)
-        scale = dict(self.options.scale)
-        return {vid: (w / scale[vid] if vid in scale else w) for vid, w in widths.items()}
+        return sampling_widths(self.system, shape)
 
     @property
     def V_in_constraints(self) -> bool:
@@ -257,10 +258,10 @@ class _Plan:
 
 
 def _plan(cert, system, claim, source) -> _Plan:
-    """Every condition the claim requires, presolved in the frame the claim fixes
-    (`analysis.shapes.certificate_frame`), matched one to one with the certificate's entries
-    (CertificateError for a missing, extra or mismatched one); the certificate's multipliers
-    moved from the frame it was written in to this one (exact: powers of two)."""
+    """Every condition the claim requires, presolved in the state's own units, matched one
+    to one with the certificate's entries (CertificateError for a missing, extra or
+    mismatched one); the certificate's multipliers moved from the frame it was written in
+    (its recorded scales, powers of two) to the state's units, exactly."""
     entries = {e["name"]: e for e in cert.conditions}
     if not cert.section("program") or not entries:
         raise CertificateError(f"{source} holds no certificate (the analysis did not solve): "
@@ -277,23 +278,37 @@ def _plan(cert, system, claim, source) -> _Plan:
             + ": an incomplete or mismatched file")
     lift = lifted_variables(system) if claim.lift else ()
     written = cert.compile_options(list(system.poly.x) + list(lift))
-    options = dataclasses.replace(written, scale=certificate_frame(system, claim))
-    ratio = _ratio(written.scale, options.scale)
-    mirror = Mirror.from_signs(system.poly.mirror)     # a tied image is stored "fixed": untie
     terms = claim.V.monomial_to_coefficient_map()
     cs = [Variable(f"V{k}") for k in range(len(terms))]
     env = {c.get_id(): float(e.Evaluate()) for c, e in zip(cs, terms.values())}
     Vs = Polynomial({m: Expression(c) for m, c in zip(terms, cs)})
     symbolic = {c.name: c for c in claim_conditions(system, dataclasses.replace(claim, V=Vs))}
-    idents, sym, checks = [], [], []
+    frames = {}
+    for frame, options in (("checked", dataclasses.replace(written, scale=())),
+                           ("written", written)):
+        ratio = _ratio(written.scale, options.scale)
+        frames[frame] = _identities(required, symbolic, options, ratio, entries, cert,
+                                    system, source)
+    (idents, sym), search = frames["checked"], frames["written"]
+    checks = [check_identity(i) if i.trivial else check_identity(s, env)
+              for i, s in zip(idents, sym)]
+    return _Plan(system, claim, idents, sym, env, dict(zip(terms, cs)), checks,
+                 _derived_rho(cert, system, claim, source), search,
+                 _ratio(written.scale, ()))
+
+
+def _identities(required, symbolic, options, ratio, entries, cert, system, source):
+    """(numeric identities, symbolic identities) of the required conditions presolved with
+    `options`, the certificate's multipliers moved into that frame by `ratio`."""
+    mirror = Mirror.from_signs(system.poly.mirror)     # a tied image is stored "fixed": untie
+    idents, sym = [], []
     for cond in required:
         entry = entries[cond.name]
         pre, _, trivial = presolve(cond, options)
         if trivial:                                     # re-derived, whatever the file says
             ident = Identity(cond.name, pre if pre is not None else cond, (), trivial)
             idents.append(ident)
-            checks.append(check_identity(ident))
-            sym.append(ident if trivial != ZERO else Identity(
+            sym.append(ident if is_empty_set(trivial) else Identity(
                 cond.name, presolve(symbolic[cond.name], options)[0]))
             continue
         if entry["trivial"]:
@@ -305,9 +320,7 @@ def _plan(cert, system, claim, source) -> _Plan:
         idents.append(untie(Identity(cond.name, pre, blocks), mirror))
         sym.append(untie(Identity(cond.name, presolve(symbolic[cond.name], options)[0],
                                   blocks), mirror))
-        checks.append(check_identity(sym[-1], env))
-    return _Plan(system, claim, options, idents, sym, env, dict(zip(terms, cs)), checks,
-                 _derived_rho(cert, system, claim, source))
+    return idents, sym
 
 
 def _ratio(written, frame) -> dict:
@@ -447,6 +460,23 @@ def _unscaled(report: ExactReport, c: float) -> ExactReport:
                                shared_change=report.shared_change / c)
 
 
+def _moved_report(report: ExactReport, ratio) -> ExactReport:
+    """An exact report found in the frame the certificate was written in, moved into the
+    checked frame: each block's entries times the exact power-of-two factors of its basis
+    monomials (`_reframed`, in ℚ)."""
+    if not ratio:
+        return report
+
+    def block(b):
+        R = [Fraction(_factor(m, ratio)) for m in b.basis]
+        value = (tuple(tuple(v * R[i] * R[j] for j, v in enumerate(row))
+                       for i, row in enumerate(b.value)) if b.kind == "sos"
+                 else tuple(v * R[i] for i, v in enumerate(b.value)))
+        return dataclasses.replace(b, value=value)
+    return dataclasses.replace(report, records=tuple(
+        dataclasses.replace(r, blocks=tuple(map(block, r.blocks))) for r in report.records))
+
+
 def _recorded_exact(plan: _Plan, cert, system):
     """(report, exact V or None) of the certificate's recorded exact certificate, checked in
     ℚ (`sos.exact.verify_exact`) for the exact V it records, or for V's floats."""
@@ -470,11 +500,13 @@ def _exact_step(plan: _Plan, own_exact):
     the certificate only if `own_exact` (a Result's: the Validation carries it); a file must
     record it first (`certificate.record_exact`)."""
     c = _homogeneous_scale(plan.claim)
-    report = _unscaled(exact_identities([_times(i, c) for i in plan.idents], {}), c)
+    numeric, symbolic = plan.search
+    back = lambda report: _moved_report(_unscaled(report, c), plan.to_checked)
+    report = back(exact_identities([_times(i, c) for i in numeric], {}))
     if report.passed or plan.V_in_constraints:
         return report, None, True, ""
     env = {vid: c * v for vid, v in plan.env.items()}
-    moved = _unscaled(exact_identities([_times(i, c) for i in plan.symbolic], env), c)
+    moved = back(exact_identities([_times(i, c) for i in symbolic], env))
     if not moved.passed:       # V fixed, the identities were independent: their own passes
         return report, None, True, ""
     by_name = {v.get_name(): m for m, v in plan.var_of.items()}

@@ -9,12 +9,11 @@ from ..errors import ModelError
 from ..model import ContactSystem
 from ..poly import quadratic_form_matrix
 from ..sampling import box_widths
-from ..conditions import lifted_variables
 from ..poly import evaluate
 from .common import fixed_polynomial, power_of_two
 
 __all__ = ["shape_polynomial", "quadratic_matrix", "diagonal_shape", "sampling_widths",
-           "containment_limit", "frame_scale", "lifted_scale", "certificate_frame"]
+           "containment_limit", "frame_scale", "lifted_scale"]
 
 
 def shape_polynomial(system: ContactSystem, shape, what: str) -> Polynomial:
@@ -98,13 +97,3 @@ def lifted_scale(system: ContactSystem) -> float:
     F = [pm.C] + list(pm.J) + [row for Jf in pm.J_f for row in Jf]
     return power_of_two(max(1.0, float(np.max(np.abs(np.linalg.solve(at(pm.H), at(F).T))))))
 
-
-def certificate_frame(system: ContactSystem, claim) -> tuple:
-    """The compiled frame in which the independent check judges a claim's identities:
-    `frame_scale` of its G_O (else its G_I), and the lifted z by `lifted_scale` — derived
-    from the claim, never read from the certificate, so that tolerances relative to each
-    identity's scale mean the same whatever frame the certificate was written in."""
-    frame = frame_scale(system, claim.g_O if claim.g_O is not None else claim.g_I)
-    if claim.lift:
-        frame += tuple((z.get_id(), lifted_scale(system)) for z in lifted_variables(system))
-    return frame
