@@ -13,6 +13,8 @@ Conditions produced (paper numbering):
   inner         1 − V ≥ 0 on A ∩ G_I (INITIALIZE of Algorithm 1), or
                 g_I − 1 ≥ 0 on A ∩ G_O ∖ Ω₁                           (33)
   unsafe j      V − 1 ≥ 0 on A ∩ X_u,j                                (34)
+Conditions of fixed name are named by `ConditionName`, constraints of fixed label by `Role`
+(both str enums equal to the text, so files and records that hold the plain text still match).
 
 Friction enters (19) affinely in λ_T, so for a planar contact the default `friction="edges"`
 imposes (19) at the two cone edges λ_T = ∓μ, each on its slip-sign half (J_f v ≥ 0 resp. ≤ 0):
@@ -28,6 +30,7 @@ on its boundary. So this is (26)–(29) exactly, with no free λ_T and no degree
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import weakref
 from dataclasses import dataclass, field
@@ -42,7 +45,8 @@ from .poly import CircleIdeal
 __all__ = ["Condition", "Claim", "claim_conditions", "lyapunov_conditions",
            "lifted_variables", "boundary_condition", "inner_condition",
            "inner_containment_condition", "unsafe_condition", "unsafe_conditions",
-           "quadratic_form", "FRICTION_MODES", "KINDS", "INNER_FORMS", "EPS_MIN"]
+           "quadratic_form", "Role", "ConditionName", "INNER_LABEL", "UNSAFE_PREFIX",
+           "FRICTION_MODES", "KINDS", "INNER_FORMS", "EPS_MIN"]
 
 FRICTION_MODES = ("edges", "indeterminate")
 KINDS = ("global", "region", "safety", "control")
@@ -50,7 +54,46 @@ INNER_FORMS = ("sublevel", "containment")
 EPS_MIN = 1e-6        # least positivity margin relative to ‖V‖_max that a check accepts:
                       # ten times the identity tolerance (`sos.check.RES_TOL`), which could
                       # absorb a smaller one
-INNER_LABEL = "g_I ≤ 1"       # the label of G_I's constraint in `inner_condition`
+
+
+class Role(str, enum.Enum):
+    """What a constraint of fixed text does in a Condition; its value is the constraint's label
+    (an entry of `Condition.labels` or `eq_labels`). A Role is a str equal to, hashing and
+    printing (str, format and repr) as its label, so labels read from certificate files or
+    written as plain strings compare equal to it and messages read as before. Other modules
+    name a constraint by its Role — e.g. to fix the multiplier of `Role.OMEGA` — rather than
+    retype the label. Per-contact labels ("φ(foot) ≥ 0", "J v ≤ 0 at foot", ...) carry the
+    contact's name and stay formatted strings."""
+    OUTER = "g_O ≤ 1"                  # 1 − g_O ≥ 0: the condition holds on G_O (33)
+    BOUNDARY = "g_O = 1"               # g_O − 1 = 0: on ∂G_O, in `boundary_condition` (33)
+    INNER = "g_I ≤ 1"                  # 1 − g_I ≥ 0: on G_I, in `inner_condition` (Alg. 1)
+    OMEGA = "V ≥ 1"                    # V − 1 ≥ 0: outside Ω₁, in the containment form (33)
+    CONE = "‖λ_T‖ ≤ μ"                 # μ² − ‖λ_T‖² ≥ 0: the friction cone, (23) / (27)
+    FORCE_OPPOSES_SLIP = "λ_T ∥ −J_f v"    # (29), with λ_T an indeterminate
+    EDGE_ALONG_SLIP = "u ∥ J_f v"      # (29) on the 3D cone's edge circle λ_T = μu
+
+    __str__ = str.__str__
+    __format__ = str.__format__
+    __repr__ = str.__repr__
+
+
+class ConditionName(str, enum.Enum):
+    """The names of the Conditions that do not depend on a contact or an unsafe set; a str
+    equal to, hashing and printing as the name (as `Role`), so names in certificate files and
+    program records compare equal to it. Contact conditions are named "impact at <contact>"
+    (", slip ±" at a planar cone edge), unsafe ones `UNSAFE_PREFIX` + the set's name."""
+    POSITIVITY = "V positive"                  # (30), (33)
+    CONTINUOUS = "continuous dynamics"         # (9), (35)
+    BOUNDARY = "V ≥ 1 on ∂G_O"                 # (33)
+    INNER = "V ≤ 1 on G_I"                     # Algorithm 1, INITIALIZE
+    CONTAINMENT = "g_I ≥ 1 outside Ω₁"         # (33)
+
+    __str__ = str.__str__
+    __format__ = str.__format__
+    __repr__ = str.__repr__
+
+
+INNER_LABEL = Role.INNER      # the label of G_I's constraint in `inner_condition` (an alias)
 UNSAFE_PREFIX = "V ≥ 1 on unsafe set "   # an `unsafe_condition`'s name, before the set's
 
 
@@ -70,6 +113,7 @@ class Condition:
     auxiliary: tuple = ()             # indeterminates that are not state (λ_T of (26)–(29))
 
     def __repr__(self):
+        """Name, degree and sizes only: p and the constraints are too long to print."""
         return (f"Condition({self.name!r}, deg p={self.p.TotalDegree()}, "
                 f"{len(self.inequalities)} inequalities, {len(self.equalities)} equalities)")
 
@@ -88,10 +132,13 @@ def quadratic_form(G, x) -> Polynomial:
 
 
 def _dot(a, b) -> Polynomial:
+    """Σ a_k b_k as a Polynomial (0 for empty sequences)."""
     return sum((ai * bi for ai, bi in zip(a, b)), Polynomial(0.0))
 
 
 def _admissible(system: ContactSystem, skip: int | None = None):
+    """(g's, labels) for the admissible set A: φ_j ≥ 0 for every contact j but `skip` (the
+    contact whose gap a contact condition sets to zero instead, (20) and (25))."""
     pm = system.poly
     gs, labels = [], []
     for j, (phi, name) in enumerate(zip(pm.phi, system.contact_names)):
@@ -105,7 +152,12 @@ def _region(region):
     """(g's, labels) for G_O = {g_O ≤ 1}: 1 − g_O ≥ 0; nothing for a global analysis."""
     if region is None:
         return [], []
-    return [1 - region], ["g_O ≤ 1"]
+    return [1 - region], [Role.OUTER]
+
+
+def _on_contact(name: str) -> str:
+    """The label of contact `name`'s gap equality φ = 0 (20), in every contact condition."""
+    return f"φ({name}) = 0"
 
 
 _LIFTED = weakref.WeakKeyDictionary()
@@ -120,10 +172,199 @@ def lifted_variables(system: ContactSystem) -> tuple:
     return _LIFTED[system]
 
 
+@dataclass(frozen=True, eq=False)
+class _Setting:
+    """What all of Theorem 4's conditions for one V share: ∂V/∂v, the constraints of A
+    (g_adm) and of G_O (g_reg, empty for a global analysis), and the lift z of H⁻¹ (empty:
+    H⁻¹ is cleared by det H). Built once by `lyapunov_conditions` for its builders, one
+    per condition family."""
+    system: ContactSystem
+    V: Polynomial
+    g_reg: list
+    l_reg: list
+    g_adm: list
+    l_adm: list
+    dVdv: list
+    z: tuple
+    Z: list
+
+    @classmethod
+    def build(cls, system: ContactSystem, V: Polynomial, region, lift) -> _Setting:
+        """The setting for V on A (∩ G_O for `region` = g_O); `lift` must be empty or hold
+        one indeterminate per velocity."""
+        pm = system.poly
+        g_reg, l_reg = _region(region)
+        g_adm, l_adm = _admissible(system)
+        dVdv = [V.Differentiate(vj) for vj in pm.velocities]
+        z = tuple(lift)
+        if z and len(z) != system.n:
+            raise ValueError(f"lift needs one variable per velocity ({system.n}), got {len(z)}")
+        return cls(system, V, g_reg, l_reg, g_adm, l_adm, dVdv, z, [Polynomial(zj) for zj in z])
+
+    @property
+    def pm(self):
+        """The system's polynomial model."""
+        return self.system.poly
+
+    def times_Hinv(self, f):
+        """(w, d, equalities, labels) with d·H⁻¹f = w on the equalities: (adj(H) f, det H)
+        cleared, or (z, 1) on {H z = f} lifted."""
+        pm, n = self.pm, self.system.n
+        if not self.z:
+            return pm.Hinv_times(f), pm.detH, (), ()
+        return (self.Z, Polynomial(1.0),
+                tuple(pm.ideal.reduce(_dot(pm.H[j], self.Z) - f[j]) for j in range(n)),
+                tuple(f"(H z − f)_{j} = 0" for j in range(n)))
+
+
+def _positivity_condition(s: _Setting, eps: float, positivity: str) -> Condition:
+    """V − ε‖x‖² ≥ 0 ("local", for a bounded G_O) or V·(1 + ‖x‖²) − ε‖x‖² ≥ 0 ("global":
+    V ≥ α(‖x‖) with the class-K α(r) = ε r²/(1 + r²)) on A (∩ G_O): (30), (33)."""
+    pm, x = s.pm, list(s.pm.x)
+    norm2 = sum((Polynomial(xi * xi) for xi in x), Polynomial(0.0))
+    lower = s.V - eps * norm2 if positivity == "local" else s.V * (1 + norm2) - eps * norm2
+    return Condition(ConditionName.POSITIVITY, "positivity", pm.ideal.reduce(lower),
+                     tuple(s.g_adm + s.g_reg), (), tuple(x), pm.ideal,
+                     tuple(s.l_adm + s.l_reg), (), "(30)")
+
+
+def _continuous_condition(s: _Setting, controller) -> Condition:
+    """V decreases along the continuous dynamics on A (∩ G_O), (9), or (35) for the closed
+    loop u = `controller`: −[∂V/∂pos · q̇ · det H + ∂V/∂v · adj(H)(Bu − C)] ≥ 0 (H⁻¹ cleared),
+    or −[∂V/∂pos · q̇ + ∂V/∂v · z] ≥ 0 on {H z = Bu − C} (lifted)."""
+    pm = s.pm
+    force = [-c for c in pm.C]
+    if controller is not None:
+        u = list(controller)
+        if len(u) != pm.B.shape[1]:
+            raise ValueError(f"controller has {len(u)} entries, B has {pm.B.shape[1]} columns")
+        force = [f + _dot(pm.B[i], u) for i, f in enumerate(force)]
+    vdot_num, det, bind, bind_l = s.times_Hinv(force)
+    pos_part = sum((s.V.Differentiate(xv) * pm.qdot[xv.get_id()] for xv in pm.positions),
+                   Polynomial(0.0))
+    pdot = pm.ideal.reduce(-(pos_part * det + _dot(s.dVdv, vdot_num)))
+    return Condition(ConditionName.CONTINUOUS, "continuous", pdot, tuple(s.g_adm + s.g_reg),
+                     bind, tuple(pm.x) + s.z, pm.ideal, tuple(s.l_adm + s.l_reg), bind_l,
+                     "(35)" if controller is not None else "(9)", auxiliary=s.z)
+
+
+@dataclass(frozen=True, eq=False)
+class _ContactSetting:
+    """Contact i's part of D_i that every friction form shares: J v ≤ 0 (21), the other
+    contacts' φ_j ≥ 0 (25) and G_O (g, labels); J_f v for the friction constraints."""
+    i: int
+    name: str
+    contact: object               # the system's `Contact`
+    Jfv: list                     # J_f v, one Polynomial per friction direction
+    g: list
+    labels: list
+
+
+def _contact_setting(s: _Setting, i: int) -> _ContactSetting:
+    """The shared part of D_i for contact i."""
+    pm, name = s.pm, s.system.contact_names[i]
+    v = [Polynomial(vj) for vj in pm.velocities]
+    Jv = _dot(pm.J[i], v)
+    Jfv = [_dot(row, v) for row in pm.J_f[i]]
+    g_other, l_other = _admissible(s.system, skip=i)
+    return _ContactSetting(i, name, s.system.contacts[i], Jfv,
+                           [-1 * Jv] + g_other + s.g_reg,
+                           [f"J v ≤ 0 at {name}"] + l_other + s.l_reg)
+
+
+def _contact_p(s: _Setting, k: _ContactSetting, lam_T):
+    """(19)'s p = −∂V/∂v H⁻¹(J_iᵀ + J_f,iᵀ λ_T) (H⁻¹ cleared or lifted, as `times_Hinv`) for
+    a tangential force λ_T (Polynomials, one per friction direction), with the lift's
+    equalities and their labels."""
+    pm, i = s.pm, k.i
+    gen = [pm.J[i][j] + sum((pm.J_f[i][d, j] * lam_T[d] for d in range(len(lam_T))),
+                            Polynomial(0.0)) for j in range(s.system.n)]
+    w, _, eqs, eq_l = s.times_Hinv(gen)
+    return pm.ideal.reduce(-1 * _dot(s.dVdv, w)), eqs, eq_l
+
+
+def _frictionless_condition(s: _Setting, k: _ContactSetting) -> Condition:
+    """(19) on (20), (21), (25) for a contact without friction directions (λ_T empty)."""
+    pm = s.pm
+    p, eqs, eq_l = _contact_p(s, k, [])
+    return Condition(f"impact at {k.name}", "contact", p, tuple(k.g), eqs + (pm.phi[k.i],),
+                     tuple(pm.x) + s.z, pm.ideal, tuple(k.labels),
+                     eq_l + (_on_contact(k.name),), "(19)–(21), (25)", auxiliary=s.z)
+
+
+def _edge_conditions(s: _Setting, k: _ContactSetting) -> list[Condition]:
+    """(19) for a planar contact at the cone's two edges λ_T = ∓μ, each on its slip-sign
+    half J_f v ≥ 0 resp. ≤ 0 ("slip +", "slip −"): (19) is affine in λ_T, so this is exactly
+    (19)–(25) with no λ_T indeterminate and no equality (24)."""
+    pm, mu = s.pm, k.contact.mu
+    out = []
+    for lam, slip in ((-mu, +1), (mu, -1)):
+        sign = "+" if slip > 0 else "−"
+        p, eqs, eq_l = _contact_p(s, k, [Polynomial(lam)])
+        out.append(Condition(
+            f"impact at {k.name}, slip {sign}", "contact", p,
+            tuple(k.g + [slip * k.Jfv[0]]), eqs + (pm.phi[k.i],), tuple(pm.x) + s.z, pm.ideal,
+            tuple(k.labels + [f"J_f v {'≥' if slip > 0 else '≤'} 0 at {k.name}"]),
+            eq_l + (_on_contact(k.name),), "(19)–(25), λ_T at a cone edge", auxiliary=s.z))
+    return out
+
+
+def _circle_condition(s: _Setting, k: _ContactSetting) -> Condition:
+    """(19) for a 3D contact on the cone's edge circle λ_T = μu, u = (1 − w, s) with the
+    quotient-ring pair (s, w) of `pm.slip`, on {u·J_f v ≤ 0, u ∥ J_f v}: (26)–(29) exactly
+    (the module docstring says why). p and the constraints are linear in u, so already
+    reduced modulo the pair's circle."""
+    pm, Jfv = s.pm, k.Jfv
+    sv, w = pm.slip
+    u = [Polynomial(1.0) - Polynomial(w), Polynomial(sv)]
+    p, eqs, eq_l = _contact_p(s, k, [k.contact.mu * ui for ui in u])
+    return Condition(
+        f"impact at {k.name}", "contact", p, tuple(k.g + [-1 * _dot(u, Jfv)]),
+        eqs + (pm.phi[k.i], u[0] * Jfv[1] - u[1] * Jfv[0]),
+        tuple(pm.x) + pm.slip + s.z, CircleIdeal(pm.ideal.pairs + (pm.slip,)),
+        tuple(k.labels + [f"u·J_f v ≤ 0 at {k.name}"]),
+        eq_l + (_on_contact(k.name), Role.EDGE_ALONG_SLIP),
+        "(19)–(21), (25)–(29), λ_T = μu on the cone's edge", auxiliary=pm.slip + s.z)
+
+
+def _indeterminate_condition(s: _Setting, k: _ContactSetting) -> Condition:
+    """(19) with λ_T an indeterminate (auxiliary), as the paper writes it: on (20)–(25) for
+    a planar contact, on (20), (21), (25)–(29) for a 3D one."""
+    pm, c, name, Jfv = s.pm, k.contact, k.name, k.Jfv
+    lam = [Variable(f"lamT_{name}_{d}") for d in range(c.dim)]
+    L = [Polynomial(li) for li in lam]
+    cone = c.mu ** 2 - _dot(L, L)
+    g = k.g + [-1 * Jfv[d] * L[d] for d in range(c.dim)] + [cone]
+    lab = k.labels + [f"(J_f v)_{d} λ_T,{d} ≤ 0" for d in range(c.dim)] + [Role.CONE]
+    h = [pm.phi[k.i]] + [cone * Jfv[d] for d in range(c.dim)]
+    hl = [_on_contact(name)] + [f"(μ² − ‖λ_T‖²)(J_f v)_{d} = 0" for d in range(c.dim)]
+    if c.dim == 2:
+        h.append(L[0] * Jfv[1] - L[1] * Jfv[0])
+        hl.append(Role.FORCE_OPPOSES_SLIP)
+    p, eqs, eq_l = _contact_p(s, k, L)
+    return Condition(f"impact at {name}", "contact", p, tuple(g), eqs + tuple(h),
+                     tuple(pm.x) + tuple(lam) + s.z, pm.ideal, tuple(lab), eq_l + tuple(hl),
+                     "(19)–(25)" if c.dim == 1 else "(19)–(21), (25)–(29)",
+                     auxiliary=tuple(lam) + s.z)
+
+
+def _contact_conditions(s: _Setting, i: int, friction: str) -> list[Condition]:
+    """(19) on D_i for contact i alone (Theorem 4), in the form its friction takes: none,
+    the planar cone's edges or the 3D cone's edge circle (`friction="edges"`), or λ_T as an
+    indeterminate (`friction="indeterminate"`)."""
+    k = _contact_setting(s, i)
+    if k.contact.dim == 0:
+        return [_frictionless_condition(s, k)]
+    if friction == "edges":
+        return _edge_conditions(s, k) if k.contact.dim == 1 else [_circle_condition(s, k)]
+    return [_indeterminate_condition(s, k)]
+
+
 def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynomial = None,
                         controller=None, eps: float = 1e-3, positivity: str | None = "local",
                         friction: str = "edges", lift: tuple = ()) -> list[Condition]:
-    """Theorem 4's conditions for V on A (or A ∩ G_O when `region` = g_O is given).
+    """Theorem 4's conditions for V on A (or A ∩ G_O when `region` = g_O is given): V
+    positive (unless `positivity` is None), the continuous dynamics, then each contact's.
 
     controller: closed-loop input u(x), a sequence of Polynomials in x (35); None for u = 0.
     positivity: "local": V − ε‖x‖² ≥ 0 (on a bounded G_O); "global": V·(1 + ‖x‖²) − ε‖x‖² ≥ 0,
@@ -136,112 +377,13 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
     """
     if friction not in FRICTION_MODES:
         raise ValueError(f"friction must be one of {FRICTION_MODES}, got {friction!r}")
-    pm = system.poly
-    x = list(pm.x)
-    n = system.n
-    ideal = pm.ideal
-    reduce = ideal.reduce
-    g_reg, l_reg = _region(region)
-    g_adm, l_adm = _admissible(system)
-    dVdv = [V.Differentiate(vj) for vj in pm.velocities]
-    z = tuple(lift)
-    if z and len(z) != n:
-        raise ValueError(f"lift needs one variable per velocity ({n}), got {len(z)}")
-    Z = [Polynomial(zj) for zj in z]
-
-    def times_Hinv(f):
-        """(w, d, equalities, labels) with d·H⁻¹f = w on the equalities: (adj(H) f, det H)
-        cleared, or (z, 1) on {H z = f} lifted."""
-        if not z:
-            return pm.Hinv_times(f), pm.detH, (), ()
-        return (Z, Polynomial(1.0), tuple(reduce(_dot(pm.H[j], Z) - f[j]) for j in range(n)),
-                tuple(f"(H z − f)_{j} = 0" for j in range(n)))
-    out = []
-
+    s = _Setting.build(system, V, region, lift)
     if positivity not in ("local", "global", None):
         raise ValueError(f"positivity must be 'local', 'global' or None, got {positivity!r}")
-    if positivity:
-        norm2 = sum((Polynomial(xi * xi) for xi in x), Polynomial(0.0))
-        lower = V - eps * norm2 if positivity == "local" else V * (1 + norm2) - eps * norm2
-        out.append(Condition("V positive", "positivity", reduce(lower),
-                             tuple(g_adm + g_reg), (), tuple(x), ideal,
-                             tuple(l_adm + l_reg), (), "(30)"))
-
-    # continuous evolution (9)/(35): −[∂V/∂pos · q̇ · det H + ∂V/∂v · adj(H)(Bu − C)] ≥ 0
-    force = [-c for c in pm.C]
-    if controller is not None:
-        u = list(controller)
-        if len(u) != pm.B.shape[1]:
-            raise ValueError(f"controller has {len(u)} entries, B has {pm.B.shape[1]} columns")
-        force = [f + _dot(pm.B[i], u) for i, f in enumerate(force)]
-    vdot_num, det, bind, bind_l = times_Hinv(force)
-    pos_part = sum((V.Differentiate(xv) * pm.qdot[xv.get_id()] for xv in pm.positions),
-                   Polynomial(0.0))
-    pdot = reduce(-(pos_part * det + _dot(dVdv, vdot_num)))
-    out.append(Condition("continuous dynamics", "continuous", pdot, tuple(g_adm + g_reg), bind,
-                         tuple(x) + z, ideal, tuple(l_adm + l_reg), bind_l,
-                         "(35)" if controller is not None else "(9)", auxiliary=z))
-
-    # impacts and contact forces (19)–(25), one contact at a time (Theorem 4)
-    v = [Polynomial(vj) for vj in pm.velocities]
-    for i, (c, name) in enumerate(zip(system.contacts, system.contact_names)):
-        Jv = _dot(pm.J[i], v)
-        Jfv = [_dot(row, v) for row in pm.J_f[i]]
-        g_other, l_other = _admissible(system, skip=i)
-        common_g = [-1 * Jv] + g_other + g_reg
-        common_l = [f"J v ≤ 0 at {name}"] + l_other + l_reg
-
-        def contact_p(lam_T):
-            """(19)'s p for generalized force J_iᵀ + J_f,iᵀ λ_T, with its lift equalities."""
-            gen = [pm.J[i][k] + sum((pm.J_f[i][d, k] * lam_T[d] for d in range(len(lam_T))),
-                                    Polynomial(0.0)) for k in range(n)]
-            w, _, eqs, eq_l = times_Hinv(gen)
-            return reduce(-1 * _dot(dVdv, w)), eqs, eq_l
-
-        if c.dim == 0:
-            p, eqs, eq_l = contact_p([])
-            out.append(Condition(f"impact at {name}", "contact", p,
-                                 tuple(common_g), eqs + (pm.phi[i],), tuple(x) + z, ideal,
-                                 tuple(common_l), eq_l + (f"φ({name}) = 0",),
-                                 "(19)–(21), (25)", auxiliary=z))
-        elif c.dim == 1 and friction == "edges":
-            for lam, slip in ((-c.mu, +1), (c.mu, -1)):
-                sign = "+" if slip > 0 else "−"
-                p, eqs, eq_l = contact_p([Polynomial(lam)])
-                out.append(Condition(
-                    f"impact at {name}, slip {sign}", "contact", p,
-                    tuple(common_g + [slip * Jfv[0]]), eqs + (pm.phi[i],), tuple(x) + z, ideal,
-                    tuple(common_l + [f"J_f v {'≥' if slip > 0 else '≤'} 0 at {name}"]),
-                    eq_l + (f"φ({name}) = 0",), "(19)–(25), λ_T at a cone edge",
-                    auxiliary=z))
-        elif friction == "edges":            # 3D: λ_T = μu on the cone's edge circle
-            s, w = pm.slip     # p and the constraints are linear in u: already reduced
-            u = [Polynomial(1.0) - Polynomial(w), Polynomial(s)]
-            p, eqs, eq_l = contact_p([c.mu * ui for ui in u])
-            out.append(Condition(
-                f"impact at {name}", "contact", p, tuple(common_g + [-1 * _dot(u, Jfv)]),
-                eqs + (pm.phi[i], u[0] * Jfv[1] - u[1] * Jfv[0]),
-                tuple(x) + pm.slip + z, CircleIdeal(ideal.pairs + (pm.slip,)),
-                tuple(common_l + [f"u·J_f v ≤ 0 at {name}"]),
-                eq_l + (f"φ({name}) = 0", "u ∥ J_f v"),
-                "(19)–(21), (25)–(29), λ_T = μu on the cone's edge", auxiliary=pm.slip + z))
-        else:
-            lam = [Variable(f"lamT_{name}_{d}") for d in range(c.dim)]
-            L = [Polynomial(li) for li in lam]
-            cone = c.mu ** 2 - _dot(L, L)
-            g = common_g + [-1 * Jfv[d] * L[d] for d in range(c.dim)] + [cone]
-            lab = common_l + [f"(J_f v)_{d} λ_T,{d} ≤ 0" for d in range(c.dim)] + ["‖λ_T‖ ≤ μ"]
-            h = [pm.phi[i]] + [cone * Jfv[d] for d in range(c.dim)]
-            hl = [f"φ({name}) = 0"] + [f"(μ² − ‖λ_T‖²)(J_f v)_{d} = 0" for d in range(c.dim)]
-            if c.dim == 2:
-                h.append(L[0] * Jfv[1] - L[1] * Jfv[0])
-                hl.append("λ_T ∥ −J_f v")
-            p, eqs, eq_l = contact_p(L)
-            out.append(Condition(f"impact at {name}", "contact", p, tuple(g),
-                                 eqs + tuple(h), tuple(x) + tuple(lam) + z, ideal, tuple(lab),
-                                 eq_l + tuple(hl),
-                                 "(19)–(25)" if c.dim == 1 else "(19)–(21), (25)–(29)",
-                                 auxiliary=tuple(lam) + z))
+    out = [_positivity_condition(s, eps, positivity)] if positivity else []
+    out.append(_continuous_condition(s, controller))
+    for i in range(len(system.contacts)):
+        out += _contact_conditions(s, i, friction)
     return out
 
 
@@ -249,32 +391,32 @@ def boundary_condition(system: ContactSystem, V: Polynomial, g_O: Polynomial) ->
     """V ≥ 1 on A ∩ {g_O = 1} (33): the component of Ω₁ ∩ A at the rest stays inside G_O."""
     pm = system.poly
     g, l = _admissible(system)
-    return Condition("V ≥ 1 on ∂G_O", "boundary", pm.ideal.reduce(V - 1), tuple(g),
+    return Condition(ConditionName.BOUNDARY, "boundary", pm.ideal.reduce(V - 1), tuple(g),
                      (pm.ideal.reduce(g_O - 1),), tuple(pm.x), pm.ideal, tuple(l),
-                     ("g_O = 1",), "(33)")
+                     (Role.BOUNDARY,), "(33)")
 
 
 def inner_condition(system: ContactSystem, V: Polynomial, g_I: Polynomial) -> Condition:
     """V ≤ 1 on A ∩ G_I, G_I = {g_I ≤ 1} (Algorithm 1, INITIALIZE; bisection on ρ)."""
     pm = system.poly
     g, l = _admissible(system)
-    return Condition("V ≤ 1 on G_I", "inner", pm.ideal.reduce(1 - V),
+    return Condition(ConditionName.INNER, "inner", pm.ideal.reduce(1 - V),
                      tuple(g + [pm.ideal.reduce(1 - g_I)]), (), tuple(pm.x), pm.ideal,
-                     tuple(l + [INNER_LABEL]), (), "Alg. 1")
+                     tuple(l + [Role.INNER]), (), "Alg. 1")
 
 
 def inner_containment_condition(system: ContactSystem, V: Polynomial, g_I: Polynomial,
                                 region: Polynomial = None) -> Condition:
     """g_I ≥ 1 on A ∖ Ω₁ (33), on A ∩ G_O ∖ Ω₁ when `region` = g_O is given — the compact
     form a quartic V needs (a quadratic g_I cannot dominate σ·(V − 1) at infinity), which
-    certifies G_I ∩ G_O ∩ A ⊆ Ω₁. The inequality V − 1 ≥ 0 needs a fixed multiplier or a
-    fixed V (bilinear otherwise)."""
+    certifies G_I ∩ G_O ∩ A ⊆ Ω₁. The inequality V − 1 ≥ 0 (`Role.OMEGA`) needs a fixed
+    multiplier or a fixed V (bilinear otherwise)."""
     pm = system.poly
     g, l = _admissible(system)
     g_reg, l_reg = _region(region)
-    return Condition("g_I ≥ 1 outside Ω₁", "inner", pm.ideal.reduce(g_I - 1),
+    return Condition(ConditionName.CONTAINMENT, "inner", pm.ideal.reduce(g_I - 1),
                      tuple(g + [pm.ideal.reduce(V - 1)] + g_reg), (), tuple(pm.x), pm.ideal,
-                     tuple(l + ["V ≥ 1"] + l_reg), (), "(33)")
+                     tuple(l + [Role.OMEGA] + l_reg), (), "(33)")
 
 
 def unsafe_condition(system: ContactSystem, V: Polynomial, unsafe, name: str,
@@ -292,6 +434,7 @@ def unsafe_condition(system: ContactSystem, V: Polynomial, unsafe, name: str,
 
 
 def _degree_in(p: Polynomial, ids: set) -> int:
+    """The largest degree of p's monomials in the variables with ids `ids` (0 for p = 0)."""
     return max((sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
                 for m in p.monomial_to_coefficient_map()), default=0)
 
@@ -348,6 +491,7 @@ class Claim:
     unsafe: tuple = ()
 
     def __post_init__(self):
+        """Refuse an ill-formed claim at construction (`problems`)."""
         for problem in self.problems():
             raise ModelError(f"an ill-formed {self.kind!r} claim: {problem}")
 
