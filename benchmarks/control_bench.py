@@ -42,7 +42,7 @@ from pydrake.symbolic import Polynomial, Variable, cos, sin
 from contactsos import Contact, ContactSystem
 from contactsos.analysis.common import candidate
 from contactsos.analysis.control import STRUCTURES
-from contactsos.analysis.region import region_program, region_setup
+from contactsos.analysis.regional import region_program, region_setup
 from contactsos.conditions import Condition
 from contactsos.sos import CompileOptions, SOSProblem, compile_problem
 

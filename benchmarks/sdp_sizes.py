@@ -9,7 +9,7 @@ import sys
 import time
 
 from contactsos.analysis.common import candidate
-from contactsos.analysis.region import region_program, region_setup
+from contactsos.analysis.regional import region_program, region_setup
 from contactsos.conditions import lyapunov_conditions
 from contactsos.examples import bean_bag, rimless_wheel
 from contactsos.sos import CompileOptions, SOSProblem, compile_problem

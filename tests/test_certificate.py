@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import contactsos as cs
-from contactsos.certificate import SCHEMA, _digest, load, polynomial_from_json
+from contactsos.certificate import SCHEMA, digest, load, polynomial_from_json
 from contactsos.cli import main
 from contactsos.examples import bean_bag
 from contactsos.sos.check import identities
@@ -27,7 +27,7 @@ def _rewrite(path, data):
     """A consistently re-signed edit (what a buggy writer would produce)."""
     data = dict(data)
     data.pop("sha256", None)
-    data["sha256"] = _digest(data)
+    data["sha256"] = digest(data)
     path.write_text(json.dumps(data))
 
 

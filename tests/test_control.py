@@ -10,12 +10,12 @@ import pytest
 from pydrake.symbolic import Polynomial, sin
 
 import contactsos as cs
-from contactsos.analysis import control
 from contactsos.analysis.control import (
     certify_controller, closed_loop_problem, controller_function, controller_polynomials,
     input_parities, load_checkpoint,
 )
 from contactsos.analysis.common import degree_in
+from contactsos.certificate import digest
 from contactsos.examples import balancing_robot, bean_bag, wall_pendulum
 from contactsos.examples.balancing_robot import pd_controller as robot_pd
 from contactsos.examples.wall_pendulum import pd_controller
@@ -165,7 +165,7 @@ def test_checkpoint_of_other_settings_or_model_or_corrupted_is_refused(tmp_path,
     # a checkpoint from before `structure` existed resumes as the general structure
     old = json.loads(path.read_text())
     del old["settings"]["structure"]
-    old["sha256"] = control._digest({k: v for k, v in old.items() if k != "sha256"})
+    old["sha256"] = digest(old)
     path.write_text(json.dumps(old))
     assert load_checkpoint(path, pendulum, {**old["settings"], "structure": "general"})
     other = wall_pendulum(mu=0.5)

@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 
 import contactsos as cs  # noqa: E402
 from contactsos.analysis.result import Result  # noqa: E402
-from contactsos.certificate import _digest, load, save  # noqa: E402
+from contactsos.certificate import digest, load, save  # noqa: E402
 from contactsos.cli import main  # noqa: E402
 from contactsos.examples import bean_bag, rimless_wheel  # noqa: E402
 from contactsos.plot import plot_slice, slice_grid, slice_states  # noqa: E402
@@ -151,7 +151,7 @@ def test_certificate_file_gives_the_same_report(bag, tmp_path):
     del broken["claim"]["V"]
     with pytest.raises(cs.CertificateError, match="checksum"):
         validate_by_simulation(system, broken, n=10)
-    broken["sha256"] = _digest(broken)
+    broken["sha256"] = digest(broken)
     with pytest.raises(cs.CertificateError, match="V is missing"):
         validate_by_simulation(system, broken, n=10)
 

@@ -8,7 +8,7 @@ from pydrake.symbolic import Polynomial, Variable
 
 import contactsos as cs
 from contactsos.analysis.common import candidate, problem_mirror
-from contactsos.analysis.region import region_program, region_setup
+from contactsos.analysis.regional import region_program, region_setup
 from contactsos.examples import bean_bag, rimless_wheel
 from contactsos.sos import CompileOptions, compile_problem
 from contactsos.sos.symmetry import Mirror, orbits

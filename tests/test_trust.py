@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 import contactsos as cs
-from contactsos.certificate import _digest, polynomial_to_json, record_exact
+from contactsos.certificate import digest, polynomial_to_json, record_exact
 from contactsos.cli import main
 from contactsos.conditions import claim_conditions
 from contactsos.examples import bean_bag, rimless_wheel
@@ -45,7 +45,7 @@ def wheel_file(tmp_path_factory):
 def _forged(path, data, name="forged.json"):
     """`data` written beside `path` and re-signed: the checksum is no defence."""
     data = dict(data)
-    data["sha256"] = _digest(data)
+    data["sha256"] = digest(data)
     out = path.parent / name
     out.write_text(json.dumps(data))
     return out

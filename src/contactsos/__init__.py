@@ -5,11 +5,13 @@ and Friction" (IEEE TAC 2016). Layers, data flowing one way:
 model → conditions → sos → analysis → validate / simulate / plot / cli."""
 from .errors import CertificateError, ContactSOSError, ModelError, SolverError
 from .model import Contact, ContactSystem, from_lagrangian
-from .analysis import Result, design_controller, verify_global, verify_region, verify_safety
+from .analysis import (ControlResult, GlobalResult, RegionResult, Result, SafetyResult,
+                       design_controller, verify_global, verify_region, verify_safety)
 from .sos import Status
-from .certificate import load
+from .certificate import load, save
 
 __all__ = ["Contact", "ContactSystem", "from_lagrangian", "verify_global", "verify_region",
-           "verify_safety", "design_controller", "Result", "Status", "ModelError", "SolverError", "CertificateError", "ContactSOSError",
-           "load"]
+           "verify_safety", "design_controller", "Result", "GlobalResult", "RegionResult",
+           "SafetyResult", "ControlResult", "Status", "ModelError", "SolverError",
+           "CertificateError", "ContactSOSError", "load", "save"]
 __version__ = "0.1.0"

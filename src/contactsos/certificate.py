@@ -38,7 +38,7 @@ from .sos.program import CompileOptions
 __all__ = ["SCHEMA", "Certificate", "polynomial_to_json", "polynomial_from_json",
            "rational_to_json", "rational_from_json", "claim_to_json", "exact_to_json",
            "result_to_dict", "save", "save_guarded", "weaker", "beside", "load", "from_dict",
-           "record_exact", "write_atomic", "SCALE_RANGE"]
+           "record_exact", "write_atomic", "digest", "SCALE_RANGE"]
 
 SCHEMA = "contactsos/3"
 _REQUIRED = ("kind", "system", "claim", "status", "verified", "program", "sha256")
@@ -281,11 +281,13 @@ def result_to_dict(result, validation=None) -> dict:
                     and claim is not None else None),
         "validation": validation.as_dict() if validation is not None else None,
     })
-    data["sha256"] = _digest(data)
+    data["sha256"] = digest(data)
     return data
 
 
-def _digest(data: dict) -> str:
+def digest(data: dict) -> str:
+    """The sha256 of a file's body (every field but "sha256", canonical JSON): a checksum
+    against corruption, not a signature — the check never trusts a file for it."""
     body = {k: v for k, v in data.items() if k != "sha256"}
     return hashlib.sha256(json.dumps(body, sort_keys=True, ensure_ascii=False,
                                      separators=(",", ":")).encode()).hexdigest()
@@ -388,7 +390,7 @@ def record_exact(path, validation) -> str:
                                f"({validation.reason})")
     data = dict(load(path))
     data["exact"] = exact_to_json(validation.V_exact, exact)
-    data["sha256"] = _digest(data)
+    data["sha256"] = digest(data)
     return write_atomic(path, json.dumps(data, indent=1, ensure_ascii=False))
 
 
@@ -621,7 +623,7 @@ def from_dict(data, path="the certificate", system=None) -> Certificate:
     for key in _REQUIRED:
         if key not in data:
             raise CertificateError(f"{path} misses the field {key!r}: truncated or edited")
-    if data["sha256"] != _digest(data):
+    if data["sha256"] != digest(data):
         raise CertificateError(f"{path} does not match its checksum: the file was corrupted "
                                "or edited after it was written. Re-run the analysis.")
     if not isinstance(data["system"], dict) or not isinstance(data["system"].get("name"), str):

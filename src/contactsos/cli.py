@@ -246,7 +246,7 @@ def cmd_verify_global(args):
         raise ContactSOSError("--V takes 'energy' on the command line; use the Python API "
                               "for other candidates")
     result = verify_global(system, V, degree=args.degree, solver=args.solver,
-                           options=_options(args))
+                           options=_options(args), progress=print)
     saved = _print_result(result, args.out, f"{system.name}_global")
     return _exit_code(result, saved)
 
@@ -306,15 +306,20 @@ def cmd_design(args):
     return _exit_code(result, saved)
 
 
+def _print_report(report, json_path):
+    """A check's or a simulation's summary on the terminal, and as JSON at --json."""
+    print(report.summary())
+    if json_path:
+        with open(json_path, "w") as fh:
+            json.dump(report.as_dict(), fh, indent=1, ensure_ascii=False)
+        print(f"  wrote {json_path}")
+
+
 def cmd_check(args):
     from .validate import check_file
     validation = check_file(args.file, n_samples=args.samples,
                             exact={"auto": None, "yes": True, "no": False}[args.exact])
-    print(validation.summary())
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(validation.as_dict(), fh, indent=1, ensure_ascii=False)
-        print(f"  wrote {args.json}")
+    _print_report(validation, args.json)
     if args.record_exact:
         _record_exact(args.file, validation)
     return 0 if validation.verified else EXIT_NOT_VERIFIED
@@ -460,11 +465,7 @@ def cmd_validate_sim(args):
         system, data, n=args.n, T=args.T, seed=args.seed, workers=args.workers, dt=args.dt,
         tol=args.tol, level=args.level,
         progress=lambda line: print(line, file=sys.stderr, flush=True))
-    print(report.summary())
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(report.as_dict(), fh, indent=1, ensure_ascii=False)
-        print(f"  wrote {args.json}")
+    _print_report(report, args.json)
     if report.interrupted:
         _say("contactsos: interrupted (Ctrl-C); the summary above covers the trajectories "
              "that finished")
@@ -509,7 +510,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--degree", type=positive_int, default=2)
     r.add_argument("--method", default="bisection", choices=["bisection", "alternation"])
     r.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
-    r.add_argument("--max-iters", type=positive_int, default=20)
+    r.add_argument("--max-iters", type=positive_int, default=12,
+                   help="bisection steps or alternation iterations (verify_region's default)")
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
     ds = sub.add_parser("design", help="Algorithm 1: a feedback law and its certificate")

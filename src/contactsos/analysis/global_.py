@@ -45,7 +45,8 @@ def global_claim(system: ContactSystem, V, *, degree: int = 2, eps: float = 1e-3
 def verify_global(system: ContactSystem, V=None, *, degree: int = 2,
                   solver: str = "clarabel", eps: float = 1e-3, friction: str = "edges",
                   options: CompileOptions | None = None, solver_options: dict | None = None,
-                  n_samples: int = N_SAMPLES, certificates: dict | None = None) -> Result:
+                  n_samples: int = N_SAMPLES, certificates: dict | None = None,
+                  progress=None) -> Result:
     """Program (30): check a given V (an expression in q, v, or "energy"), or search a V of
     `degree` with V(0) = 0 and V ≥ α(‖x‖), α(r) = ε r²/(1 + r²), on A; the continuous
     condition (9) on A; and (19) on every D_i (Theorem 4).
@@ -56,7 +57,8 @@ def verify_global(system: ContactSystem, V=None, *, degree: int = 2,
     smallest degree is infeasible.
 
     With a given V the conditions are independent, so a failure is diagnosed by solving each
-    alone: `result.failing` names the conditions that have no certificate."""
+    alone: `result.failing` names the conditions that have no certificate.
+    progress: called with one line per solve, as in the other analyses."""
     check_arguments(degree=degree, eps=eps, n_samples=n_samples)
     fixed = () if V is None else (fixed_polynomial(system, V),)
     guard_size(system, fixed[0].TotalDegree() if fixed else degree, options)
@@ -65,11 +67,16 @@ def verify_global(system: ContactSystem, V=None, *, degree: int = 2,
                                            friction=friction, mirror=mirror)
     problem = claim_problem(system, claim, decision, bounds=bounds, mirror=mirror)
     problem.certificates = _certificates(problem.conditions, certificates)
+    say = progress or (lambda *_: None)
     solution, verdict, stats = solve_certified(problem, solver, options, solver_options,
                                                n_samples)
+    say(f"program (30), {len(problem.conditions)} conditions: "
+        f"{'verified' if verdict.verified else 'not verified'} ({solution.status.value}, "
+        f"{stats['solve_seconds_total']:.2f} s)")
     stats = dict(stats, eps=claim.eps, friction=friction)
     if V is not None and solution.status is not Status.SOLVED:
         failing = []
+        say("diagnosing: each condition alone")
         for cond in problem.conditions:
             sol_i, ver_i, _ = solve_certified(
                 SOSProblem([cond], [], problem.certificates, V=claim.V), solver, options,

@@ -1,89 +1,19 @@
-"""Regional verification, program (33), by bisection on the inner scale ρ (the bilinear
-alternation that searches G_I and G_O as well is in `alternation.py`).
-
-Fix G_O = {g_O ≤ 1} and the inner shape s(x) up to scale; for a trial ρ find V with
-  V − ε‖x‖² ≥ 0, (9) and (19)–(25) on A ∩ G_O;  V ≥ 1 on A ∩ {g_O = 1};  V ≤ 1 on A ∩ {s ≤ ρ}.
-All are linear in V (§IV-B, "an alternate approach to bilinear alternations"), so each ρ is
-one convex program. The certified set is the connected component C of Ω₁ ∩ A containing the
-rest (Theorem 2); {s ≤ ρ} ∩ A ⊆ C is its inner approximation G_I. A ρ whose program is not
-SOLVED, or whose certificate fails the independent check, counts as *not verified at ρ* —
-Clarabel's NumericalError near the boundary is never a success."""
+"""Regional verification, program (33): the façade over its two methods — bisection on the
+inner scale ρ with fixed shapes (`regional.bisect_region`) and the bilinear alternation
+that searches G_I and G_O too (`alternation.alternate_region`)."""
 
 from __future__ import annotations
 
-import math
-import time
-from dataclasses import dataclass, replace
-
-from pydrake.symbolic import Polynomial
-
-from ..conditions import Claim, boundary_condition, lyapunov_conditions
 from ..errors import ModelError
 from ..model import ContactSystem
-from ..sos import CompileOptions, SOSProblem, Status
+from ..sos import CompileOptions
+from .alternation import alternate_region
 from .certify import N_SAMPLES
-from .common import (candidate, check_arguments, claim_problem, guard_size, numeric_claim,
-                     problem_mirror, solve_certified)
+from .common import check_arguments, guard_size
+from .regional import bisect_region, default_shapes  # noqa: F401  (simcheck's import)
 from .result import Result
-from .shapes import containment_limit, frame_scale, sampling_widths, shape_polynomial
 
-__all__ = ["verify_region", "region_program", "region_claim", "outer_conditions",
-           "region_setup", "bisect_rho", "Bisection"]
-
-
-def outer_conditions(system, V, g_O, eps=1e-3, friction="edges", controller=None):
-    """The conditions of (33) that live on G_O: V − ε‖x‖² ≥ 0, (9) — or (35) with a
-    controller u(x) — and (19)–(25) on A ∩ G_O, and V ≥ 1 on A ∩ {g_O = 1}."""
-    conds = lyapunov_conditions(system, V, region=g_O, controller=controller, eps=eps,
-                                positivity="local", friction=friction)
-    conds.append(boundary_condition(system, V, g_O))
-    return conds
-
-
-def region_claim(V, g_O, g_I, eps=1e-3, friction="edges", inner="sublevel") -> Claim:
-    """Program (33)'s claim: C invariant within G_O, G_I ∩ A ⊆ Ω₁ (`Claim`)."""
-    return Claim("region", V, g_O=g_O, g_I=g_I, inner=inner, eps=eps, friction=friction)
-
-
-def region_program(system, V, decision, g_O, shape, rho, eps=1e-3, friction="edges",
-                   mirror=None) -> SOSProblem:
-    """Program (33) at a fixed inner scale: the SOSProblem for trial ρ."""
-    return claim_problem(system, region_claim(V, g_O, (1.0 / rho) * shape, eps, friction),
-                         decision, mirror=mirror)
-
-
-def default_shapes(system: ContactSystem):
-    """The example's documented shapes when it has them, else the unit ball in x."""
-    shapes = system.shapes or {}
-    pm = system.poly
-    unit = sum((Polynomial(x * x) for x in pm.x), Polynomial())
-    return shapes.get("inner", unit), shapes.get("outer", unit)
-
-
-def _scaled(system, options, shape):
-    """Options in the frame of `shape` (`shapes.frame_scale`: G_O within a factor √2 of the
-    unit ball in every axis), unless the options fix a scale of their own."""
-    options = options or CompileOptions()
-    if options.scale:
-        return options
-    return replace(options, scale=frame_scale(system, shape))
-
-
-def _scaled_widths(options, widths):
-    scaled = dict(options.scale)
-    return {vid: (w / scaled[vid] if vid in scaled else w) for vid, w in widths.items()}
-
-
-def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | None):
-    """Shapes as Polynomials in x, the scaled compile options (G_O ≈ unit ball), the
-    sampling half-widths in the scaled frame, and the mirror (None when not applicable)."""
-    d_inner, d_outer = default_shapes(system)
-    shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
-    g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")
-    widths = sampling_widths(system, g_O)
-    options = _scaled(system, options, g_O)
-    mirror = problem_mirror(system, options, shape, g_O)
-    return shape, g_O, options, _scaled_widths(options, widths), mirror
+__all__ = ["verify_region"]
 
 
 def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisection", *,
@@ -105,83 +35,13 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
     (Theorem 2); `Result.inner_contains` tests its inner approximation G_I ∩ G_O ∩ A."""
     check_arguments(degree=degree, eps=eps, n_samples=n_samples, max_iters=max_iters, tol=tol)
     guard_size(system, degree, options)
+    common = dict(inner=inner, outer=outer, solver=solver, max_iters=max_iters, tol=tol,
+                  eps=eps, friction=friction, options=options, solver_options=solver_options,
+                  n_samples=n_samples, progress=progress)
     if method == "alternation":
-        from .alternation import alternate_region
-        return alternate_region(system, degree, inner=inner, outer=outer, solver=solver,
-                                max_iters=max_iters, tol=tol, eps=eps, friction=friction,
-                                initial=initial, options=options, solver_options=solver_options,
-                                n_samples=n_samples, progress=progress)
+        return alternate_region(system, degree, initial=initial, **common)
     if method != "bisection":
         raise ModelError(f"method must be 'bisection' or 'alternation', got {method!r}")
     if initial is not None:
         raise ModelError("initial= starts an alternation; use method='alternation'")
-    shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options)
-    hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
-    V, decision = candidate(system, degree, mirror=mirror)
-    found = bisect_rho(lambda rho: region_program(system, V, decision, g_O, shape, rho, eps,
-                                                  friction, mirror),
-                       hi, solver, options, solver_options, n_samples, widths, max_iters, tol,
-                       progress)
-    return found.result("region", system, shape, g_O, eps=eps, friction=friction)
-
-
-@dataclass(frozen=True)
-class Bisection:
-    """What `bisect_rho` found: the bracket [lo, hi], the best verified solve, history."""
-    lo: float
-    hi: float
-    best: tuple | None          # (solution, verdict, stats) at lo
-    history: tuple
-    status: Status
-    seconds: float
-
-    def result(self, kind, system, shape, g_O, **extra) -> Result:
-        lo, hi = self.lo, self.hi
-        if self.best is None:
-            last = self.history[-1]["reason"] if self.history else ""
-            reason = "not verified: no trial ρ was verified" + (f" (last: {last})" if last
-                                                                 else "")
-            status = self.status if self.history else Status.INTERRUPTED
-            return Result(kind, system, False, status, reason, None,
-                          {"total_seconds": self.seconds, **extra}, None, None, None,
-                          (lo, hi), None, g_O, self.history)
-        solution, verdict, stats = self.best
-        stats = dict(stats, total_seconds=self.seconds, iterations=len(self.history), **extra)
-        status = solution.status if self.status is Status.UNKNOWN else self.status
-        claim = numeric_claim(solution)
-        return Result(kind, system, True, status,
-                      f"verified for rho = {lo:.5g} (bracket [{lo:.5g}, {hi:.5g}])",
-                      claim.V, stats, verdict, solution, lo, (lo, hi), claim.g_I, g_O,
-                      self.history, claim=claim, shape=shape)
-
-
-def bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
-               max_iters, tol, progress) -> Bisection:
-    """Bisect on ρ ∈ (0, hi]: problem_at(ρ) → SOSProblem. A ρ counts as verified only when
-    SOLVED and independently checked; Ctrl-C returns the bracket reached so far."""
-    say = progress or (lambda *_: None)
-    lo, best, history = 0.0, None, []
-    total = time.perf_counter()
-    rho, status = hi, Status.UNKNOWN
-    try:
-        for it in range(max_iters):
-            solution, verdict, stats = solve_certified(problem_at(rho), solver, options,
-                                                       solver_options, n_samples, widths)
-            ok = verdict.verified
-            history.append({"step": it, "rho": rho, "status": solution.status.value,
-                            "verified": ok, "solve_seconds": stats["solve_seconds_total"],
-                            "reason": "" if ok else verdict.reason})
-            say(f"bisection {it + 1}/{max_iters}: rho = {rho:.5g} "
-                f"{'verified' if ok else 'not verified'} ({solution.status.value}, "
-                f"{stats['solve_seconds_total']:.2f} s)")
-            if ok:
-                lo, best = rho, (solution, verdict, stats)
-            else:
-                hi = rho
-            if hi - lo <= tol * hi:
-                break   # also when the upper limit itself verified
-            rho = 0.5 * (lo + hi)
-    except KeyboardInterrupt:
-        status = Status.INTERRUPTED
-        say("interrupted: returning the largest rho verified so far")
-    return Bisection(lo, hi, best, tuple(history), status, time.perf_counter() - total)
+    return bisect_region(system, degree, rho_max=rho_max, **common)

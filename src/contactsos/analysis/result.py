@@ -1,5 +1,7 @@
 """Immutable results of the analyses: status, numbers, timings; they speak the system's
-own coordinates (`value(q, v)`, `inner_contains(q, v)`)."""
+own coordinates (`value(q, v)`, `inner_contains(q, v)`). `Result(kind, ...)` is an instance
+of the kind's class — `GlobalResult` (30), `RegionResult` (33), `SafetyResult` (34),
+`ControlResult` (Alg. 1) — each with its kind's figures as typed properties."""
 
 from __future__ import annotations
 
@@ -10,11 +12,12 @@ from pydrake.symbolic import Polynomial
 
 from ..model import ContactSystem
 from ..poly import evaluate
-from ..sos import Status
+from ..conditions import Claim
+from ..sos import Solution, Status
 from .certify import Verdict
 from .common import multiplier_polynomials
 
-__all__ = ["Result"]
+__all__ = ["Result", "GlobalResult", "RegionResult", "SafetyResult", "ControlResult"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -40,15 +43,37 @@ class Result:
     V: Polynomial | None
     stats: dict = field(default_factory=dict)
     verdict: Verdict | None = None
-    solution: object = None
+    solution: Solution | None = None
     rho: float | None = None
     bracket: tuple | None = None
     g_I: Polynomial | None = None
     g_O: Polynomial | None = None
     history: tuple = ()
     controller: tuple | None = None
-    claim: object = None
+    claim: Claim | None = None
     shape: Polynomial | None = None
+
+    def __new__(cls, kind=None, *args, **kwargs):
+        """The class of `kind` when constructed as Result(kind, ...)."""
+        if cls is Result:
+            cls = _CLASSES.get(kind, Result)
+        return super().__new__(cls)
+
+    # ------------------------------------------------------------- settings
+    @property
+    def eps(self) -> float | None:
+        """The positivity margin the certificate is for (the claim's; None without V > 0)."""
+        return None if self.claim is None else self.claim.eps
+
+    @property
+    def friction(self) -> str | None:
+        """How (19) treats friction: "edges" or "indeterminate" (the claim's)."""
+        return None if self.claim is None else self.claim.friction
+
+    @property
+    def lift(self) -> bool | None:
+        """Whether H⁻¹ is lifted to indeterminates (the claim's)."""
+        return None if self.claim is None else self.claim.lift
 
     def __repr__(self):
         extra = f", rho={self.rho:.4g}" if self.rho is not None else ""
@@ -125,3 +150,42 @@ class Result:
         it found (and the exact V it is for), which `contactsos check` re-proves in ℚ."""
         from ..certificate import save
         return save(self, path, validation)
+
+
+class GlobalResult(Result):
+    """Program (30): every sublevel set of V on A is positively invariant."""
+
+
+class RegionResult(Result):
+    """Program (33): the component of Ω₁ ∩ A at the rest is invariant within G_O."""
+
+    @property
+    def trace_GI(self) -> float | None:
+        """Trace G_I of an alternation's certificate (the volume proxy's negative)."""
+        return self.stats.get("trace_GI")
+
+
+class SafetyResult(Result):
+    """Program (34): no trajectory from G_I ∩ A reaches an unsafe set."""
+
+    @property
+    def first_contact(self) -> dict:
+        """{unsafe set: the ρ at which {inner < ρ} ∩ A first meets it}."""
+        return dict(self.stats.get("first_contact", {}))
+
+    @property
+    def energy_rho(self) -> float | None:
+        """The ρ that V = E/E* verifies (None without an energy)."""
+        return self.stats.get("energy_rho")
+
+
+class ControlResult(Result):
+    """Algorithm 1: a feedback u(x) and the closed loop's regional certificate."""
+
+    @property
+    def trace_GI(self) -> float | None:
+        return self.stats.get("trace_GI")
+
+
+_CLASSES = {"global": GlobalResult, "region": RegionResult, "safety": SafetyResult,
+            "control": ControlResult}

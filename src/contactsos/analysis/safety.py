@@ -18,7 +18,7 @@ Two reformulations keep the perching glider (§V-C) tractable and its programs f
 both prove the same conditions (docs/benchmarks.md has the measurements):
 - H⁻¹ lifted (`lyapunov_conditions(lift=z)`): when H depends on q, H⁻¹f becomes
   indeterminates z with H z = f, instead of clearing det H (§V-C). An energy-degree V then gives conditions of
-  degree 4 instead of 6 (the glider's largest Gram block 65 → 33, one solve 1157 s → 2 s).
+  degree 4 instead of 6, which halves the glider's largest Gram block.
 - growth weight (`unsafe_conditions`): V ≥ 1 on X_u is proved as (1 + ‖y‖²)^k (V − 1) ≥ 0
   when some u_k has a higher degree than V in the non-angle coordinates y (velocities,
   translations). Without it no certificate exists: at points of X_u, σ₀ = V − 1 − Σσ_k u_k
@@ -42,7 +42,7 @@ from ..sos import CompileOptions
 from .certify import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
                      problem_mirror)
-from .region import _scaled, _scaled_widths, bisect_rho, default_shapes
+from .regional import bisect_rho, default_shapes, scaled_options, scaled_widths
 from .result import Result
 from .shapes import lifted_scale, sampling_widths, shape_polynomial
 
@@ -198,8 +198,8 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
 
     quadratic_in_v: search V = V₀(q) + vᵀP(q)v only, the energy's structure (degree 3 is the
     glider's energy degree). Odd velocity terms, which conditions holding for all v force
-    to (nearly) vanish, are left out: same SDP blocks, better conditioned (the glider's
-    general cubic ends AlmostSolved where this one verifies; docs/benchmarks.md).
+    to (nearly) vanish, are left out: same SDP blocks, better conditioned
+    (docs/benchmarks.md).
     lift: pose (9), (19)–(25) with H⁻¹ lifted (`lyapunov_conditions(lift=...)`; default: when H depends
     on q), z scaled by its size at the rest. Without G_O, translations and velocities are
     scaled by the half-widths of G_I at the bound (CompileOptions.scale) and sampled in
@@ -210,54 +210,70 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     if rho_max is not None and not (np.isfinite(rho_max) and rho_max > 0):
         raise ModelError(f"rho_max = {rho_max}: the first ρ to try must be a number > 0")
     sets, proved = _polynomial_sets(system, unsafe)    # exact: bounds, energy; proved: (34)
-    d_inner, d_outer = default_shapes(system)
-    shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
-    g_O = None
-    if outer is not None or "outer" in (system.shapes or {}):
-        g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")
+    shape, g_O = _safety_shapes(system, inner, outer)
     bounds = {name: first_contact(system, shape, us) for name, us in sets.items()}
     tightest = min(bounds, key=bounds.get)
     hi = rho_max if rho_max is not None else bounds[tightest]
     if not np.isfinite(hi):
         raise ModelError("no admissible unsafe state was found to bound ρ; pass rho_max")
-    energy = {}
-    if system.poly.energy is not None:
-        E = system.poly.energy
-        levels = {name: first_contact(system, E, us) for name, us in sets.items()}
-        level = min(levels.values())
-        if np.isfinite(level):
-            energy = {"energy_level": level, "energy_levels": levels,
-                      "energy_rho": first_contact(system, shape, [E - level])}
-    frame = g_O if g_O is not None else (1.0 / hi) * shape
-    widths = sampling_widths(system, frame)
-    options = _scaled(system, options, frame)
-    if g_O is None:
-        angles = {x.get_id() for pair in system.poly.ideal.pairs for x in pair}
-        widths = {vid: 2 * w for vid, w in widths.items() if vid not in angles}
-    widths = _scaled_widths(options, widths)
     if lift is None:
         lift = any(h.TotalDegree() > 0 for h in system.poly.H.ravel())
+    options, widths = _safety_frame(system, shape, g_O, hi, options, lift)
     guard_size(system, degree, options, lift)
-    z = lifted_variables(system) if lift else ()
-    if lift:    # eliminating z through a row of H z = f with a constant entry raises degrees
-        options = dataclasses.replace(options, eliminate=False, scale=options.scale + tuple(
-            (x.get_id(), lifted_scale(system)) for x in z))
     mirror = problem_mirror(system, options, shape, g_O,
                             *[u for us in proved.values() for u in us])
     V, decision = candidate(system, degree, mirror=mirror,
                             keep=(lambda dv, d: dv in (0, 2)) if quadratic_in_v else None)
-
     unsafe = tuple((name, tuple(us)) for name, us in proved.items())
-
-    def problem_at(rho):
-        claim = Claim("safety", V, g_O=g_O, g_I=(1.0 / rho) * shape, inner="sublevel",
-                      friction=friction, lift=bool(lift), unsafe=unsafe)
-        return claim_problem(system, claim, decision, mirror=mirror)
-
-    found = bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
+    found = bisect_rho(lambda rho: claim_problem(system, Claim(
+        "safety", V, g_O=g_O, g_I=(1.0 / rho) * shape, inner="sublevel", friction=friction,
+        lift=bool(lift), unsafe=unsafe), decision, mirror=mirror), hi, solver, options, solver_options, n_samples, widths,
                        max_iters, tol, progress)
     margins = _sampled_margins(found.best[1], sets) if found.best else {}
     return found.result("safety", system, shape, g_O, first_contact=bounds,
                         tightest=tightest, unsafe_margins=margins,
                         binding=min(margins, key=margins.get) if margins else None,
-                        friction=friction, lift=lift, quadratic_in_v=quadratic_in_v, **energy)
+                        friction=friction, lift=lift, quadratic_in_v=quadratic_in_v,
+                        **_energy_bounds(system, shape, sets))
+
+
+def _safety_shapes(system: ContactSystem, inner, outer):
+    """The inner shape and G_O (None: ℝⁿ, unless the system declares an outer shape)."""
+    d_inner, d_outer = default_shapes(system)
+    shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
+    g_O = None
+    if outer is not None or "outer" in (system.shapes or {}):
+        g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")
+    return shape, g_O
+
+
+def _energy_bounds(system: ContactSystem, shape, sets) -> dict:
+    """With an energy E: the largest level E* whose sublevel set meets no unsafe set (per
+    set too) and the largest ρ with {shape < ρ} ∩ A ⊆ {E < E*}; {} without one."""
+    if system.poly.energy is None:
+        return {}
+    E = system.poly.energy
+    levels = {name: first_contact(system, E, us) for name, us in sets.items()}
+    level = min(levels.values())
+    if not np.isfinite(level):
+        return {}
+    return {"energy_level": level, "energy_levels": levels,
+            "energy_rho": first_contact(system, shape, [E - level])}
+
+
+def _safety_frame(system: ContactSystem, shape, g_O, hi, options, lift):
+    """Compile options and sampling half-widths in the frame of G_O, or without one of
+    G_I at the bound hi (sampled in twice its box, angles over the full turn); with the
+    lifted z scaled by their size at the rest."""
+    frame = g_O if g_O is not None else (1.0 / hi) * shape
+    widths = sampling_widths(system, frame)
+    options = scaled_options(system, options, frame)
+    if g_O is None:
+        angles = {x.get_id() for pair in system.poly.ideal.pairs for x in pair}
+        widths = {vid: 2 * w for vid, w in widths.items() if vid not in angles}
+    widths = scaled_widths(options, widths)
+    if lift:    # eliminating z through a row of H z = f with a constant entry raises degrees
+        z = lifted_variables(system)
+        options = dataclasses.replace(options, eliminate=False, scale=options.scale + tuple(
+            (x.get_id(), lifted_scale(system)) for x in z))
+    return options, widths
