@@ -154,9 +154,46 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
     J_f v = 0, have measure zero and are not sampled). Without them, the
     non-angle coordinates are moved onto the equalities (∂G_O = {g_O = 1}) from each draw;
     samples that do not reach them (|h| > 1e-9) are rejected."""
-    rng = np.random.default_rng(seed)
-    half_widths = half_widths or {}
     variables = list(variables)
+    draw = _admissible_draws(variables, pairs, inequalities, equalities, auxiliary,
+                             half_widths or {}, n, np.random.default_rng(seed))
+    pfun = compile_polynomial(p, variables)
+    kept, worst, worst_pt, scale = _lowest(draw, pfun, n, batches, float(floor))
+    if kept == 0:
+        return SampleCheck(name, 0, np.nan, (), True,
+                           "not sampled: no admissible sample (the set is thin or empty)")
+    passed = worst >= -tol * scale
+    note = "" if passed else f"p = {worst:.4g} < 0 at a sampled admissible point"
+    return SampleCheck(name, kept, worst, worst_pt, passed, note)
+
+
+def _admissible_draws(variables, pairs, inequalities, equalities, auxiliary, half_widths, n,
+                      rng):
+    """draw() -> one batch of n draws from the box (`_draw`), moved onto the equalities
+    (`_moved_onto_equalities`, `_solve_auxiliary`) and kept where every inequality holds
+    and every equality to 1e-9 (rows over `variables`)."""
+    aux, moved_pairs = _moved_onto_equalities(variables, pairs, equalities, auxiliary)
+    gfuns = [compile_polynomial(g, variables) for g in inequalities]
+    efuns = [compile_polynomial(h, variables) for h in equalities]
+    hfuns = efuns if aux or moved_pairs else []
+
+    def draw():
+        X = _draw(variables, pairs, half_widths, n, rng)
+        if hfuns:
+            X = _solve_auxiliary(X, aux, hfuns, moved_pairs)
+        for g in gfuns:          # each test on the samples that passed the ones before
+            X = X[g(X) >= 0]
+        for h in efuns:
+            X = X[np.abs(h(X)) <= 1e-9]
+        return X
+    return draw
+
+
+def _moved_onto_equalities(variables, pairs, equalities, auxiliary):
+    """What `sample_condition` moves onto the equalities from each draw: the columns of the
+    auxiliary variables (without any, of the non-angle coordinates the equalities use), and
+    the column pairs (s, w) of the auxiliary angle pairs and of the angles of an equality
+    that none of those columns enter (e.g. a gap φ(θ) = 0 in angles only)."""
     angle_ids = {v.get_id() for pair in pairs for v in pair}
     aux_ids = {a.get_id() for a in auxiliary}
     aux = [i for i, v in enumerate(variables)          # an auxiliary pair turns (below)
@@ -174,19 +211,16 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
     moved_pairs = [(index[s.get_id()], index[w.get_id()]) for s, w in pairs
                    if {s.get_id(), w.get_id()} & stuck
                    and s.get_id() in index and w.get_id() in index]
-    gfuns = [compile_polynomial(g, variables) for g in inequalities]
-    efuns = [compile_polynomial(h, variables) for h in equalities]
-    hfuns = efuns if aux or moved_pairs else []
-    pfun = compile_polynomial(p, variables)
-    kept, worst, worst_pt, scale = 0, np.inf, (), float(floor)
+    return aux, moved_pairs
+
+
+def _lowest(draw, pfun, n, batches, scale):
+    """The least p over batches of admissible samples draw(), until ≥ n are kept or after
+    `batches` batches (or three empty ones with none kept: the set is thin for this
+    sampler). Returns (samples kept, least p, its point, max(scale, max |p|))."""
+    kept, worst, worst_pt = 0, np.inf, ()
     for batch in range(batches):
-        X = _draw(variables, pairs, half_widths, n, rng)
-        if hfuns:
-            X = _solve_auxiliary(X, aux, hfuns, moved_pairs)
-        for g in gfuns:          # each test on the samples that passed the ones before
-            X = X[g(X) >= 0]
-        for h in efuns:
-            X = X[np.abs(h(X)) <= 1e-9]
+        X = draw()
         if not len(X):
             if kept == 0 and batch >= 2:
                 break            # three empty batches: the set is thin for this sampler
@@ -199,9 +233,4 @@ def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_
             worst, worst_pt = float(vals[i]), tuple(X[i])
         if kept >= n:
             break
-    if kept == 0:
-        return SampleCheck(name, 0, np.nan, (), True,
-                           "not sampled: no admissible sample (the set is thin or empty)")
-    passed = worst >= -tol * scale
-    note = "" if passed else f"p = {worst:.4g} < 0 at a sampled admissible point"
-    return SampleCheck(name, kept, worst, worst_pt, passed, note)
+    return kept, worst, worst_pt, scale

@@ -97,6 +97,23 @@ def _chunks(system, Q, V, kwargs, summarize, workers: int, batch: int):
         _JOB = None
 
 
+def _collect(system, Q, V, kwargs, summarize, workers: int, batch: int, rows: list,
+             on_batch: Callable | None = None) -> None:
+    """rows[i] = summarize's entry for row i of Q, V, filled batch by batch as `_chunks`
+    finishes them, with on_batch(rows filled) after each batch. The worker processes are
+    stopped however it ends; a KeyboardInterrupt propagates, leaving finished batches in."""
+    runs = _chunks(system, Q, V, kwargs, summarize, workers, batch)
+    done = 0
+    try:
+        for first, chunk in runs:
+            rows[first:first + len(chunk)] = chunk
+            done += len(chunk)
+            if on_batch is not None:
+                on_batch(done)
+    finally:
+        runs.close()            # stops the worker processes
+
+
 def _say(progress):
     return progress or (lambda *_: None)
 
@@ -166,20 +183,18 @@ def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float 
                 for tr in trajs]
 
     kwargs = dict(T=T, dt=dt, controller=controller, chatter_window=None, rest_tol=rest_tol)
-    interrupted, done = False, 0
-    runs = _chunks(system, Q[ok], V[ok], kwargs, summarize, workers, batch)
+    labels: list = [None] * ok.size
+
+    def report(done):
+        say(f"empirical region: {done}/{ok.size} states simulated, "
+            f"{labels.count(CONVERGED)} converged ({time.perf_counter() - start:.1f} s)")
+    interrupted = False
     try:
-        for first, labels in runs:
-            label[ok[first:first + len(labels)]] = labels
-            done += len(labels)
-            say(f"empirical region: {done}/{ok.size} states simulated, "
-                f"{int((label == CONVERGED).sum())} converged "
-                f"({time.perf_counter() - start:.1f} s)")
+        _collect(system, Q[ok], V[ok], kwargs, summarize, workers, batch, labels, report)
     except KeyboardInterrupt:
         interrupted = True
-        say(f"interrupted after {done}/{ok.size} states")
-    finally:
-        runs.close()            # stops the worker processes
+        say(f"interrupted after {ok.size - labels.count(None)}/{ok.size} states")
+    label[ok] = [NOT_RUN if code is None else code for code in labels]
     label = label.reshape(X1.shape)
     for arr in (X1, X2, label):
         arr.flags.writeable = False
@@ -437,10 +452,28 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
     certificate's own controller, `control.controller_function`).
     Uniform initial states by rejection from a box (`bounds` fixes its sides).
     penetration: the stepper keeps φ_i + dt J_i v⁺ ≥ 0, linear in the step, so a foot on a
-    rotating body sinks by O(dt² ω² r) (the stool rolling at 1 rad/s: ≈ 1e-5 m at dt = 1e-3);
-    raise it for such bodies rather than count that as leaving A."""
+    rotating body sinks by O(dt² ω² r); raise it for such bodies rather than count that as
+    leaving A."""
     start = time.perf_counter()
     result = certificate_result(system, certificate)
+    controller = _closed_loop(system, result, unsafe, controller)
+    if not (isinstance(n, int) and n >= 1 and tol >= 0):
+        raise ContactSOSError(f"need an integer n ≥ 1 and tol ≥ 0; got n = {n!r}, tol = {tol}")
+    lvl, sampled, inside = _sampled_set(system, result, level)
+    tests = _unsafe_tests(system, unsafe)
+    Q0, V0, acceptance = _sample(system, inside, n, np.random.default_rng(seed), bounds)
+    scale = max(lvl, float(np.max(np.abs(result.value(Q0, V0))))) if len(Q0) else lvl
+    summarize = _promise_checks(system, result, tests, lvl, tol * scale, tol, penetration)
+    kwargs = dict(T=T, dt=dt, controller=controller, chatter_window=None, rest_tol=rest_tol)
+    rows, interrupted = _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch,
+                                      _say(progress), start)
+    return _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance,
+                   time.perf_counter() - start, interrupted)
+
+
+def _closed_loop(system, result, unsafe, controller):
+    """The controller to simulate with, once the result's promise has what it needs: unsafe
+    sets for a safety result, a controller for a control result (default: its own)."""
     if result.kind == "safety" and not unsafe:
         raise ContactSOSError("a safety certificate promises to avoid unsafe sets: pass "
                               "them as unsafe=[...]")
@@ -449,8 +482,12 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
             raise ContactSOSError("a control certificate holds for the closed loop: pass "
                                   "controller=u(q, v)")
         controller = controller_function(system, result.controller)
-    if not (isinstance(n, int) and n >= 1 and tol >= 0):
-        raise ContactSOSError(f"need an integer n ≥ 1 and tol ≥ 0; got n = {n!r}, tol = {tol}")
+    return controller
+
+
+def _sampled_set(system, result, level):
+    """The certified set to sample from: (its level, its name, its membership test of rows
+    [q, v]) — G_I ∩ A ∩ Ω₁ at level 1 when the result has g_I, else {V ≤ level} ∩ A."""
     if result.g_I is not None:
         if level not in (None, 1, 1.0):
             raise ContactSOSError("a regional certificate certifies Ω₁: level must be 1")
@@ -466,58 +503,60 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
         if result.g_I is not None:
             return result.inner_contains(Q, V)
         return result.admissible(Q, V) & (result.value(Q, V) <= lvl)
-    tests = _unsafe_tests(system, unsafe)
-    rng = np.random.default_rng(seed)
-    Q0, V0, acceptance = _sample(system, inside, n, rng, bounds)
+    return lvl, sampled, inside
+
+
+def _promise_checks(system, result, tests, lvl, slack, tol, penetration):
+    """summarize(trajectories) -> per trajectory the row `_report` reads: (max V, time and
+    reason of the first broken promise (None, None: none), converged, status, message, end
+    time)."""
     x = system.poly.x
 
-    scale = max(lvl, float(np.max(np.abs(result.value(Q0, V0))))) if len(Q0) else lvl
+    def broken(tr, X, values):
+        """(mask over the samples, reason) per promise of the certificate."""
+        checks = [(values > lvl + slack, f"V > {lvl:g}(1 + {tol:g})"),
+                  (values > values[0] + slack, f"V rose by more than {tol:g} of its scale")]
+        if result.g_O is not None:
+            checks.append((evaluate(result.g_O, x, X) > 1 + tol, "left G_O"))
+        for i, phi in enumerate(system.poly.phi):
+            checks.append((evaluate(phi, x, X) < -penetration,
+                           f"penetrated {system.contact_names[i]}"))
+        for j, test in enumerate(tests):
+            checks.append((np.asarray(test(tr.q, tr.v), dtype=bool).reshape(-1),
+                           f"entered unsafe set {j}"))
+        return checks
 
     def summarize(trajs):
         out = []
         for tr in trajs:
             X = system.poly.states(tr.q, tr.v)
             values = evaluate(result.V, x, X)
-            slack = tol * scale
-            checks = [(values > lvl + slack, f"V > {lvl:g}(1 + {tol:g})"),
-                      (values > values[0] + slack, f"V rose by more than {tol:g} of its "
-                                                   "scale")]
-            if result.g_O is not None:
-                checks.append((evaluate(result.g_O, x, X) > 1 + tol, "left G_O"))
-            for i, phi in enumerate(system.poly.phi):
-                checks.append((evaluate(phi, x, X) < -penetration,
-                               f"penetrated {system.contact_names[i]}"))
-            for j, test in enumerate(tests):
-                checks.append((np.asarray(test(tr.q, tr.v), dtype=bool).reshape(-1),
-                               f"entered unsafe set {j}"))
-            first = [(int(np.argmax(m)), why) for m, why in checks if m.any()]
+            first = [(int(np.argmax(m)), why) for m, why in broken(tr, X, values) if m.any()]
             k, why = min(first) if first else (None, None)
             out.append((float(values.max()), None if k is None else float(tr.t[k]), why,
                         _converged(system, tr.q[-1], tr.v[-1], CONVERGENCE_TOL),
-                        tr.status.value,
-                        tr.message, float(tr.t[-1])))
+                        tr.status.value, tr.message, float(tr.t[-1])))
         return out
+    return summarize
 
-    kwargs = dict(T=T, dt=dt, controller=controller, chatter_window=None, rest_tol=rest_tol)
-    rows: list = [None] * n
-    say = _say(progress)
-    interrupted, done = False, 0
-    runs = _chunks(system, Q0, V0, kwargs, summarize, workers, batch)
+
+def _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch, say, start):
+    """The summarized trajectories from the rows of Q0, V0 (None: not simulated) and
+    whether a KeyboardInterrupt stopped them, with progress said after each batch."""
+    rows: list = [None] * len(Q0)
+
+    def report(done):
+        seen = [r for r in rows if r is not None]
+        say(f"validate-sim: {done}/{len(rows)} trajectories, "
+            f"{sum(r[2] is not None for r in seen)} escapes, worst V "
+            f"{max(r[0] for r in seen):.6g} ({time.perf_counter() - start:.1f} s)")
     try:
-        for first, chunk in runs:
-            rows[first:first + len(chunk)] = chunk
-            done += len(chunk)
-            seen = [r for r in rows if r is not None]
-            say(f"validate-sim: {done}/{n} trajectories, "
-                f"{sum(r[2] is not None for r in seen)} escapes, worst V "
-                f"{max(r[0] for r in seen):.6g} ({time.perf_counter() - start:.1f} s)")
+        _collect(system, Q0, V0, kwargs, summarize, workers, batch, rows, report)
     except KeyboardInterrupt:
-        interrupted = True
-        say(f"interrupted after {done}/{n} trajectories: reporting those")
-    finally:
-        runs.close()            # stops the worker processes
-    return _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance,
-                   time.perf_counter() - start, interrupted)
+        done = sum(r is not None for r in rows)
+        say(f"interrupted after {done}/{len(rows)} trajectories: reporting those")
+        return rows, True
+    return rows, False
 
 
 def _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance, seconds,
@@ -556,7 +595,7 @@ class EscapeBound:
     v0: tuple | None
     unsafe: str | None
     t: float | None
-    rounds: tuple
+    rounds: tuple[tuple[float, int, int], ...]
     T: float
     dt: float
     seconds: float
@@ -604,47 +643,25 @@ def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: in
     up to `rounds` rounds or until no sampled start escapes. `unsafe` as for
     `verify_safety` (a `Cover` is tested through its exact set); `inner` defaults to the
     system's "inner" shape. Beside the first-contact bound (G_I meets X_u) it brackets the
-    true optimum from above with states that do reach X_u — the glider's 0.12 against the
-    energy's 0.040 (docs/benchmarks.md)."""
+    true optimum from above with states that do reach X_u (docs/benchmarks.md)."""
     start = time.perf_counter()
     if not (isinstance(n, int) and n >= 1 and isinstance(rounds, int) and rounds >= 1
             and np.isfinite(rho) and rho > 0):
         raise ContactSOSError(f"need integers n, rounds ≥ 1 and a finite ρ > 0; got n = {n!r}, "
                               f"rounds = {rounds!r}, ρ = {rho!r}")
-    pm = system.poly
-    shape = shape_polynomial(system, default_shapes(system)[0] if inner is None else inner,
-                             "inner")
-    g = compile_polynomial(shape, pm.x)
-    sets = unsafe_polynomials(system, unsafe)
-    summarize = _entries(system, sets)
+    g = compile_polynomial(shape_polynomial(           # g_I, the inner shape
+        system, default_shapes(system)[0] if inner is None else inner, "inner"), system.poly.x)
+    summarize = _entries(system, unsafe_polynomials(system, unsafe))
     kwargs = dict(T=T, dt=dt, chatter_window=None, rest_tol=REST_TOL)
-    rng = np.random.default_rng(seed)
-    say = _say(progress)
+    rng, say = np.random.default_rng(seed), _say(progress)
     best, done, interrupted = None, [], False
-
-    def inside(S, rho):
-        Q, V = S[:, :system.n], S[:, system.n:]
-        return (g(pm.states(Q, V)) < rho) & _admissible(system, Q, V)
     try:
         for _ in range(rounds):
-            Q0, V0, _ = _sample(system, lambda S: inside(S, rho), n, rng, None)
-            hits = [None] * n
-            runs = _chunks(system, Q0, V0, kwargs, summarize, workers, 125)
-            try:
-                for first, chunk in runs:
-                    hits[first:first + len(chunk)] = chunk
-            finally:
-                runs.close()            # stops the worker processes
-            found = [i for i, h in enumerate(hits) if h is not None]
+            Q0, V0 = _starts_below(system, g, rho, n, rng)
+            found = _escaping(system, Q0, V0, kwargs, summarize, workers)
             done.append((rho, n, len(found)))
-            levels = g(pm.states(Q0, V0))
-            confirmed = None
-            for i in sorted(found, key=lambda i: levels[i])[:3]:
-                again = summarize(simulate_many(system, Q0[i:i + 1], V0[i:i + 1], T, dt / 2,
-                                                chatter_window=None, rest_tol=REST_TOL))[0]
-                if again is not None:
-                    confirmed = (float(levels[i]), tuple(Q0[i]), tuple(V0[i])) + again
-                    break
+            confirmed = _confirmed_escape(system, summarize, Q0, V0, found,
+                                          g(system.poly.states(Q0, V0)), T, dt)
             say(f"escape-bound: G_I({rho:.4g}): {len(found)} of {n} escape"
                 + (f"; least confirmed g_I = {confirmed[0]:.4g}" if confirmed else "")
                 + f" ({time.perf_counter() - start:.0f} s)")
@@ -657,3 +674,33 @@ def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: in
     rho_b, q0, v0, t, name = best if best else (np.inf, None, None, None, None)
     return EscapeBound(system.name, rho_b, q0, v0, name, t, tuple(done), T, dt,
                        time.perf_counter() - start, interrupted)
+
+
+def _starts_below(system, g, rho, n, rng):
+    """n initial states (rows of Q0, V0) uniform in {g < ρ} ∩ A."""
+    pm = system.poly
+
+    def inside(S):
+        Q, V = S[:, :system.n], S[:, system.n:]
+        return (g(pm.states(Q, V)) < rho) & _admissible(system, Q, V)
+    Q0, V0, _ = _sample(system, inside, n, rng, None)
+    return Q0, V0
+
+
+def _escaping(system, Q0, V0, kwargs, summarize, workers) -> list[int]:
+    """The rows of Q0, V0 whose simulated trajectory enters an unsafe set (`_entries`)."""
+    hits: list = [None] * len(Q0)
+    _collect(system, Q0, V0, kwargs, summarize, workers, 125, hits)
+    return [i for i, h in enumerate(hits) if h is not None]
+
+
+def _confirmed_escape(system, summarize, Q0, V0, found, levels, T, dt):
+    """Of the (at most three) escaping starts `found` of least g_I (`levels`), the first
+    whose escape a re-simulation at dt/2 repeats — a time-stepping artefact is not evidence:
+    (g_I(x₀), q0, v0, time, unsafe set), or None."""
+    for i in sorted(found, key=lambda i: levels[i])[:3]:
+        again = summarize(simulate_many(system, Q0[i:i + 1], V0[i:i + 1], T, dt / 2,
+                                        chatter_window=None, rest_tol=REST_TOL))[0]
+        if again is not None:
+            return (float(levels[i]), tuple(Q0[i]), tuple(V0[i])) + again
+    return None

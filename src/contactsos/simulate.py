@@ -30,10 +30,9 @@ The stepper is vectorised over a batch of trajectories (`simulate_many`): states
 their closed contacts and guessed supports share one batched assembly and linear solve.
 
 Why this and not Anitescu's convex relaxation (a QP with (J_i + μ_i d_kᵀ) v⁺ ≥ −φ_i/h per
-cone edge, whose dual LCP `lemke` also solves), measured with both steppers at h = 1 ms:
-the bean bag (μ = 0.5) sliding at 2 m/s on the ground stops at 0.408 s in both (v₀/(μ g) =
-0.4077 s), but the relaxation lifts it off to z = 0.033 m (its normal velocity becomes
-μ·slip) while the LCP keeps z < 1e-18. A sliding foot that hovers would change the contact
+cone edge, whose dual LCP `lemke` also solves): the relaxation gives a sliding contact the
+normal velocity μ·slip, so it lifts off, while the LCP keeps it on the ground (the comparison
+of both steppers: docs/benchmarks.md). A sliding foot that hovers would change the contact
 mode the stability analysis is about, so the exact complementarity wins. (Drake's discrete
 SAP solver is such a convex relaxation: landing while sliding, it hops; docs/simulation.md.)
 
@@ -523,7 +522,7 @@ def simulate_many(system: ContactSystem, Q0, V0, T: float, dt: float = 1e-3,
     """`simulate` for a batch: initial states are the rows of Q0, V0 (arrays over q, v),
     stepped together by the vectorised stepper; one Trajectory per row, each with its own
     status. `controller` and `stop_region` are called per trajectory. Memory grows as
-    rows × steps; batches of a few hundred 3 s trajectories are fast."""
+    rows × steps."""
     model = _model(system)
     Q0, V0 = _batch_states(model, Q0, V0)
     steps = _check_horizon(T, dt)
