@@ -21,7 +21,13 @@ from functools import cached_property
 
 import numpy as np
 from pydrake.symbolic import (
-    Expression, ExpressionKind, Jacobian, Polynomial, SinCos, Substitute, Variable,
+    Expression,
+    ExpressionKind,
+    Jacobian,
+    Polynomial,
+    SinCos,
+    Substitute,
+    Variable,
 )
 from scipy.optimize import linprog
 
@@ -225,6 +231,27 @@ class ContactSystem:
     def __init__(self, q, v, H, C, contacts, *, B=None, u=None, angles=(), ignore=(),
                  equilibrium=None, energy=None, name="system", parameters=None,
                  shapes=None, mirror=()):
+        self._set_variables(q, v, u)
+        in_q = {x.get_id(): x for x in self.q}
+        in_qv = {**in_q, **{x.get_id(): x for x in self.v}}
+        self._set_dynamics(H, C, B, in_qv)
+        self._set_contacts(contacts, in_q)
+        self.angles = _coordinates(angles, "angles", self.q)
+        self.ignore = _coordinates(ignore, "ignore", self.q)
+        self.energy = (_finite_expression(energy, "energy") if energy is not None else None)
+        if self.energy is not None:
+            _foreign(self.energy, in_qv, "energy", "the system's q and v")
+        self.name = name
+        self.parameters = dict(parameters or {})
+        self._set_shapes(shapes, in_qv)
+        self._set_rest(equilibrium, mirror)
+        self._set_jacobians(in_q)
+        self.check_equilibrium()
+
+    # ------------------------------------------------------------ construction
+    def _set_variables(self, q, v, u) -> None:
+        """q, v, u as tuples of distinct pydrake Variables, with n = len(q) = len(v) > 0:
+        every later check matches Variables by identity against these."""
         self.q = tuple(q)
         self.v = tuple(v)
         n = len(self.q)
@@ -238,8 +265,11 @@ class ContactSystem:
                     raise ModelError(f"{what} must hold pydrake Variables; got {var!r}")
         _check_distinct(self.q, self.v, self.u)
         self.n = n
-        in_q = {x.get_id(): x for x in self.q}
-        in_qv = {**in_q, **{x.get_id(): x for x in self.v}}
+
+    def _set_dynamics(self, H, C, B, in_qv) -> None:
+        """H (n×n), C (n) and B (n×len(u), empty without inputs) as finite expressions in
+        the system's own q and v only (the inputs enter through B u, not through H, C, B)."""
+        n = self.n
         self.H = _expr_matrix(H, n, n, "H")
         self.C = np.array(_expr_vector(C, "C", n), dtype=object)
         if B is None:
@@ -251,6 +281,10 @@ class ContactSystem:
         for what, arr in (("H", self.H), ("C", self.C), ("B", self.B)):
             for idx in np.ndindex(arr.shape):
                 _foreign(arr[idx], in_qv, f"{what}{list(idx)}", "the system's q and v")
+
+    def _set_contacts(self, contacts, in_q) -> None:
+        """The contacts with distinct names (conditions and reports are keyed by them) and
+        gaps φ that are finite expressions in q alone."""
         self.contacts = tuple(contacts)
         for i, c in enumerate(self.contacts):
             if not isinstance(c, Contact):
@@ -262,35 +296,41 @@ class ContactSystem:
         for c, cname in zip(self.contacts, names):
             _foreign(_finite_expression(c.phi, f"φ of {cname}"), in_q, f"φ of {cname}",
                      "the system's q (a gap is a function of the configuration)")
-        self.angles = _coordinates(angles, "angles", self.q)
-        self.ignore = _coordinates(ignore, "ignore", self.q)
-        qids = [x.get_id() for x in self.q]
-        self.energy = (_finite_expression(energy, "energy") if energy is not None else None)
-        if self.energy is not None:
-            _foreign(self.energy, in_qv, "energy", "the system's q and v")
-        self.name = name
-        self.parameters = dict(parameters or {})
+
+    def _set_shapes(self, shapes, in_qv) -> None:
+        """The default shapes; one given as an expression in q, v is checked now, so that a
+        foreign or non-finite shape fails at construction (Polynomials in x and Gram
+        matrices are checked where the analysis converts them, `shapes.shape_polynomial`)."""
         self.shapes = dict(shapes or {})
         for key, shape in self.shapes.items():
             if isinstance(shape, (Expression, Variable)) or _is_real(shape):
                 _foreign(_finite_expression(shape, f"shape {key!r}"), in_qv,
                          f"shape {key!r}", "the system's q and v")
-        self.q0 = self._as_q_array(equilibrium if equilibrium is not None else np.zeros(n))
+
+    def _set_rest(self, equilibrium, mirror) -> None:
+        """q₀ (default 0) as finite numbers, and the mirror coordinates, each 0 at q₀: the
+        reflection q → −q has to map the rest to itself."""
+        self.q0 = self._as_q_array(equilibrium if equilibrium is not None
+                                   else np.zeros(self.n))
         if not np.all(np.isfinite(self.q0)):
             raise ModelError(f"the equilibrium {self.q0.tolist()} must be finite numbers")
         self.mirror = _coordinates(mirror, "mirror", self.q)
+        qids = [x.get_id() for x in self.q]
         for var in self.mirror:
             if self.q0[qids.index(var.get_id())] != 0.0:
                 raise ModelError(f"mirror coordinate {var} is "
                                  f"{self.q0[qids.index(var.get_id())]} at the equilibrium; a "
                                  "reflection q → −q must fix the rest (shift the coordinate)")
+
+    def _set_jacobians(self, in_q) -> None:
+        """J and J_f of every contact (`_jacobians`), which must depend on q alone: an
+        explicit J, J_f or a tangent may name velocities or another system's Variables."""
         self.J, self.J_f = self._jacobians()
-        for J, Jf, cname in zip(self.J, self.J_f, names):
+        for J, Jf, cname in zip(self.J, self.J_f, self.contact_names):
             for e in J:
                 _foreign(e, in_q, f"J of {cname}", "the system's q")
             for e in Jf.ravel():
                 _foreign(e, in_q, f"J_f (tangent) of {cname}", "the system's q")
-        self.check_equilibrium()
 
     # ------------------------------------------------------------------ inputs
     def _as_q_array(self, q) -> np.ndarray:

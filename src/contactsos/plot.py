@@ -147,40 +147,51 @@ def plot_safety_slice(result, axes, unsafe, energy_level=None, fixed=None, throu
     return h
 
 
-def _figure(panels: int, size):
-    """A headless figure with `panels` axes side by side."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, axs = plt.subplots(1, panels, figsize=(size[0] * panels, size[1]), squeeze=False)
-    return fig, axs[0]
+def _panels(ax, count: int, size):
+    """The figure and `count` axes to draw on: those of `ax` (an Axes or a sequence of
+    `count` Axes, which the caller owns: it is neither laid out, titled nor closed here), or
+    `count` new axes side by side on a new Figure that is not registered with pyplot, so
+    that writing it needs no display, no backend selection and no `plt.close`. Returns
+    (figure, axes, created)."""
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    if ax is None:
+        fig = Figure(figsize=(size[0] * count, size[1]))
+        return fig, fig.subplots(1, count, squeeze=False)[0], True
+    axs = [ax] if isinstance(ax, Axes) else list(ax)
+    if len(axs) != count:
+        raise ContactSOSError(f"{count} slice(s) need {count} axes, got {len(axs)}")
+    return axs[0].figure, axs, False
 
 
-def _write(fig, path):
-    import matplotlib.pyplot as plt
-    fig.tight_layout()
+def _write(fig, path, created: bool):
+    """Save `fig` as PNG; a figure made here (`_panels`) is laid out first."""
+    if created:
+        fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path
 
 
-def save_safety_slices(result, path, slices, unsafe, energy_level=None):
+def save_safety_slices(result, path, slices, unsafe, energy_level=None, ax=None):
     """Write `plot_safety_slice` panels side by side as PNG (Fig. 5). slices: dicts with
-    "axes" and optionally "fixed", "through", "title"."""
-    fig, axs = _figure(len(slices), (6, 4.8))
-    for ax, spec in zip(axs, slices):
+    "axes" and optionally "fixed", "through", "title". ax: optional Axes, one per slice
+    (see `_panels`), to draw into and save instead of a new figure."""
+    fig, axs, created = _panels(ax, len(slices), (6, 4.8))
+    for panel, spec in zip(axs, slices):
         plot_safety_slice(result, spec["axes"], unsafe, energy_level, fixed=spec.get("fixed"),
-                          through=spec.get("through"), ax=ax, title=spec.get("title"))
-    names = ", ".join(unsafe) if isinstance(unsafe, dict) else "X_u"
-    level = f", E = {energy_level:.3g} green" if energy_level is not None else ""
-    fig.suptitle(f"{result.system.name}, ρ = {result.rho:.4g}: C ∩ A (blue) avoids {names} "
-                 f"(gray); inadmissible red, G_I black{level}")
-    return _write(fig, path)
+                          through=spec.get("through"), ax=panel, title=spec.get("title"))
+    if created:
+        names = ", ".join(unsafe) if isinstance(unsafe, dict) else "X_u"
+        level = f", E = {energy_level:.3g} green" if energy_level is not None else ""
+        fig.suptitle(f"{result.system.name}, ρ = {result.rho:.4g}: C ∩ A (blue) avoids "
+                     f"{names} (gray); inadmissible red, G_I black{level}")
+    return _write(fig, path, created)
 
 
-def save_slice(result, path, axes=None, fixed=None):
+def save_slice(result, path, axes=None, fixed=None, ax=None):
     """Write the example's default slice as PNG: two positions with velocities zero (Fig. 3),
-    or, with one kept position, its phase plane (position and velocity)."""
+    or, with one kept position, its phase plane (position and velocity). ax: optional Axes
+    to draw into and save instead of a new figure."""
     sys = result.system
     if axes is None:   # the first and last kept coordinates around the rest (Fig. 3)
         ignored = {y.get_id() for y in sys.ignore}
@@ -189,21 +200,23 @@ def save_slice(result, path, axes=None, fixed=None):
         axes = [(x1, (sys.q0[j1] - 1.0, sys.q0[j1] + 1.0)),
                 (x2, (sys.q0[j2] - 0.1, sys.q0[j2] + 0.3)) if j2 != j1 else
                 (sys.v[j1], (-2.0, 2.0))]
-    return save_slices(result, path, [{"axes": axes, "fixed": fixed}])
+    return save_slices(result, path, [{"axes": axes, "fixed": fixed}], ax=ax)
 
 
-def save_slices(result, path, slices, overlays=()):
+def save_slices(result, path, slices, overlays=(), ax=None):
     """Write `plot_slice` panels side by side as PNG. slices: dicts with "axes" and
     optionally "fixed", "through", "title" (e.g. `examples.stool.stool_slices`). overlays:
-    per panel None or a function of its axis drawn on top (e.g. `simcheck.overlay_region`)."""
-    fig, axs = _figure(len(slices), (6, 4.5))
+    per panel None or a function of its axis drawn on top (e.g. `simcheck.overlay_region`).
+    ax: optional Axes, one per slice (see `_panels`), to draw into and save instead of a new
+    figure."""
+    fig, axs, created = _panels(ax, len(slices), (6, 4.5))
     draws = list(overlays) + [None] * (len(slices) - len(overlays))
-    for ax, spec, draw in zip(axs, slices, draws):
-        plot_slice(result, spec["axes"], spec.get("fixed"), ax=ax,
+    for panel, spec, draw in zip(axs, slices, draws):
+        plot_slice(result, spec["axes"], spec.get("fixed"), ax=panel,
                    through=spec.get("through"), title=spec.get("title"))
         if draw is not None:
-            draw(ax)
-    if len(slices) > 1:
+            draw(panel)
+    if len(slices) > 1 and created:
         fig.suptitle(f"{result.system.name}: verified component of Ω₁ ∩ A (blue); "
                      "inadmissible red, G_I black, G_O magenta")
-    return _write(fig, path)
+    return _write(fig, path, created)

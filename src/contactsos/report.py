@@ -52,7 +52,8 @@ def _claim_line(claim) -> str:
     if claim.controller is not None:
         parts.append(f"closed loop with {len(claim.controller)} input(s)")
     if claim.unsafe:
-        parts.append(f"{len(claim.unsafe)} unsafe set(s) ({', '.join(n for n, _ in claim.unsafe[:4])}"
+        names = ", ".join(n for n, _ in claim.unsafe[:4])
+        parts.append(f"{len(claim.unsafe)} unsafe set(s) ({names}"
                      + ("…" if len(claim.unsafe) > 4 else "") + ")")
     return "; ".join(parts)
 
@@ -66,7 +67,6 @@ def _fmt(x, spec=".3g") -> str:
 def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
     """Re-validate the certificate file at `path` and write `<stem>_report.md` and its
     slice figures into out_dir; returns the written paths."""
-    from .plot import save_slice
     from .simcheck import certificate_result
     cert = load(path)
     system = cert.system()
@@ -74,41 +74,66 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
     result = certificate_result(system, cert)
     os.makedirs(out_dir, exist_ok=True)
     stem = os.path.splitext(os.path.basename(os.fspath(path)))[0]
+    figures = _write_slices(result, system, out_dir, stem)
+    lines = (_summary_lines(path, cert, system, validation) + _validation_lines(validation)
+             + _slice_lines(figures))
+    md = os.path.join(out_dir, f"{stem}_report.md")
+    with open(md, "w", encoding="utf-8") as fh:
+        fh.write("\n".join(lines) + "\n")
+    return [md] + figures
+
+
+def _write_slices(result, system, out_dir, stem) -> list[str]:
+    """One PNG per slice of `_slices` (the certificate's own V, G_I and G_O); their paths."""
+    from .plot import save_slice
     written = []
-    figures = []
     for label, axes in _slices(system, result.g_O):
         fig = os.path.join(out_dir, f"{stem}_slice_{label}.png")
         save_slice(result, fig, axes=axes)
         written.append(fig)
-        figures.append(os.path.basename(fig))
+    return written
+
+
+def _summary_lines(path, cert, system, validation) -> list[str]:
+    """The head of the report: the file and model, the re-check's verdict beside the file's
+    own (untrusted) word, ρ, the claim, and the program's size and timings as recorded."""
     st = cert.section("stats")
     blocks = st.get("psd_blocks") if isinstance(st.get("psd_blocks"), list) else []
-    lines = [f"# {system.name}: {cert['kind']} certificate", "",
-             f"- file: `{os.fspath(path)}` (schema {cert['schema']}, model hash "
-             f"`{system.fingerprint}`), parameters "
-             + ", ".join(f"{k} = {v:.6g}" for k, v in system.parameters.items()),
-             f"- re-checked from the file alone: **{_level(validation)}** — "
-             f"{validation.reason} ({validation.seconds:.1f} s)",
-             f"- the file's own word (not trusted): "
-             f"{'verified' if cert['verified'] else 'not verified'} — "
-             f"{cert.get('reason', '')}",
-             f"- ρ = {_fmt(validation.rho, '.6g')}"
-             + (" (re-derived: g_I = inner shape / ρ)" if validation.rho is not None else "")
-             + (f"; the analysis's bracket [{cert['bracket'][0]:.6g}, "
-                f"{cert['bracket'][1]:.6g}] (its upper end is the solver's failure, not "
-                "checked)" if validation.rho is not None and cert.get("bracket") else ""),
-             f"- claim: {_claim_line(validation.claim)}",
-             f"- SDP: {len(blocks)} PSD blocks (largest {st.get('largest_block', '—')}), "
-             f"{st.get('decision_variables', '—')} variables, "
-             f"{st.get('equality_rows', '—')} equality rows; solver {st.get('solver', '—')} "
-             f"({st.get('raw', '—')})",
-             f"- time: build {_fmt(st.get('build_seconds'), '.2f')} s, solve "
-             f"{_fmt(st.get('solve_seconds'), '.2f')} s"
-             + (f", all attempts {_fmt(st['solve_seconds_total'], '.2f')} s"
-                if "solve_seconds_total" in st else "")
-             + (f", whole analysis {_fmt(st['total_seconds'], '.1f')} s"
-                if "total_seconds" in st else ""),
-             "", "## Validation", "",
+    return [f"# {system.name}: {cert['kind']} certificate", "",
+            f"- file: `{os.fspath(path)}` (schema {cert['schema']}, model hash "
+            f"`{system.fingerprint}`), parameters "
+            + ", ".join(f"{k} = {v:.6g}" for k, v in system.parameters.items()),
+            f"- re-checked from the file alone: **{_level(validation)}** — "
+            f"{validation.reason} ({validation.seconds:.1f} s)",
+            f"- the file's own word (not trusted): "
+            f"{'verified' if cert['verified'] else 'not verified'} — "
+            f"{cert.get('reason', '')}",
+            f"- ρ = {_fmt(validation.rho, '.6g')}"
+            + (" (re-derived: g_I = inner shape / ρ)" if validation.rho is not None else "")
+            + (f"; the analysis's bracket [{cert['bracket'][0]:.6g}, "
+               f"{cert['bracket'][1]:.6g}] (its upper end is the solver's failure, not "
+               "checked)" if validation.rho is not None and cert.get("bracket") else ""),
+            f"- claim: {_claim_line(validation.claim)}",
+            f"- SDP: {len(blocks)} PSD blocks (largest {st.get('largest_block', '—')}), "
+            f"{st.get('decision_variables', '—')} variables, "
+            f"{st.get('equality_rows', '—')} equality rows; solver {st.get('solver', '—')} "
+            f"({st.get('raw', '—')})",
+            f"- time: build {_fmt(st.get('build_seconds'), '.2f')} s, solve "
+            f"{_fmt(st.get('solve_seconds'), '.2f')} s"
+            + (f", all attempts {_fmt(st['solve_seconds_total'], '.2f')} s"
+               if "solve_seconds_total" in st else "")
+            + (f", whole analysis {_fmt(st['total_seconds'], '.1f')} s"
+               if "total_seconds" in st else "")]
+
+
+def _yes(b) -> str:
+    return "—" if b is None else "yes" if b else "**no**"
+
+
+def _validation_lines(validation) -> list[str]:
+    """The validation section: the legend, one table row per condition, the exact
+    certificate's outcome and the conditions' notes."""
+    lines = ["", "## Validation", "",
              "Margin: λ_min of σ₀'s Gram matrix; N₀ε+δ: what it must cover for Löfberg's "
              "sufficient test (IEEE TAC 2009); residual ε: largest coefficient of the "
              "recomputed identity; exact: rational certificate (Peyrl & Parrilo 2008); "
@@ -116,11 +141,10 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
              "and samples; proved: Löfberg's test or exact.", "",
              "| condition | margin | N₀ε+δ | residual | Löfberg | exact | samples | worst "
              "| passes | proved |", "|---|---|---|---|---|---|---|---|---|---|"]
-    yes = lambda b: "—" if b is None else "yes" if b else "**no**"
     for c in validation.conditions:
         lines.append(f"| {c.name} | {c.margin:.3g} | {c.bound:.2g} | {c.residual:.2g} | "
-                     f"{yes(c.lofberg)} | {yes(c.exact)} | {c.samples} | "
-                     f"{c.worst_sample:.3g} | {yes(c.passed)} | {yes(c.proved)} |")
+                     f"{_yes(c.lofberg)} | {_yes(c.exact)} | {c.samples} | "
+                     f"{c.worst_sample:.3g} | {_yes(c.passed)} | {_yes(c.proved)} |")
     if validation.exact is not None:
         ex = validation.exact
         lines += ["", f"Exact certificate: {'passed' if ex.passed else 'failed'} in "
@@ -132,11 +156,12 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
     notes = [f"- {c.name}: {c.note}" for c in validation.conditions if c.note]
     if notes:
         lines += ["", "Notes:", ""] + notes
-    lines += ["", "## Slices", ""]
-    lines += [f"![{f}]({f})" for f in figures]
-    lines += ["", "Velocities zero unless on an axis; blue: the verified component of "
-              "Ω₁ ∩ A containing the rest; red: inadmissible; black: ∂G_I; magenta: ∂G_O."]
-    md = os.path.join(out_dir, f"{stem}_report.md")
-    with open(md, "w", encoding="utf-8") as fh:
-        fh.write("\n".join(lines) + "\n")
-    return [md] + written
+    return lines
+
+
+def _slice_lines(figures) -> list[str]:
+    """The slices section: the figures (by file name, beside the report) and their legend."""
+    lines = ["", "## Slices", ""]
+    lines += [f"![{f}]({f})" for f in map(os.path.basename, figures)]
+    return lines + ["", "Velocities zero unless on an axis; blue: the verified component of "
+                    "Ω₁ ∩ A containing the rest; red: inadmissible; black: ∂G_I; magenta: ∂G_O."]

@@ -45,7 +45,8 @@ def _times(M, x):
          k=positive("the hip spring's stiffness in N m/rad"),
          b=nonnegative("the hip damper in N m s/rad"),
          rest_angle=finite("the leg's rest angle from the vertical in rad"),
-         mu=nonnegative("the Coulomb friction coefficient"), foot_force_limit=positive("the spines' force limit in N"), g=positive("gravity in m/s²"))
+         mu=nonnegative("the Coulomb friction coefficient"),
+         foot_force_limit=positive("the spines' force limit in N"), g=positive("gravity in m/s²"))
 def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0.35,
                     c_body: float = 0.03, m_leg: float = 0.03, m_body: float = 0.37,
                     I_leg: float = 0.03 * 0.25 ** 2 / 12, I_body: float = 0.012,
@@ -66,17 +67,14 @@ def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0
       an isosceles triangle when the tail touches the wall and the rest has θ̂₂ = −2 θ̂₁: with
       rest_angle = 0.2604 the rest is (0.2604, −0.5208), the paper's offsets
       (θ₁ = θ̂₁ − 0.2604, θ₂ = θ̂₂ + 0.5207) to rounding; l_nose = 0.35 m;
-    - spring k = 1.0 N m/rad, damper b = 0.05 N m s/rad: a soft suspension (≈ 1.4 Hz about the hip). The spring
-      potential is k(1 − cos(θ̂₂ − θ̂₂*)), which is ½k(θ̂₂ − θ̂₂*)² within 0.5 % for
-      |θ̂₂ − θ̂₂*| < 0.25 and stays polynomial in sin/cos; its free angle θ̂₂* is the preload
-      that makes `rest_angle` the frictionless rest (computed, ≈ 6° of preload);
+    - spring k = 1.0 N m/rad, damper b = 0.05 N m s/rad: a soft suspension (≈ 1.4 Hz about
+      the hip), the spring preloaded so that `rest_angle` is the frictionless rest
+      (`_potential`, ≈ 6° of preload);
     - μ = 0.4: a plastic tail skid on a painted wall;
     - foot_force_limit = 4.5 N (`foot_overload`): the load at rest is 3.96 N (weight 3.92 N
       and the 0.56 N pull that balances the tail), so the spines tolerate ≈ 14 % dynamic
       overload. Both failure modes then matter (constrained minimisation over A): G_I(ρ)
-      first meets the nose set at ρ = 0.179 and the force set at ρ = 0.246 (the paper's
-      model: 0.327); the energy reaches the force set 0.076 J and the nose set 0.142 J above
-      the rest.
+      meets the nose set first, the energy meets the force set first (docs/benchmarks.md).
     With μ > 0 the rests form an arc of the contact curve (the tail may stick anywhere it
     does not need more friction than μ), so the glider is posed as a safety problem (34),
     where V need not be positive definite. State: 4 (two angles, two rates); polynomial
@@ -84,8 +82,8 @@ def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0
 
     Shapes: "inner" is the paper's g_I = 2(1 − c₁) + 2(1 − c₂) + 0.1‖v‖² (G_I(ρ) = {g_I < ρ});
     G_O = ℝ⁴ (no "outer"), as the paper. A general quartic V needs a bounded G_O to get past
-    the energy: {E ≤ 0.1 J} (`verify_safety(outer=E/0.1)`; it holds G_I(ρ) ∩ A up to
-    ρ = 0.064 and stays below the nose's 0.142 J; docs/benchmarks.md)."""
+    the energy: {E ≤ 0.1 J}, below the nose set's energy level (`verify_safety(outer=E/0.1)`;
+    docs/benchmarks.md)."""
     p = {"l_leg": l_leg, "l_tail": l_tail, "l_nose": l_nose, "c_body": c_body,
          "m_leg": m_leg, "m_body": m_body, "I_leg": I_leg, "I_body": I_body, "k": k, "b": b,
          "rest_angle": rest_angle, "mu": mu, "foot_force_limit": foot_force_limit, "g": g}
@@ -97,32 +95,46 @@ def perching_glider(l_leg: float = 0.25, l_tail: float = 0.25, l_nose: float = 0
     q, v = [t1, t2], [t1d, t2d]
     pts = _points(q, p)
     rest = {t1: rest_angle, t2: -2 * rest_angle}
-    # frictionless balance at the rest: gravity's generalized force = Jᵀ λ_N + spring torque
-    U_grav = g * (m_leg * pts["leg"][1] + m_body * pts["body"][1])
+    potential = _potential(q, pts, rest, p)
+    tail = Contact(phi=pts["tail"][0], tangent=pts["tail"][1], mu=mu, name="tail")
+    # from_lagrangian gives H, C and E of the undamped glider; the damper −b θ̂₂˙ joins C
+    undamped = from_lagrangian(q, v, _kinetic(t2, t1d, t2d, p), potential, [tail],
+                               angles=q, equilibrium=rest, name="perching_glider_undamped")
+    d1, d2 = t1 - rest[t1], t2 - rest[t2]
+    return ContactSystem(
+        q, v, undamped.H, [undamped.C[0], undamped.C[1] + b * t2d], [tail],
+        angles=q, equilibrium=rest, energy=undamped.energy, name="perching_glider", parameters=p,
+        shapes={"inner": 2 * (1 - cos(d1)) + 2 * (1 - cos(d2)) + 0.1 * (t1d ** 2 + t2d ** 2)})
+
+
+def _potential(q, pts, rest, p) -> Expression:
+    """U = gravity + the hip spring k(1 − cos(θ̂₂ − θ̂₂*)), which is ½k(θ̂₂ − θ̂₂*)² within
+    0.5 % for |θ̂₂ − θ̂₂*| < 0.25 and stays polynomial in sin/cos. Its free angle θ̂₂* is the
+    preload that makes `rest` the frictionless rest: there gravity's generalized force is
+    Jᵀ λ_N + the spring torque with a pushing tail force λ_N > 0 (ModelError when no λ_N > 0
+    and |sin(preload)| < 1 balance it)."""
+    t1, t2 = q
+    k, g = p["k"], p["g"]
+    U_grav = g * (p["m_leg"] * pts["leg"][1] + p["m_body"] * pts["body"][1])
     G = [e.Evaluate(rest) for e in Jacobian([U_grav], q)[0]]
     J = [e.Evaluate(rest) for e in Jacobian([pts["tail"][0]], q)[0]]
     lam_N = G[0] / J[0]
     preload = (lam_N * J[1] - G[1]) / k                      # sin(θ̂₂ − θ̂₂*) at the rest
     if lam_N <= 0 or abs(preload) >= 1:
-        raise ModelError(f"no frictionless rest at θ̂₁ = {rest_angle}: tail force "
+        raise ModelError(f"no frictionless rest at θ̂₁ = {rest[t1]}: tail force "
                          f"{lam_N:.3g} N, spring would need sin(preload) = {preload:.3g}")
     t2_free = rest[t2] - math.asin(preload)
+    return U_grav + k * (1 - cos(t2 - t2_free))
 
-    # T in closed form (|ṙ_body|² = l²θ̂₁˙² + c²ω² − 2lcθ̂₁˙ω cos θ̂₂, ω = θ̂₁˙ + θ̂₂˙): H then
-    # depends on cos θ̂₂ alone, with no sin²+cos² left for the circle reduction to cancel
+
+def _kinetic(t2, t1d, t2d, p) -> Expression:
+    """T in closed form (|ṙ_body|² = l²θ̂₁˙² + c²ω² − 2lcθ̂₁˙ω cos θ̂₂, ω = θ̂₁˙ + θ̂₂˙): H then
+    depends on cos θ̂₂ alone, with no sin²+cos² left for the circle reduction to cancel."""
+    l_leg, c_body, m_body = p["l_leg"], p["c_body"], p["m_body"]
     w = t1d + t2d
-    kinetic = 0.5 * ((m_leg * l_leg ** 2 / 4 + I_leg) * t1d ** 2 + I_body * w ** 2 + m_body * (
-        l_leg ** 2 * t1d ** 2 + c_body ** 2 * w ** 2 - 2 * l_leg * c_body * t1d * w * cos(t2)))
-    tail = Contact(phi=pts["tail"][0], tangent=pts["tail"][1], mu=mu, name="tail")
-    # from_lagrangian gives H, C and E of the undamped glider; the damper −b θ̂₂˙ joins C
-    undamped = from_lagrangian(q, v, kinetic, U_grav + k * (1 - cos(t2 - t2_free)), [tail],
-                               angles=q, equilibrium=rest, name="perching_glider_undamped")
-    d1, d2 = t1 - rest[t1], t2 - rest[t2]
-    return ContactSystem(
-        q, v, undamped.H, [undamped.C[0], undamped.C[1] + b * t2d], [tail],
-        angles=q, equilibrium=rest, energy=undamped.energy, name="perching_glider",
-        parameters=p,
-        shapes={"inner": 2 * (1 - cos(d1)) + 2 * (1 - cos(d2)) + 0.1 * (t1d ** 2 + t2d ** 2)})
+    return 0.5 * ((p["m_leg"] * l_leg ** 2 / 4 + p["I_leg"]) * t1d ** 2 + p["I_body"] * w ** 2
+                  + m_body * (l_leg ** 2 * t1d ** 2 + c_body ** 2 * w ** 2
+                              - 2 * l_leg * c_body * t1d * w * cos(t2)))
 
 
 def nose_gap(glider: ContactSystem) -> Expression:
@@ -189,7 +201,9 @@ def foot_overload_cover(glider: ContactSystem, pieces: int = FOOT_FORCE_PIECES,
     num, den = foot_overload(glider, limit)
     N, D = foot_force(glider)
     t1 = glider.q[0]
-    # the leg-frame force and D as Polynomials in x, converted once (≈ 0.4 s each)
+    # the leg-frame force and D as Polynomials in x, converted once: every piece is a
+    # linear combination of these three, and a conversion (symbolic expansion and
+    # reduction of a degree-4 rational force) is the expensive step
     pm = glider.poly
     leg = [pm.convert(e, "foot force") for e in
            (cos(t1) * N[0] + sin(t1) * N[1], -sin(t1) * N[0] + cos(t1) * N[1])]
