@@ -12,7 +12,7 @@ from contactsos import Contact, ContactSystem, from_lagrangian
 from contactsos.errors import ModelError
 from contactsos.examples import bean_bag, rimless_wheel
 from contactsos.simulate import (
-    Status, compile_function, lemke, routh_impact, simulate, simulate_many,
+    StopReason, compile_function, lemke, routh_impact, simulate, simulate_many,
 )
 
 G = 9.81
@@ -72,7 +72,7 @@ def test_passive_systems_never_gain_energy():
             (wheel, simulate(wheel, left_support(0.3), [0, 0, -1.0], 3.0)),
             (wheel, simulate(wheel, [0, L * math.cos(ALPHA) + 0.2, 0.1], [0.5, 0, 2.0], 3.0))]
     for system, traj in runs:
-        assert traj.status is Status.HORIZON
+        assert traj.status is StopReason.HORIZON
         e = energy(system, traj)
         assert np.max(np.diff(e)) <= 1e-9 * (1 + np.abs(e).max())
         assert e[-1] < e[0]
@@ -84,7 +84,7 @@ def test_passive_systems_never_gain_energy():
 def test_rest_stays_at_rest(make):
     system = make()
     traj = simulate(system, system.q0, None, 1.0)
-    assert traj.status is Status.HORIZON and len(traj.t) == 1001
+    assert traj.status is StopReason.HORIZON and len(traj.t) == 1001
     assert np.allclose(traj.q, system.q0, atol=1e-12)
     assert np.allclose(traj.v, 0, atol=1e-12)
     assert traj.active.all()
@@ -176,10 +176,10 @@ def test_batch_matches_single_runs():
 def test_rest_stop_is_a_fixed_point_not_an_apex():
     bag, dt = bean_bag(), 1e-3
     tossed = simulate(bag, [0, 0], [0, 500 * G * dt], 3.0, rest_tol=1e-9)   # v = 0 at t = 0.5
-    assert abs(tossed.v[500, 1]) < 1e-9 and tossed.status is Status.AT_REST
+    assert abs(tossed.v[500, 1]) < 1e-9 and tossed.status is StopReason.AT_REST
     assert abs(tossed.t[-1] - 1.0) <= 2 * dt and abs(tossed.q[-1, 1]) < 1e-12  # landed at t = 1
     full = simulate(bag, [0, 0], [0, 500 * G * dt], 3.0)
-    assert full.status is Status.HORIZON
+    assert full.status is StopReason.HORIZON
     assert np.allclose(full.q[len(tossed.t):], tossed.q[-1], atol=1e-12)  # it stayed there
     assert np.allclose(full.v[len(tossed.t):], 0, atol=1e-12)
 
@@ -203,7 +203,7 @@ def test_configuration_dependent_inertia_polar_point_mass():
     xz = np.column_stack([traj.q[:, 0] * np.cos(traj.q[:, 1]),
                           traj.q[:, 0] * np.sin(traj.q[:, 1])])
     cartesian = simulate(bean_bag(), [1.0, 0.5], [1.0, 0.0], 1.0)
-    assert traj.status is Status.HORIZON
+    assert traj.status is StopReason.HORIZON
     assert np.abs(xz - cartesian.q).max() < 1e-3                # O(dt): different linearisations
     assert np.abs(traj.v[-1]).max() < 1e-12 and abs(xz[-1, 1]) < 1e-12
 
@@ -214,7 +214,7 @@ def test_configuration_dependent_inertia_polar_point_mass():
 def test_rimless_wheel_settles(q0, v0):
     wheel = rimless_wheel()
     traj = simulate(wheel, q0, v0, 3.0)
-    assert traj.status is Status.HORIZON
+    assert traj.status is StopReason.HORIZON
     assert np.max(np.abs(traj.v[-1])) < 1e-6
     assert abs(traj.q[-1, 1] - L * math.cos(ALPHA)) < 1e-9 and abs(traj.q[-1, 2]) < 1e-9
     assert traj.active[-1].all()                            # back in double support
@@ -223,19 +223,19 @@ def test_rimless_wheel_settles(q0, v0):
 def test_stop_region_chatter_and_failed_step():
     bag = bean_bag()
     left = simulate(bag, [0, 1.0], [0, 0], 2.0, stop_region=lambda q, v: q[1] > 0.5)
-    assert left.status is Status.LEFT_REGION and left.q[-1, 1] <= 0.5 < left.q[-2, 1]
+    assert left.status is StopReason.LEFT_REGION and left.q[-1, 1] <= 0.5 < left.q[-2, 1]
     assert abs(left.t[-1] - math.sqrt(2 * 0.5 / G)) < 2e-3
 
     mass = pushed_mass()
     bang_bang = simulate(mass, [0.0], [0.0], 1.0,
                          controller=lambda q, v: [30.0] if q[0] <= 1e-12 else [-30.0])
-    assert bang_bang.status is Status.CHATTER and len(bang_bang.t) < 300
+    assert bang_bang.status is StopReason.CHATTER and len(bang_bang.t) < 300
     held = simulate(mass, [0.0], [0.0], 0.5, controller=lambda q, v: [0.5 * G])
-    assert held.status is Status.HORIZON
+    assert held.status is StopReason.HORIZON
     assert np.allclose(held.impulses[:, 0, 0], 0.5 * G * 1e-3)
 
     failed = simulate(mass, [0.0], [0.0], 1.0, controller=lambda q, v: [math.nan])
-    assert failed.status is Status.STEP_FAILED and len(failed.t) == 1
+    assert failed.status is StopReason.STEP_FAILED and len(failed.t) == 1
 
 
 def test_bad_input_raises_model_error():
@@ -499,9 +499,9 @@ def test_stool_on_three_feet_simulates_through_degenerate_lcps():
     q0 = [0.0, 0.0, 0.36682787609097584, 0.003869339022232729, -0.03033971544085247]
     v0 = [0.017505926527167537, 0.1031508651331896, 0.024124759400109275,
           -0.03576530185746929, 1.7203815080398206]
-    assert S.simulate(s, q0, v0, 1.0).status is S.Status.HORIZON
+    assert S.simulate(s, q0, v0, 1.0).status is S.StopReason.HORIZON
     retries, S.RETRIES = S.RETRIES, 0
     try:
-        assert S.simulate(s, q0, v0, 1.0).status is S.Status.STEP_FAILED
+        assert S.simulate(s, q0, v0, 1.0).status is S.StopReason.STEP_FAILED
     finally:
         S.RETRIES = retries

@@ -19,6 +19,7 @@ import tempfile
 import traceback
 
 from .errors import ContactSOSError
+from .defaults import N_SAMPLES, REGION_MAX_ITERS
 
 EXIT_NOT_VERIFIED = 1
 EXIT_ERROR = 2
@@ -436,7 +437,7 @@ def _progress_bar(label):
 def cmd_simulate(args):
     from .certificate import load
     from .simcheck import certificate_result, plot_trajectory
-    from .simulate import Status, compile_function, simulate
+    from .simulate import StopReason, compile_function, simulate
     system = _system(args.example, args.param)
     q0, v0 = _initial_state(system, args.x0)
     traj = simulate(system, q0, v0, args.T, dt=args.dt, progress=_progress_bar("simulate"))
@@ -453,7 +454,7 @@ def cmd_simulate(args):
     path = os.path.join(args.out, f"{system.name}_trajectory.png")
     plot_trajectory(system, traj, series, path)
     print(f"  wrote {path}")
-    return EXIT_NOT_VERIFIED if traj.status is Status.STEP_FAILED else 0
+    return EXIT_NOT_VERIFIED if traj.status is StopReason.STEP_FAILED else 0
 
 
 def cmd_validate_sim(args):
@@ -510,7 +511,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--degree", type=positive_int, default=2)
     r.add_argument("--method", default="bisection", choices=["bisection", "alternation"])
     r.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
-    r.add_argument("--max-iters", type=positive_int, default=12,
+    r.add_argument("--max-iters", type=positive_int, default=REGION_MAX_ITERS,
                    help="bisection steps or alternation iterations (verify_region's default)")
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
@@ -527,13 +528,13 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     ds.add_argument("--checkpoint", default=None,
                     help="JSON written after every iteration; resumes when it exists")
-    ds.add_argument("--samples", type=positive_int, default=100_000,
+    ds.add_argument("--samples", type=positive_int, default=N_SAMPLES,
                     help="admissible samples per condition behind the certificate")
     ds.add_argument("--out", default=None)
     ds.set_defaults(fn=cmd_design)
     c = sub.add_parser("check", help="re-validate a certificate file (no solver run)")
     c.add_argument("file")
-    c.add_argument("--samples", type=positive_int, default=100_000,
+    c.add_argument("--samples", type=positive_int, default=N_SAMPLES,
                    help="admissible samples per condition")
     c.add_argument("--exact", default="auto", choices=["auto", "yes", "no"],
                    help="exact rational certificate: where Löfberg's test fails (auto)")
@@ -545,7 +546,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="slice figures and a one-page Markdown summary")
     rp.add_argument("file")
     rp.add_argument("--out", default="out")
-    rp.add_argument("--samples", type=positive_int, default=100_000)
+    rp.add_argument("--samples", type=positive_int, default=N_SAMPLES)
     rp.set_defaults(fn=cmd_report)
     d = sub.add_parser("demo", help="the flagship job: bean bag and rimless wheel")
     d.add_argument("--out", default="out")

@@ -11,7 +11,8 @@ from __future__ import annotations
 import os
 
 from .certificate import load
-from .validate import N_SAMPLES, check_file
+from .defaults import N_SAMPLES
+from .validate import check_file
 
 __all__ = ["write_report"]
 

@@ -29,7 +29,7 @@ import numpy as np
 from pydrake.symbolic import Expression, Variable
 
 from .analysis.control import controller_function
-from .analysis.region import default_shapes
+from .analysis.regional import default_shapes
 from .analysis.result import Result
 from .analysis.safety import unsafe_polynomials
 from .analysis.shapes import shape_polynomial
@@ -38,7 +38,7 @@ from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
 from .plot import coordinate_index, slice_states
 from .poly import compile_polynomial, evaluate
-from .simulate import Status as SimStatus, compile_function, simulate_many
+from .simulate import StopReason, compile_function, simulate_many
 from .sos import Status
 
 __all__ = ["CONVERGED", "NOT_CONVERGED", "FAILED", "INADMISSIBLE", "NOT_RUN", "LABELS",
@@ -178,7 +178,7 @@ def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float 
     say = _say(progress)
 
     def summarize(trajs):
-        return [FAILED if tr.status is SimStatus.STEP_FAILED else
+        return [FAILED if tr.status is StopReason.STEP_FAILED else
                 CONVERGED if _converged(system, tr.q[-1], tr.v[-1], tol) else NOT_CONVERGED
                 for tr in trajs]
 
@@ -566,7 +566,7 @@ def _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance, 
     for i, (worst, t, why, _, status, message, end) in done:
         if why is not None:
             escapes.append(Escape(i, tuple(Q0[i]), tuple(V0[i]), t, why, worst))
-        elif status == SimStatus.STEP_FAILED.value:
+        elif status == StopReason.STEP_FAILED.value:
             failures.append(Escape(i, tuple(Q0[i]), tuple(V0[i]), end, message, worst))
     worst_index = max(done, key=lambda ir: ir[1][0])[0] if done else None
     passed = not interrupted and len(done) == len(rows) and not escapes and not failures
@@ -576,7 +576,7 @@ def _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance, 
         worst_V=rows[worst_index][0] if done else float("nan"), worst_index=worst_index,
         escapes=tuple(escapes), failures=tuple(failures),
         converged=sum(r[3] for _, r in done),
-        at_rest=sum(r[4] == SimStatus.AT_REST.value for _, r in done), T=T, dt=dt,
+        at_rest=sum(r[4] == StopReason.AT_REST.value for _, r in done), T=T, dt=dt,
         acceptance=acceptance, seconds=seconds, interrupted=interrupted)
 
 

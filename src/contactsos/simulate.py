@@ -53,7 +53,7 @@ from .errors import ModelError
 from .model import ContactSystem
 from .poly import as_expression, is_constant
 
-__all__ = ["CONE_EDGES", "ALIGN_ITERATIONS", "Status", "Trajectory", "ImpactPath",
+__all__ = ["CONE_EDGES", "ALIGN_ITERATIONS", "StopReason", "Trajectory", "ImpactPath",
            "simulate", "simulate_many", "routh_impact", "lemke", "compile_function"]
 
 CONE_EDGES = 8
@@ -337,7 +337,7 @@ def _batch_lcp(M, q, guess):
 
 
 # --------------------------------------------------------------------- time stepping
-class Status(Enum):
+class StopReason(Enum):
     """Why a simulation stopped."""
     HORIZON = "horizon"            # reached the final time T
     AT_REST = "at_rest"            # v stayed within rest_tol of 0 over a step: a fixed point
@@ -361,7 +361,7 @@ class Trajectory:
     impulses: np.ndarray
     active: np.ndarray
     contact_names: tuple[str, ...]
-    status: Status
+    status: StopReason
     message: str
 
 
@@ -577,7 +577,7 @@ class _Run:
         self.switches = np.zeros((b, steps + 1), dtype=int)   # cumulative active-set changes
         self.length = np.full(b, steps)
         self.alive = np.ones(b, dtype=bool)
-        self.status = [Status.HORIZON] * b
+        self.status = [StopReason.HORIZON] * b
         self.message = [f"reached T = {steps * dt:g} s"] * b
 
     def _stop(self, r, k, status, message):
@@ -590,7 +590,7 @@ class _Run:
             [_control(controller, qr, vr, self.model.k) for qr, vr in zip(q, v)])
         q, v, imp, failed, why = self.stepper(q, v, u, ids)
         for j in np.flatnonzero(failed):
-            self._stop(ids[j], k - 1, Status.STEP_FAILED,
+            self._stop(ids[j], k - 1, StopReason.STEP_FAILED,
                        f"step {k} (t = {k * self.dt:g} s): {why[j]}")
         ok = ids[~failed]
         self.Q[ok, k], self.V[ok, k] = q[~failed], v[~failed]
@@ -609,20 +609,20 @@ class _Run:
         for r in ids:
             if stop_region is not None and not stop_region(self.Q[r, k].copy(),
                                                            self.V[r, k].copy()):
-                self._stop(r, k, Status.LEFT_REGION, f"left stop_region at t = {t:g} s"
+                self._stop(r, k, StopReason.LEFT_REGION, f"left stop_region at t = {t:g} s"
                            if k else "the initial state is outside stop_region")
         ids = ids[self.alive[ids]]
         if k and rest_tol is not None:
             rest = (np.abs(self.V[ids, k]).max(axis=1) <= rest_tol) & \
                 (np.abs(self.V[ids, k - 1]).max(axis=1) <= rest_tol)
             for r in ids[rest]:
-                self._stop(r, k, Status.AT_REST, f"at rest at t = {t:g} s (|v| ≤ {rest_tol:g})")
+                self._stop(r, k, StopReason.AT_REST, f"at rest at t = {t:g} s (|v| ≤ {rest_tol:g})")
             ids = ids[~rest]
         if window and k > window:
             switches = self.switches[ids, k] - self.switches[ids, k - window]
             for r, s in zip(ids, switches):
                 if 2 * s >= window:
-                    self._stop(r, k, Status.CHATTER, (
+                    self._stop(r, k, StopReason.CHATTER, (
                         f"the active contact set switched at {s} of the last {window} steps "
                         f"(t = {t:g} s); reduce dt or check the controller"))
 

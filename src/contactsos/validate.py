@@ -50,6 +50,7 @@ from .certificate import check_model, finite as cert_number, from_dict, load, re
 from .analysis.shapes import sampling_widths
 from .conditions import EPS_MIN, INNER_LABEL, claim_conditions, lifted_variables
 from .errors import CertificateError, ModelError
+from .defaults import N_SAMPLES
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
 from .sos.check import Identity, check_identity, untie
@@ -58,9 +59,8 @@ from .sos.program import ZERO, is_empty_set, presolve
 from .sos.symmetry import Mirror
 
 __all__ = ["ConditionValidation", "Validation", "validate", "check_file",
-           "check_certificate", "N_SAMPLES", "EXACT_MOVE"]
+           "check_certificate", "EXACT_MOVE"]
 
-N_SAMPLES = 100_000
 BATCHES = 120                # at most BATCHES·n candidate points per condition
 EXACT_MOVE = 2 * SHARED_BOX  # an exact V within this of V (relative to ‖V‖) is V's proof
 SAME_P = 1e-9                # a recorded p within this (relative) is the model's

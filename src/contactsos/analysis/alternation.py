@@ -33,7 +33,7 @@ from .bilinear import (FINAL_TRIES, Iterate, Step, accept, alternate, certify_la
                        fixed_outer_multipliers, improve_trace, initialize, inner_within,
                        matrix_value, outer_multiplier_table, shape_matrix, still,
                        weighted_trace)
-from .certify import N_SAMPLES
+from ..defaults import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, guard_size,
                      multiplier_polynomials, numeric, solve_certified)
 from .regional import bisect_region, outer_conditions, region_claim, region_setup

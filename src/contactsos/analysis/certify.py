@@ -14,15 +14,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..conditions import INNER_LABEL as INNER
+from ..defaults import N_SAMPLES
 from ..sampling import inner_box, sample_condition
 from ..sos import ProgramCheck, Status, check_solution
 from ..sos.check import decision_values, numeric_polynomial as _numeric, scale_floor
 from ..sos.program import Solution, is_empty_set
 
-__all__ = ["Verdict", "certify", "numeric_solution_env", "N_SAMPLES"]
+__all__ = ["Verdict", "certify", "numeric_solution_env"]
 
 ITERATE_TOL = 1e-5        # Gram margin / residual accepted for an alternation's iterate
-N_SAMPLES = 100_000       # admissible samples per condition behind every `verified`
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,8 @@ from ..sos import CompileOptions, SOSProblem, Status, compile_problem
 from ..sos.program import face_of
 from ..sos.check import gram_polynomial, numeric_polynomial
 from ..sos.symmetry import Mirror
-from .certify import N_SAMPLES, certify, numeric_solution_env
+from ..defaults import N_SAMPLES
+from .certify import certify, numeric_solution_env
 
 __all__ = ["candidate", "degree_in", "kept_monomials", "fixed_polynomial",
            "solve_certified", "numeric", "problem_mirror", "multiplier_polynomials",

@@ -52,7 +52,7 @@ from ..sos import CompileOptions, Putinar, SOSProblem, Status
 from .bilinear import (FINAL_TRIES, Iterate, Step, accept, alternate, certify_latest,
                        fixed_outer_multipliers, improve_trace, initialize, inner_within,
                        matrix_value, outer_multiplier_table, shape_matrix, weighted_trace)
-from .certify import N_SAMPLES
+from ..defaults import N_SAMPLES
 from .checkpoint import CHECKPOINT_SCHEMA, load_checkpoint, save_checkpoint
 from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
                      multiplier_polynomials, numeric, numeric_claim, solve_certified)

@@ -8,7 +8,7 @@ from ..conditions import Claim
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
-from .certify import N_SAMPLES
+from ..defaults import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
                      numeric_claim, problem_mirror, size_of, solve_certified)
 from .result import Result

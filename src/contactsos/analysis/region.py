@@ -8,16 +8,16 @@ from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions
 from .alternation import alternate_region
-from .certify import N_SAMPLES
+from ..defaults import N_SAMPLES, REGION_MAX_ITERS
 from .common import check_arguments, guard_size
-from .regional import bisect_region, default_shapes  # noqa: F401  (simcheck's import)
+from .regional import bisect_region
 from .result import Result
 
 __all__ = ["verify_region"]
 
 
 def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisection", *,
-                  inner=None, outer=None, solver: str = "clarabel", max_iters: int = 12,
+                  inner=None, outer=None, solver: str = "clarabel", max_iters: int = REGION_MAX_ITERS,
                   tol: float = 0.01, rho_max: float | None = None, eps: float = 1e-3,
                   friction: str = "edges", initial: Result | None = None,
                   options: CompileOptions | None = None, solver_options: dict | None = None,

@@ -19,7 +19,7 @@ from pydrake.symbolic import Polynomial
 from ..conditions import Claim, boundary_condition, lyapunov_conditions
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
-from .certify import N_SAMPLES
+from ..defaults import N_SAMPLES, REGION_MAX_ITERS
 from .common import candidate, claim_problem, numeric_claim, problem_mirror, solve_certified
 from .result import Result
 from .shapes import containment_limit, frame_scale, sampling_widths, shape_polynomial
@@ -86,7 +86,7 @@ def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | 
 
 
 def bisect_region(system: ContactSystem, degree: int, *, inner=None, outer=None,
-                  solver: str = "clarabel", max_iters: int = 12, tol: float = 0.01,
+                  solver: str = "clarabel", max_iters: int = REGION_MAX_ITERS, tol: float = 0.01,
                   rho_max: float | None = None, eps: float = 1e-3, friction: str = "edges",
                   options: CompileOptions | None = None, solver_options: dict | None = None,
                   n_samples: int = N_SAMPLES, progress=None) -> Result:

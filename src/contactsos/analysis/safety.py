@@ -39,7 +39,7 @@ from ..errors import ModelError
 from ..model import ContactSystem, Cover
 from ..poly import as_expression, compile_polynomial, evaluate
 from ..sos import CompileOptions
-from .certify import N_SAMPLES
+from ..defaults import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
                      problem_mirror)
 from .regional import bisect_rho, default_shapes, scaled_options, scaled_widths
