@@ -320,18 +320,36 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
     env = env or {}
     cond = ident.condition
     ideal = cond.ideal if cond.ideal else None
-    reduce = ideal.reduce if ideal else (lambda p: p)
     p = numeric_polynomial(cond.p, env)
     scale = max(construction_size(cond.p, env), floor)
     if scale == 0.0:
         return ConditionCheck(ident.name, np.inf, np.inf, 0.0, True, True,
                               "p vanishes at these values")
-    residual_poly = p
-    magnitude = _l1(p)               # Σ |terms| of the expansion, for its rounding level
-    min_mult, mult_strict = np.inf, True
-    sigma0 = [b for b in ident.blocks if b.is_sigma0]
+    coeffs, magnitude, min_mult, mult_strict = _residual(ident, env, p, ideal, scale)
+    residual = max([0.0] + [abs(c) for c in coeffs.values()])
     unproved = [b.label for b in ident.blocks
                 if b.kind == "fixed" and b.label in cond.labels and not fixed_ok]
+    margin, bound, strict = _sigma0_margin([b for b in ident.blocks if b.is_sigma0], coeffs,
+                                           residual, magnitude, mult_strict, ideal)
+    strict = strict and not unproved
+    finite = np.isfinite(residual) and not np.isnan(margin) and not np.isnan(min_mult)
+    passed = bool(finite and min_mult >= -psd_tol and margin >= -psd_tol * scale
+                  and residual <= res_tol * scale and not unproved)
+    note = "" if passed else _failure_note(unproved, finite, min_mult, margin, residual, scale,
+                                           psd_tol, res_tol)
+    return ConditionCheck(ident.name, margin, min_mult, residual, strict and finite, passed,
+                          note, bound, scale)
+
+
+def _residual(ident: Identity, env, p: Polynomial, ideal, scale: float):
+    """p − Σ multiplier·g (mod the ideal) at env, as (coefficients {monomial: float},
+    Σ |terms| of the expansion for its rounding level, the smallest λ_min·‖g‖_max / scale
+    over the multipliers of inequalities, whether each of those λ_min exceeds its own
+    rounding error)."""
+    reduce = ideal.reduce if ideal else (lambda q: q)
+    residual_poly = p
+    magnitude = _l1(p)
+    min_mult, mult_strict = np.inf, True
     for b in ident.blocks:
         g = numeric_polynomial(b.g, env)
         if b.kind == "sos" and not b.is_sigma0:
@@ -344,7 +362,15 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
         residual_poly = residual_poly - reduce(term * g)
     residual_poly = reduce(residual_poly)
     coeffs = {m: c.Evaluate() for m, c in residual_poly.monomial_to_coefficient_map().items()}
-    residual = max([0.0] + [abs(c) for c in coeffs.values()])
+    return coeffs, magnitude, min_mult, mult_strict
+
+
+def _sigma0_margin(sigma0: list, coeffs: dict, residual: float, magnitude: float,
+                   mult_strict: bool, ideal):
+    """(σ₀'s λ_min, the bound it must exceed, strict): the identity holds exactly for a
+    nearby PSD σ₀ when λ_min(σ₀) ≥ N·residual + its eigenvalue error and σ₀'s basis products
+    cover every residual monomial above the rounding noise. Without σ₀ it holds exactly only
+    with a zero residual."""
     margin, bound, strict = np.inf, 0.0, False
     if sigma0:
         Q0 = block_diag(*[np.asarray(b.value, dtype=float) for b in sigma0])
@@ -356,27 +382,25 @@ def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
             [m for m, c in coeffs.items() if abs(c) > noise], basis0, ideal))
     elif mult_strict and residual == 0.0:
         strict = True
-    strict = strict and not unproved
-    finite = np.isfinite(residual) and not np.isnan(margin) and not np.isnan(min_mult)
-    passed = bool(finite and min_mult >= -psd_tol and margin >= -psd_tol * scale
-                  and residual <= res_tol * scale and not unproved)
-    note = ""
-    if not passed:
-        parts = [f"the fixed multiplier of {lab} is not proved SOS" for lab in unproved]
-        if not finite:
-            parts.append("a multiplier holds a value that is not a finite number")
-        if min_mult < -psd_tol:
-            parts.append(f"a multiplier Gram matrix has λ_min = {min_mult:.3g} of the "
-                         "identity's scale")
-        if margin < -psd_tol * scale:
-            parts.append(f"σ₀'s Gram matrix has λ_min = {margin:.3g} "
-                         f"({margin / scale:.3g} of the identity's scale)")
-        if residual > res_tol * scale:
-            parts.append(f"identity residual {residual:.3g} ({residual / scale:.3g} of the "
-                         "identity's scale)")
-        note = "; ".join(parts)
-    return ConditionCheck(ident.name, margin, min_mult, residual, strict and finite, passed,
-                          note, bound, scale)
+    return margin, bound, strict
+
+
+def _failure_note(unproved: list, finite: bool, min_mult: float, margin: float,
+                  residual: float, scale: float, psd_tol: float, res_tol: float) -> str:
+    """Why a check failed, one clause per failed test."""
+    parts = [f"the fixed multiplier of {lab} is not proved SOS" for lab in unproved]
+    if not finite:
+        parts.append("a multiplier holds a value that is not a finite number")
+    if min_mult < -psd_tol:
+        parts.append(f"a multiplier Gram matrix has λ_min = {min_mult:.3g} of the "
+                     "identity's scale")
+    if margin < -psd_tol * scale:
+        parts.append(f"σ₀'s Gram matrix has λ_min = {margin:.3g} "
+                     f"({margin / scale:.3g} of the identity's scale)")
+    if residual > res_tol * scale:
+        parts.append(f"identity residual {residual:.3g} ({residual / scale:.3g} of the "
+                     "identity's scale)")
+    return "; ".join(parts)
 
 
 def scale_floor(V: Polynomial | None, env=None, scale=()) -> float:

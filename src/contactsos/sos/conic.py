@@ -2,10 +2,10 @@
 
 Clarabel solves  min qᵀx  s.t.  A x + s = b,  s ∈ K  (zero, nonnegative and scaled
 upper-triangular PSD cones). Drake 1.51 links Clarabel with its QDLDL factorisation on one
-thread only; the package's supernodal `faer` factorisation solves the same program several
-times faster when the KKT system holds dense Gram blocks (measured in docs/benchmarks.md:
-rimless wheel, quartic V, 12 s → 2.4 s). The standard form here is the one Drake builds — the
-iterates agree with Drake's to the solver's last digits — so statuses mean the same."""
+thread only; the package's supernodal `faer` factorisation solves the same program
+faster when the KKT system holds dense Gram blocks, as SOS programs' do (timings in
+docs/benchmarks.md). The standard form here is the one Drake builds — the iterates agree
+with Drake's to the solver's last digits — so statuses mean the same."""
 
 from __future__ import annotations
 

@@ -684,17 +684,11 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
     round re-centres there; t < −INFEASIBLE: no certificate on these faces near the numeric
     one."""
     t0 = time.perf_counter()
-    numeric_env = env
     built = _build(idents, env, problem, pinned=pinned)
     if built.n_shared == 0 and sum(not i.trivial for i in idents) > 1:
         # nothing shared (V fixed): the identities are independent, one failure stays local
-        parts = [exact_identities((i,), env, problem, bits, solver, rounds) for i in idents]
-        return ExactReport(tuple(r for part in parts for r in part.records),
-                           all(part.passed for part in parts), time.perf_counter() - t0,
-                           sum(part.rows for part in parts), sum(part.unknowns for part in parts),
-                           note="; ".join(f"{part.records[0].name}: {part.note}"
-                                          for part in parts if part.note))
-    u, note = _attempt(built, built.start, bits, numeric_env)
+        return _independent(idents, env, problem, bits, solver, rounds, t0)
+    u, note = _attempt(built, built.start, bits, env)
     records, passed, why = _outcome(built, u, note, problem)
     notes = [] if passed else [f"round 1: {why}"]
     if not passed:              # faces read from a degenerate solution are unreliable
@@ -702,44 +696,71 @@ def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = 
     for rnd in range(2, rounds + 1):
         if passed:
             break
-        x, t = _resolve(built, solver, numeric_env)
-        if x is None:
-            notes.append(t)
+        stop, t, built, u_next, note = _recentre(built, rnd, problem, solver, bits, env, pinned)
+        if stop is not None:
+            notes.append(stop)
             break
-        if t > MARGIN:          # a strictly feasible point of these faces: round it
-            u, note = _attempt(built, x, bits, numeric_env)
-        elif t < -INFEASIBLE:
-            notes.append(f"round {rnd}: no PSD point on these faces with V within the trust "
-                         f"box (largest common margin {t:.3g}): a face is too small or the "
-                         "numeric certificate is not near an exact one")
-            break
-        else:                   # t ≈ 0: the binding records move to their sparsest faces
-            floors = _binding(built, x, t)
-            y, why = _resolve(built, solver, numeric_env, floors)
-            if y is None:
-                notes.append(why)
-                break
-            faces, oblique = _sparsified(built, y, floors)
-            if faces is None:
-                notes.append(
-                    f"round {rnd}: margin {t:.3g} ≈ 0 and no basis monomial left to drop: "
-                    f"{len(oblique)} Gram block(s) have a forced kernel along a combination "
-                    f"of monomials ({'; '.join(oblique[:4])}{'…' if len(oblique) > 4 else ''}),"
-                    " whose exact face this implementation does not find")
-                break
-            idents, env = _lift(built, y)
-            built = _build(idents, env, problem, faces, pinned)
-            u, note = _attempt(built, built.start, bits, numeric_env)
+        u = u_next
         records, passed, why = _outcome(built, u, note, problem)
         repeated = notes[-1].endswith(why)
         notes.append(f"round {rnd} (re-centred, margin {t:.3g}): " +
                      ("passed" if passed else why))
         if t > MARGIN or (repeated and not passed):
             break
+    return _report(built, u, records, passed, notes, env, t0)
+
+
+def _independent(idents, env, problem, bits: int, solver: str, rounds: int,
+                 t0: float) -> ExactReport:
+    """Each identity searched on its own (nothing shared), the reports joined: one failure
+    stays local."""
+    parts = [exact_identities((i,), env, problem, bits, solver, rounds) for i in idents]
+    return ExactReport(tuple(r for part in parts for r in part.records),
+                       all(part.passed for part in parts), time.perf_counter() - t0,
+                       sum(part.rows for part in parts), sum(part.unknowns for part in parts),
+                       note="; ".join(f"{part.records[0].name}: {part.note}"
+                                      for part in parts if part.note))
+
+
+def _recentre(built: _Built, rnd: int, problem, solver: str, bits: int, anchor: dict,
+              pinned):
+    """Round `rnd` after a failed rounding: re-solve on the faces of `built` for the largest
+    common margin t, and round a strictly feasible point, or first move the binding records
+    to their sparsest faces (t ≈ 0). Returns (stop, t, built, u, note): stop the note that
+    ends the search (None to go on), else the system rounded in, its exact values u (or
+    None) and _attempt's note."""
+    x, t = _resolve(built, solver, anchor)
+    if x is None:
+        return t, None, built, None, ""
+    if t > MARGIN:          # a strictly feasible point of these faces: round it
+        return (None, t, built, *_attempt(built, x, bits, anchor))
+    if t < -INFEASIBLE:
+        return (f"round {rnd}: no PSD point on these faces with V within the trust "
+                f"box (largest common margin {t:.3g}): a face is too small or the "
+                "numeric certificate is not near an exact one"), t, built, None, ""
+    # t ≈ 0: the binding records move to their sparsest faces
+    floors = _binding(built, x, t)
+    y, why = _resolve(built, solver, anchor, floors)
+    if y is None:
+        return why, t, built, None, ""
+    faces, oblique = _sparsified(built, y, floors)
+    if faces is None:
+        return (f"round {rnd}: margin {t:.3g} ≈ 0 and no basis monomial left to drop: "
+                f"{len(oblique)} Gram block(s) have a forced kernel along a combination "
+                f"of monomials ({'; '.join(oblique[:4])}{'…' if len(oblique) > 4 else ''}),"
+                " whose exact face this implementation does not find"), t, built, None, ""
+    idents, env = _lift(built, y)
+    built = _build(idents, env, problem, faces, pinned)
+    return (None, t, built, *_attempt(built, built.start, bits, anchor))
+
+
+def _report(built: _Built, u, records, passed: bool, notes: list, anchor: dict,
+            t0: float) -> ExactReport:
+    """The search's report: the exact shared values and how far they moved from `anchor`."""
     n_sh = built.n_shared
     shared_vals = tuple((built.shared.vars[c].get_name(), u[c]) for c in range(n_sh)) if u \
         else ()
-    change = max([0.0] + [abs(float(u[c]) - numeric_env[built.shared.vars[c].get_id()])
+    change = max([0.0] + [abs(float(u[c]) - anchor[built.shared.vars[c].get_id()])
                           for c in range(n_sh)]) if u else 0.0
     return ExactReport(tuple(records), passed, time.perf_counter() - t0, len(built.rows),
                        len(built.start), shared_vals, change,

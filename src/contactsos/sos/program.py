@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from pydrake.solvers import MathematicalProgram
@@ -304,6 +305,32 @@ def _value_at_rest(p: Polynomial) -> float | None:
     return c.Evaluate() if is_constant(c) else None
 
 
+def _identity_degree(pre: Condition, cert: Putinar, opts: CompileOptions) -> int:
+    """The identity's even total degree: the smallest that covers p, g and h (or the
+    certificate's, when larger), raised by the options' bumps; with inequalities at least
+    `min_degree`."""
+    deg = max([pre.p.TotalDegree()] + [g.TotalDegree() for g in pre.inequalities]
+              + [h.TotalDegree() for h in pre.equalities] + [0])
+    if cert.degree is not None:
+        deg = max(deg, cert.degree)
+    deg = deg + (deg % 2) + opts.degree_bump + dict(opts.kind_bump).get(pre.kind, 0)
+    if pre.inequalities and deg < opts.min_degree:
+        deg = opts.min_degree
+    return deg
+
+
+def _forced_at_rest(pre: Condition, opts: CompileOptions) -> tuple[bool, list]:
+    """(whether constants leave the bases, each g_k(0)). The rest argument: p(0) = 0,
+    g_k(0) ≥ 0 and h_l(0) = 0 give σ₀(0) = 0 and σ_k(0) g_k(0) = 0, so σ₀ has no constant
+    and neither has σ_k where g_k(0) > 0."""
+    g0 = [_value_at_rest(g) for g in pre.inequalities]
+    h0 = [_value_at_rest(h) for h in pre.equalities]
+    at_rest = opts.drop_forced and _value_at_rest(pre.p) == 0.0
+    at_rest = at_rest and all(v is not None and v >= 0 for v in g0) and all(
+        v is not None and v == 0 for v in h0)
+    return at_rest, g0
+
+
 @dataclass
 class _Term:
     """One planned term of a certificate identity: an SOS multiplier ("sos"), a free one
@@ -448,10 +475,7 @@ class CompiledProgram:
             M = np.asarray(M, dtype=object)
             prog.AddPositiveSemidefiniteConstraint(M)
             self._blocks.append(M.shape[0])
-        if problem.equalities:
-            eqs = np.array(problem.equalities, dtype=object)
-            prog.AddLinearEqualityConstraint(eqs, np.zeros(len(eqs)))
-            self._eq_rows += len(eqs)
+        self._add_equalities(list(problem.equalities))
         for var, lo, hi in problem.bounds:
             prog.AddBoundingBoxConstraint(lo, hi, var)
         cost = as_expression(problem.cost) if problem.cost is not None else None
@@ -509,36 +533,33 @@ class CompiledProgram:
 
     def _add_condition(self, cond: Condition, presolved, cert: Putinar,
                        role: Orbit) -> CertificateRecord:
-        opts = self.options
+        """One condition's certificate: plan every multiplier's basis, prune the bases, create
+        the multipliers (Gram blocks, free coefficients) and match p's coefficients."""
         pre, eliminated, trivial = presolved
         rec = CertificateRecord(pre if pre is not None else cond, cond, eliminated=eliminated,
                                 trivial=trivial)
         if pre is None or trivial:
-            if pre is None:
-                rec.trivial = trivial
             return rec
-        ideal = pre.ideal if (opts.quotient and pre.ideal) else None
+        ideal = pre.ideal if (self.options.quotient and pre.ideal) else None
         reduce = ideal.reduce if ideal else (lambda p: p)
-        gs, hs = list(pre.inequalities), list(pre.equalities)
-        variables = _indeterminates_in(pre, [pre.p] + gs + hs)
-        deg = max([pre.p.TotalDegree()] + [g.TotalDegree() for g in gs]
-                  + [h.TotalDegree() for h in hs] + [0])
-        if cert.degree is not None:
-            deg = max(deg, cert.degree)
-        deg = deg + (deg % 2) + opts.degree_bump + dict(opts.kind_bump).get(cond.kind, 0)
-        if gs and deg < opts.min_degree:
-            deg = opts.min_degree
-        # rest argument: p(0) = 0, g_k(0) ≥ 0, h_l(0) = 0 ⇒ σ₀(0) = 0 and σ_k(0) g_k(0) = 0
-        at_rest = opts.drop_forced and _value_at_rest(pre.p) == 0.0
-        g0 = [_value_at_rest(g) for g in gs]
-        h0 = [_value_at_rest(h) for h in hs]
-        at_rest = at_rest and all(v is not None and v >= 0 for v in g0) and all(
-            v is not None and v == 0 for v in h0)
-        # plan every multiplier's basis, prune by gradings, then create the Gram blocks
-        plan = [_Term("sos", "σ₀", Polynomial(1.0),
-                      _basis(variables, deg // 2, ideal, drop_constant=at_rest),
+        variables = _indeterminates_in(pre, [pre.p, *pre.inequalities, *pre.equalities])
+        plan = self._plan(pre, cert, role, variables, ideal)
+        self._prune(cond.name, pre, plan, variables)
+        identity = self._emit_terms(rec, plan, pre.p, reduce)
+        self._add_equalities([c for c in reduce(identity).monomial_to_coefficient_map().values()
+                              if not _is_zero(c)])
+        return rec
+
+    def _plan(self, pre: Condition, cert: Putinar, role: Orbit, variables, ideal) -> list:
+        """The terms of the identity in the order they are created: σ₀, then one per
+        inequality (SOS, fixed, or the mirror image of an earlier one), then one per equality
+        (free or fixed), each over the bases the identity's degree allows."""
+        deg = _identity_degree(pre, cert, self.options)
+        at_rest, g0 = _forced_at_rest(pre, self.options)
+        basis = partial(_basis, variables, ideal=ideal)
+        plan = [_Term("sos", "σ₀", Polynomial(1.0), basis(deg // 2, drop_constant=at_rest),
                       split=role.invariant)]
-        for k, (g, lab) in enumerate(zip(gs, pre.labels)):
+        for k, (g, lab) in enumerate(zip(pre.inequalities, pre.labels)):
             fixed = cert.fixed_multiplier(lab)
             partner = role.ineq_perm[k] if role.invariant else k
             if fixed is None and partner < k and plan[partner + 1].kind == "sos":
@@ -547,19 +568,31 @@ class CompiledProgram:
                 plan.append(_Term("fixed", lab, g, fixed=fixed))
             else:
                 half = (deg - g.TotalDegree()) // 2
-                plan.append(_Term("sos", lab, g, _basis(variables, half, ideal,
-                                                        drop_constant=at_rest and g0[k] > 0),
+                plan.append(_Term("sos", lab, g,
+                                  basis(half, drop_constant=at_rest and g0[k] > 0),
                                   split=role.fixes_inequality(k)))
-        for l, (h, lab) in enumerate(zip(hs, pre.eq_labels)):
-            fixed = cert.fixed_multiplier(lab)
-            if fixed is not None:
-                plan.append(_Term("fixed", lab, h, fixed=fixed))
-                continue
-            basis = _basis(variables, deg - h.TotalDegree(), ideal, drop_constant=False)
-            parity = role.equality_parity(l)
-            if parity:
-                basis = tuple(m for m in basis if self.mirror.sign(m) == parity)
-            plan.append(_Term("free", lab, h, basis))
+        for l, (h, lab) in enumerate(zip(pre.equalities, pre.eq_labels)):
+            plan.append(self._equality_term(l, h, lab, cert, role, basis, deg))
+        return plan
+
+    def _equality_term(self, l: int, h: Polynomial, lab: str, cert: Putinar, role: Orbit,
+                       basis_of, deg: int) -> _Term:
+        """h's multiplier: fixed by the certificate, else free over the monomials of degree
+        ≤ deg − deg h (`basis_of`), keeping only those of the parity the mirror requires
+        (h∘T = ±h)."""
+        fixed = cert.fixed_multiplier(lab)
+        if fixed is not None:
+            return _Term("fixed", lab, h, fixed=fixed)
+        basis = basis_of(deg - h.TotalDegree(), drop_constant=False)
+        parity = role.equality_parity(l)
+        if parity:
+            basis = tuple(m for m in basis if self.mirror.sign(m) == parity)
+        return _Term("free", lab, h, basis)
+
+    def _prune(self, name: str, pre: Condition, plan: list, variables) -> None:
+        """Shrink the planned bases: the caps of `CompileOptions.graded`, Newton pruning along
+        the gradings of the non-angle variables, then the monomials a face leaves out."""
+        opts = self.options
         _cap_by_gradings(pre.p, plan, opts.graded)
         if opts.newton:
             angle_ids = {v.get_id() for pair in pre.ideal.pairs for v in pair}
@@ -569,45 +602,60 @@ class CompiledProgram:
             for t in plan:
                 if t.kind == "sos":
                     t.basis = tuple(m for m in t.basis
-                                    if (cond.name, t.label, str(m)) not in opts.face)
-        identity = pre.p
-        sigmas = {}
+                                    if (name, t.label, str(m)) not in opts.face)
+
+    def _emit_terms(self, rec: CertificateRecord, plan: list, p: Polynomial,
+                    reduce) -> Polynomial:
+        """Create the multipliers of `plan` into `rec` (σ₀'s Gram blocks last); returns
+        p − Σ multiplier·constraint, each product reduced modulo the ideal as it is taken."""
+        identity = p
+        sigmas = {}                   # plan index → (σ, label) of the SOS terms created
         for t_index, term in enumerate(plan[1:], start=1):
-            if term.kind == "tied" and term.partner in sigmas:
-                # g_k = g_j∘T: σ_k = σ_j∘T is SOS whenever σ_j is (no new Gram block)
-                sigma_j, lab_j = sigmas[term.partner]
-                fixed = self.mirror.apply(sigma_j)
-                rec.multipliers.append(Multiplier(
-                    term.label, term.g, fixed=fixed,
-                    part=f"mirror image of the {lab_j} multiplier"))
-                identity = identity - reduce(fixed * term.g)
-            elif term.kind == "fixed":
-                rec.multipliers.append(Multiplier(term.label, term.g, fixed=term.fixed))
-                identity = identity - term.fixed * term.g
-            elif term.kind == "free" and term.basis:
-                coeffs = self.prog.NewContinuousVariables(len(term.basis), "tau")
-                tau = Polynomial({m: as_expression(c) for m, c in zip(term.basis, coeffs)})
-                rec.multipliers.append(Multiplier(term.label, term.g, term.basis, coeffs,
-                                                  free=True))
-                identity = identity - reduce(tau * term.g)
-            elif term.kind == "sos" and term.basis:
-                sigma, mults = self._new_sos_blocks(term.label, term.g, term.basis, term.split)
-                sigmas[t_index] = (sigma, term.label)
-                rec.multipliers += mults
-                identity = identity - reduce(sigma * term.g)
+            product = self._emit_term(rec, term, t_index, sigmas, reduce)
+            if product is not None:
+                identity = identity - product
         if plan[0].basis:
             sigma0, mults = self._new_sos_blocks("σ₀", Polynomial(1.0), plan[0].basis,
                                                  plan[0].split)
             rec.sigma0 = mults[0]        # further parity blocks of σ₀ join the multipliers
             rec.multipliers += mults[1:]
             identity = identity - reduce(sigma0)
-        identity = reduce(identity)
-        rows = [c for c in identity.monomial_to_coefficient_map().values() if not _is_zero(c)]
+        return identity
+
+    def _emit_term(self, rec: CertificateRecord, term: _Term, t_index: int, sigmas: dict,
+                   reduce) -> Polynomial | None:
+        """One planned term's multiplier, recorded in `rec`: returns its product with its
+        constraint, or None when the term is empty (no basis left, or its partner's)."""
+        if term.kind == "tied" and term.partner in sigmas:
+            # g_k = g_j∘T: σ_k = σ_j∘T is SOS whenever σ_j is (no new Gram block)
+            sigma_j, lab_j = sigmas[term.partner]
+            fixed = self.mirror.apply(sigma_j)
+            rec.multipliers.append(Multiplier(
+                term.label, term.g, fixed=fixed,
+                part=f"mirror image of the {lab_j} multiplier"))
+            return reduce(fixed * term.g)
+        if term.kind == "fixed":
+            rec.multipliers.append(Multiplier(term.label, term.g, fixed=term.fixed))
+            return term.fixed * term.g
+        if term.kind == "free" and term.basis:
+            coeffs = self.prog.NewContinuousVariables(len(term.basis), "tau")
+            tau = Polynomial({m: as_expression(c) for m, c in zip(term.basis, coeffs)})
+            rec.multipliers.append(Multiplier(term.label, term.g, term.basis, coeffs,
+                                              free=True))
+            return reduce(tau * term.g)
+        if term.kind == "sos" and term.basis:
+            sigma, mults = self._new_sos_blocks(term.label, term.g, term.basis, term.split)
+            sigmas[t_index] = (sigma, term.label)
+            rec.multipliers += mults
+            return reduce(sigma * term.g)
+        return None
+
+    def _add_equalities(self, rows: list) -> None:
+        """rows = 0 (affine Expressions in the decision variables), when there are any."""
         if rows:
             self.prog.AddLinearEqualityConstraint(np.array(rows, dtype=object),
                                                   np.zeros(len(rows)))
             self._eq_rows += len(rows)
-        return rec
 
     def solve(self, solver: str = "clarabel", options: dict | None = None,
               isolate: bool | None = None) -> "Solution":
