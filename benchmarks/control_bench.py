@@ -55,29 +55,43 @@ def robot(iterations: int, taylor: bool, degree: int, structure: str):
     from contactsos.analysis.control import design_controller
     from contactsos.examples import balancing_robot
     from contactsos.examples.balancing_robot import pd_controller
+
     system = balancing_robot(taylor_order=3 if taylor else None)
     t0 = time.perf_counter()
-    r = design_controller(system, V_degree=degree, initial=pd_controller(system),
-                          max_iters=iterations, options=CompileOptions(eliminate=not taylor),
-                          structure=structure,
-                          progress=lambda s: print("  " + s, flush=True))
+    r = design_controller(
+        system,
+        V_degree=degree,
+        initial=pd_controller(system),
+        max_iters=iterations,
+        options=CompileOptions(eliminate=not taylor),
+        structure=structure,
+        progress=lambda s: print("  " + s, flush=True),
+    )
     total = time.perf_counter() - t0
-    print(f"\n## balancing robot ({system.name}, {len(system.poly.x)} polynomial variables), "
-          f"{'cubic Taylor form' if taylor else 'exact model'}, structure {structure}\n")
+    print(
+        f"\n## balancing robot ({system.name}, {len(system.poly.x)} polynomial variables), "
+        f"{'cubic Taylor form' if taylor else 'exact model'}, structure {structure}\n"
+    )
     print("| step | PSD blocks | largest | variables | build s | solve s | status |")
     print("|---|---|---|---|---|---|---|")
     for h in r.history:
         if "build_seconds" in h:
-            print(f"| {h['step']} {h['iteration'] or ''} | {h['psd_blocks']} | "
-                  f"{h['largest_block']} | {h['variables']} | {h['build_seconds']:.1f} | "
-                  f"{h['solve_seconds']:.1f} | {h['status']} |")
+            print(
+                f"| {h['step']} {h['iteration'] or ''} | {h['psd_blocks']} | "
+                f"{h['largest_block']} | {h['variables']} | {h['build_seconds']:.1f} | "
+                f"{h['solve_seconds']:.1f} | {h['status']} |"
+            )
     st = r.stats
-    if "psd_blocks" in st:      # a final program ran (INITIALIZE succeeded)
-        print(f"| final | {len(st['psd_blocks'])} | {st['largest_block']} | "
-              f"{st['decision_variables']} | {st['build_seconds']:.1f} | "
-              f"{st['solve_seconds_total']:.1f} | {st['status']} |")
-    print(f"\n{r.reason}; iterations {st.get('iterations', 0)}, seconds per iteration "
-          f"{[round(s) for s in st.get('iteration_seconds', [])]}, total {total:.0f} s")
+    if "psd_blocks" in st:  # a final program ran (INITIALIZE succeeded)
+        print(
+            f"| final | {len(st['psd_blocks'])} | {st['largest_block']} | "
+            f"{st['decision_variables']} | {st['build_seconds']:.1f} | "
+            f"{st['solve_seconds_total']:.1f} | {st['status']} |"
+        )
+    print(
+        f"\n{r.reason}; iterations {st.get('iterations', 0)}, seconds per iteration "
+        f"{[round(s) for s in st.get('iteration_seconds', [])]}, total {total:.0f} s"
+    )
 
 
 def structures():
@@ -85,18 +99,23 @@ def structures():
     from contactsos.analysis.control import closed_loop_problem, controller_polynomials
     from contactsos.examples import balancing_robot
     from contactsos.examples.balancing_robot import pd_controller
+
     system = balancing_robot()
     u = controller_polynomials(system, pd_controller(system))
     print("\n| structure | PSD blocks | largest | variables | build s | solve s | status |")
     print("|---|---|---|---|---|---|---|")
     for structure in STRUCTURES:
-        problem, options, widths, *_ = closed_loop_problem(system, u, None, None, None,
-                                                           structure=structure)
+        problem, options, widths, *_ = closed_loop_problem(
+            system, u, None, None, None, structure=structure
+        )
         sol, verdict, st = solve_certified(problem, "clarabel", options, None, 10_000, widths)
-        print(f"| {structure} | {len(st['psd_blocks'])} | {st['largest_block']} | "
-              f"{st['decision_variables']} | {st['build_seconds']:.1f} | "
-              f"{st['solve_seconds_total']:.1f} | {sol.status.value}"
-              f"{', checked' if verdict.verified else ''} |", flush=True)
+        print(
+            f"| {structure} | {len(st['psd_blocks'])} | {st['largest_block']} | "
+            f"{st['decision_variables']} | {st['build_seconds']:.1f} | "
+            f"{st['solve_seconds_total']:.1f} | {sol.status.value}"
+            f"{', checked' if verdict.verified else ''} |",
+            flush=True,
+        )
 
 
 # ------------------------------------------------------------------------ the bench
@@ -106,16 +125,35 @@ def bench(m: int, h: float = 0.5, half_width: float = 0.5, mu: float = 0.5) -> C
     x, z, th = Variable("x"), Variable("z"), Variable("theta")
     xd, zd, thd = Variable("xd"), Variable("zd"), Variable("thetad")
     a = np.linspace(-half_width, half_width, m) if m > 1 else [0.0]
-    feet = [Contact(phi=z + ak * sin(th) - h * cos(th), tangent=x + ak * cos(th) + h * sin(th),
-                    mu=mu, name=f"foot{k}") for k, ak in enumerate(a)]
-    energy = 0.5 * (xd ** 2 + zd ** 2) + 0.05 * thd ** 2 + 9.81 * z
-    barrier = 9.81 * (math.hypot(h, half_width) - h)    # tipping over an outer foot
-    Q = 0.5 * (xd ** 2 + zd ** 2) + 0.05 * thd ** 2 + barrier * ((z - h) ** 2 / 0.01
-                                                                + 2 * (1 - cos(th)) / 0.25)
-    return ContactSystem([x, z, th], [xd, zd, thd], np.diag([1.0, 1.0, 0.1]),
-                         [0.0, 9.81, 0.0], feet, angles=[th], ignore=[x],
-                         equilibrium={x: 0.0, z: h, th: 0.0}, energy=energy, name=f"bench{m}",
-                         shapes={"inner": Q / (barrier / 4), "outer": Q / barrier})
+    feet = [
+        Contact(
+            phi=z + ak * sin(th) - h * cos(th),
+            tangent=x + ak * cos(th) + h * sin(th),
+            mu=mu,
+            name=f"foot{k}",
+        )
+        for k, ak in enumerate(a)
+    ]
+    energy = 0.5 * (xd**2 + zd**2) + 0.05 * thd**2 + 9.81 * z
+    barrier = 9.81 * (math.hypot(h, half_width) - h)  # tipping over an outer foot
+    Q = (
+        0.5 * (xd**2 + zd**2)
+        + 0.05 * thd**2
+        + barrier * ((z - h) ** 2 / 0.01 + 2 * (1 - cos(th)) / 0.25)
+    )
+    return ContactSystem(
+        [x, z, th],
+        [xd, zd, thd],
+        np.diag([1.0, 1.0, 0.1]),
+        [0.0, 9.81, 0.0],
+        feet,
+        angles=[th],
+        ignore=[x],
+        equilibrium={x: 0.0, z: h, th: 0.0},
+        energy=energy,
+        name=f"bench{m}",
+        shapes={"inner": Q / (barrier / 4), "outer": Q / barrier},
+    )
 
 
 def _dot(a, b) -> Polynomial:
@@ -125,8 +163,17 @@ def _dot(a, b) -> Polynomial:
 def _rate(pm, row) -> Polynomial:
     """d/dt of (row · v) at fixed v: the J̇ v term, Σ_k (∂row_k/∂pos · q̇) v_k."""
     v = [Polynomial(vj) for vj in pm.velocities]
-    return sum((sum((row[k].Differentiate(p) * pm.qdot[p.get_id()] for p in pm.positions),
-                    Polynomial(0.0)) * v[k] for k in range(len(v))), Polynomial(0.0))
+    return sum(
+        (
+            sum(
+                (row[k].Differentiate(p) * pm.qdot[p.get_id()] for p in pm.positions),
+                Polynomial(0.0),
+            )
+            * v[k]
+            for k in range(len(v))
+        ),
+        Polynomial(0.0),
+    )
 
 
 def mode_condition(system, V, g_O, mode, signs) -> Condition:
@@ -174,9 +221,18 @@ def mode_condition(system, V, g_O, mode, signs) -> Condition:
     name = "mode " + " ".join({"free": "F", "stick": "S", "slide": "D"}[k] for k in mode)
     if signs:
         name += " " + "".join("+" if s > 0 else "−" for s in signs)
-    return Condition(name, "continuous", p, tuple(reduce(q) for q in g),
-                     tuple(reduce(q) for q in h), tuple(pm.x) + tuple(lams), pm.ideal,
-                     tuple(gl), tuple(hl), "(9) in one mode")
+    return Condition(
+        name,
+        "continuous",
+        p,
+        tuple(reduce(q) for q in g),
+        tuple(reduce(q) for q in h),
+        tuple(pm.x) + tuple(lams),
+        pm.ideal,
+        tuple(gl),
+        tuple(hl),
+        "(9) in one mode",
+    )
 
 
 def modes(m):
@@ -197,19 +253,26 @@ def formulations(m, rho=0.5):
         conds = [c for c in theorem4.conditions if c.kind != "continuous"]
         conds[1:1] = [mode_condition(system, V, g_O, mode, signs) for mode, signs in selected]
         return SOSProblem(conds, dec)
+
     return system, dec, options, theorem4, hybrid
 
 
 def _size(prog, minus=0) -> dict:
     s = prog.size
-    return {"blocks": list(s.psd_blocks), "variables": s.decision_variables - minus,
-            "rows": s.equality_rows}
+    return {
+        "blocks": list(s.psd_blocks),
+        "variables": s.decision_variables - minus,
+        "rows": s.equality_rows,
+    }
 
 
 def _row(m, label, n_cond, size, build, solve="", status=""):
     blocks = size["blocks"]
-    print(f"| {m} | {label} | {n_cond} | {len(blocks)} | {max(blocks, default=0)} | "
-          f"{size['variables']} | {size['rows']} | {build} | {solve} | {status} |", flush=True)
+    print(
+        f"| {m} | {label} | {n_cond} | {len(blocks)} | {max(blocks, default=0)} | "
+        f"{size['variables']} | {size['rows']} | {build} | {solve} | {status} |",
+        flush=True,
+    )
 
 
 def _solved(prog, m, solve_up_to):
@@ -225,7 +288,7 @@ def _per_class(system, V_dec, hybrid, options, m):
     classes = Counter(tuple(sorted(Counter(mode).items())) for mode, _ in modes(m))
     base = compile_problem(hybrid([]), options)
     total, build = _size(base), 0.0
-    for key, n_modes in classes.items():   # n_modes counts each slip-sign choice
+    for key, n_modes in classes.items():  # n_modes counts each slip-sign choice
         counts = dict(key)
         mode = tuple(k for k in ("free", "stick", "slide") for _ in range(counts.get(k, 0)))
         slides = counts.get("slide", 0)
@@ -238,28 +301,42 @@ def _per_class(system, V_dec, hybrid, options, m):
         total["blocks"] += one["blocks"] * n
         total["variables"] += one["variables"] * n
         total["rows"] += one["rows"] * n
-    return total, build, len(base.problem.conditions) + 4 ** m
+    return total, build, len(base.problem.conditions) + 4**m
 
 
 def contacts(max_m: int, solve_up_to: int, compile_all: int):
     print("\n## contact scaling: planar bench with m feet, quadratic V, program (33)\n")
-    print("| m | formulation | conditions | PSD blocks | largest | variables | eq rows | "
-          "build s | solve s | status |")
+    print(
+        "| m | formulation | conditions | PSD blocks | largest | variables | eq rows | "
+        "build s | solve s | status |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for m in range(1, max_m + 1):
         system, V_dec, options, theorem4, hybrid = formulations(m)
         t = time.perf_counter()
         prog = compile_problem(theorem4, options)
         build = time.perf_counter() - t
-        _row(m, "Theorem 4", len(theorem4.conditions), _size(prog), f"{build:.2f}",
-             *_solved(prog, m, max_m))
+        _row(
+            m,
+            "Theorem 4",
+            len(theorem4.conditions),
+            _size(prog),
+            f"{build:.2f}",
+            *_solved(prog, m, max_m),
+        )
         if m <= compile_all:
             problem = hybrid(list(modes(m)))
             t = time.perf_counter()
             prog = compile_problem(problem, options)
             build = time.perf_counter() - t
-            _row(m, "hybrid modes", len(problem.conditions), _size(prog), f"{build:.2f}",
-                 *_solved(prog, m, solve_up_to))
+            _row(
+                m,
+                "hybrid modes",
+                len(problem.conditions),
+                _size(prog),
+                f"{build:.2f}",
+                *_solved(prog, m, solve_up_to),
+            )
         size, build, n_cond = _per_class(system, V_dec, hybrid, options, m)
         _row(m, "hybrid modes, per-class compile", n_cond, size, f"≈{build:.1f}")
 

@@ -11,7 +11,7 @@ from contactsos.certificate import SCHEMA, digest, load, polynomial_from_json
 from contactsos.cli import main
 from contactsos.examples import bean_bag
 from contactsos.sos.check import identities
-from contactsos.validate import check_file
+from contactsos.trust import check_file
 
 
 @pytest.fixture(scope="module")
@@ -42,10 +42,10 @@ def test_round_trip_is_exact(saved):
     written = {e["name"]: e for e in data.conditions}
     for ident in idents:
         entry = written[ident.name]
-        assert entry["trivial"] == ident.trivial
+        assert entry["trivial"] == (str(ident.trivial) if ident.trivial else "")
         for b, w in zip(ident.blocks, entry.get("blocks", [])):
             assert w["label"] == b.label and w["kind"] == b.kind
-            assert np.array_equal(np.asarray(w["value"]), b.value)     # bit for bit
+            assert np.array_equal(np.asarray(w["value"]), b.value)  # bit for bit
 
 
 def test_check_reproves_the_identities_from_the_file(saved, tmp_path):
@@ -67,22 +67,26 @@ def test_check_reproves_the_identities_from_the_file(saved, tmp_path):
 def test_bad_files_are_refused_and_left_alone(saved, tmp_path):
     bag, _, path = saved
     text = path.read_text()
-    cases = {"trunc.json": (text[: len(text) // 2], "truncated"),
-             "garbage.json": ("\x00\x01 not json", "corrupted")}
+    cases = {
+        "trunc.json": (text[: len(text) // 2], "truncated"),
+        "garbage.json": ("\x00\x01 not json", "corrupted"),
+    }
     data = json.loads(text)
     edited = dict(data, rho=0.5)
     cases["edited.json"] = (json.dumps(edited), "checksum")
     old = dict(data, schema="contactsos/1")
     cases["old.json"] = (json.dumps(old), "contactsos/1.*re-run|predates")
     cases["other.json"] = (json.dumps(dict(data, schema="contactsos/9")), "schema")
-    cases["missing.json"] = (json.dumps({k: v for k, v in data.items() if k != "program"}),
-                             "misses the field 'program'")
+    cases["missing.json"] = (
+        json.dumps({k: v for k, v in data.items() if k != "program"}),
+        "misses the field 'program'",
+    )
     for name, (content, message) in cases.items():
         p = tmp_path / name
         p.write_text(content)
         with pytest.raises(cs.CertificateError, match=message):
             load(p)
-        assert p.read_text() == content            # nothing overwritten
+        assert p.read_text() == content  # nothing overwritten
     with pytest.raises(cs.CertificateError, match="parameters or dynamics"):
         load(path, bean_bag(mu=0.9))
     with pytest.raises(cs.CertificateError, match="no certificate file"):
@@ -92,7 +96,7 @@ def test_bad_files_are_refused_and_left_alone(saved, tmp_path):
 def test_mismatched_model_in_file_is_refused(saved, tmp_path):
     _, _, path = saved
     data = json.loads(path.read_text())
-    data["system"]["parameters"]["mu"] = 0.9       # another model than the hash names
+    data["system"]["parameters"]["mu"] = 0.9  # another model than the hash names
     _rewrite(tmp_path / "mu.json", data)
     with pytest.raises(cs.CertificateError, match="parameters or dynamics"):
         check_file(tmp_path / "mu.json")
@@ -115,8 +119,21 @@ def test_cli_exit_codes_and_report(saved, tmp_path, capsys):
     assert main(["verify-global", "no-such-robot"]) == 2
     assert "unknown example" in capsys.readouterr().err
     # --param builds the example with other parameters; a bad one is named with the fix
-    assert main(["verify-global", "bean-bag", "--param", "m=2", "--V", "energy",
-                 "--out", str(tmp_path / "m2")]) == 0
+    assert (
+        main(
+            [
+                "verify-global",
+                "bean-bag",
+                "--param",
+                "m=2",
+                "--V",
+                "energy",
+                "--out",
+                str(tmp_path / "m2"),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert load(str(tmp_path / "m2" / "bean_bag_global.json"))["system"]["parameters"]["m"] == 2
     assert main(["verify-global", "bean-bag", "--param", "mass=2"]) == 2

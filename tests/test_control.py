@@ -10,18 +10,22 @@ import pytest
 from pydrake.symbolic import Polynomial, sin
 
 import contactsos as cs
-from contactsos.analysis.control import (
-    certify_controller, closed_loop_problem, controller_function, controller_polynomials,
-    input_parities, load_checkpoint,
-)
 from contactsos.analysis.common import degree_in
+from contactsos.analysis.control import (
+    certify_controller,
+    closed_loop_problem,
+    controller_function,
+    controller_polynomials,
+    input_parities,
+    load_checkpoint,
+)
 from contactsos.certificate import digest
 from contactsos.examples import balancing_robot, bean_bag, wall_pendulum
 from contactsos.examples.balancing_robot import pd_controller as robot_pd
 from contactsos.examples.wall_pendulum import pd_controller
 from contactsos.poly import evaluate
 from contactsos.simcheck import validate_by_simulation
-from contactsos.simulate import simulate
+from contactsos.simulation import simulate
 from contactsos.sos import Status, compile_problem
 from contactsos.sos.symmetry import Mirror
 
@@ -37,14 +41,18 @@ def pendulum():
 @pytest.fixture(scope="module")
 def designed(pendulum):
     lines = []
-    result = cs.design_controller(pendulum, initial=pd_controller(pendulum), max_iters=3,
-                                  progress=lines.append, **FAST)
+    result = cs.design_controller(
+        pendulum, initial=pd_controller(pendulum), max_iters=3, progress=lines.append, **FAST
+    )
     return result, lines
 
 
 def _traces(result):
-    return [h["trace_GI"] for h in result.history
-            if h["step"] in ("initialize", "iteration") and "trace_GI" in h]
+    return [
+        h["trace_GI"]
+        for h in result.history
+        if h["step"] in ("initialize", "iteration") and "trace_GI" in h
+    ]
 
 
 def test_design_is_verified_by_a_final_program_with_free_multipliers(designed, pendulum):
@@ -69,8 +77,11 @@ def test_trace_GI_is_monotone_and_the_region_grows(designed):
     assert len(traces) == 4 and r.stats["iterations"] == 3
     assert all(b <= a * (1 + 1e-6) for a, b in zip(traces, traces[1:]))
     assert traces[-1] < 0.2 * traces[0] and r.stats["trace_GI"] == pytest.approx(traces[-1])
-    assert [ln.split(":")[0] for ln in lines if ln.startswith("iteration") and "step" not in
-            ln.split(":")[0]] == ["iteration 1", "iteration 2", "iteration 3"]
+    assert [
+        ln.split(":")[0]
+        for ln in lines
+        if ln.startswith("iteration") and "step" not in ln.split(":")[0]
+    ] == ["iteration 1", "iteration 2", "iteration 3"]
     assert r.stats["gammas"][0] > 1 and len(r.stats["iteration_seconds"]) == 3
 
 
@@ -78,8 +89,9 @@ def test_controller_changed_and_keeps_the_rest(designed, pendulum):
     r, _ = designed
     (u,) = r.controller
     (pd,) = controller_polynomials(pendulum, pd_controller(pendulum))
-    assert abs(u.EvaluatePartial({x: 0.0 for x in pendulum.poly.x}).ToExpression()
-               .Evaluate()) < 1e-12
+    assert (
+        abs(u.EvaluatePartial({x: 0.0 for x in pendulum.poly.x}).ToExpression().Evaluate()) < 1e-12
+    )
     assert not (u - pd).CoefficientsAlmostEqual(Polynomial(), 1e-3)
 
 
@@ -107,8 +119,9 @@ def test_certificate_needs_the_designed_controller(designed, pendulum):
     for other in (None, [-1 * r.controller[0]]):
         bad = certify_controller(pendulum, other, r.V, r.g_I, r.g_O, n_samples=SAMPLES)
         assert not bad.verified and bad.kind == "control"
-    report = validate_by_simulation(pendulum, r, n=20, T=3.0, workers=1,
-                                    controller=lambda q, v: np.zeros(1))
+    report = validate_by_simulation(
+        pendulum, r, n=20, T=3.0, workers=1, controller=lambda q, v: np.zeros(1)
+    )
     assert not report.passed and report.escapes
 
 
@@ -124,9 +137,19 @@ def test_certificate_file_carries_its_controller(designed, pendulum, tmp_path):
 
 def test_input_removed_is_not_verified(pendulum):
     p = pendulum
-    no_input = cs.ContactSystem(p.q, p.v, p.H, p.C, p.contacts, B=[[0.0]], u=p.u,
-                                angles=p.angles, equilibrium=p.q0, shapes=p.shapes,
-                                name="wall_pendulum_no_input")
+    no_input = cs.ContactSystem(
+        p.q,
+        p.v,
+        p.H,
+        p.C,
+        p.contacts,
+        B=[[0.0]],
+        u=p.u,
+        angles=p.angles,
+        equilibrium=p.q0,
+        shapes=p.shapes,
+        name="wall_pendulum_no_input",
+    )
     r = cs.design_controller(no_input, initial=pd_controller(p), max_iters=2, **FAST)
     assert not r.verified and r.V is None and "INITIALIZE" in r.reason
 
@@ -144,8 +167,9 @@ def test_checkpoint_resume_continues_where_it_stopped(tmp_path, pendulum, design
     first = cs.design_controller(pendulum, initial=pd, max_iters=1, checkpoint=path, **FAST)
     assert first.verified and json.loads(path.read_text())["iteration"] == 1
     lines = []
-    second = cs.design_controller(pendulum, initial=pd, max_iters=2, checkpoint=path,
-                                  progress=lines.append, **FAST)
+    second = cs.design_controller(
+        pendulum, initial=pd, max_iters=2, checkpoint=path, progress=lines.append, **FAST
+    )
     assert second.verified and second.stats["resumed"] and lines[0].startswith("resumed")
     assert not any(ln.startswith("initialize") for ln in lines)
     assert [h["step"] for h in second.history].count("initialize") == 1
@@ -186,8 +210,9 @@ def test_interrupt_certifies_the_best_iterate(pendulum):
         if line.startswith("iteration 2 A-step"):
             raise KeyboardInterrupt
 
-    r = cs.design_controller(pendulum, initial=pd_controller(pendulum), max_iters=5,
-                             progress=progress, **FAST)
+    r = cs.design_controller(
+        pendulum, initial=pd_controller(pendulum), max_iters=5, progress=progress, **FAST
+    )
     assert r.status is Status.INTERRUPTED and r.verified, r.reason
     assert r.stats["iterations"] == 1 and r.stats["stopped"] == "interrupted"
 
@@ -199,7 +224,7 @@ def test_controller_errors(pendulum):
     with pytest.raises(cs.ModelError, match="2 entries"):
         cs.design_controller(pendulum, initial=[-thd, -thd])
     with pytest.raises(cs.ModelError, match="raise u_degree"):
-        cs.design_controller(pendulum, u_degree=1, initial=[-thd ** 3])
+        cs.design_controller(pendulum, u_degree=1, initial=[-(thd**3)])
     with pytest.raises(cs.ModelError, match="no inputs"):
         cs.design_controller(bean_bag())
     with pytest.raises(ValueError, match="eps"):
@@ -207,8 +232,9 @@ def test_controller_errors(pendulum):
     with pytest.raises(ValueError, match="mechanical"):
         cs.design_controller(pendulum, structure="energy")
     with pytest.raises(cs.ModelError, match="structure='general'"):
-        cs.design_controller(pendulum, initial=[-thd ** 2 * sin(pendulum.q[0]) - thd],
-                             structure="mechanical")
+        cs.design_controller(
+            pendulum, initial=[-(thd**2) * sin(pendulum.q[0]) - thd], structure="mechanical"
+        )
 
 
 def _velocity_degree(m, system):
@@ -221,15 +247,18 @@ def test_mechanical_structure_designs_with_velocity_degree_one_bases(designed, p
     velocity degree 2: σ₀ of the continuous condition needs velocity degree ≤ 1 only, where
     the general program's has 2. The design is verified (its final V general) and grows
     G_I; the mechanical certificate of its controller is verified too."""
-    r = cs.design_controller(pendulum, initial=pd_controller(pendulum), max_iters=2,
-                             structure="mechanical", **FAST)
+    r = cs.design_controller(
+        pendulum, initial=pd_controller(pendulum), max_iters=2, structure="mechanical", **FAST
+    )
     assert r.verified and r.stats["iterate_structure"] == "mechanical", r.reason
-    assert all(_velocity_degree(m, pendulum) <= 1
-               for m in r.controller[0].monomial_to_coefficient_map())
+    assert all(
+        _velocity_degree(m, pendulum) <= 1 for m in r.controller[0].monomial_to_coefficient_map()
+    )
     traces = _traces(r)
     assert traces[-1] < 0.5 * traces[0]
-    mech = certify_controller(pendulum, r.controller, None, r.g_I, r.g_O,
-                              structure="mechanical", n_samples=SAMPLES)
+    mech = certify_controller(
+        pendulum, r.controller, None, r.g_I, r.g_O, structure="mechanical", n_samples=SAMPLES
+    )
     assert mech.verified, mech.reason
     for m in mech.V.monomial_to_coefficient_map():
         dv = _velocity_degree(m, pendulum)
@@ -253,8 +282,7 @@ def test_robot_mechanical_structure_shrinks_the_largest_block():
     u = controller_polynomials(robot, robot_pd(robot))
     sizes = {}
     for structure in ("general", "mechanical"):
-        problem, options, *_ = closed_loop_problem(robot, u, None, None, None,
-                                                   structure=structure)
+        problem, options, *_ = closed_loop_problem(robot, u, None, None, None, structure=structure)
         sizes[structure] = compile_problem(problem, options).size
     assert sizes["general"].largest_block == 100
     assert sizes["mechanical"].largest_block <= 61
@@ -286,14 +314,26 @@ def test_cli_design(tmp_path, capsys):
     """`contactsos design`: the wall pendulum's PD start, one iteration, a certificate file
     and a slice; an example without inputs is refused with the examples that have them."""
     from contactsos.cli import main
-    code = main(["design", "wall-pendulum", "--max-iters", "1", "--samples", str(SAMPLES),
-                 "--out", str(tmp_path)])
+
+    code = main(
+        [
+            "design",
+            "wall-pendulum",
+            "--max-iters",
+            "1",
+            "--samples",
+            str(SAMPLES),
+            "--out",
+            str(tmp_path),
+        ]
+    )
     out = capsys.readouterr().out
     assert code == 0, out
     assert "VERIFIED" in out and (tmp_path / "wall_pendulum_controller.json").exists()
     assert (tmp_path / "wall_pendulum_controller_slice.png").exists()
-    assert main(["check", str(tmp_path / "wall_pendulum_controller.json"),
-                 "--samples", "2000"]) == 0
+    assert (
+        main(["check", str(tmp_path / "wall_pendulum_controller.json"), "--samples", "2000"]) == 0
+    )
     assert main(["design", "bean-bag"]) == 2
     assert "no inputs" in capsys.readouterr().err
 
@@ -304,8 +344,7 @@ def test_robot_mechanical_design_is_verified_and_holds_in_simulation():
     the PD loop, the final certificate with a general V; the closed loop from the certified
     inner set stays in Ω₁ in simulation (≈ 15 min)."""
     robot = balancing_robot()
-    r = cs.design_controller(robot, initial=robot_pd(robot), max_iters=2,
-                             structure="mechanical")
+    r = cs.design_controller(robot, initial=robot_pd(robot), max_iters=2, structure="mechanical")
     assert r.verified and r.status is Status.SOLVED, r.reason
     traces = _traces(r)
     assert traces[-1] < 0.6 * traces[0]

@@ -24,20 +24,22 @@ def energy():
 def test_ldl_decides_psd_exactly():
     F = Fraction
     assert ldl_pivots([[2, 1], [1, 2]]) == [2, F(3, 2)]
-    assert ldl_pivots([[1, 0], [0, 0]]) == [1, 0]                 # PSD, singular
+    assert ldl_pivots([[1, 0], [0, 0]]) == [1, 0]  # PSD, singular
     assert ldl_pivots([[1, 1], [1, 1]]) == [1, 0]
-    assert ldl_pivots([[1, 2], [2, 1]]) is None                   # indefinite
-    assert ldl_pivots([[0, 1], [1, 5]]) is None                   # zero pivot, nonzero column
-    eps = F(1, 10 ** 30)                                          # below any float resolution
+    assert ldl_pivots([[1, 2], [2, 1]]) is None  # indefinite
+    assert ldl_pivots([[0, 1], [1, 5]]) is None  # zero pivot, nonzero column
+    eps = F(1, 10**30)  # below any float resolution
     assert ldl_pivots([[1, 1], [1, 1 - eps]]) is None
 
 
 def _expand(block):
     """Σ over the block of value·monomials as {frozenset of (name, power): Fraction}."""
     out = {}
+
     def add(mono, c):
         key = frozenset((v.get_name(), k) for v, k in mono.get_powers().items())
         out[key] = out.get(key, 0) + c
+
     if block.kind == "free":
         for m, c in zip(block.basis, block.value):
             add(m, c)
@@ -84,9 +86,13 @@ def test_false_condition_has_no_exact_certificate(energy):
     """p − 1/20 at the impact is negative at the rest: rounding must fail, and say where."""
     idents, env = identities(energy.solution)
     k = next(i for i, ident in enumerate(idents) if ident.name.startswith("impact"))
-    bad = dataclasses.replace(idents[k], condition=dataclasses.replace(
-        idents[k].condition, p=idents[k].condition.p - Polynomial(0.05)))
-    rep = exact_identities(idents[:k] + (bad,) + idents[k + 1:], env)
+    bad = dataclasses.replace(
+        idents[k],
+        condition=dataclasses.replace(
+            idents[k].condition, p=idents[k].condition.p - Polynomial(0.05)
+        ),
+    )
+    rep = exact_identities(idents[:k] + (bad,) + idents[k + 1 :], env)
     assert not rep.passed
     assert [r.name for r in rep.failed()] and rep.note
     assert not rep.record(bad.name).passed and rep.record(bad.name).note
@@ -105,10 +111,10 @@ def test_a_fixed_multiplier_is_proved_only_through_its_own_gram_matrix(energy):
     idents, _ = identities(energy.solution)
     ident = next(i for i in idents if i.name.startswith("impact") and not i.trivial)
     b = ident.blocks[0]
-    half = dataclasses.replace(b, value=np.round(b.value / 2, 12))   # no 1e-31 dust
+    half = dataclasses.replace(b, value=np.round(b.value / 2, 12))  # no 1e-31 dust
     tied = Block(b.label, b.g, "fixed", (), half.polynomial())
     split = dataclasses.replace(ident, blocks=(half, tied) + ident.blocks[1:])
     rep = exact_identities((split,), {})
     assert not rep.passed and "not proved SOS" in rep.record(split.name).note
-    assert not check_identity(split).passed            # nor by the numeric check
+    assert not check_identity(split).passed  # nor by the numeric check
     assert exact_identities((untie(split, Mirror(frozenset())),), {}).passed

@@ -8,22 +8,34 @@ import pytest
 from pydrake.symbolic import Polynomial, Variable, cos, sin
 
 import contactsos as cs
+from contactsos.analysis.safety import proved_polynomials, unsafe_polynomials
 from contactsos.conditions import lyapunov_conditions
 from contactsos.examples import (
-    EXAMPLES, balancing_robot, bean_bag, bean_bag_3d, perching_glider, stool, wall_pendulum,
+    EXAMPLES,
+    balancing_robot,
+    bean_bag,
+    bean_bag_3d,
+    perching_glider,
+    stool,
+    wall_pendulum,
 )
 from contactsos.examples.balancing_robot import closed_loop_energy, pd_controller
-from contactsos.analysis.safety import proved_polynomials, unsafe_polynomials
 from contactsos.examples.perching_glider import foot_force, foot_overload, nose_gap, unsafe_sets
 from contactsos.examples.wall_pendulum import pd_controller as pendulum_pd
 from contactsos.poly import evaluate, substitute
-from contactsos.simulate import compile_function, simulate
+from contactsos.simulation import compile_function, simulate
 from contactsos.taylor import taylor_expand, taylor_system
 
 # (polynomial variables, physical states = 2n − ignored)
-DIMENSIONS = {"bean-bag": (3, 3), "rimless-wheel": (6, 5), "perching-glider": (6, 4),
-              "balancing-robot": (9, 7), "wall-pendulum": (3, 2), "bean-bag-3d": (4, 4),
-              "stool": (10, 8)}
+DIMENSIONS = {
+    "bean-bag": (3, 3),
+    "rimless-wheel": (6, 5),
+    "perching-glider": (6, 4),
+    "balancing-robot": (9, 7),
+    "wall-pendulum": (3, 2),
+    "bean-bag-3d": (4, 4),
+    "stool": (10, 8),
+}
 
 
 @pytest.fixture(scope="module")
@@ -34,7 +46,7 @@ def glider():
 # ------------------------------------------------------------------ construction
 @pytest.mark.parametrize("name", sorted(EXAMPLES))
 def test_example_builds_with_documented_dimensions(name):
-    system = EXAMPLES[name]()          # the constructor checks the rest is an equilibrium
+    system = EXAMPLES[name]()  # the constructor checks the rest is an equilibrium
     n_poly, n_states = DIMENSIONS[name]
     assert len(system.poly.x) == n_poly
     assert 2 * system.n - len(system.ignore) == n_states
@@ -55,12 +67,15 @@ def test_3d_contacts_have_two_tangent_directions():
     assert [c.dim for c in stool().contacts] == [2, 2, 2]
 
 
-@pytest.mark.parametrize("make, kwargs, match", [
-    (balancing_robot, {"kp": 1.0}, "must exceed"),
-    (wall_pendulum, {"kp": 1.0}, "must exceed"),
-    (perching_glider, {"l_tail": 0.3}, "must equal"),
-    (perching_glider, {"rest_angle": -0.3}, "no frictionless rest"),
-])
+@pytest.mark.parametrize(
+    "make, kwargs, match",
+    [
+        (balancing_robot, {"kp": 1.0}, "must exceed"),
+        (wall_pendulum, {"kp": 1.0}, "must exceed"),
+        (perching_glider, {"l_tail": 0.3}, "must equal"),
+        (perching_glider, {"rest_angle": -0.3}, "no frictionless rest"),
+    ],
+)
 def test_bad_parameters_raise_model_error(make, kwargs, match):
     with pytest.raises(cs.ModelError, match=match):
         make(**kwargs)
@@ -77,7 +92,7 @@ def _kinetic_from_geometry(system, q, v, bodies, h=1e-6):
             total += 0.5 * I * ((rot(q + h * v) - rot(q - h * v)) / (2 * h)) ** 2
         else:
             R = rot(q)
-            W = (rot(q + h * v) - rot(q - h * v)) / (2 * h) @ R.T       # [ω]× in the world
+            W = (rot(q + h * v) - rot(q - h * v)) / (2 * h) @ R.T  # [ω]× in the world
             w_body = R.T @ np.array([W[2, 1], W[0, 2], W[1, 0]])
             total += 0.5 * w_body @ I @ w_body
     return total
@@ -85,30 +100,41 @@ def _kinetic_from_geometry(system, q, v, bodies, h=1e-6):
 
 def _rot(axis, a):
     c, s = math.cos(a), math.sin(a)
-    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
-            "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])}[axis]
+    return {
+        "x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+        "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+    }[axis]
 
 
 def _bodies(name, p):
     if name == "perching-glider":
         leg = lambda q: np.array([math.sin(q[0]), -math.cos(q[0])])
         boom = lambda q: np.array([math.sin(q[0] + q[1]), -math.cos(q[0] + q[1])])
-        return [(p["m_leg"], p["I_leg"], lambda q: 0.5 * p["l_leg"] * leg(q), lambda q: q[0]),
-                (p["m_body"], p["I_body"], lambda q: p["l_leg"] * leg(q) - p["c_body"] * boom(q),
-                 lambda q: q[0] + q[1])]
+        return [
+            (p["m_leg"], p["I_leg"], lambda q: 0.5 * p["l_leg"] * leg(q), lambda q: q[0]),
+            (
+                p["m_body"],
+                p["I_body"],
+                lambda q: p["l_leg"] * leg(q) - p["c_body"] * boom(q),
+                lambda q: q[0] + q[1],
+            ),
+        ]
     if name == "balancing-robot":
         eps = p["m_torso"] * p["l_torso"] / (p["m_base"] + p["m_torso"])
         hub = lambda q: np.array([q[0] + eps * math.sin(q[3]), q[1] - eps * math.cos(q[3])])
         torso = lambda q: hub(q) + p["l_torso"] * np.array([-math.sin(q[3]), math.cos(q[3])])
-        return [(p["m_base"], p["I_base"], hub, lambda q: q[2]),
-                (p["m_torso"], p["I_torso"], torso, lambda q: q[3])]
-    I = np.diag([p["I_h"], p["I_h"], p["I_z"]])                             # the stool
+        return [
+            (p["m_base"], p["I_base"], hub, lambda q: q[2]),
+            (p["m_torso"], p["I_torso"], torso, lambda q: q[3]),
+        ]
+    I = np.diag([p["I_h"], p["I_h"], p["I_z"]])  # the stool
     return [(p["m"], I, lambda q: q[:3], lambda q: _rot("y", q[3]) @ _rot("x", q[4]))]
 
 
-@pytest.mark.parametrize("name, kwargs", [("perching-glider", {}),
-                                          ("balancing-robot", {"I_torso": 0.02}),
-                                          ("stool", {"I_z": 0.03})])
+@pytest.mark.parametrize(
+    "name, kwargs",
+    [("perching-glider", {}), ("balancing-robot", {"I_torso": 0.02}), ("stool", {"I_z": 0.03})],
+)
 def test_inertia_matches_the_documented_geometry(name, kwargs):
     """½vᵀH(q)v equals the kinetic energy of the bodies placed as the docstring says."""
     system = EXAMPLES[name](**kwargs)
@@ -119,7 +145,8 @@ def test_inertia_matches_the_documented_geometry(name, kwargs):
         q = system.q0 + rng.uniform(-0.7, 0.7, system.n)
         v = rng.uniform(-2, 2, system.n)
         assert 0.5 * v @ H(q, v) @ v == pytest.approx(
-            _kinetic_from_geometry(system, q, v, bodies), rel=1e-7)
+            _kinetic_from_geometry(system, q, v, bodies), rel=1e-7
+        )
 
 
 # ------------------------------------------------------------------ perching glider
@@ -140,7 +167,8 @@ def test_glider_rest_is_frictionless_at_the_papers_offsets(glider):
     p = glider.parameters
     env = {x: val for x, val in zip(glider.q, glider.q0)}
     assert nose_gap(glider).Evaluate(env) == pytest.approx(
-        (p["l_leg"] + p["l_nose"]) * math.sin(p["rest_angle"]))
+        (p["l_leg"] + p["l_nose"]) * math.sin(p["rest_angle"])
+    )
 
 
 def test_glider_inner_shape_is_the_papers(glider):
@@ -163,12 +191,15 @@ def _direct_foot_force(glider, q, v):
         t1, t2 = qq
         leg = np.array([math.sin(t1), -math.cos(t1)])
         boom = np.array([math.sin(t1 + t2), -math.cos(t1 + t2)])
-        return [(p["m_leg"], 0.5 * p["l_leg"] * leg),
-                (p["m_body"], p["l_leg"] * leg - p["c_body"] * boom)]
+        return [
+            (p["m_leg"], 0.5 * p["l_leg"] * leg),
+            (p["m_body"], p["l_leg"] * leg - p["c_body"] * boom),
+        ]
 
     def jac(qq, k, h=1e-6):
-        cols = [(centres(qq + h * e)[k][1] - centres(qq - h * e)[k][1]) / (2 * h)
-                for e in np.eye(2)]
+        cols = [
+            (centres(qq + h * e)[k][1] - centres(qq - h * e)[k][1]) / (2 * h) for e in np.eye(2)
+        ]
         return np.column_stack(cols)
 
     vdot = np.linalg.solve(H(q, v), -C(q, v))
@@ -189,8 +220,9 @@ def test_glider_foot_force_matches_direct_evaluation(glider):
         v = rng.uniform(-3, 3, 2)
         n0, n1, d = f(q, v)
         assert d > 0
-        np.testing.assert_allclose([n0 / d, n1 / d], _direct_foot_force(glider, q, v),
-                                   rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(
+            [n0 / d, n1 / d], _direct_foot_force(glider, q, v), rtol=1e-6, atol=1e-6
+        )
 
 
 def test_glider_foot_force_at_rest_balances_the_tail(glider):
@@ -200,8 +232,9 @@ def test_glider_foot_force_at_rest_balances_the_tail(glider):
     N, D = foot_force(glider, lam_N=lam)
     n0, n1, d = compile_function(glider, [N[0], N[1], D])(glider.q0, [0.0, 0.0])
     p = glider.parameters
-    np.testing.assert_allclose([n0 / d, n1 / d], [-lam, p["g"] * (p["m_leg"] + p["m_body"])],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        [n0 / d, n1 / d], [-lam, p["g"] * (p["m_leg"] + p["m_body"])], atol=1e-12
+    )
 
 
 def test_glider_overload_is_exact_in_the_polynomial_state(glider):
@@ -216,11 +249,12 @@ def test_glider_overload_is_exact_in_the_polynomial_state(glider):
     Q = glider.q0 + rng.uniform(-1, 1, (200, 2))
     V = rng.uniform(-3, 3, (200, 2))
     vals = f(Q, V)
-    np.testing.assert_allclose(evaluate(P, pm.x, pm.states(Q, V)), vals[:, 0],
-                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(
+        evaluate(P, pm.x, pm.states(Q, V)), vals[:, 0], rtol=1e-9, atol=1e-12
+    )
     force = np.hypot(vals[:, 2], vals[:, 3]) / vals[:, 4]
     assert np.all(vals[:, 1] > 0)
-    np.testing.assert_allclose(vals[:, 0] / vals[:, 1], force ** 2 - 16.0, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(vals[:, 0] / vals[:, 1], force**2 - 16.0, rtol=1e-9, atol=1e-9)
     sets = unsafe_sets(glider)
     assert sorted(sets) == ["foot force", "nose"]
     rest = np.zeros((1, len(pm.x)))
@@ -238,18 +272,26 @@ def _energy_never_grows(system, traj, E=None, rtol=1e-5):
     return e
 
 
-@pytest.mark.parametrize("make, q, v, T", [
-    (perching_glider, [0.3604, -0.5708], [-0.5, 1.0], 1.0),        # tail off, swings back
-    (lambda: balancing_robot(), [0.0, 1.2239, 0.05, 0.1], [0, 0, 0.3, -0.5], 0.3),
-    (lambda: balancing_robot(taylor_order=3), [0.0, 1.2239, 0.05, 0.1], [0, 0, 0.3, -0.5], 0.3),
-    (stool, [0.0, 0.0, 0.4, 0.05, -0.03], [0.2, 0.0, 0.0, 0.5, 0.3], 0.5),
-    (bean_bag_3d, [0.0, 0.0, 0.2], [1.0, -0.5, 0.0], 0.5),
-])
+@pytest.mark.parametrize(
+    "make, q, v, T",
+    [
+        (perching_glider, [0.3604, -0.5708], [-0.5, 1.0], 1.0),  # tail off, swings back
+        (lambda: balancing_robot(), [0.0, 1.2239, 0.05, 0.1], [0, 0, 0.3, -0.5], 0.3),
+        (
+            lambda: balancing_robot(taylor_order=3),
+            [0.0, 1.2239, 0.05, 0.1],
+            [0, 0, 0.3, -0.5],
+            0.3,
+        ),
+        (stool, [0.0, 0.0, 0.4, 0.05, -0.03], [0.2, 0.0, 0.0, 0.5, 0.3], 0.5),
+        (bean_bag_3d, [0.0, 0.0, 0.2], [1.0, -0.5, 0.0], 0.5),
+    ],
+)
 def test_passive_simulation_does_not_gain_energy(make, q, v, T):
     system = make()
     traj = simulate(system, q, v, T, 1e-3)
     assert traj.status.value == "horizon", traj.message
-    assert traj.active.any()                       # the run makes contact
+    assert traj.active.any()  # the run makes contact
     _energy_never_grows(system, traj)
 
 
@@ -258,11 +300,17 @@ def test_robot_pd_loop_dissipates_closed_loop_energy_and_settles(order):
     """With u = −kp sin ψ̃ − kd ψ̇: d/dt[E + kp(1 − cos ψ̃)] = −kd ψ̇² and impacts dissipate."""
     robot = balancing_robot(taylor_order=order)
     u = compile_function(robot, pd_controller(robot))
-    traj = simulate(robot, robot.q0 + [0, 0.05, 0.05, 0.1], [0, 0, 0.3, -0.5], 2.0, 1e-3,
-                    controller=lambda q, v: u(q, v))
+    traj = simulate(
+        robot,
+        robot.q0 + [0, 0.05, 0.05, 0.1],
+        [0, 0, 0.3, -0.5],
+        2.0,
+        1e-3,
+        controller=lambda q, v: u(q, v),
+    )
     e = _energy_never_grows(robot, traj, closed_loop_energy(robot))
     assert e[-1] < e[0]
-    assert np.all(np.abs(traj.q[-1, 1:] - robot.q0[1:]) < 1e-3)   # back in double support
+    assert np.all(np.abs(traj.q[-1, 1:] - robot.q0[1:]) < 1e-3)  # back in double support
 
 
 def test_fig7_positions_slice_stands_on_the_lowest_foot():
@@ -270,6 +318,7 @@ def test_fig7_positions_slice_stands_on_the_lowest_foot():
     that would float or penetrate at the rest's height; slice (b) is simulated."""
     from contactsos.examples.balancing_robot import robot_slices
     from contactsos.plot import slice_states
+
     robot = balancing_robot()
     a, b = robot_slices(robot)
     _, _, Q, V = slice_states(robot, a["axes"], None, 7)
@@ -288,7 +337,7 @@ def test_wall_pendulum_pd_brings_it_back_from_beyond_the_upright():
     traj = simulate(pend, [-0.3], [-1.0], 2.0, 1e-3, controller=lambda q, v: u(q, v))
     assert abs(traj.q[-1, 0] - pend.parameters["lean"]) < 1e-6 and traj.active.any()
     passive = simulate(pend, [-0.3], [-1.0], 0.5, 1e-3)
-    assert passive.q[-1, 0] < -0.5                    # without the controller it falls
+    assert passive.q[-1, 0] < -0.5  # without the controller it falls
 
 
 # ------------------------------------------------------------------ shapes
@@ -297,8 +346,10 @@ def _energy_gap(system, E, n=3000, seed=0):
     rng = np.random.default_rng(seed)
     ignored = {x.get_id() for x in system.ignore}
     free = [i for i, x in enumerate(system.q) if x.get_id() not in ignored]
-    f = compile_function(system, [E, system.shapes["inner"], system.shapes["outer"],
-                                  *(c.phi for c in system.contacts)])
+    f = compile_function(
+        system,
+        [E, system.shapes["inner"], system.shapes["outer"], *(c.phi for c in system.contacts)],
+    )
     dq = np.zeros((n, system.n))
     dq[:, free] = rng.normal(size=(n, len(free)))
     dv = rng.normal(size=(n, system.n))
@@ -306,7 +357,7 @@ def _energy_gap(system, E, n=3000, seed=0):
     def at(t):
         return f(system.q0 + t[:, None] * dq, t[:, None] * dv)
 
-    def boundary(col):                 # the ray parameter where the shape reaches 1
+    def boundary(col):  # the ray parameter where the shape reaches 1
         lo, hi = np.zeros(n), np.ones(n)
         while np.any(grow := at(hi)[:, col] < 1):
             hi[grow] *= 2
@@ -324,13 +375,18 @@ def _energy_gap(system, E, n=3000, seed=0):
     return inner[adm_i, 0].max() - E0, outer[adm_o, 0].min() - E0
 
 
-@pytest.mark.parametrize("make, energy", [
-    (balancing_robot, closed_loop_energy),
-    (lambda: balancing_robot(taylor_order=3), closed_loop_energy),
-    (stool, lambda s: s.energy),
-    (wall_pendulum, lambda p: p.energy + p.parameters["kp"] * (
-        1 - cos(p.q[0] - p.parameters["lean"]))),
-])
+@pytest.mark.parametrize(
+    "make, energy",
+    [
+        (balancing_robot, closed_loop_energy),
+        (lambda: balancing_robot(taylor_order=3), closed_loop_energy),
+        (stool, lambda s: s.energy),
+        (
+            wall_pendulum,
+            lambda p: p.energy + p.parameters["kp"] * (1 - cos(p.q[0] - p.parameters["lean"])),
+        ),
+    ],
+)
 def test_shapes_are_separated_by_an_energy_level(make, energy):
     """The (closed-loop) energy is below some level c on G_I ∩ A and above it on ∂G_O ∩ A, so
     E/c is a feasible INITIALIZE candidate of Algorithm 1 (§IV-D)."""
@@ -345,20 +401,22 @@ def test_taylor_gaps_agree_to_fourth_order():
     f_e = compile_function(exact, [c.phi for c in exact.contacts])
     f_t = compile_function(taylor, [c.phi for c in taylor.contacts])
     direction = np.array([0.0, 0.3, -0.8, 0.5])
-    errs = [np.max(np.abs(f_e(exact.q0 + d * direction) - f_t(exact.q0 + d * direction)))
-            for d in (0.1, 0.05)]
-    assert 12 < errs[0] / errs[1] < 20                         # O(δ⁴): ratio 16
+    errs = [
+        np.max(np.abs(f_e(exact.q0 + d * direction) - f_t(exact.q0 + d * direction)))
+        for d in (0.1, 0.05)
+    ]
+    assert 12 < errs[0] / errs[1] < 20  # O(δ⁴): ratio 16
 
 
 def test_taylor_utilities_reject_bad_input():
     x = Variable("x")
-    assert str(taylor_expand(sin(x), {x: 0.0}, 3)) == str(taylor_expand(x - x ** 3 / 6,
-                                                                        {x: 0.0}, 3))
+    assert str(taylor_expand(sin(x), {x: 0.0}, 3)) == str(taylor_expand(x - x**3 / 6, {x: 0.0}, 3))
     with pytest.raises(cs.ModelError, match="order"):
         taylor_expand(sin(x), {x: 0.0}, 0)
     xd = Variable("xd")
-    explicit = cs.ContactSystem([x], [xd], [[1.0]], [9.81],
-                                [cs.Contact(phi=x, J=[1.0], name="floor")])
+    explicit = cs.ContactSystem(
+        [x], [xd], [[1.0]], [9.81], [cs.Contact(phi=x, J=[1.0], name="floor")]
+    )
     with pytest.raises(cs.ModelError, match="explicit J"):
         taylor_system(explicit)
 
@@ -370,7 +428,7 @@ def test_bean_bag_3d_energy_verifies_and_a_wrong_V_is_rejected():
     assert r.verified, r.reason
     (x, y, z), (xd, yd, zd) = bag.q, bag.v
     m, g = bag.parameters["m"], bag.parameters["g"]
-    wrong = cs.verify_global(bag, 0.5 * m * (xd ** 2 + yd ** 2 + zd ** 2) + 2 * m * g * z)
+    wrong = cs.verify_global(bag, 0.5 * m * (xd**2 + yd**2 + zd**2) + 2 * m * g * z)
     assert not wrong.verified and wrong.failing == ["continuous dynamics"]
 
 
@@ -379,8 +437,9 @@ def _by_name(p: Polynomial) -> dict:
     out = {}
     for mono, c in p.monomial_to_coefficient_map().items():
         if abs(c.Evaluate()) > 1e-12:
-            out[tuple(sorted((v.get_name(), k) for v, k in mono.get_powers().items()))] = \
+            out[tuple(sorted((v.get_name(), k) for v, k in mono.get_powers().items()))] = (
                 c.Evaluate()
+            )
     return out
 
 
@@ -390,17 +449,23 @@ def test_3d_conditions_reduce_to_the_planar_ones():
     equalities once the ones that vanish identically are dropped; and (19) reads
     −(ż + λ₁ẋ + λ₂ẏ) for the energy."""
     bag3, bag2 = bean_bag_3d(), bean_bag()
-    c3 = [c for c in lyapunov_conditions(bag3, bag3.poly.energy, friction="indeterminate")
-          if c.kind == "contact"]
-    c2 = [c for c in lyapunov_conditions(bag2, bag2.poly.energy, friction="indeterminate")
-          if c.kind == "contact"]
+    c3 = [
+        c
+        for c in lyapunov_conditions(bag3, bag3.poly.energy, friction="indeterminate")
+        if c.kind == "contact"
+    ]
+    c2 = [
+        c
+        for c in lyapunov_conditions(bag2, bag2.poly.energy, friction="indeterminate")
+        if c.kind == "contact"
+    ]
     assert len(c3) == len(c2) == 1
     c3, c2 = c3[0], c2[0]
     lam1, lam2 = c3.indeterminates[-2:]
     xd, yd, zd = bag3.v
     full = Polynomial(-(zd + lam1 * xd + lam2 * yd))
     assert _by_name(c3.p) == _by_name(full)
-    assert len(c3.equalities) == 4                       # φ, (28) twice, (29)
+    assert len(c3.equalities) == 4  # φ, (28) twice, (29)
     drop = [(yd, Polynomial(0.0)), (lam2, Polynomial(0.0))]
 
     def reduced(polys):
@@ -409,8 +474,13 @@ def test_3d_conditions_reduce_to_the_planar_ones():
     rename = {"yd": "xd"}
 
     def planar(polys):
-        return [{tuple(sorted((rename.get(n, n), k) for n, k in key)): val
-                 for key, val in _by_name(p).items()} for p in polys]
+        return [
+            {
+                tuple(sorted((rename.get(n, n), k) for n, k in key)): val
+                for key, val in _by_name(p).items()
+            }
+            for p in polys
+        ]
 
     assert reduced([c3.p]) == planar([c2.p])
     assert reduced(c3.inequalities) == planar(c2.inequalities)
@@ -429,18 +499,27 @@ def test_3d_contact_sampling_rejects_a_wrong_V():
     from contactsos.sampling import sample_condition
     from contactsos.sos import CompileOptions
     from contactsos.sos.program import presolve
+
     bag = bean_bag_3d()
     pm = bag.poly
     m, g = bag.parameters["m"], bag.parameters["g"]
     vx, vy, vz = [Polynomial(v) for v in pm.velocities]
     z = Polynomial(pm.positions[0])
     wrong = 0.5 * m * (-1 * vx * vx - vy * vy + vz * vz) + m * g * z
-    cond = next(c for c in lyapunov_conditions(bag, wrong, positivity=None)
-                if c.name == "impact at ground")
+    cond = next(
+        c for c in lyapunov_conditions(bag, wrong, positivity=None) if c.name == "impact at ground"
+    )
     pre, _, _ = presolve(cond, CompileOptions())
-    check = sample_condition(cond.name, pre.p, pre.inequalities, pre.equalities,
-                             pre.indeterminates, pre.ideal.pairs, n=5000,
-                             auxiliary=pre.auxiliary)
+    check = sample_condition(
+        cond.name,
+        pre.p,
+        pre.inequalities,
+        pre.equalities,
+        pre.indeterminates,
+        pre.ideal.pairs,
+        n=5000,
+        auxiliary=pre.auxiliary,
+    )
     assert check.samples > 100 and not check.passed
 
 
@@ -466,7 +545,7 @@ def test_3d_edge_form_is_the_cone_of_26_29():
         assert all(abs(h.Evaluate(env)) < 1e-12 for h in cond.equalities[1:])
         assert all(g.Evaluate(env) >= -1e-12 for g in cond.inequalities)
         assert cond.p.Evaluate(env) == pytest.approx(-(v[zd] + mu * u @ slip))
-        flipped = {**env, s: -u[1], w: 1 + u[0]}                  # u → −u: slip sign fails
+        flipped = {**env, s: -u[1], w: 1 + u[0]}  # u → −u: slip sign fails
         assert min(g.Evaluate(flipped) for g in cond.inequalities) < 0
     stick = {xd: 0.0, yd: 0.0, zd: -0.5, **{x: 0.0 for x in bag.poly.positions}}
     for b in np.linspace(0, 2 * np.pi, 7):
@@ -484,7 +563,8 @@ def test_stool_regional_certificate_passes_validate_and_simulation():
     energy stays below tipping over an edge between two feet."""
     from contactsos.analysis.metrics import region_metrics
     from contactsos.simcheck import validate_by_simulation
-    from contactsos.validate import validate
+    from contactsos.trust import validate
+
     s = stool()
     r = cs.verify_region(s, 2, rho_max=1.0, max_iters=1)
     assert r.verified and r.rho == 1.0, r.reason

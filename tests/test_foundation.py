@@ -7,10 +7,10 @@ import pytest
 from pydrake.symbolic import Polynomial, Variable, cos, sqrt
 
 import contactsos as cs
+from contactsos.analysis.certify import certify
 from contactsos.conditions import Condition, lyapunov_conditions
 from contactsos.examples import bean_bag, rimless_wheel
 from contactsos.sos import SOSProblem, Status, compile_problem
-from contactsos.analysis.certify import certify
 from contactsos.sos.check import check_solution
 
 
@@ -38,7 +38,7 @@ def test_bean_bag_quartic_search_verifies(bag):
 def test_wrong_V_is_rejected_and_named(bag, which):
     (y, z), (yd, zd) = bag.q, bag.v
     m, g = bag.parameters["m"], bag.parameters["g"]
-    V = 0.5 * m * (yd ** 2 + zd ** 2) + (2 * m * g * z if which == "double potential" else 0)
+    V = 0.5 * m * (yd**2 + zd**2) + (2 * m * g * z if which == "double potential" else 0)
     r = cs.verify_global(bag, V)
     assert not r.verified
     assert "continuous dynamics" in r.failing
@@ -50,8 +50,10 @@ def test_bean_bag_conditions_match_paper(bag):
     """(36): −∇Vᵀ[v; v̇] = −mgż + mgż = 0; (37) at λ_T = ∓μ: −ż ± μ ẏ."""
     pm = bag.poly
     conds = {c.name: c for c in lyapunov_conditions(bag, pm.energy)}
-    assert all(abs(c.Evaluate()) < 1e-12 for c in
-               conds["continuous dynamics"].p.monomial_to_coefficient_map().values())
+    assert all(
+        abs(c.Evaluate()) < 1e-12
+        for c in conds["continuous dynamics"].p.monomial_to_coefficient_map().values()
+    )
     mu = bag.parameters["mu"]
     yd, zd = pm.velocities
     for name, lam in (("impact at ground, slip +", -mu), ("impact at ground, slip −", mu)):
@@ -59,8 +61,11 @@ def test_bean_bag_conditions_match_paper(bag):
         diff = conds[name].p - expected
         assert all(abs(c.Evaluate()) < 1e-12 for c in diff.monomial_to_coefficient_map().values())
     # the paper's literal form keeps λ_T as an indeterminate with (22)–(24)
-    lit = [c for c in lyapunov_conditions(bag, pm.energy, friction="indeterminate")
-           if c.kind == "contact"]
+    lit = [
+        c
+        for c in lyapunov_conditions(bag, pm.energy, friction="indeterminate")
+        if c.kind == "contact"
+    ]
     assert len(lit) == 1 and len(lit[0].indeterminates) == 4 and len(lit[0].equalities) == 2
 
 
@@ -72,8 +77,9 @@ def test_literal_friction_form_also_verifies(bag):
 def test_unstable_equilibrium_not_verified():
     th, thd = Variable("th"), Variable("thd")
     m, l, g = 1.0, 1.0, 9.81  # inverted pendulum, no contact: U = m g l cos θ
-    sys = cs.from_lagrangian([th], [thd], 0.5 * m * l ** 2 * thd ** 2, m * g * l * cos(th), [],
-                             angles=[th], name="inverted")
+    sys = cs.from_lagrangian(
+        [th], [thd], 0.5 * m * l**2 * thd**2, m * g * l * cos(th), [], angles=[th], name="inverted"
+    )
     for degree in (2, 4):
         assert not cs.verify_global(sys, degree=degree).verified
     assert not cs.verify_global(sys, "energy").verified
@@ -98,11 +104,18 @@ def test_bad_inputs_raise_typed_errors():
     with pytest.raises(cs.ModelError, match="μ"):
         cs.Contact(phi=z, tangent=y, mu=-0.1)
     with pytest.raises(cs.ModelError, match="2×2"):
-        cs.ContactSystem([y, z], [yd, zd], [[1, 0, 0]], [0, 9.81],
-                         [cs.Contact(phi=z, tangent=y, mu=0.5)])
+        cs.ContactSystem(
+            [y, z], [yd, zd], [[1, 0, 0]], [0, 9.81], [cs.Contact(phi=z, tangent=y, mu=0.5)]
+        )
     with pytest.raises(cs.ModelError, match="sqrt"):
-        cs.ContactSystem([y, z], [yd, zd], [[1, 0], [0, 1]], [0, 9.81 + 0.01 * sqrt(z + 1) - 0.01],
-                         [cs.Contact(phi=z, tangent=y, mu=0.5)], ignore=[y]).poly
+        cs.ContactSystem(
+            [y, z],
+            [yd, zd],
+            [[1, 0], [0, 1]],
+            [0, 9.81 + 0.01 * sqrt(z + 1) - 0.01],
+            [cs.Contact(phi=z, tangent=y, mu=0.5)],
+            ignore=[y],
+        ).poly
     with pytest.raises(cs.SolverError, match="available"):
         cs.verify_global(bean_bag(), "energy", solver="gurobi-magic")
 
@@ -114,10 +127,10 @@ def _sos_problem(p, xs):
 def test_motzkin_negative_control():
     """Motzkin is nonnegative but not SOS; times (x² + y² + 1) it is SOS."""
     x, y = Variable("x"), Variable("y")
-    M = Polynomial(x ** 4 * y ** 2 + x ** 2 * y ** 4 - 3 * x ** 2 * y ** 2 + 1)
+    M = Polynomial(x**4 * y**2 + x**2 * y**4 - 3 * x**2 * y**2 + 1)
     sol = compile_problem(_sos_problem(M, [x, y])).solve("clarabel")
     assert not certify(sol, n_samples=1000).verified
-    sol2 = compile_problem(_sos_problem(M * Polynomial(x ** 2 + y ** 2 + 1), [x, y])).solve()
+    sol2 = compile_problem(_sos_problem(M * Polynomial(x**2 + y**2 + 1), [x, y])).solve()
     assert certify(sol2, n_samples=1000).verified
 
 
@@ -125,7 +138,9 @@ def test_perturbed_certificate_fails_check(bag):
     """A Gram entry pushed negative fails without projection; a perturbed coefficient of the
     certified polynomial fails even after projection (the identity is recomputed)."""
     import dataclasses
+
     from contactsos.sos.check import check_record
+
     r = cs.verify_global(bag, "energy")
     sol = r.solution
     assert check_solution(sol).passed
@@ -136,8 +151,12 @@ def test_perturbed_certificate_fails_check(bag):
     assert not check_solution(bad, do_project=False).passed
     env = {v.get_id(): val for v, val in zip(sol.program.prog.decision_variables(), sol.x)}
     z = bag.poly.x[0]
-    wrong = dataclasses.replace(rec, condition=dataclasses.replace(
-        rec.condition, p=rec.condition.p + Polynomial(-1e-3 * z * z)))
+    wrong = dataclasses.replace(
+        rec,
+        condition=dataclasses.replace(
+            rec.condition, p=rec.condition.p + Polynomial(-1e-3 * z * z)
+        ),
+    )
     assert check_record(rec, env).passed
     assert not check_record(wrong, env).passed
 
@@ -146,6 +165,7 @@ def test_solver_success_is_read_from_its_status(bag):
     r = cs.verify_global(bag, "energy")
     sol = r.solution
     import dataclasses
+
     inaccurate = dataclasses.replace(sol, status=Status.INACCURATE, raw_status="AlmostSolved")
     v = certify(inaccurate)
     assert not v.verified and "inaccurate" in v.reason
@@ -154,7 +174,7 @@ def test_solver_success_is_read_from_its_status(bag):
 @pytest.mark.parametrize("solver", ["csdp", "scs"])
 def test_other_solvers_do_not_crash(bag, solver):
     r = cs.verify_global(bag, "energy", solver=solver)
-    assert r.status in set(Status)        # a status, never a crashed caller
+    assert r.status in set(Status)  # a status, never a crashed caller
     if r.verified:
         assert r.status is Status.SOLVED
 
@@ -170,7 +190,9 @@ def test_drake_clarabel_agrees_with_the_package_backend(bag):
 
 def test_package_backend_reads_infeasibility_and_refuses_other_cones():
     from pydrake.solvers import MathematicalProgram
+
     from contactsos.sos.solvers import run_solver
+
     prog = MathematicalProgram()
     x = prog.NewContinuousVariables(2)
     prog.AddLinearConstraint(x[0] + x[1] >= 2)
@@ -188,22 +210,29 @@ def test_rimless_wheel_model():
     assert [x.get_name() for x in pm.x] == ["z~", "s_theta", "w_theta", "xd", "zd", "thetad"]
     # φ at the rest is zero for both feet, positive when lifted
     x0 = pm.state(w.q0, np.zeros(3))
-    assert all(abs(float(p.Evaluate({v: val for v, val in zip(pm.x, x0)}))) < 1e-12
-               for p in pm.phi)
+    assert all(
+        abs(float(p.Evaluate({v: val for v, val in zip(pm.x, x0)}))) < 1e-12 for p in pm.phi
+    )
     assert not cs.verify_global(w, "energy").verified  # energy is not positive on all of A
 
 
 def test_multiplier_degree_override_raises_the_identity_degree():
     from contactsos.sos import Putinar
+
     bag = bean_bag()
     auto = cs.verify_global(bag, "energy")
-    bumped = cs.verify_global(bag, "energy",
-                              certificates={"impact at ground, slip +": Putinar(degree=6)})
+    bumped = cs.verify_global(
+        bag, "energy", certificates={"impact at ground, slip +": Putinar(degree=6)}
+    )
     assert auto.verified and bumped.verified
-    size = {r.name: len(r.sigma0.basis) for r in bumped.solution.program.records
-            if r.sigma0 is not None}
-    size0 = {r.name: len(r.sigma0.basis) for r in auto.solution.program.records
-             if r.sigma0 is not None}
+    size = {
+        r.name: len(r.sigma0.basis)
+        for r in bumped.solution.program.records
+        if r.sigma0 is not None
+    }
+    size0 = {
+        r.name: len(r.sigma0.basis) for r in auto.solution.program.records if r.sigma0 is not None
+    }
     assert size["impact at ground, slip +"] > size0["impact at ground, slip +"]
     with pytest.raises(ValueError, match="no condition"):
         cs.verify_global(bag, "energy", certificates={"continuous": Putinar(degree=6)})
@@ -214,9 +243,17 @@ def test_graded_cap_holds_multipliers_to_the_condition_degree():
     cancels the multiplier's). Capping the v-degree at p's (CompileOptions.graded) removes
     that multiplier and σ₀'s v²: a restriction, and this program is no longer verified."""
     from contactsos.sos import CompileOptions
+
     v = Variable("v")
-    cond = Condition("toy", "test", Polynomial(2 - v ** 2), (Polynomial(1 - v ** 4),), (),
-                     (v,), labels=("1 − v⁴ ≥ 0",))
+    cond = Condition(
+        "toy",
+        "test",
+        Polynomial(2 - v**2),
+        (Polynomial(1 - v**4),),
+        (),
+        (v,),
+        labels=("1 − v⁴ ≥ 0",),
+    )
     free = compile_problem(SOSProblem([cond]))
     capped = compile_problem(SOSProblem([cond]), CompileOptions(graded=((v.get_id(),),)))
     assert capped.size.decision_variables < free.size.decision_variables
@@ -230,11 +267,13 @@ def test_presolve_eliminates_an_equality_only_when_the_degree_does_not_grow():
     from contactsos.conditions import Condition
     from contactsos.sos import CompileOptions
     from contactsos.sos.program import presolve
+
     z, s = Variable("z"), Variable("s")
     p = Polynomial(z * z + s * s)
-    for rest, kept in ((s ** 3, True), (2 * s, False)):
-        cond = Condition("toy", "test", p, (), (Polynomial(z - rest),), (z, s),
-                         eq_labels=("φ = 0",))
+    for rest, kept in ((s**3, True), (2 * s, False)):
+        cond = Condition(
+            "toy", "test", p, (), (Polynomial(z - rest),), (z, s), eq_labels=("φ = 0",)
+        )
         pre, eliminated, _ = presolve(cond, CompileOptions())
         assert (len(pre.equalities) == 1) is kept and bool(eliminated) is not kept
         assert pre.p.TotalDegree() == 2
@@ -247,8 +286,9 @@ def test_facial_reduction_and_centring():
     is SOLVED with a strict check."""
     from contactsos.sos import CompileOptions
     from contactsos.sos.program import face_of
+
     x, y = Variable("x"), Variable("y")
-    problem = _sos_problem(Polynomial(x ** 4 + x ** 2 * y ** 2), [x, y])
+    problem = _sos_problem(Polynomial(x**4 + x**2 * y**2), [x, y])
     plain = CompileOptions(newton=False)
     sol = compile_problem(problem, plain).solve()
     zeros = {m for name, label, m in face_of(sol)}
@@ -266,14 +306,15 @@ def test_sampling_moves_angles_onto_an_angle_only_equality():
     """A gap φ(θ) = 0 in the angle alone (a pendulum against a wall): samples are moved
     along the circle onto it, so the condition is really sampled; a false p is caught."""
     from contactsos.sampling import sample_condition
+
     s, w, v = Variable("s"), Variable("w"), Variable("v")
-    on_wall = Polynomial(s - 0.5)                  # sin θ = 1/2
-    ok = sample_condition("toy", Polynomial(v * v), [], [on_wall], [s, w, v], [(s, w)],
-                          n=2000)
+    on_wall = Polynomial(s - 0.5)  # sin θ = 1/2
+    ok = sample_condition("toy", Polynomial(v * v), [], [on_wall], [s, w, v], [(s, w)], n=2000)
     assert ok.samples >= 2000 and ok.passed
     assert abs(ok.worst_point[0] - 0.5) < 1e-9
-    bad = sample_condition("toy", Polynomial(1 - 2 * w), [Polynomial(w - 0.5)], [on_wall],
-                           [s, w, v], [(s, w)], n=2000)   # θ = 5π/6: w = 1 + √3/2
+    bad = sample_condition(
+        "toy", Polynomial(1 - 2 * w), [Polynomial(w - 0.5)], [on_wall], [s, w, v], [(s, w)], n=2000
+    )  # θ = 5π/6: w = 1 + √3/2
     assert bad.samples > 0 and not bad.passed
 
 
@@ -282,14 +323,33 @@ def test_a_small_inner_set_is_sampled_in_its_own_box():
     own box (`inner_box`: x, y to ±0.1, θ to its bound) the full sample count is reached at
     once."""
     from contactsos.sampling import inner_box, sample_condition
+
     x, y, s, w = Variable("x"), Variable("y"), Variable("s"), Variable("w")
     g = Polynomial(1 - 100 * x * x - 100 * y * y - 100 * w)
     box = inner_box(g, [x, y, s, w], [(s, w)], {})
     assert box[x.get_id()] == pytest.approx(0.1)
-    assert np.arccos(0.99) <= box[s.get_id()] <= 1.01 * np.arccos(0.99)   # w ≤ 0.01 inside
-    check = sample_condition("toy", Polynomial(1.0 + 0 * x), [g], [], [x, y, s, w],
-                             [(s, w)], n=5000, half_widths=box, batches=1)
+    assert np.arccos(0.99) <= box[s.get_id()] <= 1.01 * np.arccos(0.99)  # w ≤ 0.01 inside
+    check = sample_condition(
+        "toy",
+        Polynomial(1.0 + 0 * x),
+        [g],
+        [],
+        [x, y, s, w],
+        [(s, w)],
+        n=5000,
+        half_widths=box,
+        batches=1,
+    )
     assert check.samples >= 5000 * 0.3
-    wrong = sample_condition("toy", Polynomial(0.5 - 100 * x * x), [g], [], [x, y, s, w],
-                             [(s, w)], n=5000, half_widths=box, batches=1)
-    assert wrong.samples > 0 and not wrong.passed          # p < 0 near x = ±0.1 is caught
+    wrong = sample_condition(
+        "toy",
+        Polynomial(0.5 - 100 * x * x),
+        [g],
+        [],
+        [x, y, s, w],
+        [(s, w)],
+        n=5000,
+        half_widths=box,
+        batches=1,
+    )
+    assert wrong.samples > 0 and not wrong.passed  # p < 0 near x = ±0.1 is caught

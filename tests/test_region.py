@@ -21,8 +21,11 @@ def wheel_quadratic():
 
 def _energy(w, Q, V):
     p = w.parameters
-    return (0.5 * p["m"] * (V[:, 0] ** 2 + V[:, 1] ** 2) + 0.5 * p["I"] * V[:, 2] ** 2
-            + p["m"] * p["g"] * (Q[:, 1] - p["l"] * math.cos(p["alpha"])))
+    return (
+        0.5 * p["m"] * (V[:, 0] ** 2 + V[:, 1] ** 2)
+        + 0.5 * p["I"] * V[:, 2] ** 2
+        + p["m"] * p["g"] * (Q[:, 1] - p["l"] * math.cos(p["alpha"]))
+    )
 
 
 def test_quadratic_region_verified_with_bracket(wheel_quadratic):
@@ -41,8 +44,9 @@ def test_quadratic_region_is_the_energy_level_below_single_support(wheel_quadrat
     E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))
     rng = np.random.default_rng(1)
     n = 200_000
-    Q = np.column_stack([np.zeros(n), w.q0[1] + rng.uniform(-0.05, 0.15, n),
-                         rng.uniform(-0.6, 0.6, n)])
+    Q = np.column_stack(
+        [np.zeros(n), w.q0[1] + rng.uniform(-0.05, 0.15, n), rng.uniform(-0.6, 0.6, n)]
+    )
     V = rng.normal(size=(n, 3)) * np.array([0.8, 0.8, 2.5])
     inside = r.inner_contains(Q, V)
     assert inside.sum() > 100
@@ -61,6 +65,7 @@ def test_quadratic_region_is_proved_in_exact_arithmetic(wheel_quadratic):
     scaling): then every condition has rational Gram matrices with exact LDLᵀ pivots ≥ 0,
     for an exact V within 1 % of the numeric one."""
     from contactsos.sos.exact import exact_certificate, ldl_pivots
+
     w, r = wheel_quadratic
     rep = exact_certificate(r)
     assert rep.passed, rep.note
@@ -68,8 +73,9 @@ def test_quadratic_region_is_proved_in_exact_arithmetic(wheel_quadratic):
     proved = [rec for rec in rep.records if rec.blocks]
     assert {rec.name for rec in proved} >= {"continuous dynamics", "V ≥ 1 on ∂G_O"}
     for rec in proved:
-        assert rec.passed and all(ldl_pivots(b.value) is not None
-                                  for b in rec.blocks if b.kind == "sos"), rec.name
+        assert rec.passed and all(
+            ldl_pivots(b.value) is not None for b in rec.blocks if b.kind == "sos"
+        ), rec.name
 
 
 def test_quadratic_region_file_is_proved_by_check(wheel_quadratic, tmp_path):
@@ -77,7 +83,8 @@ def test_quadratic_region_file_is_proved_by_check(wheel_quadratic, tmp_path):
     exact V: the tight conditions hold for V's printed floats only up to rounding, so the
     exact V differs from them, and a proof is about the V the file carries."""
     from contactsos.certificate import record_exact
-    from contactsos.validate import check_file
+    from contactsos.trust import check_file
+
     _, r = wheel_quadratic
     path = tmp_path / "wheel.json"
     r.save(path)
@@ -108,9 +115,17 @@ def test_unstable_single_support_not_verified():
     trial ρ verifies."""
     w = rimless_wheel()
     a, l = w.parameters["alpha"], w.parameters["l"]
-    upright = cs.ContactSystem(w.q, w.v, w.H, w.C, w.contacts, angles=w.angles,
-                               ignore=w.ignore, equilibrium=np.array([0.0, l, a]),
-                               name="wheel_on_one_spoke")
+    upright = cs.ContactSystem(
+        w.q,
+        w.v,
+        w.H,
+        w.C,
+        w.contacts,
+        angles=w.angles,
+        ignore=w.ignore,
+        equilibrium=np.array([0.0, l, a]),
+        name="wheel_on_one_spoke",
+    )
     r = cs.verify_region(upright, degree=2, max_iters=3)
     assert not r.verified
     assert r.history and not any(h["verified"] for h in r.history)
@@ -124,8 +139,11 @@ def wheel_alternation():
 def test_alternation_cost_history_is_monotone_and_improves(wheel_alternation):
     r = wheel_alternation
     assert r.verified, r.reason
-    steps = [h for h in r.history if not h["step"].startswith("final") and "trace_GI" in h
-             and h.get("accepted", True)]
+    steps = [
+        h
+        for h in r.history
+        if not h["step"].startswith("final") and "trace_GI" in h and h.get("accepted", True)
+    ]
     traces = [h["trace_GI"] for h in steps]
     assert steps[0]["step"] == "initialize" and len(steps) >= 3
     assert all(b <= a * (1 + 1e-6) for a, b in zip(traces, traces[1:]))
@@ -138,14 +156,16 @@ def test_alternation_cost_history_is_monotone_and_improves(wheel_alternation):
 def test_alternation_region_stays_below_single_support(wheel_alternation):
     """A quadratic V cannot certify past the single-support saddle, searched shapes or not."""
     from contactsos.analysis.metrics import region_metrics
+
     r = wheel_alternation
     p = r.system.parameters
     E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))
     m = region_metrics(r, n=200_000)
     assert m["inside"] > 1000 and m["max_energy"] <= E_star
     assert r.inner_contains(dict(zip(r.system.q, r.system.q0)))
-    assert not r.inner_contains({**dict(zip(r.system.q, r.system.q0)),
-                                 r.system.q[2]: r.system.parameters["alpha"]})
+    assert not r.inner_contains(
+        {**dict(zip(r.system.q, r.system.q0)), r.system.q[2]: r.system.parameters["alpha"]}
+    )
 
 
 def test_alternation_improves_on_a_given_result(wheel_quadratic):
@@ -153,26 +173,28 @@ def test_alternation_improves_on_a_given_result(wheel_quadratic):
     certificate has no containment multiplier, so the first G-step keeps G_O) and can only
     improve on it; a result that is not verified is refused."""
     from contactsos.analysis.metrics import region_metrics
+
     w, start = wheel_quadratic
     r = cs.verify_region(w, 2, method="alternation", initial=start, max_iters=1)
     assert r.verified, r.reason
     assert r.history[0]["step"] == "G 1"
     assert r.stats["trace_GI"] <= region_metrics(start, n=1000)["trace_GI"] * (1 + 1e-6)
     with pytest.raises(cs.ModelError, match="verified region result"):
-        cs.verify_region(w, 2, method="alternation", initial=dataclasses.replace(
-            start, verified=False))
+        cs.verify_region(
+            w, 2, method="alternation", initial=dataclasses.replace(start, verified=False)
+        )
     with pytest.raises(ValueError, match="method='alternation'"):
         cs.verify_region(w, 2, initial=start)
 
 
-def test_alternation_never_ends_worse_than_its_initial(wheel_quadratic, monkeypatch,
-                                                      tmp_path):
+def test_alternation_never_ends_worse_than_its_initial(wheel_quadratic, monkeypatch, tmp_path):
     """initial=: when no iterate is strictly certifiable and the rescaled best iterate does
     not beat it (here: no final tries, no bisection steps), the given certificate is
     returned, never a worse one (measured 2026-12-16: a quartic run from Trace 8.89 had
     ended at a rescaled 39.6)."""
     from contactsos.analysis import alternation
     from contactsos.analysis.metrics import region_metrics
+
     w, start = wheel_quadratic
     monkeypatch.setattr(alternation, "FINAL_TRIES", 0)
     monkeypatch.setattr(alternation, "POLISH_STEPS", 0)
@@ -193,6 +215,7 @@ def test_alternation_rescales_its_best_iterate_when_none_certifies(monkeypatch):
     """With no iterate tried for the strict final certificate, the alternation falls back to
     bisection on the best iterate's G_I: a certificate for {g_I ≤ ρ} ∩ A with ρ ≤ 1."""
     from contactsos.analysis import alternation
+
     monkeypatch.setattr(alternation, "FINAL_TRIES", 0)
     r = cs.verify_region(rimless_wheel(), degree=2, method="alternation", max_iters=1)
     assert r.verified and "bisection on its G_I" in r.reason
@@ -221,6 +244,7 @@ def test_quartic_certifies_past_single_support_on_a_slippery_wheel():
     bracket is [0.75, 0.7875]) it verifies, and its certified inner set holds states above
     the single-support energy E*, which no V ∝ E can certify (measured: max E/E* 1.034)."""
     from contactsos.analysis.metrics import region_metrics
+
     w = rimless_wheel(mu=0.1)
     p = w.parameters
     E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))

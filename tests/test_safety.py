@@ -3,23 +3,27 @@ glider (§V-C) never strikes the wall with its nose."""
 
 import numpy as np
 import pytest
-
 from pydrake.symbolic import Expression, Polynomial
 
 import contactsos as cs
-from contactsos.cli import main
 from contactsos.analysis.common import candidate
 from contactsos.analysis.safety import proved_polynomials, unsafe_polynomials
-from contactsos.conditions import lifted_variables
-from contactsos.conditions import lyapunov_conditions
+from contactsos.cli import main
+from contactsos.conditions import lifted_variables, lyapunov_conditions
 from contactsos.examples import bean_bag, perching_glider
+from contactsos.examples.perching_glider import (
+    figure5_slices,
+    foot_force,
+    foot_overload,
+    foot_overload_cover,
+    nose_gap,
+    unsafe_sets,
+)
 from contactsos.model import Cover
-from contactsos.examples.perching_glider import (figure5_slices, foot_force, foot_overload,
-                                                 foot_overload_cover, nose_gap, unsafe_sets)
 from contactsos.plot import save_safety_slices, slice_grid
 from contactsos.poly import evaluate
 from contactsos.simcheck import escape_bound
-from contactsos.simulate import compile_function, simulate
+from contactsos.simulation import compile_function, simulate
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +35,7 @@ def _energy(bag):
     m, g = bag.parameters["m"], bag.parameters["g"]
     y, z = bag.q
     yd, zd = bag.v
-    return 0.5 * m * (yd ** 2 + zd ** 2) + m * g * z, z
+    return 0.5 * m * (yd**2 + zd**2) + m * g * z, z
 
 
 @pytest.fixture(scope="module")
@@ -60,8 +64,14 @@ def test_no_state_below_level_one_is_unsafe(bag, safe):
 def test_unsafe_set_meeting_G_I_is_not_verified(bag):
     """Past the first-contact bound G_I(ρ) meets X_u: V ≤ 1 and V ≥ 1 there — infeasible."""
     E, z = _energy(bag)
-    r = cs.verify_safety(bag, {"high": [z - 1.0]}, inner=E, degree=2, max_iters=1,
-                         rho_max=1.2 * bag.parameters["m"] * bag.parameters["g"])
+    r = cs.verify_safety(
+        bag,
+        {"high": [z - 1.0]},
+        inner=E,
+        degree=2,
+        max_iters=1,
+        rho_max=1.2 * bag.parameters["m"] * bag.parameters["g"],
+    )
     assert not r.verified and r.history[0]["status"] in ("infeasible", "numerical error")
 
 
@@ -71,8 +81,9 @@ def test_unsafe_set_is_proved_on_G_O(bag, tmp_path):
     of G_O with V < 1 is unsafe."""
     E, z = _energy(bag)
     mg = bag.parameters["m"] * bag.parameters["g"]
-    r = cs.verify_safety(bag, {"high": [z - 1.0]}, inner=E, outer=E / (2 * mg), degree=2,
-                         max_iters=8)
+    r = cs.verify_safety(
+        bag, {"high": [z - 1.0]}, inner=E, outer=E / (2 * mg), degree=2, max_iters=8
+    )
     assert r.verified, r.reason
     assert 0.95 * mg <= r.rho <= mg
     cond = next(c for c in r.solution.program.records if c.name == "V ≥ 1 on unsafe set high")
@@ -82,7 +93,8 @@ def test_unsafe_set_is_proved_on_G_O(bag, tmp_path):
     pm = bag.poly
     inside = (evaluate(r.V, pm.x, X) < 1) & (evaluate(r.g_O, pm.x, X) <= 1)
     assert inside.sum() > 1000 and not np.any(inside & (X[:, 0] >= 1.0))
-    from contactsos.validate import check_file           # the file re-proves it on G_O too
+    from contactsos.trust import check_file  # the file re-proves it on G_O too
+
     report = check_file(r.save(tmp_path / "bag_safety_GO.json"), n_samples=2000)
     assert report.verified, report.summary()
 
@@ -90,8 +102,14 @@ def test_unsafe_set_is_proved_on_G_O(bag, tmp_path):
 def test_rational_unsafe_set_is_cleared_exactly(bag):
     E, z = _energy(bag)
     zd = bag.v[1]
-    r = cs.verify_safety(bag, {"high": [(z - 1.0) / (1 + zd ** 2)]}, inner=E, degree=2,
-                         max_iters=1, rho_max=0.9 * bag.parameters["m"] * bag.parameters["g"])
+    r = cs.verify_safety(
+        bag,
+        {"high": [(z - 1.0) / (1 + zd**2)]},
+        inner=E,
+        degree=2,
+        max_iters=1,
+        rho_max=0.9 * bag.parameters["m"] * bag.parameters["g"],
+    )
     assert r.verified
     with pytest.raises(cs.ModelError, match="denominator"):
         cs.verify_safety(bag, {"high": [(z - 1.0) / zd]}, inner=E, degree=2, max_iters=1)
@@ -102,9 +120,10 @@ def test_unsafe_set_outgrowing_V_is_weighted(bag):
     (1 + ‖y‖²)(V − 1) ≥ 0 (without the weight no certificate exists)."""
     E, z = _energy(bag)
     zd = bag.v[1]
-    bound = 0.5 * bag.parameters["m"] * 4.0           # |ż| = 2 at the rest height
-    r = cs.verify_safety(bag, {"fast": [zd ** 4 - 16.0]}, inner=E, degree=2, max_iters=1,
-                         rho_max=0.8 * bound)
+    bound = 0.5 * bag.parameters["m"] * 4.0  # |ż| = 2 at the rest height
+    r = cs.verify_safety(
+        bag, {"fast": [zd**4 - 16.0]}, inner=E, degree=2, max_iters=1, rho_max=0.8 * bound
+    )
     assert r.stats["first_contact"]["fast"] == pytest.approx(bound, rel=1e-6)
     assert r.verified, r.reason
     cond = next(c for c in r.solution.program.records if c.name == "V ≥ 1 on unsafe set fast")
@@ -112,6 +131,7 @@ def test_unsafe_set_outgrowing_V_is_weighted(bag):
 
 
 # ---------------------------------------------------------------- perching glider (§V-C)
+
 
 @pytest.fixture(scope="module")
 def glider():
@@ -131,7 +151,7 @@ def test_rational_foot_force_is_cleared_exactly(glider):
     by central differences along q + v t + ½ v̇ t², F = Σ m r̈ + M g ẑ."""
     p = glider.parameters
     num, den = foot_overload(glider)
-    (u,), = unsafe_polynomials(glider, {"foot": [num / den]}).values()
+    ((u,),) = unsafe_polynomials(glider, {"foot": [num / den]}).values()
     Q, V = _glider_states(glider, 400, 3)
     H = compile_function(glider, glider.H.ravel())(Q, V).reshape(-1, 2, 2)
     C = compile_function(glider, glider.C)(Q, V)
@@ -141,13 +161,14 @@ def test_rational_foot_force_is_cleared_exactly(glider):
         t1, t12 = q[:, 0], q[:, 0] + q[:, 1]
         leg = np.column_stack([np.sin(t1), -np.cos(t1)])
         boom = np.column_stack([np.sin(t12), -np.cos(t12)])
-        return (p["m_leg"] * 0.5 * p["l_leg"] * leg
-                + p["m_body"] * (p["l_leg"] * leg - p["c_body"] * boom))
+        return p["m_leg"] * 0.5 * p["l_leg"] * leg + p["m_body"] * (
+            p["l_leg"] * leg - p["c_body"] * boom
+        )
 
     h = 1e-4
     at = lambda t: com(Q + V * t + 0.5 * A * t * t)
-    F = (at(h) - 2 * at(0.0) + at(-h)) / h ** 2 + [0.0, p["g"] * (p["m_leg"] + p["m_body"])]
-    direct = np.sum(F ** 2, axis=1) - p["foot_force_limit"] ** 2
+    F = (at(h) - 2 * at(0.0) + at(-h)) / h**2 + [0.0, p["g"] * (p["m_leg"] + p["m_body"])]
+    direct = np.sum(F**2, axis=1) - p["foot_force_limit"] ** 2
     X = glider.poly.states(Q, V)
     cleared = evaluate(u, glider.poly.x, X) / evaluate(glider.poly.convert(den), glider.poly.x, X)
     assert np.allclose(cleared, direct, rtol=1e-5, atol=1e-5 * np.max(np.abs(direct)))
@@ -164,9 +185,10 @@ def test_lifted_conditions_are_the_cleared_ones_over_det_H(glider):
     Q, Vv = _glider_states(glider, 50, 6)
     X = pm.states(Q, Vv)
     D = evaluate(pm.detH, pm.x, X)
-    for lifted, cleared in zip(lyapunov_conditions(glider, V, positivity=None,
-                                                   lift=lifted_variables(glider)),
-                               lyapunov_conditions(glider, V, positivity=None)):
+    for lifted, cleared in zip(
+        lyapunov_conditions(glider, V, positivity=None, lift=lifted_variables(glider)),
+        lyapunov_conditions(glider, V, positivity=None),
+    ):
         assert lifted.name == cleared.name
         n = len(pm.x)
         z_ids = {z.get_id() for z in lifted.auxiliary}
@@ -175,11 +197,16 @@ def test_lifted_conditions_are_the_cleared_ones_over_det_H(glider):
         # H z = f: the binding equalities at z = 0 give −f
         W = np.zeros((len(X), len(lifted.indeterminates)))
         W[:, :n] = X
-        f = -np.column_stack([evaluate(h, lifted.indeterminates, W)
-                              for h in lifted.equalities[:2]])
+        f = -np.column_stack(
+            [evaluate(h, lifted.indeterminates, W) for h in lifted.equalities[:2]]
+        )
         W[:, z_cols] = np.linalg.solve(H.transpose(2, 0, 1), f[..., None])[..., 0]
-        assert np.allclose(evaluate(lifted.p, lifted.indeterminates, W) * D,
-                           evaluate(cleared.p, pm.x, X), rtol=1e-8, atol=1e-10)
+        assert np.allclose(
+            evaluate(lifted.p, lifted.indeterminates, W) * D,
+            evaluate(cleared.p, pm.x, X),
+            rtol=1e-8,
+            atol=1e-10,
+        )
 
 
 def _direct_foot_force(glider, Q, V):
@@ -203,7 +230,7 @@ def test_foot_force_cover_holds_the_force_set(glider):
         over = force >= L
         assert over.sum() > 1000 and np.all(u[over].max(axis=1) >= 0)
         assert np.all(force[u.max(axis=1) >= 0] >= L * np.cos(np.pi / K) * (1 - 1e-9))
-        assert np.any((u.max(axis=1) >= 0) & ~over)         # conservative, not exact
+        assert np.any((u.max(axis=1) >= 0) & ~over)  # conservative, not exact
     with pytest.raises(cs.ModelError, match="pieces ≥ 3"):
         foot_overload_cover(glider, pieces=2)
     with pytest.raises(cs.ModelError, match="at least one piece"):
@@ -214,18 +241,26 @@ def test_glider_foot_force_set_is_proved_by_its_cover(glider):
     """Both failure modes, the foot-force set through a 16-piece cover: a small G_I verifies
     (every piece proved, the result records the pieces), and G_I past the force set's first
     contact is not verified (an 8-piece cover; `make test-slow` runs the 64-piece default)."""
-    sets = {"nose": unsafe_sets(glider)["nose"],
-            "foot force": foot_overload_cover(glider, pieces=16)}
-    r = cs.verify_safety(glider, sets, degree=3, quadratic_in_v=True, max_iters=1,
-                         rho_max=0.02)
+    sets = {
+        "nose": unsafe_sets(glider)["nose"],
+        "foot force": foot_overload_cover(glider, pieces=16),
+    }
+    r = cs.verify_safety(glider, sets, degree=3, quadratic_in_v=True, max_iters=1, rho_max=0.02)
     assert r.verified, r.reason
     assert r.stats["energy_levels"]["foot force"] < r.stats["energy_levels"]["nose"]
     assert sorted(r.stats["unsafe_margins"]) == ["foot force", "nose"]
     assert r.stats["binding"] == "foot force"
-    assert sorted(n for n, _ in r.claim.unsafe) == sorted(["nose"] + [f"foot force [{k}/16]"
-                                                                      for k in range(16)])
-    bad = cs.verify_safety(glider, {"foot force": foot_overload_cover(glider, pieces=8)},
-                           degree=3, quadratic_in_v=True, max_iters=1, rho_max=1.2 * 0.246)
+    assert sorted(n for n, _ in r.claim.unsafe) == sorted(
+        ["nose"] + [f"foot force [{k}/16]" for k in range(16)]
+    )
+    bad = cs.verify_safety(
+        glider,
+        {"foot force": foot_overload_cover(glider, pieces=8)},
+        degree=3,
+        quadratic_in_v=True,
+        max_iters=1,
+        rho_max=1.2 * 0.246,
+    )
     assert bad.stats["first_contact"]["foot force"] == pytest.approx(0.246, abs=0.003)
     assert not bad.verified
 
@@ -255,18 +290,28 @@ def test_glider_escape_bound_is_a_start_that_reaches_an_unsafe_set(glider):
 def test_escape_bound_interrupted_keeps_its_rounds(glider):
     said = []
 
-    def stop(message):              # Ctrl-C after the first round's report
+    def stop(message):  # Ctrl-C after the first round's report
         said.append(message)
         if len(said) == 1:
             raise KeyboardInterrupt
-    r = escape_bound(glider, unsafe_sets(glider, pieces=4), 0.25, n=100, T=0.5, workers=1,
-                     progress=stop)
+
+    r = escape_bound(
+        glider, unsafe_sets(glider, pieces=4), 0.25, n=100, T=0.5, workers=1, progress=stop
+    )
     assert r.interrupted and len(r.rounds) == 1 and "interrupted" in r.summary()
 
 
 def test_cli_verify_safety_with_an_energy_G_O(capsys):
-    args = ["verify-safety", "perching-glider", "--unsafe", "nose", "--max-iters", "1",
-            "--rho-max", "0.02"]
+    args = [
+        "verify-safety",
+        "perching-glider",
+        "--unsafe",
+        "nose",
+        "--max-iters",
+        "1",
+        "--rho-max",
+        "0.02",
+    ]
     assert main(args + ["--outer-energy", "0.1"]) == 0
     assert "verified" in capsys.readouterr().out
     assert main(args + ["--outer-energy", "-1"]) == 2
@@ -278,8 +323,9 @@ def test_cli_verify_safety_with_an_energy_G_O(capsys):
 @pytest.fixture(scope="module")
 def glider_both(glider):
     """Program (34) with both failure modes, the foot-force set by its 64-piece cover."""
-    return cs.verify_safety(glider, unsafe_sets(glider), degree=3, quadratic_in_v=True,
-                            max_iters=8)
+    return cs.verify_safety(
+        glider, unsafe_sets(glider), degree=3, quadratic_in_v=True, max_iters=8
+    )
 
 
 @pytest.mark.slow
@@ -307,14 +353,19 @@ def test_glider_general_quartic_with_an_energy_G_O_beats_the_energy(glider):
     the exact energy bound 0.0404 (no energy level certifies it); its certified set holds
     states above the largest safe energy level and none in either set (the force evaluated
     directly, N/D). ≈ 18 min."""
-    r = cs.verify_safety(glider, unsafe_sets(glider), outer=(1 / 0.1) * glider.poly.energy,
-                         degree=4, rho_max=0.041, max_iters=1)
+    r = cs.verify_safety(
+        glider,
+        unsafe_sets(glider),
+        outer=(1 / 0.1) * glider.poly.energy,
+        degree=4,
+        rho_max=0.041,
+        max_iters=1,
+    )
     assert r.verified, r.reason
     assert r.rho > r.stats["energy_rho"] == pytest.approx(0.0404, abs=0.0005)
     Q, V = _glider_states(glider, 400_000, 9, spread=(0.8, 4.0))
     X, pm = glider.poly.states(Q, V), glider.poly
-    inside = ((evaluate(r.V, pm.x, X) < 1) & (evaluate(r.g_O, pm.x, X) <= 1)
-              & r.admissible(Q, V))
+    inside = (evaluate(r.V, pm.x, X) < 1) & (evaluate(r.g_O, pm.x, X) <= 1) & r.admissible(Q, V)
     E = evaluate(pm.energy, pm.x, X)
     assert np.any(inside & (E > r.stats["energy_level"]))
     gap = compile_function(glider, [nose_gap(glider)])(Q, V)[:, 0]
@@ -325,16 +376,18 @@ def test_glider_general_quartic_with_an_energy_G_O_beats_the_energy(glider):
 def test_glider_nose_set_meeting_G_I_is_infeasible(glider):
     """Past the nose's first-contact bound G_I(ρ) ∩ A meets the nose set: not verified."""
     sets = {"nose": unsafe_sets(glider)["nose"]}
-    r = cs.verify_safety(glider, sets, degree=3, quadratic_in_v=True, max_iters=1,
-                         rho_max=1.2 * 0.179)
+    r = cs.verify_safety(
+        glider, sets, degree=3, quadratic_in_v=True, max_iters=1, rho_max=1.2 * 0.179
+    )
     assert r.stats["first_contact"]["nose"] == pytest.approx(0.179, abs=0.002)
     assert not r.verified and r.history[0]["status"] in ("infeasible", "numerical error")
 
 
 @pytest.fixture(scope="module")
 def glider_safe(glider):
-    return cs.verify_safety(glider, {"nose": unsafe_sets(glider)["nose"]}, degree=3,
-                            quadratic_in_v=True, max_iters=8)
+    return cs.verify_safety(
+        glider, {"nose": unsafe_sets(glider)["nose"]}, degree=3, quadratic_in_v=True, max_iters=8
+    )
 
 
 @pytest.mark.slow
@@ -363,10 +416,11 @@ def test_glider_figure5_slices(glider, glider_safe, tmp_path):
     and the tail-on-wall slice lies on φ = 0."""
     nose = {"nose": unsafe_sets(glider)["nose"]}
     slices = figure5_slices(glider)
-    path = save_safety_slices(glider_safe, str(tmp_path / "fig5.png"), slices, nose,
-                              glider_safe.stats["energy_level"])
+    path = save_safety_slices(
+        glider_safe, str(tmp_path / "fig5.png"), slices, nose, glider_safe.stats["energy_level"]
+    )
     assert (tmp_path / "fig5.png").stat().st_size > 10_000 and path.endswith("fig5.png")
-    (u,), = unsafe_polynomials(glider, nose).values()
+    ((u,),) = unsafe_polynomials(glider, nose).values()
     for spec in slices:
         d = slice_grid(glider_safe, spec["axes"], through=spec.get("through"), n=101)
         assert d["verified"].sum() > 100
@@ -378,7 +432,8 @@ def test_glider_figure5_slices(glider, glider_safe, tmp_path):
 def test_safety_certificate_file_is_rechecked_from_the_file(safe, tmp_path):
     """`contactsos check` on a (34) certificate: the unsafe sets are recorded in the file,
     so every condition is re-expanded from the model and re-proved without a solver."""
-    from contactsos.validate import check_file
+    from contactsos.trust import check_file
+
     path = safe.save(tmp_path / "bag_safety.json")
     report = check_file(path, n_samples=2000)
     assert report.verified, report.summary()
@@ -389,6 +444,7 @@ def test_safety_certificate_file_is_rechecked_from_the_file(safe, tmp_path):
 def test_glider_safety_file_is_rechecked_with_lifted_conditions(glider_safe, tmp_path):
     """The glider's (34) certificate (H⁻¹ lifted, growth-weighted unsafe set) re-proved from
     its file alone."""
-    from contactsos.validate import check_file
+    from contactsos.trust import check_file
+
     report = check_file(glider_safe.save(tmp_path / "glider.json"), n_samples=5000)
     assert report.verified, report.summary()

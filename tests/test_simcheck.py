@@ -10,17 +10,21 @@ import pytest
 
 matplotlib.use("Agg")
 
-import contactsos as cs  # noqa: E402
-from contactsos.analysis.result import Result  # noqa: E402
-from contactsos.certificate import digest, load, save  # noqa: E402
-from contactsos.cli import main  # noqa: E402
-from contactsos.examples import bean_bag, rimless_wheel  # noqa: E402
-from contactsos.plot import plot_slice, slice_grid, slice_states  # noqa: E402
-from contactsos.simcheck import (  # noqa: E402
-    CONVERGED, INADMISSIBLE, NOT_CONVERGED, empirical_region, overlay_region,
+import contactsos as cs
+from contactsos.analysis.result import Result
+from contactsos.certificate import digest, load, save
+from contactsos.cli import main
+from contactsos.examples import bean_bag, rimless_wheel
+from contactsos.plot import plot_slice, slice_grid, slice_states
+from contactsos.simcheck import (
+    CONVERGED,
+    INADMISSIBLE,
+    NOT_CONVERGED,
+    empirical_region,
+    overlay_region,
     validate_by_simulation,
 )
-from contactsos.sos import Status  # noqa: E402
+from contactsos.sos import Status
 
 G = 9.81
 
@@ -36,7 +40,7 @@ def wrong_bag():
     """½ m‖v‖² + 2 m g z is not a Lyapunov function: it grows while the bag rises."""
     system = bean_bag()
     (yd, zd), z = system.v, system.q[1]
-    result = cs.verify_global(system, 0.5 * (yd ** 2 + zd ** 2) + 2 * G * z)
+    result = cs.verify_global(system, 0.5 * (yd**2 + zd**2) + 2 * G * z)
     assert not result.verified and result.V is not None
     return system, result
 
@@ -49,10 +53,16 @@ def wheel_energy_result(scale):
     p = wheel.parameters
     E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))
     pm = wheel.poly
-    return wheel, Result("region", wheel, True, Status.SOLVED, f"hand-made, scale {scale}",
-                         (1.0 / (scale * E_star)) * pm.energy,
-                         g_I=(1.0 / scale) * pm.convert(wheel.shapes["inner"]),
-                         g_O=pm.convert(wheel.shapes["outer"]))
+    return wheel, Result(
+        "region",
+        wheel,
+        True,
+        Status.SOLVED,
+        f"hand-made, scale {scale}",
+        (1.0 / (scale * E_star)) * pm.energy,
+        g_I=(1.0 / scale) * pm.convert(wheel.shapes["inner"]),
+        g_O=pm.convert(wheel.shapes["outer"]),
+    )
 
 
 # -------------------------------------------------------------------------- slices
@@ -79,14 +89,15 @@ def test_empirical_region_bean_bag_converges_everywhere_admissible(bag):
     system, result = bag
     z, zd = system.q[1], system.v[1]
     lines = []
-    region = empirical_region(system, [(z, (-0.2, 0.6)), (zd, (-3.0, 3.0))], grid=(5, 4),
-                              T=1.5, progress=lines.append)
+    region = empirical_region(
+        system, [(z, (-0.2, 0.6)), (zd, (-3.0, 3.0))], grid=(5, 4), T=1.5, progress=lines.append
+    )
     below = region.X1 < 0
     assert np.all(region.label[below] == INADMISSIBLE)
     assert np.all(region.label[~below] == CONVERGED)
     assert region.counts()["converged"] == (~below).sum() and lines
     with pytest.raises(ValueError):
-        region.label[0, 0] = NOT_CONVERGED                   # immutable
+        region.label[0, 0] = NOT_CONVERGED  # immutable
     fig_handles = plot_slice(result, [(z, (-0.2, 0.6)), (zd, (-3.0, 3.0))], n=41)
     handles = overlay_region(region, ax=fig_handles["ax"])
     assert len(handles["converged"].get_offsets()) == (~below).sum()
@@ -97,9 +108,8 @@ def test_empirical_region_rimless_wheel_fast_spin_falls_over():
     a fast one carries the wheel over the single-support saddle: not converged."""
     wheel = rimless_wheel()
     xd, thd = wheel.v[0], wheel.v[2]
-    region = empirical_region(wheel, [(xd, (-1.0, 1.0)), (thd, (-20.0, 20.0))],
-                              grid=(3, 5), T=3.0)
-    spin = region.X2[:, 0]                       # rows: θ̇ = −20, −10, 0, 10, 20
+    region = empirical_region(wheel, [(xd, (-1.0, 1.0)), (thd, (-20.0, 20.0))], grid=(3, 5), T=3.0)
+    spin = region.X2[:, 0]  # rows: θ̇ = −20, −10, 0, 10, 20
     assert np.all(region.label[spin == 0] == CONVERGED)
     assert np.all(region.label[np.abs(spin) == 20] == NOT_CONVERGED)
 
@@ -109,7 +119,7 @@ def test_true_energy_certificate_passes(bag):
     system, result = bag
     report = validate_by_simulation(system, result, n=300, T=1.0)
     assert report.passed and report.simulated == 300 and not report.escapes
-    assert 0.95 < report.worst_V <= 1.0 + 1e-12          # started near the level, never rose
+    assert 0.95 < report.worst_V <= 1.0 + 1e-12  # started near the level, never rose
     assert report.converged == 300 and report.sampled == "{V ≤ 1} ∩ A"
     smaller = validate_by_simulation(system, result, n=100, T=1.0, level=0.2)
     assert smaller.passed and 0.15 < smaller.worst_V <= 0.2
@@ -120,7 +130,7 @@ def test_wrong_lyapunov_function_is_flagged(wrong_bag):
     report = validate_by_simulation(system, result, n=300, T=1.0)
     assert not report.passed and len(report.escapes) > 10 and report.worst_V > 1.2
     assert all(e.reason.startswith(("V > 1", "V rose")) for e in report.escapes)
-    assert all(e.v0[1] > 0 for e in report.escapes)      # rising: V̇ = m g ż > 0
+    assert all(e.v0[1] > 0 for e in report.escapes)  # rising: V̇ = m g ż > 0
     assert "FAILED" in report.summary()
 
 
@@ -135,7 +145,7 @@ def test_inner_set_bigger_than_the_true_region_is_flagged():
     report = validate_by_simulation(wheel, result, n=100, T=2.0)
     assert not report.passed and report.escapes
     assert {e.reason for e in report.escapes} == {"left G_O"}
-    assert report.worst_V <= 1.0 + 1e-9                  # energy never rises: V alone passes
+    assert report.worst_V <= 1.0 + 1e-9  # energy never rises: V alone passes
 
 
 def test_certificate_file_gives_the_same_report(bag, tmp_path):
@@ -172,11 +182,11 @@ def test_unsafe_sets(bag):
         validate_by_simulation(system, safety, n=10)
     z = system.q[1]
     assert validate_by_simulation(system, safety, n=150, T=1.0, unsafe=[z - 0.2]).passed
-    report = validate_by_simulation(system, safety, n=150, T=1.0,
-                                    unsafe=[[z - 0.05, 1.0 - z]])
+    report = validate_by_simulation(system, safety, n=150, T=1.0, unsafe=[[z - 0.05, 1.0 - z]])
     assert not report.passed and {e.reason for e in report.escapes} == {"entered unsafe set 0"}
-    by_callable = validate_by_simulation(system, safety, n=150, T=1.0,
-                                         unsafe=[lambda Q, V: Q[:, 1] >= 0.05])
+    by_callable = validate_by_simulation(
+        system, safety, n=150, T=1.0, unsafe=[lambda Q, V: Q[:, 1] >= 0.05]
+    )
     assert by_callable.escapes == report.escapes
 
 
@@ -185,13 +195,14 @@ def test_interrupt_returns_what_was_computed(wrong_bag):
     for workers in (1, 2):
         calls = []
 
-        def stop_after_two(line):
+        def stop_after_two(line, calls=calls):
             calls.append(line)
             if len(calls) == 2:
                 raise KeyboardInterrupt
 
-        report = validate_by_simulation(system, result, n=200, T=0.5, workers=workers,
-                                        batch=25, progress=stop_after_two)
+        report = validate_by_simulation(
+            system, result, n=200, T=0.5, workers=workers, batch=25, progress=stop_after_two
+        )
         assert report.interrupted and not report.passed and report.simulated == 50
 
 
@@ -209,26 +220,44 @@ def test_bad_input(bag):
     with pytest.raises(cs.ContactSOSError, match="level must be 1"):
         validate_by_simulation(wheel, region, n=10, level=0.5)
     zd = system.v[1]
-    unbounded = Result("global", system, True, Status.SOLVED, "hand-made",
-                       system.poly.convert(zd ** 2))
+    unbounded = Result(
+        "global", system, True, Status.SOLVED, "hand-made", system.poly.convert(zd**2)
+    )
     with pytest.raises(cs.ContactSOSError, match="unbounded"):
         validate_by_simulation(system, unbounded, n=10)
 
 
 # ----------------------------------------------------------------------------- CLI
 def test_cli_simulate_and_validate_sim(bag, wrong_bag, tmp_path, capsys):
-    assert main(["simulate", "bean-bag", "--x0", "z=0.5,yd=1", "--T", "1",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(["simulate", "bean-bag", "--x0", "z=0.5,yd=1", "--T", "1", "--out", str(tmp_path)])
+        == 0
+    )
     assert (tmp_path / "bean_bag_trajectory.png").stat().st_size > 0
-    assert main(["simulate", "bean-bag", "--x0", "0,0.5,1,0", "--T", "0.2",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(["simulate", "bean-bag", "--x0", "0,0.5,1,0", "--T", "0.2", "--out", str(tmp_path)])
+        == 0
+    )
     assert main(["simulate", "bean-bag", "--x0", "w=1", "--out", str(tmp_path)]) == 2
     assert main(["simulate", "bean-bag", "--x0", "0,1", "--out", str(tmp_path)]) == 2
     good = save(bag[1], tmp_path / "good.json")
     wrong = save(wrong_bag[1], tmp_path / "wrong.json")
     capsys.readouterr()
-    assert main(["validate-sim", str(good), "--n", "100", "--T", "0.5",
-                 "--json", str(tmp_path / "report.json")]) == 0
+    assert (
+        main(
+            [
+                "validate-sim",
+                str(good),
+                "--n",
+                "100",
+                "--T",
+                "0.5",
+                "--json",
+                str(tmp_path / "report.json"),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr()
     assert "PASSED" in out.out and "validate-sim: 100/100" in out.err
     assert json.loads((tmp_path / "report.json").read_text())["passed"] is True

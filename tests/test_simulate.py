@@ -5,18 +5,25 @@ import math
 import numpy as np
 import pytest
 from pydrake.symbolic import Variable, atan2, cos, exp, sin, sqrt, tanh
-from pydrake.symbolic import abs as sym_abs, max as sym_max, min as sym_min
+from pydrake.symbolic import abs as sym_abs
+from pydrake.symbolic import max as sym_max
+from pydrake.symbolic import min as sym_min
 
 import contactsos as cs
 from contactsos import Contact, ContactSystem, from_lagrangian
 from contactsos.errors import ModelError
 from contactsos.examples import bean_bag, rimless_wheel
-from contactsos.simulate import (
-    StopReason, compile_function, lemke, routh_impact, simulate, simulate_many,
+from contactsos.simulation import (
+    StopReason,
+    compile_function,
+    lemke,
+    routh_impact,
+    simulate,
+    simulate_many,
 )
 
 G = 9.81
-ALPHA, L = (rimless_wheel().parameters[k] for k in ("alpha", "l"))   # feet on a grid
+ALPHA, L = (rimless_wheel().parameters[k] for k in ("alpha", "l"))  # feet on a grid
 
 
 def energy(system, traj):
@@ -38,26 +45,50 @@ def point_mass_3d(mu=0.5):
     x, y, z = Variable("x"), Variable("y"), Variable("z")
     vx, vy, vz = Variable("vx"), Variable("vy"), Variable("vz")
     return ContactSystem(
-        q=[x, y, z], v=[vx, vy, vz], H=np.eye(3), C=[0, 0, G],
-        contacts=[Contact(phi=z, tangent=[x, y], mu=mu, name="floor")], ignore=[x, y],
-        equilibrium={x: 0.0, y: 0.0, z: 0.0}, energy=0.5 * (vx**2 + vy**2 + vz**2) + G * z,
-        name="point_mass_3d")
+        q=[x, y, z],
+        v=[vx, vy, vz],
+        H=np.eye(3),
+        C=[0, 0, G],
+        contacts=[Contact(phi=z, tangent=[x, y], mu=mu, name="floor")],
+        ignore=[x, y],
+        equilibrium={x: 0.0, y: 0.0, z: 0.0},
+        energy=0.5 * (vx**2 + vy**2 + vz**2) + G * z,
+        name="point_mass_3d",
+    )
 
 
 def pushed_mass_3d(mu=0.5):
     """A point mass on a plane (3D friction) with a force input u ∈ ℝ³."""
     system = point_mass_3d(mu)
     u = [Variable(f"u{i}") for i in range(3)]
-    return ContactSystem(system.q, system.v, system.H, system.C, system.contacts, B=np.eye(3),
-                         u=u, ignore=system.ignore, equilibrium=dict(zip(system.q, system.q0)),
-                         name="pushed_mass_3d")
+    return ContactSystem(
+        system.q,
+        system.v,
+        system.H,
+        system.C,
+        system.contacts,
+        B=np.eye(3),
+        u=u,
+        ignore=system.ignore,
+        equilibrium=dict(zip(system.q, system.q0)),
+        name="pushed_mass_3d",
+    )
 
 
 def pushed_mass():
     """A vertical mass on a floor with an input force (for controller tests)."""
     z, zd, u = Variable("z"), Variable("zd"), Variable("u")
-    return ContactSystem(q=[z], v=[zd], H=[[1.0]], C=[G], contacts=[Contact(phi=z, name="floor")],
-                         B=[[1.0]], u=[u], equilibrium={z: 0.0}, name="pushed_mass")
+    return ContactSystem(
+        q=[z],
+        v=[zd],
+        H=[[1.0]],
+        C=[G],
+        contacts=[Contact(phi=z, name="floor")],
+        B=[[1.0]],
+        u=[u],
+        equilibrium={z: 0.0},
+        name="pushed_mass",
+    )
 
 
 def left_support(theta):
@@ -68,16 +99,17 @@ def left_support(theta):
 # ------------------------------------------------------------------ the stepper
 def test_passive_systems_never_gain_energy():
     bag, wheel = bean_bag(), rimless_wheel()
-    runs = [(bag, simulate(bag, [0, 1.0], [1.0, 0.5], 1.5)),
-            (wheel, simulate(wheel, left_support(0.3), [0, 0, -1.0], 3.0)),
-            (wheel, simulate(wheel, [0, L * math.cos(ALPHA) + 0.2, 0.1], [0.5, 0, 2.0], 3.0))]
+    runs = [
+        (bag, simulate(bag, [0, 1.0], [1.0, 0.5], 1.5)),
+        (wheel, simulate(wheel, left_support(0.3), [0, 0, -1.0], 3.0)),
+        (wheel, simulate(wheel, [0, L * math.cos(ALPHA) + 0.2, 0.1], [0.5, 0, 2.0], 3.0)),
+    ]
     for system, traj in runs:
         assert traj.status is StopReason.HORIZON
         e = energy(system, traj)
         assert np.max(np.diff(e)) <= 1e-9 * (1 + np.abs(e).max())
         assert e[-1] < e[0]
-        assert np.min(compile_function(system, [c.phi for c in system.contacts])(traj.q)) \
-            >= -1e-9
+        assert np.min(compile_function(system, [c.phi for c in system.contacts])(traj.q)) >= -1e-9
 
 
 @pytest.mark.parametrize("make", [bean_bag, rimless_wheel, point_mass_3d])
@@ -88,7 +120,7 @@ def test_rest_stays_at_rest(make):
     assert np.allclose(traj.q, system.q0, atol=1e-12)
     assert np.allclose(traj.v, 0, atol=1e-12)
     assert traj.active.all()
-    total = traj.impulses[:, :, 0].sum(axis=1)   # the contacts carry the weight m g dt
+    total = traj.impulses[:, :, 0].sum(axis=1)  # the contacts carry the weight m g dt
     assert np.allclose(total, G * 1e-3)
 
 
@@ -107,7 +139,7 @@ def test_sliding_mass_decelerates_at_mu_g():
     traj = simulate(bag, [0, 0], [v0, 0], 0.6, dt=dt)
     stop = traj.t[np.argmax(traj.v[:, 0] <= 1e-12)]
     assert abs(stop - v0 / (mu * G)) <= 2 * dt
-    assert np.max(np.abs(traj.q[:, 1])) < 1e-12            # no hovering while sliding
+    assert np.max(np.abs(traj.q[:, 1])) < 1e-12  # no hovering while sliding
     sliding = traj.v[1:, 0] > 1e-12
     normal, tangential = traj.impulses[sliding, 0, 0], traj.impulses[sliding, 0, 1]
     assert np.allclose(normal, G * dt) and np.allclose(tangential, -mu * normal)
@@ -143,27 +175,32 @@ def test_3d_friction_opposes_the_slip_as_it_turns():
     unit = slip / np.linalg.norm(slip, axis=1, keepdims=True)
     assert np.allclose(tangential, -mu * normal[:, None] * unit, rtol=0, atol=1e-12)
     heading = np.arctan2(slip[:, 1], slip[:, 0])
-    assert heading[-1] > 0.3 and np.all(np.diff(heading) > 0)   # the direction did turn
+    assert heading[-1] > 0.3 and np.all(np.diff(heading) > 0)  # the direction did turn
 
 
 @pytest.mark.parametrize("push, sticks", [(0.99, True), (1.01, False)])
 def test_3d_sticking_holds_up_to_mu_in_any_direction(push, sticks):
-    mu, angle = 0.5, math.pi / 8                    # between the edges of a fixed pyramid
+    mu, angle = 0.5, math.pi / 8  # between the edges of a fixed pyramid
     direction = np.array([math.cos(angle), math.sin(angle), 0.0])
     force = push * mu * G * direction
-    traj = simulate(pushed_mass_3d(mu), [0, 0, 0], [0, 0, 0], 0.2,
-                    controller=lambda q, v: force)
+    traj = simulate(pushed_mass_3d(mu), [0, 0, 0], [0, 0, 0], 0.2, controller=lambda q, v: force)
     if sticks:
         assert np.abs(traj.v).max() < 1e-12
-    else:                                           # slides along the push at (F − μmg)/m
-        assert np.allclose(traj.v[-1], (push - 1) * mu * G * traj.t[-1] * direction,
-                           rtol=1e-9, atol=1e-12)
+    else:  # slides along the push at (F − μmg)/m
+        assert np.allclose(
+            traj.v[-1], (push - 1) * mu * G * traj.t[-1] * direction, rtol=1e-9, atol=1e-12
+        )
 
 
 def test_batch_matches_single_runs():
     wheel = rimless_wheel()
-    Q = np.array([left_support(0.3), [0, L * math.cos(ALPHA) + 0.1, 0.05],
-                  [0, L * math.cos(ALPHA - 0.2), -0.2]])
+    Q = np.array(
+        [
+            left_support(0.3),
+            [0, L * math.cos(ALPHA) + 0.1, 0.05],
+            [0, L * math.cos(ALPHA - 0.2), -0.2],
+        ]
+    )
     V = np.array([[0, 0, -1.0], [0.5, 0, 2.0], [0.2, -0.3, 0.5]])
     batch = simulate_many(wheel, Q, V, 1.5)
     for q0, v0, traj in zip(Q, V, batch):
@@ -175,13 +212,13 @@ def test_batch_matches_single_runs():
 
 def test_rest_stop_is_a_fixed_point_not_an_apex():
     bag, dt = bean_bag(), 1e-3
-    tossed = simulate(bag, [0, 0], [0, 500 * G * dt], 3.0, rest_tol=1e-9)   # v = 0 at t = 0.5
+    tossed = simulate(bag, [0, 0], [0, 500 * G * dt], 3.0, rest_tol=1e-9)  # v = 0 at t = 0.5
     assert abs(tossed.v[500, 1]) < 1e-9 and tossed.status is StopReason.AT_REST
     assert abs(tossed.t[-1] - 1.0) <= 2 * dt and abs(tossed.q[-1, 1]) < 1e-12  # landed at t = 1
     full = simulate(bag, [0, 0], [0, 500 * G * dt], 3.0)
     assert full.status is StopReason.HORIZON
-    assert np.allclose(full.q[len(tossed.t):], tossed.q[-1], atol=1e-12)  # it stayed there
-    assert np.allclose(full.v[len(tossed.t):], 0, atol=1e-12)
+    assert np.allclose(full.q[len(tossed.t) :], tossed.q[-1], atol=1e-12)  # it stayed there
+    assert np.allclose(full.v[len(tossed.t) :], 0, atol=1e-12)
 
 
 def test_progress_is_reported():
@@ -194,30 +231,42 @@ def test_configuration_dependent_inertia_polar_point_mass():
     """The bean bag in polar coordinates (H = diag(m, m r²) depends on q) follows the
     Cartesian one: thrown at 1 m/s from (1, 0.5), it lands, slides and stops alike."""
     r, th, rd, thd = Variable("r"), Variable("th"), Variable("rd"), Variable("thd")
-    polar = from_lagrangian([r, th], [rd, thd], 0.5 * (rd ** 2 + r ** 2 * thd ** 2),
-                            G * r * sin(th), [Contact(phi=r * sin(th), tangent=r * cos(th),
-                                                      mu=0.5, name="ground")],
-                            angles=[th], equilibrium={r: 1.0, th: 0.0}, name="polar_mass")
+    polar = from_lagrangian(
+        [r, th],
+        [rd, thd],
+        0.5 * (rd**2 + r**2 * thd**2),
+        G * r * sin(th),
+        [Contact(phi=r * sin(th), tangent=r * cos(th), mu=0.5, name="ground")],
+        angles=[th],
+        equilibrium={r: 1.0, th: 0.0},
+        name="polar_mass",
+    )
     R, TH = math.hypot(1.0, 0.5), math.atan2(0.5, 1.0)
     traj = simulate(polar, [R, TH], [math.cos(TH), -math.sin(TH) / R], 1.0)
-    xz = np.column_stack([traj.q[:, 0] * np.cos(traj.q[:, 1]),
-                          traj.q[:, 0] * np.sin(traj.q[:, 1])])
+    xz = np.column_stack(
+        [traj.q[:, 0] * np.cos(traj.q[:, 1]), traj.q[:, 0] * np.sin(traj.q[:, 1])]
+    )
     cartesian = simulate(bean_bag(), [1.0, 0.5], [1.0, 0.0], 1.0)
     assert traj.status is StopReason.HORIZON
-    assert np.abs(xz - cartesian.q).max() < 1e-3                # O(dt): different linearisations
+    assert np.abs(xz - cartesian.q).max() < 1e-3  # O(dt): different linearisations
     assert np.abs(traj.v[-1]).max() < 1e-12 and abs(xz[-1, 1]) < 1e-12
 
 
-@pytest.mark.parametrize("q0, v0", [(left_support(0.1), [0, 0, 0]),         # tilted, falls
-                                    (left_support(0.3), [0, 0, -1.0]),      # rocking
-                                    ([0, L * math.cos(ALPHA), 0], [0, 0, 1.5])])  # kicked
+@pytest.mark.parametrize(
+    "q0, v0",
+    [
+        (left_support(0.1), [0, 0, 0]),  # tilted, falls
+        (left_support(0.3), [0, 0, -1.0]),  # rocking
+        ([0, L * math.cos(ALPHA), 0], [0, 0, 1.5]),
+    ],
+)  # kicked
 def test_rimless_wheel_settles(q0, v0):
     wheel = rimless_wheel()
     traj = simulate(wheel, q0, v0, 3.0)
     assert traj.status is StopReason.HORIZON
     assert np.max(np.abs(traj.v[-1])) < 1e-6
     assert abs(traj.q[-1, 1] - L * math.cos(ALPHA)) < 1e-9 and abs(traj.q[-1, 2]) < 1e-9
-    assert traj.active[-1].all()                            # back in double support
+    assert traj.active[-1].all()  # back in double support
 
 
 def test_stop_region_chatter_and_failed_step():
@@ -227,8 +276,9 @@ def test_stop_region_chatter_and_failed_step():
     assert abs(left.t[-1] - math.sqrt(2 * 0.5 / G)) < 2e-3
 
     mass = pushed_mass()
-    bang_bang = simulate(mass, [0.0], [0.0], 1.0,
-                         controller=lambda q, v: [30.0] if q[0] <= 1e-12 else [-30.0])
+    bang_bang = simulate(
+        mass, [0.0], [0.0], 1.0, controller=lambda q, v: [30.0] if q[0] <= 1e-12 else [-30.0]
+    )
     assert bang_bang.status is StopReason.CHATTER and len(bang_bang.t) < 300
     held = simulate(mass, [0.0], [0.0], 0.5, controller=lambda q, v: [0.5 * G])
     assert held.status is StopReason.HORIZON
@@ -241,7 +291,7 @@ def test_stop_region_chatter_and_failed_step():
 def test_bad_input_raises_model_error():
     bag, mass = bean_bag(), pushed_mass()
     with pytest.raises(ModelError):
-        simulate(bag, [0, 0, 0], [0, 0], 1.0)               # wrong-length q0
+        simulate(bag, [0, 0, 0], [0, 0], 1.0)  # wrong-length q0
     with pytest.raises(ModelError):
         simulate(bag, [0, 0], [0, 0, 0], 1.0)
     with pytest.raises(ModelError, match="penetrates"):
@@ -268,29 +318,36 @@ def drake_point_mass(q0, v0, T, mu=0.5, dt=1e-3):
     friction regularised below 1e-5 m/s, RK3 at accuracy 1e-5. Sampled every dt."""
     from pydrake.geometry import AddContactMaterial, HalfSpace, ProximityProperties, Sphere
     from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction,
-                                         MultibodyPlantConfig)
+    from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
     from pydrake.multibody.tree import PrismaticJoint, SpatialInertia, UnitInertia
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
+
     dims, radius = len(q0), 0.01
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0, contact_model="point",
-                                                      stiction_tolerance=1e-5), builder)
+    plant, _ = AddMultibodyPlant(
+        MultibodyPlantConfig(time_step=0.0, contact_model="point", stiction_tolerance=1e-5),
+        builder,
+    )
     frame = plant.world_frame()
     for i, axis in enumerate(np.eye(3)[[0, 2] if dims == 2 else [0, 1, 2]]):
         last = i == dims - 1
-        inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(radius)) if last \
+        inertia = (
+            SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(radius))
+            if last
             else SpatialInertia(0.0, np.zeros(3), UnitInertia(0, 0, 0))
+        )
         body = plant.AddRigidBody(f"link{i}", inertia)
         plant.AddJoint(PrismaticJoint(f"slide{i}", frame, body.body_frame(), axis))
         frame = body.body_frame()
     props = ProximityProperties()
-    AddContactMaterial(dissipation=200.0, point_stiffness=1e6,
-                       friction=CoulombFriction(mu, mu), properties=props)
+    AddContactMaterial(
+        dissipation=200.0, point_stiffness=1e6, friction=CoulombFriction(mu, mu), properties=props
+    )
     plant.RegisterCollisionGeometry(body, RigidTransform(), Sphere(radius), "ball", props)
-    plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(), HalfSpace(),
-                                    "ground", CoulombFriction(mu, mu))
+    plant.RegisterCollisionGeometry(
+        plant.world_body(), RigidTransform(), HalfSpace(), "ground", CoulombFriction(mu, mu)
+    )
     plant.Finalize()
     simulator = Simulator(builder.Build())
     simulator.get_mutable_integrator().set_target_accuracy(1e-5)
@@ -322,8 +379,11 @@ def test_landing_slide_matches_drake_multibodyplant(mu_ours, agrees):
     Q, V = drake_point_mass(q0, v0, T)
     land = math.sqrt(2 * 0.5 / G)
     away = np.abs(traj.t - land) > 0.01
-    close = bool(np.abs(traj.q - Q).max() <= 3e-3 and np.abs(traj.v - V)[away].max() <= 1e-2
-             and abs(stop_time(traj.t, traj.v, land) - stop_time(traj.t, V, land)) <= 2e-3)
+    close = bool(
+        np.abs(traj.q - Q).max() <= 3e-3
+        and np.abs(traj.v - V)[away].max() <= 1e-2
+        and abs(stop_time(traj.t, traj.v, land) - stop_time(traj.t, V, land)) <= 2e-3
+    )
     assert close is agrees
     if agrees:
         analytic = land + (4.0 - 0.5 * math.sqrt(2 * G * 0.5)) / (0.5 * G)
@@ -350,16 +410,21 @@ def test_routh_frictionless_single_contact_is_eq_7():
     H = evaluate(wheel, wheel.H, q)
     J = evaluate(wheel, wheel.J[1], q)[None, :]
     W = np.linalg.inv(H)
-    Lambda = -np.linalg.solve(J @ W @ J.T, J @ v)                                # eq. (6)
-    v_plus = (np.eye(3) - W @ J.T @ np.linalg.solve(J @ W @ J.T, J)) @ v         # eq. (7)
+    Lambda = -np.linalg.solve(J @ W @ J.T, J @ v)  # eq. (6)
+    v_plus = (np.eye(3) - W @ J.T @ np.linalg.solve(J @ W @ J.T, J)) @ v  # eq. (7)
     assert np.allclose(path.v_plus, v_plus, rtol=0, atol=1e-13)
     assert np.allclose(path.impulses[-1, 0], [Lambda[0], 0, 0], rtol=0, atol=1e-13)
     assert len(path.velocities) == 2
 
 
-@pytest.mark.parametrize("v_minus, v_plus", [([2.0, -1.0], [1.5, 0.0]),   # slides throughout
-                                             ([0.3, -1.0], [0.0, 0.0]),   # slides, then sticks
-                                             ([0.0, -1.0], [0.0, 0.0])])  # sticks
+@pytest.mark.parametrize(
+    "v_minus, v_plus",
+    [
+        ([2.0, -1.0], [1.5, 0.0]),  # slides throughout
+        ([0.3, -1.0], [0.0, 0.0]),  # slides, then sticks
+        ([0.0, -1.0], [0.0, 0.0]),
+    ],
+)  # sticks
 def test_routh_bean_bag_matches_coulomb(v_minus, v_plus):
     path = routh_impact(bean_bag(mu=0.5), [0, 0], v_minus)
     assert np.allclose(path.v_plus, v_plus, atol=1e-14)
@@ -450,8 +515,10 @@ def test_condition_19_along_routh_paths():
     for values in v_along_routh_paths(bag, bag.energy, states):
         assert np.all(np.diff(values) <= 1e-12)
     yd, zd = bag.v
-    rises = [np.max(np.diff(values)) > 1e-3
-             for values in v_along_routh_paths(bag, (yd + zd) ** 2, states)]
+    rises = [
+        np.max(np.diff(values)) > 1e-3
+        for values in v_along_routh_paths(bag, (yd + zd) ** 2, states)
+    ]
     assert sum(rises) >= 5
 
 
@@ -464,11 +531,21 @@ def test_no_impact_leaves_the_velocity_unchanged():
 def test_compiled_expressions_match_pydrake():
     wheel = rimless_wheel()
     rng = np.random.default_rng(2)
-    exprs = [wheel.energy, *wheel.C, *(c.phi for c in wheel.contacts), *wheel.J[0],
-             *wheel.J_f[1].ravel()]
+    exprs = [
+        wheel.energy,
+        *wheel.C,
+        *(c.phi for c in wheel.contacts),
+        *wheel.J[0],
+        *wheel.J_f[1].ravel(),
+    ]
     x, thd = wheel.q[0], wheel.v[2]
-    exprs += [exp(x) / (1 + x**2), sqrt(x**2 + 1) ** 1.5, atan2(x, thd), tanh(thd) * sym_abs(x),
-              sym_max(x, thd) - sym_min(x, thd)]
+    exprs += [
+        exp(x) / (1 + x**2),
+        sqrt(x**2 + 1) ** 1.5,
+        atan2(x, thd),
+        tanh(thd) * sym_abs(x),
+        sym_max(x, thd) - sym_min(x, thd),
+    ]
     f = compile_function(wheel, exprs)
     for _ in range(20):
         q, v = rng.normal(size=3), rng.normal(size=3)
@@ -486,19 +563,25 @@ def test_lemke_solves_positive_definite_lcps():
         w = M @ z + q
         assert np.all(z >= 0) and np.all(w >= -1e-10) and abs(z @ w) < 1e-10
     assert np.array_equal(lemke(np.eye(2), [1.0, 2.0]), [0.0, 0.0])
-    assert lemke(-np.eye(1), [-1.0]) is None                 # ray termination: no solution
+    assert lemke(-np.eye(1), [-1.0]) is None  # ray termination: no solution
 
 
 def test_stool_on_three_feet_simulates_through_degenerate_lcps():
     """Three closed feet with 8-edge pyramids give a 30 × 30 LCP whose tangential block has
     rank 6; from this state Lemke with e = 1 ends on a ray by round-off (measured), and a
-    random covering vector d > 0 solves it (`simulate.RETRIES`)."""
+    random covering vector d > 0 solves it (`simulation.RETRIES`)."""
+    import contactsos.simulation as S
     from contactsos.examples import stool
-    import contactsos.simulate as S
+
     s = stool()
     q0 = [0.0, 0.0, 0.36682787609097584, 0.003869339022232729, -0.03033971544085247]
-    v0 = [0.017505926527167537, 0.1031508651331896, 0.024124759400109275,
-          -0.03576530185746929, 1.7203815080398206]
+    v0 = [
+        0.017505926527167537,
+        0.1031508651331896,
+        0.024124759400109275,
+        -0.03576530185746929,
+        1.7203815080398206,
+    ]
     assert S.simulate(s, q0, v0, 1.0).status is S.StopReason.HORIZON
     retries, S.RETRIES = S.RETRIES, 0
     try:

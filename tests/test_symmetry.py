@@ -15,11 +15,11 @@ from contactsos.sos.symmetry import Mirror, orbits
 
 
 def _program(system, degree=2, symmetry=True, **opts):
-    shape, g_O, options, _, mirror = region_setup(system, None, None,
-                                                  CompileOptions(symmetry=symmetry, **opts))
+    shape, g_O, options, _, mirror = region_setup(
+        system, None, None, CompileOptions(symmetry=symmetry, **opts)
+    )
     V, dec = candidate(system, degree, mirror=mirror)
-    return compile_problem(region_program(system, V, dec, g_O, shape, 0.5, mirror=mirror),
-                           options)
+    return compile_problem(region_program(system, V, dec, g_O, shape, 0.5, mirror=mirror), options)
 
 
 def _images(program):
@@ -44,8 +44,8 @@ def test_wheel_feet_are_proved_once_with_smaller_blocks():
     assert sym.size.largest_block < naive.size.largest_block
     assert sym.size.decision_variables < naive.size.decision_variables
     parts = {m.part for r in sym.records for m in r.multipliers}
-    assert {"even", "odd"} <= parts          # split blocks of self-mirrored conditions
-    assert any(p.startswith("mirror image") for p in parts)   # σ_left tied to σ_right
+    assert {"even", "odd"} <= parts  # split blocks of self-mirrored conditions
+    assert any(p.startswith("mirror image") for p in parts)  # σ_left tied to σ_right
 
 
 def test_bean_bag_slip_directions_are_mirror_images():
@@ -68,23 +68,43 @@ def test_wrong_mirror_declaration_drops_nothing_it_should_not():
     """Feet with different friction are not mirror images: both are compiled."""
     w = rimless_wheel()
     feet = [w.contacts[0], dataclasses.replace(w.contacts[1], mu=0.3)]
-    lopsided = cs.ContactSystem(w.q, w.v, w.H, w.C, feet, angles=w.angles, ignore=w.ignore,
-                                equilibrium=dict(zip(w.q, w.q0)), energy=w.energy,
-                                shapes=w.shapes, mirror=w.mirror, name="lopsided")
+    lopsided = cs.ContactSystem(
+        w.q,
+        w.v,
+        w.H,
+        w.C,
+        feet,
+        angles=w.angles,
+        ignore=w.ignore,
+        equilibrium=dict(zip(w.q, w.q0)),
+        energy=w.energy,
+        shapes=w.shapes,
+        mirror=w.mirror,
+        name="lopsided",
+    )
     prog = _program(lopsided)
     assert _images(prog) == []
     names = [r.name for r in prog.records if not r.trivial]
     assert sum(n.startswith("impact at foot_left") for n in names) == 2
     conds = [r.condition for r in prog.records]
     roles = orbits(conds, Mirror.from_signs(lopsided.poly.mirror))
-    assert roles[1].invariant          # the continuous condition is still self-mirrored
+    assert roles[1].invariant  # the continuous condition is still self-mirrored
 
 
 def test_mirror_must_fix_the_rest():
     w = rimless_wheel()
     with pytest.raises(cs.ModelError, match="reflection"):
-        cs.ContactSystem(w.q, w.v, w.H, w.C, w.contacts, angles=w.angles, ignore=w.ignore,
-                         equilibrium=dict(zip(w.q, w.q0)), mirror=[w.q[1]])
+        cs.ContactSystem(
+            w.q,
+            w.v,
+            w.H,
+            w.C,
+            w.contacts,
+            angles=w.angles,
+            ignore=w.ignore,
+            equilibrium=dict(zip(w.q, w.q0)),
+            mirror=[w.q[1]],
+        )
 
 
 def test_newton_pruning_shrinks_the_program_and_keeps_the_answer():
@@ -102,10 +122,18 @@ def test_an_equality_mapped_to_its_negative_gets_an_odd_multiplier():
     odd (τh even). 1 − xy ≥ 0 on {x = 0} needs τ = −y: with an even τ only, no certificate."""
     from contactsos.conditions import Condition
     from contactsos.sos import SOSProblem
+
     x, y = Variable("x"), Variable("y")
     T = Mirror(frozenset({x.get_id(), y.get_id()}))
-    cond = Condition("odd equality", "test", Polynomial(1 - x * y), (), (Polynomial(x),),
-                     (x, y), eq_labels=("x = 0",))
+    cond = Condition(
+        "odd equality",
+        "test",
+        Polynomial(1 - x * y),
+        (),
+        (Polynomial(x),),
+        (x, y),
+        eq_labels=("x = 0",),
+    )
     (role,) = orbits([cond], T)
     assert role.eq_perm == (0,) and role.eq_signs == (-1,) and role.equality_parity(0) == -1
     prog = compile_problem(SOSProblem([cond], mirror=T), CompileOptions(eliminate=False))
@@ -121,6 +149,7 @@ def test_kind_bump_raises_only_that_kind_of_condition():
 
     def sigma0(program):
         return {r.name: len(r.sigma0.basis) for r in program.records if r.sigma0 is not None}
+
     b0, b1 = sigma0(base), sigma0(bumped)
     assert b0.keys() == b1.keys()
     for name in b0:

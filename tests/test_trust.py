@@ -2,23 +2,23 @@
 verified, through the API and the CLI; a mutated file never verifies a false claim."""
 
 import copy
-from pathlib import Path
 import json
-import math
+from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import contactsos as cs
-from contactsos.certificate import digest, polynomial_to_json, record_exact
+from contactsos.certificate import digest, polynomial_to_json
 from contactsos.cli import main
 from contactsos.conditions import claim_conditions
 from contactsos.examples import bean_bag, rimless_wheel
 from contactsos.sampling import sample_condition
 from contactsos.simcheck import validate_by_simulation
 from contactsos.sos.program import CompileOptions, presolve
-from contactsos.validate import check_file, validate
+from contactsos.trust import check_file, validate
 
 
 @pytest.fixture(scope="module")
@@ -55,18 +55,18 @@ def _energy_like(system, a, b):
     """a·½m|v|² + b·m g z as JSON terms over the bean bag's state."""
     (y, z), (yd, zd) = system.q, system.v
     m, g = system.parameters["m"], system.parameters["g"]
-    return polynomial_to_json(system.poly.convert(a * 0.5 * m * (yd ** 2 + zd ** 2)
-                                                  + b * m * g * z))
+    return polynomial_to_json(system.poly.convert(a * 0.5 * m * (yd**2 + zd**2) + b * m * g * z))
 
 
 # ---------------------------------------------------------------- incomplete files
-@pytest.mark.parametrize("a, b", [(1.0, 2.0), (1.0, 0.0)])    # ½m|v|² + 2mgz; kinetic only
+@pytest.mark.parametrize("a, b", [(1.0, 2.0), (1.0, 0.0)])  # ½m|v|² + 2mgz; kinetic only
 def test_a_file_with_only_some_conditions_is_refused(bag_file, a, b, capsys):
     bag, _, path = bag_file
     data = json.loads(path.read_text())
     data["claim"]["V"] = _energy_like(bag, a, b)
-    data["program"]["conditions"] = [e for e in data["program"]["conditions"]
-                                     if e["name"].startswith("impact")]
+    data["program"]["conditions"] = [
+        e for e in data["program"]["conditions"] if e["name"].startswith("impact")
+    ]
     forged = _forged(path, data)
     with pytest.raises(cs.CertificateError, match="missing: .*V positive.*continuous"):
         check_file(forged, n_samples=100)
@@ -78,12 +78,13 @@ def test_a_file_with_only_some_conditions_is_refused(bag_file, a, b, capsys):
 def test_a_region_file_without_its_inner_condition_is_refused(wheel_file):
     w, _, path = wheel_file
     data = json.loads(path.read_text())
-    data["program"]["conditions"] = [e for e in data["program"]["conditions"]
-                                     if e["name"] != "V ≤ 1 on G_I"]
+    data["program"]["conditions"] = [
+        e for e in data["program"]["conditions"] if e["name"] != "V ≤ 1 on G_I"
+    ]
     data["claim"]["g_I"] = [[m, c / 5] for m, c in data["claim"]["g_I"]]
     with pytest.raises(cs.CertificateError, match="missing: \\['V ≤ 1 on G_I'\\]"):
         check_file(_forged(path, data), n_samples=100)
-    data["claim"]["inner"] = None           # no inner form at all: an ill-formed claim
+    data["claim"]["inner"] = None  # no inner form at all: an ill-formed claim
     with pytest.raises(cs.CertificateError, match="ill-formed.*inner form"):
         check_file(_forged(path, data), n_samples=100)
 
@@ -113,7 +114,7 @@ def test_zero_scales_with_trivial_claims_are_refused(bag_file):
     data["program"]["options"]["scale"] = [[x.get_name(), 0.0] for x in bag.poly.x]
     with pytest.raises(cs.CertificateError, match="scale of .* must be a power of two"):
         check_file(_forged(path, data), n_samples=100)
-    for bad in (2.0 ** -40, float("nan"), "1", -1.0, 3.0, 10 ** 400):
+    for bad in (2.0**-40, float("nan"), "1", -1.0, 3.0, 10**400):
         data["program"]["options"]["scale"] = [["zd", bad]]
         with pytest.raises(cs.CertificateError, match="scale"):
             check_file(_forged(path, data), n_samples=100)
@@ -131,7 +132,7 @@ def test_an_edited_rho_is_refused_by_check_and_report(wheel_file, tmp_path, caps
         check_file(forged, n_samples=100)
     assert main(["report", str(forged), "--out", str(tmp_path), "--samples", "100"]) == 2
     assert "ρ = 5" in capsys.readouterr().err
-    data["rho"], data["bracket"] = 0.7, [0.6, 0.8]            # a bracket below ρ
+    data["rho"], data["bracket"] = 0.7, [0.6, 0.8]  # a bracket below ρ
     with pytest.raises(cs.CertificateError, match="bracket"):
         check_file(_forged(path, data), n_samples=100)
     v = check_file(path, n_samples=1000, exact=False)
@@ -141,17 +142,24 @@ def test_an_edited_rho_is_refused_by_check_and_report(wheel_file, tmp_path, caps
 def test_a_forged_margin_or_settings_are_refused_or_not_verified(bag_file):
     _, _, path = bag_file
     data = json.loads(path.read_text())
-    for eps, match in ((0.0, "eps must be a finite number > 0"),
-                       (-1.0, "eps must be a finite number > 0"), ("x", "eps")):
+    for eps, match in (
+        (0.0, "eps must be a finite number > 0"),
+        (-1.0, "eps must be a finite number > 0"),
+        ("x", "eps"),
+    ):
         forged = copy.deepcopy(data)
         forged["claim"]["eps"] = eps
         with pytest.raises(cs.CertificateError, match=match):
             check_file(_forged(path, forged), n_samples=100)
-    for key, value, match in (("friction", "sticky", "friction"), ("kind", "region", "kind"),
-                              ("lift", "yes", "lift"), ("V", [[{"a": 1}, 1.0]], "'a'"),
-                              ("V", [[{"zd": "a"}, 1.0]], "power"),
-                              ("V", [[{"zd": 2}, "nan"]], "finite"),
-                              ("V", [[{"zd": 2}, 0.0]], "identically zero")):
+    for key, value, match in (
+        ("friction", "sticky", "friction"),
+        ("kind", "region", "kind"),
+        ("lift", "yes", "lift"),
+        ("V", [[{"a": 1}, 1.0]], "'a'"),
+        ("V", [[{"zd": "a"}, 1.0]], "power"),
+        ("V", [[{"zd": 2}, "nan"]], "finite"),
+        ("V", [[{"zd": 2}, 0.0]], "identically zero"),
+    ):
         forged = copy.deepcopy(data)
         forged["claim"][key] = value
         with pytest.raises(cs.CertificateError, match=match):
@@ -188,7 +196,7 @@ def test_check_is_invariant_to_scaling_the_certificate(bag_file, k):
     """V, eps, every recorded p and every multiplier times 2^k: the same verdict."""
     _, _, path = bag_file
     data = json.loads(path.read_text())
-    c = 2.0 ** k
+    c = 2.0**k
     data["claim"]["V"] = [[m, c * v] for m, v in data["claim"]["V"]]
     data["claim"]["eps"] *= c
     for e in data["program"]["conditions"]:
@@ -217,17 +225,17 @@ def test_positivity_margin_is_refused_at_or_below_zero():
     (y, z), (yd, zd) = bag.q, bag.v
     for eps in (0.0, -1.0, float("nan"), 1e-9, True):
         with pytest.raises(cs.ModelError, match="eps"):
-            cs.verify_global(bag, 0.5 * yd ** 2, eps=eps)
-    r = cs.verify_global(bag, 0.5 * yd ** 2)          # not positive definite
+            cs.verify_global(bag, 0.5 * yd**2, eps=eps)
+    r = cs.verify_global(bag, 0.5 * yd**2)  # not positive definite
     assert not r.verified
-    assert not cs.verify_global(bag, 0 * zd).verified   # V ≡ 0
+    assert not cs.verify_global(bag, 0 * zd).verified  # V ≡ 0
 
 
 def test_a_vanishing_margin_in_a_file_is_not_verified(bag_file):
     _, _, path = bag_file
     data = json.loads(path.read_text())
     data["claim"]["eps"] = 1e-300
-    with pytest.raises(cs.CertificateError, match="differs"):   # V positive is another p
+    with pytest.raises(cs.CertificateError, match="differs"):  # V positive is another p
         check_file(_forged(path, data), n_samples=100)
 
 
@@ -238,7 +246,7 @@ def test_validate_sim_is_relative_to_V():
     (y, z), (yd, zd) = bag.q, bag.v
     E, mg = bag.energy, bag.parameters["m"] * bag.parameters["g"]
     for s in (1.0, 1e-9):
-        r = cs.verify_global(bag, s * (0.5 * (yd ** 2 + zd ** 2) + 2 * mg * z))
+        r = cs.verify_global(bag, s * (0.5 * (yd**2 + zd**2) + 2 * mg * z))
         report = validate_by_simulation(bag, r, n=100, T=0.5, level=s * 10.0)
         assert not report.passed and report.escapes, s
 
@@ -267,9 +275,12 @@ def test_a_proof_is_about_the_V_the_file_carries(wheel_file, tmp_path):
     assert again.proved and again.exact.passed and again.exact.unknowns == 0
     data = json.loads(local.read_text())
     edited = copy.deepcopy(data)
-    block = next(b for e in edited["exact"]["conditions"] for b in e["blocks"]
-                 if e["name"] == "continuous dynamics" and b["kind"] == "sos"
-                 and len(b["value"]) > 1)
+    block = next(
+        b
+        for e in edited["exact"]["conditions"]
+        for b in e["blocks"]
+        if e["name"] == "continuous dynamics" and b["kind"] == "sos" and len(b["value"]) > 1
+    )
     num, den = map(int, block["value"][0][0].split("/"))
     block["value"][0][0] = f"{num + 1}/{den}"
     bad = check_file(_forged(local, edited, "edited.json"), n_samples=500)
@@ -310,17 +321,28 @@ def _holds(path, n=20_000) -> bool:
         pre, _, trivial = presolve(cond, CompileOptions())
         if trivial:
             continue
-        s = sample_condition(cond.name, pre.p, pre.inequalities, pre.equalities,
-                             pre.indeterminates, pre.ideal.pairs, n=n, seed=7, tol=1e-9,
-                             auxiliary=pre.auxiliary, half_widths={x.get_id(): 3.0 for x in
-                                                                   pre.indeterminates})
+        s = sample_condition(
+            cond.name,
+            pre.p,
+            pre.inequalities,
+            pre.equalities,
+            pre.indeterminates,
+            pre.ideal.pairs,
+            n=n,
+            seed=7,
+            tol=1e-9,
+            auxiliary=pre.auxiliary,
+            half_widths={x.get_id(): 3.0 for x in pre.indeterminates},
+        )
         if not s.passed:
             return False
     return True
 
 
-_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
-                    st.sampled_from([0, -1, 1e-300, 1e300, "x", None, [], {}, True]))
+_VALUES = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([0, -1, 1e-300, 1e300, "x", None, [], {}, True]),
+)
 
 
 @pytest.fixture(scope="module")
@@ -333,16 +355,23 @@ def quartic_file(tmp_path_factory):
     return bag, path
 
 
-@settings(max_examples=40, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@settings(
+    max_examples=40,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 @given(data=st.data())
 def test_no_mutation_verifies_a_false_claim(quartic_file, data):
     """A true certificate with one field replaced, scaled, or deleted (and re-signed) is
     refused with a CertificateError, or not verified, or verified for a claim that holds."""
     bag, path = quartic_file
     original = json.loads(path.read_text())
-    targets = [(p, v) for p, v in _leaves(original)
-               if p and p[0] in ("claim", "program", "system", "kind", "exact")]
+    targets = [
+        (p, v)
+        for p, v in _leaves(original)
+        if p and p[0] in ("claim", "program", "system", "kind", "exact")
+    ]
     where, value = data.draw(st.sampled_from(targets))
     mutated = copy.deepcopy(original)
     parent = mutated
@@ -364,22 +393,42 @@ def test_no_mutation_verifies_a_false_claim(quartic_file, data):
         assert _holds(forged), (where, how)
 
 
-_ARG = st.one_of(st.integers(-3, 5), st.floats(allow_nan=True, allow_infinity=True),
-                 st.sampled_from([None, "x", True, 2.5, 0, -1e-3, 1e-3]))
+_ARG = st.one_of(
+    st.integers(-3, 5),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from([None, "x", True, 2.5, 0, -1e-3, 1e-3]),
+)
 
 
-@settings(max_examples=30, deadline=None, database=None,
-          suppress_health_check=[HealthCheck.too_slow])
-@given(degree=_ARG, eps=_ARG, n_samples=_ARG, friction=st.sampled_from(
-    ["edges", "indeterminate", "x", None]), solver=st.sampled_from(["clarabel", "nope", 3]),
-    solver_options=st.sampled_from([None, {}, {"max_iter": 50}, {"bogus": 1},
-                                    {"max_iter": "many"}]))
-def test_fuzzed_api_arguments_give_results_or_typed_errors(degree, eps, n_samples, friction,
-                                                           solver, solver_options):
+@settings(
+    max_examples=30, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow]
+)
+@given(
+    degree=_ARG,
+    eps=_ARG,
+    n_samples=_ARG,
+    friction=st.sampled_from(["edges", "indeterminate", "x", None]),
+    solver=st.sampled_from(["clarabel", "nope", 3]),
+    solver_options=st.sampled_from(
+        [None, {}, {"max_iter": 50}, {"bogus": 1}, {"max_iter": "many"}]
+    ),
+)
+def test_fuzzed_api_arguments_give_results_or_typed_errors(
+    degree, eps, n_samples, friction, solver, solver_options
+):
     """Any argument either gives a Result or a ContactSOSError that names the fix."""
-    kwargs = {k: v for k, v in dict(degree=degree, eps=eps, n_samples=n_samples,
-                                    friction=friction, solver=solver,
-                                    solver_options=solver_options).items() if v is not None}
+    kwargs = {
+        k: v
+        for k, v in dict(
+            degree=degree,
+            eps=eps,
+            n_samples=n_samples,
+            friction=friction,
+            solver=solver,
+            solver_options=solver_options,
+        ).items()
+        if v is not None
+    }
     if isinstance(kwargs.get("n_samples"), int) and kwargs["n_samples"] > 2000:
         kwargs["n_samples"] = 2000
     try:
@@ -423,8 +472,10 @@ def test_forged_files_of_the_adversarial_review_are_refused(capsys):
     assert not v.verified and "continuous dynamics" in v.reason
     assert main(["check", str(FORGED / "inflating_scale.json"), "--samples", "500"]) == 1
     assert main(["check", str(FORGED / "asymmetric_gram.json"), "--samples", "500"]) == 2
-    for name, condition in (("wide_outer_set_safety.json", "V ≥ 1 on unsafe set high"),
-                            ("wide_outer_set_region.json", "V ≤ 1 on G_I")):
+    for name, condition in (
+        ("wide_outer_set_safety.json", "V ≥ 1 on unsafe set high"),
+        ("wide_outer_set_region.json", "V ≤ 1 on G_I"),
+    ):
         v = check_file(FORGED / name, n_samples=2000)
         assert not v.verified and condition in v.reason, name
 
@@ -438,15 +489,40 @@ def _edit(data, path, value):
     return data
 
 
-@pytest.mark.parametrize("path, value", [
-    (("claim", "V", 0, 1), 10 ** 400), (("claim", "eps"), 10 ** 400), (("schema",), ["x"]),
-    (("program", "options", "scale"), 5), (("program", "options", "scale"), [[["yd"], 2.0]]),
-    (("program", "options", "scale"), [["yd", 2.0 ** 20]]), (("program",), 1.5),
-    (("claim", "V"), [[{"yd": 64}, 1.0]]), (("exact",), []),
-    (("exact",), {"V": [[{"yd": 2}, "1e400"]], "conditions": []}),
-    (("exact",), {"V": None, "conditions": [{"name": "V positive", "blocks": [
-        {"label": "σ₀", "kind": "sos", "basis": [{}], "value": [["1e999999999"]]}]}]}),
-])
+@pytest.mark.parametrize(
+    "path, value",
+    [
+        (("claim", "V", 0, 1), 10**400),
+        (("claim", "eps"), 10**400),
+        (("schema",), ["x"]),
+        (("program", "options", "scale"), 5),
+        (("program", "options", "scale"), [[["yd"], 2.0]]),
+        (("program", "options", "scale"), [["yd", 2.0**20]]),
+        (("program",), 1.5),
+        (("claim", "V"), [[{"yd": 64}, 1.0]]),
+        (("exact",), []),
+        (("exact",), {"V": [[{"yd": 2}, "1e400"]], "conditions": []}),
+        (
+            ("exact",),
+            {
+                "V": None,
+                "conditions": [
+                    {
+                        "name": "V positive",
+                        "blocks": [
+                            {
+                                "label": "σ₀",
+                                "kind": "sos",
+                                "basis": [{}],
+                                "value": [["1e999999999"]],
+                            }
+                        ],
+                    }
+                ],
+            },
+        ),
+    ],
+)
 def test_malformed_numbers_are_typed_errors_or_not_verified(bag_file, path, value):
     """Numbers past a float, huge powers, exponent strings (that could ask for an integer of
     any size), containers where a value belongs: a CertificateError, never another error."""

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 import contactsos as cs
+from contactsos.defaults import N_SAMPLES
 from contactsos.examples import bean_bag
 from contactsos.sos.check import check_identity, identities
-from contactsos.validate import N_SAMPLES, validate
+from contactsos.trust import validate
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +37,10 @@ def test_lofberg_criterion_accepts_a_margin_and_rejects_a_residual():
     """p = x² + 1 with σ₀ = [[1, 0], [0, 1]] over (1, x): margin 1 ≥ N₀ε for a small
     residual, not for a residual of 1."""
     from pydrake.symbolic import Monomial, Polynomial, Variable
+
     from contactsos.conditions import Condition
     from contactsos.sos.check import Block, Identity
+
     x = Variable("x")
     basis = (Monomial(), Monomial(x))
     for shift, strict in ((1e-9, True), (1.0, False)):
@@ -70,8 +73,13 @@ def test_perturbed_certificate_coefficient_fails(energy):
     ident = next(i for i in idents if i.name == "V positive")
     term = next(iter(ident.condition.p.monomial_to_coefficient_map()))
     from pydrake.symbolic import Polynomial
-    wrong = dataclasses.replace(ident, condition=dataclasses.replace(
-        ident.condition, p=ident.condition.p + Polynomial({term: 1e-3})))
+
+    wrong = dataclasses.replace(
+        ident,
+        condition=dataclasses.replace(
+            ident.condition, p=ident.condition.p + Polynomial({term: 1e-3})
+        ),
+    )
     c = check_identity(wrong, env)
     assert not c.passed and not c.strict and "residual" in c.note
 
@@ -79,6 +87,6 @@ def test_perturbed_certificate_coefficient_fails(energy):
 def test_unsolved_result_is_not_verified():
     bag = bean_bag()
     (y, z), (yd, zd) = bag.q, bag.v
-    r = cs.verify_global(bag, 0.5 * (yd ** 2 + zd ** 2) + 2 * 9.81 * z)
+    r = cs.verify_global(bag, 0.5 * (yd**2 + zd**2) + 2 * 9.81 * z)
     v = validate(r, n_samples=1000, exact=False)
     assert not v.verified and v.reason.startswith("not verified")
