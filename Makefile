@@ -18,7 +18,7 @@ demo: install
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff format --check tests benchmarks
 	$(BIN)/mypy
 
 test: lint

@@ -35,34 +35,17 @@ from .errors import CertificateError, ContactSOSError
 from .sos.check import Block, identities, numeric_polynomial
 from .sos.program import CompileOptions
 
-__all__ = [
-    "SCHEMA",
-    "Certificate",
-    "polynomial_to_json",
-    "polynomial_from_json",
-    "rational_to_json",
-    "rational_from_json",
-    "claim_to_json",
-    "exact_to_json",
-    "result_to_dict",
-    "save",
-    "save_guarded",
-    "weaker",
-    "beside",
-    "load",
-    "from_dict",
-    "record_exact",
-    "write_atomic",
-    "digest",
-    "SCALE_RANGE",
-]
+__all__ = ["SCHEMA", "Certificate", "polynomial_to_json", "polynomial_from_json",
+           "rational_to_json", "rational_from_json", "claim_to_json", "exact_to_json",
+           "result_to_dict", "save", "save_guarded", "weaker", "beside", "load", "from_dict",
+           "record_exact", "write_atomic", "digest", "SCALE_RANGE"]
 
 SCHEMA = "contactsos/3"
 _REQUIRED = ("kind", "system", "claim", "status", "verified", "program", "sha256")
-SCALE_RANGE = (2.0**-20, 2.0**20)  # a recorded state scale d is a power of two here:
-# an exact change of variables, far from the under-
-# and overflow that could zero a term
-MAX_DEGREE = 32  # of a recorded monomial (per variable and in all)
+SCALE_RANGE = (2.0 ** -20, 2.0 ** 20)   # a recorded state scale d is a power of two here:
+                                        # an exact change of variables, far from the under-
+                                        # and overflow that could zero a term
+MAX_DEGREE = 32                         # of a recorded monomial (per variable and in all)
 
 
 # ------------------------------------------------------------------ polynomials
@@ -82,36 +65,29 @@ def _monomial_to_json(mono: Monomial) -> dict:
 
 def _monomial_from_json(powers, by_name: dict, what: str = "a monomial") -> Monomial:
     if not isinstance(powers, dict):
-        raise CertificateError(
-            f"{what}: a monomial must be a mapping variable → power, got {powers!r}"
-        )
+        raise CertificateError(f"{what}: a monomial must be a mapping variable → power, got "
+                               f"{powers!r}")
     out = {}
     for name, k in powers.items():
         if name not in by_name:
-            raise CertificateError(
-                f"{what} names a variable {name!r} that the system's "
-                f"state {sorted(by_name)} does not have"
-            )
+            raise CertificateError(f"{what} names a variable {name!r} that the system's "
+                                   f"state {sorted(by_name)} does not have")
         if not (isinstance(k, int) and not isinstance(k, bool) and 0 <= k <= MAX_DEGREE):
-            raise CertificateError(
-                f"{what}: the power of {name!r} must be an integer in "
-                f"[0, {MAX_DEGREE}], got {str(k)[:20]!r}"
-            )
+            raise CertificateError(f"{what}: the power of {name!r} must be an integer in "
+                                   f"[0, {MAX_DEGREE}], got {str(k)[:20]!r}")
         if k:
             out[by_name[name]] = k
     if sum(out.values()) > MAX_DEGREE:
-        raise CertificateError(f"{what}: a monomial of degree {sum(out.values())} > {MAX_DEGREE}")
+        raise CertificateError(f"{what}: a monomial of degree {sum(out.values())} > "
+                               f"{MAX_DEGREE}")
     return Monomial(out) if out else Monomial()
 
 
 def finite(value, what: str) -> float:
     """A JSON number that is finite as a float (CertificateError otherwise)."""
     try:
-        ok = (
-            isinstance(value, (int, float))
-            and not isinstance(value, bool)
-            and math.isfinite(float(value))
-        )
+        ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
+              and math.isfinite(float(value)))
     except OverflowError:
         ok = False
     if not ok:
@@ -120,7 +96,8 @@ def finite(value, what: str) -> float:
 
 
 def _terms(terms, what: str) -> list:
-    if not isinstance(terms, list) or not all(isinstance(t, list) and len(t) == 2 for t in terms):
+    if not isinstance(terms, list) or not all(isinstance(t, list) and len(t) == 2
+                                              for t in terms):
         raise CertificateError(f"{what} must be a list of [monomial, coefficient] pairs")
     return terms
 
@@ -153,9 +130,8 @@ def _fraction(text, what: str) -> Fraction:
         except ZeroDivisionError:
             value = None
     if value is None:
-        raise CertificateError(
-            f"{what}: an exact value must be a string 'p/q' of integers, got {str(text)[:40]!r}"
-        )
+        raise CertificateError(f"{what}: an exact value must be a string 'p/q' of integers, "
+                               f"got {str(text)[:40]!r}")
     return value
 
 
@@ -165,87 +141,59 @@ def _fraction_text(c: Fraction) -> str:
 
 def rational_from_json(terms, variables, what: str = "an exact polynomial") -> tuple:
     by_name = {v.get_name(): v for v in variables}
-    return tuple(
-        (_monomial_from_json(powers, by_name, what), _fraction(coeff, what))
-        for powers, coeff in _terms(terms, what)
-    )
+    return tuple((_monomial_from_json(powers, by_name, what), _fraction(coeff, what))
+                 for powers, coeff in _terms(terms, what))
 
 
 def exact_to_json(V_exact, report) -> dict:
     """A passed exact certificate (`sos.exact.ExactReport` with its rational blocks) and the
     exact V it is for (None: the certificate's float V, exactly)."""
-    blocks = lambda r: [
-        {
-            "label": b.label,
-            "kind": b.kind,
-            "basis": [_monomial_to_json(m) for m in b.basis],
-            "value": (
-                [[_fraction_text(v) for v in row] for row in b.value]
-                if b.kind == "sos"
-                else [_fraction_text(v) for v in b.value]
-            ),
-        }
-        for b in r.blocks
-    ]
-    return {
-        "V": None if V_exact is None else rational_to_json(V_exact),
-        "conditions": [{"name": r.name, "blocks": blocks(r)} for r in report.records if r.blocks],
-    }
+    blocks = lambda r: [{"label": b.label, "kind": b.kind,
+                         "basis": [_monomial_to_json(m) for m in b.basis],
+                         "value": ([[_fraction_text(v) for v in row] for row in b.value]
+                                   if b.kind == "sos" else [_fraction_text(v) for v in b.value])}
+                        for b in r.blocks]
+    return {"V": None if V_exact is None else rational_to_json(V_exact),
+            "conditions": [{"name": r.name, "blocks": blocks(r)} for r in report.records
+                           if r.blocks]}
 
 
 # ------------------------------------------------------------------ claims
 def claim_to_json(claim: Claim) -> dict:
-    return {
-        "kind": claim.kind,
-        "V": polynomial_to_json(claim.V),
-        "g_O": polynomial_to_json(claim.g_O),
-        "g_I": polynomial_to_json(claim.g_I),
-        "inner": claim.inner,
-        "controller": (
-            None if claim.controller is None else [polynomial_to_json(u) for u in claim.controller]
-        ),
-        "eps": claim.eps,
-        "friction": claim.friction,
-        "lift": claim.lift,
-        "unsafe": [[name, [polynomial_to_json(u) for u in us]] for name, us in claim.unsafe],
-    }
+    return {"kind": claim.kind, "V": polynomial_to_json(claim.V),
+            "g_O": polynomial_to_json(claim.g_O), "g_I": polynomial_to_json(claim.g_I),
+            "inner": claim.inner,
+            "controller": (None if claim.controller is None else
+                           [polynomial_to_json(u) for u in claim.controller]),
+            "eps": claim.eps, "friction": claim.friction, "lift": claim.lift,
+            "unsafe": [[name, [polynomial_to_json(u) for u in us]]
+                       for name, us in claim.unsafe]}
 
 
 def _claim_from_json(data, kind: str, x) -> Claim:
     if not isinstance(data, dict):
         raise CertificateError("the field 'claim' must be a mapping")
-    poly = lambda key: (
-        None if data.get(key) is None else polynomial_from_json(data[key], x, f"the claim's {key}")
-    )
+    poly = lambda key: (None if data.get(key) is None else
+                        polynomial_from_json(data[key], x, f"the claim's {key}"))
     V = poly("V")
     if V is None or all(c.Evaluate() == 0 for c in V.monomial_to_coefficient_map().values()):
-        raise CertificateError(
-            "the claim's V is missing or identically zero: nothing is certified"
-        )
+        raise CertificateError("the claim's V is missing or identically zero: nothing is "
+                               "certified")
     controller = data.get("controller")
     if controller is not None:
         if not isinstance(controller, list):
             raise CertificateError("the claim's controller must be a list of polynomials")
-        controller = tuple(
-            polynomial_from_json(u, x, f"the claim's controller[{k}]")
-            for k, u in enumerate(controller)
-        )
+        controller = tuple(polynomial_from_json(u, x, f"the claim's controller[{k}]")
+                           for k, u in enumerate(controller))
     unsafe = data.get("unsafe") or []
     if not isinstance(unsafe, list) or not all(
-        isinstance(s, list)
-        and len(s) == 2
-        and isinstance(s[0], str)
-        and isinstance(s[1], list)
-        and s[1]
-        for s in unsafe
-    ):
+            isinstance(s, list) and len(s) == 2 and isinstance(s[0], str)
+            and isinstance(s[1], list) and s[1] for s in unsafe):
         raise CertificateError("the claim's unsafe sets must be [[name, [u_k, ...]], ...]")
     if len({name for name, _ in unsafe}) != len(unsafe):
         raise CertificateError("the claim names an unsafe set twice")
-    unsafe = tuple(
-        (name, tuple(polynomial_from_json(u, x, f"unsafe set {name!r}") for u in us))
-        for name, us in unsafe
-    )
+    unsafe = tuple((name, tuple(polynomial_from_json(u, x, f"unsafe set {name!r}")
+                                for u in us)) for name, us in unsafe)
     eps = data.get("eps")
     if eps is not None:
         eps = finite(eps, "the claim's eps")
@@ -253,20 +201,12 @@ def _claim_from_json(data, kind: str, x) -> Claim:
     if not isinstance(lift, bool):
         raise CertificateError(f"the claim's lift must be true or false, got {lift!r}")
     if data.get("kind") != kind:
-        raise CertificateError(f"the claim's kind {data.get('kind')!r} is not the file's {kind!r}")
+        raise CertificateError(f"the claim's kind {data.get('kind')!r} is not the file's "
+                               f"{kind!r}")
     try:
-        return Claim(
-            kind,
-            V,
-            g_O=poly("g_O"),
-            g_I=poly("g_I"),
-            inner=data.get("inner"),
-            controller=controller,
-            eps=eps,
-            friction=data.get("friction"),
-            lift=lift,
-            unsafe=unsafe,
-        )
+        return Claim(kind, V, g_O=poly("g_O"), g_I=poly("g_I"), inner=data.get("inner"),
+                     controller=controller, eps=eps, friction=data.get("friction"),
+                     lift=lift, unsafe=unsafe)
     except ContactSOSError as exc:
         raise CertificateError(f"the file's claim is ill-formed: {exc}") from None
 
@@ -299,28 +239,16 @@ def _program_to_dict(solution) -> dict:
         entry = {"name": ident.name, "trivial": str(ident.trivial) if ident.trivial else ""}
         if not ident.trivial:
             entry["p"] = polynomial_to_json(numeric_polynomial(ident.condition.p, env))
-            entry["blocks"] = [
-                {
-                    "label": b.label,
-                    "kind": b.kind,
-                    "basis": [_monomial_to_json(m) for m in b.basis],
-                    "value": (
-                        polynomial_to_json(b.value)
-                        if b.kind == "fixed"
-                        else np.asarray(b.value, dtype=float).tolist()
-                    ),
-                }
-                for b in ident.blocks
-            ]
+            entry["blocks"] = [{
+                "label": b.label, "kind": b.kind,
+                "basis": [_monomial_to_json(m) for m in b.basis],
+                "value": (polynomial_to_json(b.value) if b.kind == "fixed"
+                          else np.asarray(b.value, dtype=float).tolist())}
+                for b in ident.blocks]
         conditions.append(entry)
-    return {
-        "options": {
-            "eliminate": opts.eliminate,
-            "quotient": opts.quotient,
-            "scale": [[names[vid], d] for vid, d in opts.scale if vid in names],
-        },
-        "conditions": conditions,
-    }
+    return {"options": {"eliminate": opts.eliminate, "quotient": opts.quotient,
+                        "scale": [[names[vid], d] for vid, d in opts.scale if vid in names]},
+            "conditions": conditions}
 
 
 def result_to_dict(result, validation=None) -> dict:
@@ -330,42 +258,29 @@ def result_to_dict(result, validation=None) -> dict:
     solution = result.solution
     claim = result.claim
     exact = getattr(validation, "exact", None)
-    data = _clean(
-        {
-            "schema": SCHEMA,
-            "kind": result.kind,
-            "system": {
-                "name": sys.name,
-                "parameters": sys.parameters,
-                "fingerprint": sys.fingerprint,
-                "state": [x.get_name() for x in sys.poly.x],
-            },
-            "verified": result.verified,
-            "status": result.status.value,
-            "reason": result.reason,
-            "claim": None if claim is None else claim_to_json(claim),
-            "exact": (
-                exact_to_json(validation.V_exact, exact)
-                if validation is not None
-                and validation.proved
-                and exact is not None
-                and exact.passed
-                else None
-            ),
-            "shape": polynomial_to_json(result.shape),
-            "rho": result.rho,
-            "bracket": result.bracket,
-            "stats": result.stats,
-            "history": list(result.history),
-            "report": result.report(),
-            "program": (
-                _program_to_dict(solution)
-                if solution is not None and solution.has_values and claim is not None
-                else None
-            ),
-            "validation": validation.as_dict() if validation is not None else None,
-        }
-    )
+    data = _clean({
+        "schema": SCHEMA,
+        "kind": result.kind,
+        "system": {"name": sys.name, "parameters": sys.parameters,
+                   "fingerprint": sys.fingerprint,
+                   "state": [x.get_name() for x in sys.poly.x]},
+        "verified": result.verified,
+        "status": result.status.value,
+        "reason": result.reason,
+        "claim": None if claim is None else claim_to_json(claim),
+        "exact": (exact_to_json(validation.V_exact, exact)
+                  if validation is not None and validation.proved and exact is not None
+                  and exact.passed else None),
+        "shape": polynomial_to_json(result.shape),
+        "rho": result.rho,
+        "bracket": result.bracket,
+        "stats": result.stats,
+        "history": list(result.history),
+        "report": result.report(),
+        "program": (_program_to_dict(solution) if solution is not None and solution.has_values
+                    and claim is not None else None),
+        "validation": validation.as_dict() if validation is not None else None,
+    })
     data["sha256"] = digest(data)
     return data
 
@@ -374,9 +289,8 @@ def digest(data: dict) -> str:
     """The sha256 of a file's body (every field but "sha256", canonical JSON): a checksum
     against corruption, not a signature — the check never trusts a file for it."""
     body = {k: v for k, v in data.items() if k != "sha256"}
-    return hashlib.sha256(
-        json.dumps(body, sort_keys=True, ensure_ascii=False, separators=(",", ":")).encode()
-    ).hexdigest()
+    return hashlib.sha256(json.dumps(body, sort_keys=True, ensure_ascii=False,
+                                     separators=(",", ":")).encode()).hexdigest()
 
 
 def write_atomic(path, text: str) -> str:
@@ -399,9 +313,8 @@ def write_atomic(path, text: str) -> str:
 
 def save(result, path, validation=None) -> str:
     """Write atomically (a temporary file renamed into place): nothing half-written."""
-    return write_atomic(
-        path, json.dumps(result_to_dict(result, validation), indent=1, ensure_ascii=False)
-    )
+    return write_atomic(path, json.dumps(result_to_dict(result, validation), indent=1,
+                                         ensure_ascii=False))
 
 
 def weaker(new: dict, old: dict) -> str | None:
@@ -417,43 +330,30 @@ def weaker(new: dict, old: dict) -> str | None:
     if not new.get("verified"):
         return "it is verified and the new result is not"
     if old.get("kind") != new.get("kind"):
-        return (
-            f"it is a verified {old.get('kind')} certificate, the new result a "
-            f"{new.get('kind')} one"
-        )
+        return (f"it is a verified {old.get('kind')} certificate, the new result a "
+                f"{new.get('kind')} one")
     f_old = (old.get("system") or {}).get("fingerprint")
     f_new = (new.get("system") or {}).get("fingerprint")
     if f_old != f_new:
-        return (
-            f"it is verified for another model (hash {f_old}, the new result's {f_new}: "
-            "other parameters)"
-        )
+        return (f"it is verified for another model (hash {f_old}, the new result's {f_new}: "
+                "other parameters)")
     r_old, r_new = _number_or_none(old.get("rho")), _number_or_none(new.get("rho"))
     t_old = _number_or_none((old.get("stats") or {}).get("trace_GI"))
     t_new = _number_or_none((new.get("stats") or {}).get("trace_GI"))
     if r_old is not None and r_new is not None and r_new != r_old:
-        return (
-            f"its rho = {r_old:.6g} is larger than the new rho = {r_new:.6g}"
-            if r_new < r_old
-            else None
-        )
+        return (f"its rho = {r_old:.6g} is larger than the new rho = {r_new:.6g}"
+                if r_new < r_old else None)
     if t_old is not None and t_new is not None and t_new != t_old:
-        return (
-            f"its Trace G_I = {t_old:.6g} is smaller (a larger inner set) than the new {t_new:.6g}"
-            if t_new > t_old
-            else None
-        )
+        return (f"its Trace G_I = {t_old:.6g} is smaller (a larger inner set) than the new "
+                f"{t_new:.6g}" if t_new > t_old else None)
     if old.get("exact") is not None and new.get("exact") is None:
         return "it records an exact certificate and the new result does not"
     return None
 
 
 def _number_or_none(x):
-    return (
-        float(x)
-        if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
-        else None
-    )
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) \
+        and math.isfinite(x) else None
 
 
 def save_guarded(result, path, validation=None) -> tuple[str, str | None]:
@@ -465,7 +365,7 @@ def save_guarded(result, path, validation=None) -> tuple[str, str | None]:
     if os.path.lexists(path):
         try:
             old = load(path)
-        except (ContactSOSError, OSError) as exc:  # unreadable: not ours to delete
+        except (ContactSOSError, OSError) as exc:   # unreadable: not ours to delete
             reason = f"it cannot be read as a certificate ({str(exc).splitlines()[0]})"
         else:
             reason = weaker(new, old)
@@ -486,9 +386,8 @@ def record_exact(path, validation) -> str:
     stronger file, whose proof is then about the V it carries and re-checks in ℚ alone."""
     exact = validation.exact
     if exact is None or not exact.passed:
-        raise CertificateError(
-            f"{path}: there is no passed exact certificate to record ({validation.reason})"
-        )
+        raise CertificateError(f"{path}: there is no passed exact certificate to record "
+                               f"({validation.reason})")
     data = dict(load(path))
     data["exact"] = exact_to_json(validation.V_exact, exact)
     data["sha256"] = digest(data)
@@ -506,30 +405,24 @@ class Certificate(dict):
         """The built-in example the file names, with its recorded parameters (CertificateError
         for an unknown system, malformed parameters or another model)."""
         from .examples import EXAMPLES
-
         info = self["system"]
         name, params = info.get("name"), info.get("parameters")
         makers = {fn().name: fn for fn in EXAMPLES.values()}
         if name not in makers:
-            raise CertificateError(
-                f"the certificate is for {name!r}, which is not a built-in "
-                "example; load it with load(path, system) from Python"
-            )
+            raise CertificateError(f"the certificate is for {name!r}, which is not a built-in "
+                                   "example; load it with load(path, system) from Python")
         if not isinstance(params, dict):
-            raise CertificateError(
-                f"{self.path}: the system's parameters must be a mapping "
-                f"name → number, got {params!r}"
-            )
+            raise CertificateError(f"{self.path}: the system's parameters must be a mapping "
+                                   f"name → number, got {params!r}")
         try:
-            system = makers[name](**{k: finite(v, f"parameter {k!r}") for k, v in params.items()})
+            system = makers[name](**{k: finite(v, f"parameter {k!r}")
+                                     for k, v in params.items()})
         except TypeError as exc:
-            raise CertificateError(
-                f"{self.path}: parameters {sorted(params)} do not fit {name!r} ({exc})"
-            ) from None
+            raise CertificateError(f"{self.path}: parameters {sorted(params)} do not fit "
+                                   f"{name!r} ({exc})") from None
         except ContactSOSError as exc:
-            raise CertificateError(
-                f"{self.path}: its parameters build no valid model: {exc}"
-            ) from None
+            raise CertificateError(f"{self.path}: its parameters build no valid model: "
+                                   f"{exc}") from None
         check_model(self, system, self.path)
         return system
 
@@ -544,9 +437,8 @@ class Certificate(dict):
         if value is None:
             return {}
         if not isinstance(value, dict):
-            raise CertificateError(
-                f"{self.path}: the field {key!r} must be a mapping, got {type(value).__name__}"
-            )
+            raise CertificateError(f"{self.path}: the field {key!r} must be a mapping, got "
+                                   f"{type(value).__name__}")
         return value
 
     @property
@@ -567,26 +459,20 @@ class Certificate(dict):
         """The recorded exact blocks (`sos.exact.ExactBlock`) of one condition, monomials read
         over the re-expanded condition's indeterminates; () when none is recorded."""
         from .sos.exact import ExactBlock
-
         entries = self.section("exact").get("conditions", [])
         if not isinstance(entries, list):
             raise CertificateError(f"{self.path}: exact.conditions must be a list")
         mine = [e for e in entries if isinstance(e, dict) and e.get("name") == condition.name]
         if len(mine) > 1:
-            raise CertificateError(
-                f"{self.path}: the exact certificate lists {condition.name!r} twice"
-            )
+            raise CertificateError(f"{self.path}: the exact certificate lists "
+                                   f"{condition.name!r} twice")
         by_name = {v.get_name(): v for v in condition.indeterminates}
         what = f"the exact certificate of {condition.name!r}"
         out = []
-        for b in mine[0].get("blocks", []) if mine else []:
-            if not (
-                isinstance(b, dict)
-                and b.get("kind") in ("sos", "free")
-                and isinstance(b.get("label"), str)
-                and isinstance(b.get("basis"), list)
-                and isinstance(b.get("value"), list)
-            ):
+        for b in (mine[0].get("blocks", []) if mine else []):
+            if not (isinstance(b, dict) and b.get("kind") in ("sos", "free")
+                    and isinstance(b.get("label"), str) and isinstance(b.get("basis"), list)
+                    and isinstance(b.get("value"), list)):
                 raise CertificateError(f"{what}: a malformed block {b!r:.80}")
             basis = tuple(_monomial_from_json(m, by_name, what) for m in b["basis"])
             n = len(basis)
@@ -603,11 +489,8 @@ class Certificate(dict):
         return tuple(out)
 
     def shape(self, system) -> Polynomial | None:
-        return (
-            None
-            if self.get("shape") is None
-            else polynomial_from_json(self["shape"], system.poly.x, "the inner shape")
-        )
+        return (None if self.get("shape") is None else
+                polynomial_from_json(self["shape"], system.poly.x, "the inner shape"))
 
     def number(self, key: str) -> float | None:
         return None if self.get(key) is None else finite(self[key], f"the field {key!r}")
@@ -617,15 +500,10 @@ class Certificate(dict):
         """The certified conditions' entries, each a mapping with a distinct 'name'."""
         entries = self.section("program").get("conditions", [])
         if not isinstance(entries, list) or not all(
-            isinstance(e, dict)
-            and isinstance(e.get("name"), str)
-            and isinstance(e.get("trivial", ""), str)
-            for e in entries
-        ):
-            raise CertificateError(
-                f"{self.path}: program.conditions must be a list of "
-                "entries with a 'name' and a 'trivial' text"
-            )
+                isinstance(e, dict) and isinstance(e.get("name"), str)
+                and isinstance(e.get("trivial", ""), str) for e in entries):
+            raise CertificateError(f"{self.path}: program.conditions must be a list of "
+                                   "entries with a 'name' and a 'trivial' text")
         names = [e["name"] for e in entries]
         if len(set(names)) != len(names):
             raise CertificateError(f"{self.path} lists a condition twice")
@@ -641,30 +519,21 @@ class Certificate(dict):
             raise CertificateError(f"{self.path}: program.options must be a mapping")
         flags = {k: opts.get(k, True) for k in ("eliminate", "quotient")}
         if not all(isinstance(v, bool) for v in flags.values()):
-            raise CertificateError(
-                f"{self.path}: options eliminate/quotient must be true or false, got {flags}"
-            )
+            raise CertificateError(f"{self.path}: options eliminate/quotient must be true or "
+                                   f"false, got {flags}")
         scale = []
         items = opts.get("scale", [])
         if not isinstance(items, list):
             raise CertificateError(f"{self.path}: options.scale must be a list")
         for item in items:
-            if not (
-                isinstance(item, list)
-                and len(item) == 2
-                and isinstance(item[0], str)
-                and item[0] in by_name
-            ):
-                raise CertificateError(
-                    f"{self.path}: a scale entry {str(item)[:40]!r} names "
-                    f"no variable of {sorted(by_name)}"
-                )
+            if not (isinstance(item, list) and len(item) == 2 and isinstance(item[0], str)
+                    and item[0] in by_name):
+                raise CertificateError(f"{self.path}: a scale entry {str(item)[:40]!r} names "
+                                       f"no variable of {sorted(by_name)}")
             d = finite(item[1], f"the scale of {item[0]}")
             if not (SCALE_RANGE[0] <= d <= SCALE_RANGE[1] and math.frexp(d)[0] == 0.5):
-                raise CertificateError(
-                    f"{self.path}: the scale of {item[0]} is {d!r}; a "
-                    f"state scale must be a power of two in [2^-20, 2^20]"
-                )
+                raise CertificateError(f"{self.path}: the scale of {item[0]} is {d!r}; a "
+                                       f"state scale must be a power of two in [2^-20, 2^20]")
             scale.append((by_name[item[0]].get_id(), d))
         if len({vid for vid, _ in scale}) != len(scale):
             raise CertificateError(f"{self.path}: a variable is scaled twice")
@@ -674,11 +543,9 @@ class Certificate(dict):
         """The multipliers of one condition entry as `sos.check.Block`s; each multiplies the
         constraint of `condition` (re-expanded from the model) that carries its label."""
         by_name = {v.get_name(): v for v in condition.indeterminates}
-        targets = {
-            "sos": dict(zip(condition.labels, condition.inequalities)),
-            "fixed": dict(zip(condition.labels, condition.inequalities)),
-            "free": dict(zip(condition.eq_labels, condition.equalities)),
-        }
+        targets = {"sos": dict(zip(condition.labels, condition.inequalities)),
+                   "fixed": dict(zip(condition.labels, condition.inequalities)),
+                   "free": dict(zip(condition.eq_labels, condition.equalities))}
         out = []
         blocks = entry.get("blocks", [])
         if not isinstance(blocks, list):
@@ -697,17 +564,15 @@ class Certificate(dict):
                     value = np.asarray(b["value"], dtype=float)
                     shape = (len(basis), len(basis)) if kind == "sos" else (len(basis),)
                     if value.shape != shape or not np.all(np.isfinite(value)):
-                        raise ValueError(
-                            f"value of shape {value.shape}, expected a finite {shape}"
-                        )
+                        raise ValueError(f"value of shape {value.shape}, expected a finite "
+                                         f"{shape}")
                     if kind == "sos" and not np.array_equal(value, value.T):
                         raise ValueError("a Gram matrix that is not symmetric")
             except (KeyError, TypeError, ValueError, OverflowError, CertificateError) as exc:
                 raise CertificateError(
                     f"condition {entry.get('name')!r}: malformed multiplier "
                     f"{b.get('label') if isinstance(b, dict) else b!r} ({type(exc).__name__}: "
-                    f"{exc}); the file is not one this version wrote"
-                ) from None
+                    f"{exc}); the file is not one this version wrote") from None
             out.append(Block(label, g, kind, basis, value))
         return tuple(out)
 
@@ -717,16 +582,14 @@ def check_model(data: dict, system, path):
         raise CertificateError(
             f"{path} certifies model {data['system'].get('name')!r} (hash "
             f"{data['system'].get('fingerprint')}), not {system.name!r} (hash "
-            f"{system.fingerprint}): parameters or dynamics differ."
-        )
+            f"{system.fingerprint}): parameters or dynamics differ.")
 
 
 def check_state(data: dict, system, path):
     state = [x.get_name() for x in system.poly.x]
     if data["system"].get("state") != state:
-        raise CertificateError(
-            f"{path} is over the state {data['system'].get('state')}, not {system.name}'s {state}"
-        )
+        raise CertificateError(f"{path} is over the state {data['system'].get('state')}, "
+                               f"not {system.name}'s {state}")
 
 
 def load(path, system=None) -> Certificate:
@@ -739,10 +602,8 @@ def load(path, system=None) -> Certificate:
     except IsADirectoryError:
         raise CertificateError(f"{path} is a directory, not a certificate file") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CertificateError(
-            f"{path} is not a valid certificate: corrupted or truncated "
-            f"JSON ({exc}). Re-run the analysis to write it again."
-        ) from None
+        raise CertificateError(f"{path} is not a valid certificate: corrupted or truncated "
+                               f"JSON ({exc}). Re-run the analysis to write it again.") from None
     return from_dict(data, path, system)
 
 
@@ -753,23 +614,18 @@ def from_dict(data, path="the certificate", system=None) -> Certificate:
     if data["schema"] != SCHEMA:
         if not isinstance(data["schema"], str):
             raise CertificateError(f"{path}: the field 'schema' must be a string")
-        why = {
-            "contactsos/1": " (it predates the Gram matrices needed to re-prove the identities)",
-            "contactsos/2": " (it predates the recorded claim: which conditions it must "
-            "prove could not be re-derived)",
-        }.get(data["schema"], "")
-        raise CertificateError(
-            f"{path} has schema {data['schema']!r}{why}; this version "
-            f"reads {SCHEMA!r}. Re-run the analysis and save it again."
-        )
+        why = {"contactsos/1": " (it predates the Gram matrices needed to re-prove the "
+                               "identities)",
+               "contactsos/2": " (it predates the recorded claim: which conditions it must "
+                               "prove could not be re-derived)"}.get(data["schema"], "")
+        raise CertificateError(f"{path} has schema {data['schema']!r}{why}; this version "
+                               f"reads {SCHEMA!r}. Re-run the analysis and save it again.")
     for key in _REQUIRED:
         if key not in data:
             raise CertificateError(f"{path} misses the field {key!r}: truncated or edited")
     if data["sha256"] != digest(data):
-        raise CertificateError(
-            f"{path} does not match its checksum: the file was corrupted "
-            "or edited after it was written. Re-run the analysis."
-        )
+        raise CertificateError(f"{path} does not match its checksum: the file was corrupted "
+                               "or edited after it was written. Re-run the analysis.")
     if not isinstance(data["system"], dict) or not isinstance(data["system"].get("name"), str):
         raise CertificateError(f"{path}: the field 'system' must name the model")
     if system is not None:

@@ -18,13 +18,13 @@ import sys
 import tempfile
 import traceback
 
-from .defaults import N_SAMPLES, REGION_MAX_ITERS
 from .errors import ContactSOSError
+from .defaults import N_SAMPLES, REGION_MAX_ITERS
 
 EXIT_NOT_VERIFIED = 1
 EXIT_ERROR = 2
 EXIT_INTERRUPTED = 130
-SIM_GRID = 9  # simulated initial states per axis of a "simulate" slice (Fig. 7b)
+SIM_GRID = 9        # simulated initial states per axis of a "simulate" slice (Fig. 7b)
 DEBUG_ENV = "CONTACTSOS_DEBUG"
 
 
@@ -51,13 +51,11 @@ def _number(text, kind, want):
 def _ranged(name, kind, low, strict: bool, want: str):
     """An argparse type `name`: a finite `kind` (int or float) ≥ low (> low when `strict`;
     no bound for low None)."""
-
     def parse(text):
         value = _number(text, kind, want)
         if low is not None and (value <= low if strict else value < low):
             raise argparse.ArgumentTypeError(f"must be {want}, got {text!r}")
         return value
-
     parse.__name__ = name
     return parse
 
@@ -75,10 +73,8 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message):
         command = self.prog.removeprefix("contactsos").strip()
         where = f"{command}: " if command else ""
-        self.exit(
-            EXIT_ERROR,
-            f"contactsos: error: {where}{_one_line(message)} (see `{self.prog} --help`)\n",
-        )
+        self.exit(EXIT_ERROR, f"contactsos: error: {where}{_one_line(message)} (see "
+                              f"`{self.prog} --help`)\n")
 
 
 # ------------------------------------------------------------------ outputs
@@ -91,10 +87,8 @@ def _writable_dir(path, flag="--out") -> str:
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise ContactSOSError(
-            f"{flag} {path}: cannot write there ({exc.strerror or exc}); "
-            "choose a folder you can write"
-        ) from None
+        raise ContactSOSError(f"{flag} {path}: cannot write there ({exc.strerror or exc}); "
+                              "choose a folder you can write") from None
     return path
 
 
@@ -144,7 +138,7 @@ class _PipeSafe:
             fd = self._stream.fileno()
         except (AttributeError, OSError, ValueError):
             fd = None
-        if fd is not None:  # the stream's own buffer then drains into os.devnull
+        if fd is not None:       # the stream's own buffer then drains into os.devnull
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, fd)
             os.close(devnull)
@@ -157,7 +151,6 @@ class _PipeSafe:
 
 def _examples():
     from .examples import EXAMPLES
-
     return EXAMPLES
 
 
@@ -165,17 +158,15 @@ def _system(name, params=()):
     """The example `name` built with `params`, strings "NAME=VALUE" (--param)."""
     ex = _examples()
     if name not in ex:
-        raise ContactSOSError(
-            f"unknown example {name!r}; choose one of {sorted(ex)} (`contactsos list`)"
-        )
+        raise ContactSOSError(f"unknown example {name!r}; choose one of {sorted(ex)} "
+                              "(`contactsos list`)")
     known = list(inspect.signature(ex[name]).parameters)
     kwargs = {}
     for item in params or ():
         key, sep, value = item.partition("=")
         if not sep or key not in known:
-            raise ContactSOSError(
-                f"--param {item!r}: give NAME=VALUE with NAME one of {name}'s parameters {known}"
-            )
+            raise ContactSOSError(f"--param {item!r}: give NAME=VALUE with NAME one of "
+                                  f"{name}'s parameters {known}")
         try:
             kwargs[key] = float(value)
         except ValueError:
@@ -185,28 +176,22 @@ def _system(name, params=()):
 
 def _print_result(result, out_dir, stem):
     """Print the result; with `out_dir`, save it (`_save_guarded`) and return the path."""
-    print(
-        f"{result.system.name}: {'VERIFIED' if result.verified else 'NOT VERIFIED'} "
-        f"— {result.reason}"
-    )
+    print(f"{result.system.name}: {'VERIFIED' if result.verified else 'NOT VERIFIED'} "
+          f"— {result.reason}")
     st = result.stats
     if st:
-        print(
-            f"  solver {st.get('solver')} ({st.get('raw')}); SDP: "
-            f"{st.get('psd_blocks') and len(st['psd_blocks'])} "
-            f"PSD blocks, largest {st.get('largest_block')}, {st.get('decision_variables')} "
-            f"variables, {st.get('equality_rows')} equality rows; build "
-            f"{st.get('build_seconds', 0):.2f} s, solve {st.get('solve_seconds', 0):.2f} s"
-        )
+        print(f"  solver {st.get('solver')} ({st.get('raw')}); SDP: "
+              f"{st.get('psd_blocks') and len(st['psd_blocks'])} "
+              f"PSD blocks, largest {st.get('largest_block')}, {st.get('decision_variables')} "
+              f"variables, {st.get('equality_rows')} equality rows; build "
+              f"{st.get('build_seconds', 0):.2f} s, solve {st.get('solve_seconds', 0):.2f} s")
     if result.rho is not None:
         print(f"  rho = {result.rho:.6g}, bracket {result.bracket}")
     for row in result.report():
         flag = "ok " if row.get("sos_passed", True) and row.get("sample_passed", True) else "FAIL"
-        print(
-            f"  [{flag}] {row['condition']}: margin {row.get('margin', float('nan')):.3g}, "
-            f"residual {row.get('residual', float('nan')):.2g}, worst sample "
-            f"{row.get('worst_sample', float('nan')):.3g} over {row.get('samples', 0)}"
-        )
+        print(f"  [{flag}] {row['condition']}: margin {row.get('margin', float('nan')):.3g}, "
+              f"residual {row.get('residual', float('nan')):.2g}, worst sample "
+              f"{row.get('worst_sample', float('nan')):.3g} over {row.get('samples', 0)}")
     if out_dir:
         return _save_guarded(result, os.path.join(out_dir, f"{stem}.json"))
     return None
@@ -216,7 +201,6 @@ def _save_guarded(result, path) -> str:
     """Save `result` at `path` unless a stronger certificate is there (`certificate.
     save_guarded`); print where it went. Returns the path written."""
     from .certificate import save_guarded
-
     target, reason = save_guarded(result, path)
     if reason is None:
         print(f"  wrote {target}")
@@ -230,7 +214,6 @@ def _figure_path(saved, out_dir, name) -> str:
     <stem>.new.json (the kept certificate's figure is not replaced either)."""
     path = os.path.join(out_dir, name)
     from .certificate import beside
-
     return beside(path) if saved and saved.endswith(".new.json") else path
 
 
@@ -238,7 +221,6 @@ def _exit_code(result, saved=None) -> int:
     """0 verified, 1 not verified; 130 with one line on stderr when interrupted (after what
     finished was saved)."""
     from .sos.solvers import Status
-
     if result.status is Status.INTERRUPTED:
         where = f"; what finished is saved in {saved}" if saved else ""
         _say(f"contactsos: interrupted (Ctrl-C){where}")
@@ -248,7 +230,6 @@ def _exit_code(result, saved=None) -> int:
 
 def _interrupted(result) -> bool:
     from .sos.solvers import Status
-
     return result.status is Status.INTERRUPTED
 
 
@@ -261,38 +242,26 @@ def cmd_list(args):
 
 def cmd_verify_global(args):
     from .analysis import verify_global
-
     system = _system(args.example, args.param)
     V = None if args.V is None else args.V
     if V is not None and V != "energy":
-        raise ContactSOSError(
-            "--V takes 'energy' on the command line; use the Python API for other candidates"
-        )
-    result = verify_global(
-        system, V, degree=args.degree, solver=args.solver, options=_options(args), progress=print
-    )
+        raise ContactSOSError("--V takes 'energy' on the command line; use the Python API "
+                              "for other candidates")
+    result = verify_global(system, V, degree=args.degree, solver=args.solver,
+                           options=_options(args), progress=print)
     saved = _print_result(result, args.out, f"{system.name}_global")
     return _exit_code(result, saved)
 
 
 def cmd_verify(args):
     from .analysis import verify_region
-
     system = _system(args.example, args.param)
-    result = verify_region(
-        system,
-        degree=args.degree,
-        method=args.method,
-        solver=args.solver,
-        max_iters=args.max_iters,
-        options=_options(args),
-        progress=print,
-    )
+    result = verify_region(system, degree=args.degree, method=args.method, solver=args.solver,
+                           max_iters=args.max_iters, options=_options(args), progress=print)
     saved = _print_result(result, args.out, system.name)
     if args.out and result.V is not None and not _interrupted(result):
-        _save_figure(
-            args.example, result, _figure_path(saved, args.out, system.name + "_slice.png")
-        )
+        _save_figure(args.example, result,
+                     _figure_path(saved, args.out, system.name + "_slice.png"))
     return _exit_code(result, saved)
 
 
@@ -302,7 +271,6 @@ def _save_figure(example, result, path, controller=None):
     from .examples import SLICES
     from .plot import save_slice, save_slices
     from .simcheck import empirical_region, overlay_region
-
     if example not in SLICES:
         print(f"  wrote {save_slice(result, path)}")
         return
@@ -310,56 +278,33 @@ def _save_figure(example, result, path, controller=None):
     for spec in slices:
         region = None
         if spec.get("simulate"):
-            region = empirical_region(
-                result.system,
-                spec["axes"],
-                spec.get("fixed"),
-                grid=SIM_GRID,
-                controller=controller,
-                progress=print,
-            )
-        overlays.append(
-            None if region is None else (lambda ax, region=region: overlay_region(region, ax))
-        )
+            region = empirical_region(result.system, spec["axes"], spec.get("fixed"),
+                                      grid=SIM_GRID, controller=controller, progress=print)
+        overlays.append(None if region is None else
+                        (lambda ax, region=region: overlay_region(region, ax)))
     print(f"  wrote {save_slices(result, path, slices, overlays)}")
 
 
 def cmd_design(args):
     from .analysis import design_controller
     from .examples import INITIAL_CONTROLLERS
-
     system = _system(args.example, args.param)
     if not system.u:
-        raise ContactSOSError(
-            f"{args.example!r} has no inputs (B) to design a controller for; "
-            f"examples with inputs: {sorted(INITIAL_CONTROLLERS)}"
-        )
+        raise ContactSOSError(f"{args.example!r} has no inputs (B) to design a controller for; "
+                              f"examples with inputs: {sorted(INITIAL_CONTROLLERS)}")
     initial = INITIAL_CONTROLLERS.get(args.example, lambda s: None)(system)
-    result = design_controller(
-        system,
-        u_degree=args.u_degree,
-        V_degree=args.V_degree,
-        initial=initial,
-        eps=args.eps,
-        max_iters=args.max_iters,
-        solver=args.solver,
-        checkpoint=args.checkpoint,
-        n_samples=args.samples,
-        iterate_samples=max(1, args.samples // 10),
-        structure=args.structure,
-        options=_options(args),
-        progress=print,
-    )
+    result = design_controller(system, u_degree=args.u_degree, V_degree=args.V_degree,
+                               initial=initial, eps=args.eps, max_iters=args.max_iters,
+                               solver=args.solver, checkpoint=args.checkpoint,
+                               n_samples=args.samples, iterate_samples=max(1, args.samples // 10),
+                               structure=args.structure, options=_options(args),
+                               progress=print)
     saved = _print_result(result, args.out, f"{system.name}_controller")
     if args.out and result.V is not None and not _interrupted(result):
         from .analysis.control import controller_function
-
-        _save_figure(
-            args.example,
-            result,
-            _figure_path(saved, args.out, system.name + "_controller_slice.png"),
-            controller_function(system, result.controller),
-        )
+        _save_figure(args.example, result,
+                     _figure_path(saved, args.out, system.name + "_controller_slice.png"),
+                     controller_function(system, result.controller))
     return _exit_code(result, saved)
 
 
@@ -374,12 +319,8 @@ def _print_report(report, json_path):
 
 def cmd_check(args):
     from .trust import check_file
-
-    validation = check_file(
-        args.file,
-        n_samples=args.samples,
-        exact={"auto": None, "yes": True, "no": False}[args.exact],
-    )
+    validation = check_file(args.file, n_samples=args.samples,
+                            exact={"auto": None, "yes": True, "no": False}[args.exact])
     _print_report(validation, args.json)
     if args.record_exact:
         _record_exact(args.file, validation)
@@ -390,22 +331,18 @@ def _record_exact(path, validation):
     """--record-exact: write the exact certificate found into the file (a stronger file: its
     proof is then about the V it carries), when it passed and the file lacks one."""
     from .certificate import load, record_exact
-
     if load(path).has_exact:
         print(f"  {path} already records its exact certificate")
     elif validation.verified and validation.exact is not None and validation.exact.passed:
         record_exact(path, validation)
-        print(
-            f"  recorded the exact certificate in {path}: `contactsos check` now proves "
-            "it in exact arithmetic alone"
-        )
+        print(f"  recorded the exact certificate in {path}: `contactsos check` now proves "
+              "it in exact arithmetic alone")
     else:
         print(f"  no exact certificate to record ({validation.reason})")
 
 
 def cmd_report(args):
     from .report import write_report
-
     for path in write_report(args.file, args.out, n_samples=args.samples):
         print(f"wrote {path}")
     return 0
@@ -413,70 +350,50 @@ def cmd_report(args):
 
 def cmd_demo(args):
     from .demo import run_demo
-
     return 0 if run_demo(args.out, progress=print, quartic=args.quartic) else EXIT_NOT_VERIFIED
 
 
 def cmd_verify_safety(args):
     from .analysis import verify_safety
     from .examples import UNSAFE_SETS
-
     system = _system(args.example, args.param)
     if args.example not in UNSAFE_SETS:
-        raise ContactSOSError(
-            f"{args.example!r} has no unsafe sets; examples with them: {sorted(UNSAFE_SETS)}"
-        )
+        raise ContactSOSError(f"{args.example!r} has no unsafe sets; examples with them: "
+                              f"{sorted(UNSAFE_SETS)}")
     sets = UNSAFE_SETS[args.example](system)
     if args.unsafe:
         wanted = [n.strip() for n in args.unsafe.split(",")]
         missing = [n for n in wanted if n not in sets]
         if missing:
-            raise ContactSOSError(
-                f"unknown unsafe sets {missing}; {args.example} has {sorted(sets)}"
-            )
+            raise ContactSOSError(f"unknown unsafe sets {missing}; {args.example} has "
+                                  f"{sorted(sets)}")
         sets = {n: sets[n] for n in wanted}
     outer = None
     if args.outer_energy is not None:
         if system.poly.energy is None or not args.outer_energy > 0:
-            raise ContactSOSError(
-                f"--outer-energy {args.outer_energy}: needs a level > 0 (J "
-                f"above the rest) and an example with an energy"
-            )
+            raise ContactSOSError(f"--outer-energy {args.outer_energy}: needs a level > 0 (J "
+                                  f"above the rest) and an example with an energy")
         outer = (1.0 / args.outer_energy) * system.poly.energy
-    result = verify_safety(
-        system,
-        sets,
-        outer=outer,
-        degree=args.degree,
-        quadratic_in_v=args.quadratic_in_v,
-        solver=args.solver,
-        max_iters=args.max_iters,
-        rho_max=args.rho_max,
-        options=_options(args),
-        progress=print,
-    )
+    result = verify_safety(system, sets, outer=outer, degree=args.degree,
+                           quadratic_in_v=args.quadratic_in_v, solver=args.solver,
+                           max_iters=args.max_iters, rho_max=args.rho_max,
+                           options=_options(args), progress=print)
     saved = _print_result(result, args.out, f"{system.name}_safety")
     if _interrupted(result):
         return _exit_code(result, saved)
     st = result.stats
-    print(
-        f"  first contact of G_I(ρ) with each unsafe set: {st.get('first_contact')}"
-        f"; tightest: {st.get('tightest')}; closest to V = 1 (sampled): {st.get('binding')}"
-    )
+    print(f"  first contact of G_I(ρ) with each unsafe set: {st.get('first_contact')}"
+          f"; tightest: {st.get('tightest')}; closest to V = 1 (sampled): {st.get('binding')}")
     if "energy_level" in st:
-        print(
-            f"  largest safe energy level E* = {st['energy_level']:.4g}; G_I(ρ) ⊆ {{E < E*}} "
-            f"up to ρ = {st['energy_rho']:.4g}"
-        )
+        print(f"  largest safe energy level E* = {st['energy_level']:.4g}; G_I(ρ) ⊆ {{E < E*}} "
+              f"up to ρ = {st['energy_rho']:.4g}")
     if args.escape_bound:
         from .simcheck import escape_bound
-
         bound = escape_bound(system, sets, st["first_contact"][st["tightest"]], progress=print)
         print(bound.summary())
     if args.out and result.V is not None and args.example == "perching-glider":
         from .examples.perching_glider import figure5_slices
         from .plot import save_safety_slices
-
         path = _figure_path(saved, args.out, f"{system.name}_safety_fig5.png")
         save_safety_slices(result, path, figure5_slices(system), sets, st.get("energy_level"))
         print(f"  wrote {path}")
@@ -487,7 +404,6 @@ def _initial_state(system, text):
     """--x0: 'name=value,...' over the names of q and v (others: the rest q₀, v = 0), or
     2n numbers (q, then v)."""
     import numpy as np
-
     items = [t for t in text.replace(" ", "").split(",") if t]
     coords = system.q + system.v
     values = dict(zip((x.get_name() for x in coords), [*system.q0, *np.zeros(system.n)]))
@@ -495,35 +411,27 @@ def _initial_state(system, text):
         if items and all("=" in t for t in items):
             for name, _, val in (t.partition("=") for t in items):
                 if name not in values:
-                    raise ContactSOSError(
-                        f"--x0: {name!r} is not a coordinate of {system.name}; use {list(values)}"
-                    )
+                    raise ContactSOSError(f"--x0: {name!r} is not a coordinate of "
+                                          f"{system.name}; use {list(values)}")
                 values[name] = float(val)
             state = np.array(list(values.values()))
         elif any("=" in t for t in items) or len(items) != 2 * system.n:
-            raise ContactSOSError(
-                f"--x0 takes name=value pairs over {list(values)} or "
-                f"{2 * system.n} numbers (q, then v); got {text!r}"
-            )
+            raise ContactSOSError(f"--x0 takes name=value pairs over {list(values)} or "
+                                  f"{2 * system.n} numbers (q, then v); got {text!r}")
         else:
             state = np.array([float(t) for t in items])
     except ValueError:
         raise ContactSOSError(f"--x0: {text!r} holds a value that is not a number") from None
     if not np.all(np.isfinite(state)):
         raise ContactSOSError(f"--x0: {text!r} holds a value that is not finite (nan or inf)")
-    return state[: system.n], state[system.n :]
+    return state[:system.n], state[system.n:]
 
 
 def _progress_bar(label):
     def show(k, n):
         done = int(30 * k / n)
-        print(
-            f"\r{label} [{'#' * done}{'.' * (30 - done)}] {100 * k // n:3d}%",
-            end="\n" if k >= n else "",
-            file=sys.stderr,
-            flush=True,
-        )
-
+        print(f"\r{label} [{'#' * done}{'.' * (30 - done)}] {100 * k // n:3d}%",
+              end="\n" if k >= n else "", file=sys.stderr, flush=True)
     return show
 
 
@@ -531,7 +439,6 @@ def cmd_simulate(args):
     from .certificate import load
     from .simcheck import certificate_result, plot_trajectory
     from .simulation import StopReason, compile_function, simulate
-
     system = _system(args.example, args.param)
     q0, v0 = _initial_state(system, args.x0)
     traj = simulate(system, q0, v0, args.T, dt=args.dt, progress=_progress_bar("simulate"))
@@ -542,10 +449,8 @@ def cmd_simulate(args):
     if args.certificate:
         result = certificate_result(system, load(args.certificate, system))
         series["V (certificate)"] = result.value(traj.q, traj.v)
-    print(
-        f"{system.name}: {traj.status.value} — {traj.message}; final q = "
-        f"{traj.q[-1].round(6).tolist()}, v = {traj.v[-1].round(6).tolist()}"
-    )
+    print(f"{system.name}: {traj.status.value} — {traj.message}; final q = "
+          f"{traj.q[-1].round(6).tolist()}, v = {traj.v[-1].round(6).tolist()}")
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, f"{system.name}_trajectory.png")
     plot_trajectory(system, traj, series, path)
@@ -556,27 +461,16 @@ def cmd_simulate(args):
 def cmd_validate_sim(args):
     from .certificate import load
     from .simcheck import validate_by_simulation
-
     data = load(args.file)
     system = data.system()
     report = validate_by_simulation(
-        system,
-        data,
-        n=args.n,
-        T=args.T,
-        seed=args.seed,
-        workers=args.workers,
-        dt=args.dt,
-        tol=args.tol,
-        level=args.level,
-        progress=lambda line: print(line, file=sys.stderr, flush=True),
-    )
+        system, data, n=args.n, T=args.T, seed=args.seed, workers=args.workers, dt=args.dt,
+        tol=args.tol, level=args.level,
+        progress=lambda line: print(line, file=sys.stderr, flush=True))
     _print_report(report, args.json)
     if report.interrupted:
-        _say(
-            "contactsos: interrupted (Ctrl-C); the summary above covers the trajectories "
-            "that finished"
-        )
+        _say("contactsos: interrupted (Ctrl-C); the summary above covers the trajectories "
+             "that finished")
         return EXIT_INTERRUPTED
     return 0 if report.passed else EXIT_NOT_VERIFIED
 
@@ -585,40 +479,25 @@ def _example_arguments(parser, help=None, analysis=True):
     """The example's name and its --param overrides (`_system`); for an analysis, the size
     guard --max-block."""
     parser.add_argument("example", help=help)
-    parser.add_argument(
-        "--param",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="an example parameter, e.g. mu=0.1 (repeatable)",
-    )
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="an example parameter, e.g. mu=0.1 (repeatable)")
     if analysis:
-        parser.add_argument(
-            "--max-block",
-            type=positive_int,
-            default=None,
-            metavar="N",
-            help="refuse a program whose predicted largest Gram block is wider "
-            "(default 150; sizes are printed when it is refused)",
-        )
+        parser.add_argument("--max-block", type=positive_int, default=None, metavar="N",
+                            help="refuse a program whose predicted largest Gram block is wider "
+                                 "(default 150; sizes are printed when it is refused)")
 
 
 def _options(args):
     """CompileOptions from --max-block (None: the defaults)."""
     from .sos import CompileOptions
-
     return None if args.max_block is None else CompileOptions(max_block=args.max_block)
 
 
 def build_parser() -> argparse.ArgumentParser:
     from .analysis.control import STRUCTURES
     from .sos.solvers import SOLVERS
-
-    p = _Parser(
-        prog="contactsos",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = _Parser(prog="contactsos", description=__doc__,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list the example systems").set_defaults(fn=cmd_list)
     g = sub.add_parser("verify-global", help="program (30): global Lyapunov certificate")
@@ -633,64 +512,37 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--degree", type=positive_int, default=2)
     r.add_argument("--method", default="bisection", choices=["bisection", "alternation"])
     r.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
-    r.add_argument(
-        "--max-iters",
-        type=positive_int,
-        default=REGION_MAX_ITERS,
-        help="bisection steps or alternation iterations (verify_region's default)",
-    )
+    r.add_argument("--max-iters", type=positive_int, default=REGION_MAX_ITERS,
+                   help="bisection steps or alternation iterations (verify_region's default)")
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
     ds = sub.add_parser("design", help="Algorithm 1: a feedback law and its certificate")
     _example_arguments(ds, "an example with inputs (wall-pendulum, balancing-robot)")
     ds.add_argument("--u-degree", type=positive_int, default=3)
     ds.add_argument("--V-degree", type=positive_int, default=4)
-    ds.add_argument(
-        "--eps",
-        type=nonnegative_float,
-        default=0.01,
-        help="stop when Trace G_I falls by less than this fraction",
-    )
+    ds.add_argument("--eps", type=nonnegative_float, default=0.01,
+                    help="stop when Trace G_I falls by less than this fraction")
     ds.add_argument("--max-iters", type=positive_int, default=50)
-    ds.add_argument(
-        "--structure",
-        default="general",
-        choices=sorted(STRUCTURES),
-        help="mechanical: V = V0(q) + r(q)'v + v'Pv, u = u0(q) + K(q)v, multiplier "
-        "velocity degrees held to their condition's (fast when H is constant)",
-    )
+    ds.add_argument("--structure", default="general", choices=sorted(STRUCTURES),
+                    help="mechanical: V = V0(q) + r(q)'v + v'Pv, u = u0(q) + K(q)v, multiplier "
+                         "velocity degrees held to their condition's (fast when H is constant)")
     ds.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
-    ds.add_argument(
-        "--checkpoint",
-        default=None,
-        help="JSON written after every iteration; resumes when it exists",
-    )
-    ds.add_argument(
-        "--samples",
-        type=positive_int,
-        default=N_SAMPLES,
-        help="admissible samples per condition behind the certificate",
-    )
+    ds.add_argument("--checkpoint", default=None,
+                    help="JSON written after every iteration; resumes when it exists")
+    ds.add_argument("--samples", type=positive_int, default=N_SAMPLES,
+                    help="admissible samples per condition behind the certificate")
     ds.add_argument("--out", default=None)
     ds.set_defaults(fn=cmd_design)
     c = sub.add_parser("check", help="re-validate a certificate file (no solver run)")
     c.add_argument("file")
-    c.add_argument(
-        "--samples", type=positive_int, default=N_SAMPLES, help="admissible samples per condition"
-    )
-    c.add_argument(
-        "--exact",
-        default="auto",
-        choices=["auto", "yes", "no"],
-        help="exact rational certificate: where Löfberg's test fails (auto)",
-    )
+    c.add_argument("--samples", type=positive_int, default=N_SAMPLES,
+                   help="admissible samples per condition")
+    c.add_argument("--exact", default="auto", choices=["auto", "yes", "no"],
+                   help="exact rational certificate: where Löfberg's test fails (auto)")
     c.add_argument("--json", default=None, help="also write the report as JSON here")
-    c.add_argument(
-        "--record-exact",
-        action="store_true",
-        help="write the exact certificate found (rational Gram matrices, and the "
-        "exact V when the proof moved V) into the file",
-    )
+    c.add_argument("--record-exact", action="store_true",
+                   help="write the exact certificate found (rational Gram matrices, and the "
+                        "exact V when the proof moved V) into the file")
     c.set_defaults(fn=cmd_check)
     rp = sub.add_parser("report", help="slice figures and a one-page Markdown summary")
     rp.add_argument("file")
@@ -699,63 +551,37 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(fn=cmd_report)
     d = sub.add_parser("demo", help="the flagship job: bean bag and rimless wheel")
     d.add_argument("--out", default="out")
-    d.add_argument(
-        "--quartic",
-        action="store_true",
-        help="also the quartic-V alternation on the rimless wheel (minutes)",
-    )
+    d.add_argument("--quartic", action="store_true",
+                   help="also the quartic-V alternation on the rimless wheel (minutes)")
     d.set_defaults(fn=cmd_demo)
     sf = sub.add_parser("verify-safety", help="program (34): safe set of initial states")
     _example_arguments(sf, "an example with unsafe sets (perching-glider)")
-    sf.add_argument(
-        "--degree", type=positive_int, default=3, help="degree of V (3: the glider's energy)"
-    )
-    sf.add_argument(
-        "--quadratic-in-v",
-        action=argparse.BooleanOptionalAction,
-        default=True,
-        help="search V = V0(q) + v'P(q)v only, the energy's structure (default; "
-        "the glider's general cubic is ill-conditioned)",
-    )
-    sf.add_argument(
-        "--unsafe",
-        default=None,
-        help="comma-separated names of the example's unsafe sets (default all; the "
-        "glider's 'foot force' is proved through its 64 half-plane pieces)",
-    )
-    sf.add_argument(
-        "--outer-energy",
-        type=finite_float,
-        default=None,
-        metavar="E_O",
-        help="G_O = {E ≤ E_O} (J above the rest) instead of the whole space: V̇ ≤ 0 "
-        "and V ≥ 1 on X_u are then needed only there (the glider's quartic "
-        "beats the energy this way)",
-    )
-    sf.add_argument(
-        "--rho-max",
-        type=finite_float,
-        default=None,
-        help="the first ρ to try (default: the first-contact bound)",
-    )
-    sf.add_argument(
-        "--escape-bound",
-        action="store_true",
-        help="also simulate an upper bound on ρ: the least g_I of a start whose "
-        "trajectory reaches an unsafe set (simcheck.escape_bound)",
-    )
+    sf.add_argument("--degree", type=positive_int, default=3,
+                    help="degree of V (3: the glider's energy)")
+    sf.add_argument("--quadratic-in-v", action=argparse.BooleanOptionalAction, default=True,
+                    help="search V = V0(q) + v'P(q)v only, the energy's structure (default; "
+                         "the glider's general cubic is ill-conditioned)")
+    sf.add_argument("--unsafe", default=None,
+                    help="comma-separated names of the example's unsafe sets (default all; the "
+                         "glider's 'foot force' is proved through its 64 half-plane pieces)")
+    sf.add_argument("--outer-energy", type=finite_float, default=None, metavar="E_O",
+                    help="G_O = {E ≤ E_O} (J above the rest) instead of the whole space: V̇ ≤ 0 "
+                         "and V ≥ 1 on X_u are then needed only there (the glider's quartic "
+                         "beats the energy this way)")
+    sf.add_argument("--rho-max", type=finite_float, default=None,
+                    help="the first ρ to try (default: the first-contact bound)")
+    sf.add_argument("--escape-bound", action="store_true",
+                    help="also simulate an upper bound on ρ: the least g_I of a start whose "
+                         "trajectory reaches an unsafe set (simcheck.escape_bound)")
     sf.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     sf.add_argument("--max-iters", type=positive_int, default=10)
     sf.add_argument("--out", default=None)
     sf.set_defaults(fn=cmd_verify_safety)
     s = sub.add_parser("simulate", help="time-step an example, plot its trajectory")
     _example_arguments(s, analysis=False)
-    s.add_argument(
-        "--x0",
-        required=True,
-        help="initial state: name=value,... over q and v (others at rest), or "
-        "2n numbers (q, then v)",
-    )
+    s.add_argument("--x0", required=True,
+                   help="initial state: name=value,... over q and v (others at rest), or "
+                        "2n numbers (q, then v)")
     s.add_argument("--T", type=positive_float, default=3.0, help="horizon in seconds")
     s.add_argument("--dt", type=positive_float, default=1e-3)
     s.add_argument("--certificate", default=None, help="a certificate file: also plot V")
@@ -766,13 +592,10 @@ def build_parser() -> argparse.ArgumentParser:
     vs.add_argument("--n", type=positive_int, default=1000, help="trajectories")
     vs.add_argument("--T", type=positive_float, default=3.0, help="horizon in seconds")
     vs.add_argument("--dt", type=positive_float, default=1e-3)
-    vs.add_argument("--tol", type=positive_float, default=1e-3, help="integration tolerance on V")
-    vs.add_argument(
-        "--level",
-        type=positive_float,
-        default=None,
-        help="sublevel set {V ≤ level} for a global certificate (default 1)",
-    )
+    vs.add_argument("--tol", type=positive_float, default=1e-3,
+                    help="integration tolerance on V")
+    vs.add_argument("--level", type=positive_float, default=None,
+                    help="sublevel set {V ≤ level} for a global certificate (default 1)")
     vs.add_argument("--seed", type=nonnegative_int, default=0)
     vs.add_argument("--workers", type=positive_int, default=2)
     vs.add_argument("--json", default=None, help="also write the report as JSON")
@@ -801,8 +624,9 @@ def _run(argv) -> int:
     debug = bool(os.environ.get(DEBUG_ENV))
     try:
         args = build_parser().parse_args(argv)
-    except SystemExit as exc:  # argparse: --help (0) or a usage error (2)
-        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_ERROR)
+    except SystemExit as exc:            # argparse: --help (0) or a usage error (2)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None
+                                                           else EXIT_ERROR)
     except KeyboardInterrupt:
         _say("contactsos: interrupted (Ctrl-C); nothing was run")
         return EXIT_INTERRUPTED
@@ -820,10 +644,8 @@ def _run(argv) -> int:
     except Exception as exc:
         if debug:
             traceback.print_exc()
-        _say(
-            f"contactsos: internal error: {type(exc).__name__}: {exc} (set {DEBUG_ENV}=1 "
-            "for the traceback)"
-        )
+        _say(f"contactsos: internal error: {type(exc).__name__}: {exc} (set {DEBUG_ENV}=1 "
+             "for the traceback)")
         return EXIT_ERROR
 
 

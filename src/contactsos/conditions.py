@@ -42,34 +42,18 @@ from .errors import ModelError
 from .model import ContactSystem
 from .poly import CircleIdeal
 
-__all__ = [
-    "Condition",
-    "Claim",
-    "claim_conditions",
-    "lyapunov_conditions",
-    "lifted_variables",
-    "boundary_condition",
-    "inner_condition",
-    "inner_containment_condition",
-    "unsafe_condition",
-    "unsafe_conditions",
-    "quadratic_form",
-    "Role",
-    "ConditionName",
-    "INNER_LABEL",
-    "UNSAFE_PREFIX",
-    "FRICTION_MODES",
-    "KINDS",
-    "INNER_FORMS",
-    "EPS_MIN",
-]
+__all__ = ["Condition", "Claim", "claim_conditions", "lyapunov_conditions",
+           "lifted_variables", "boundary_condition", "inner_condition",
+           "inner_containment_condition", "unsafe_condition", "unsafe_conditions",
+           "quadratic_form", "Role", "ConditionName", "INNER_LABEL", "UNSAFE_PREFIX",
+           "FRICTION_MODES", "KINDS", "INNER_FORMS", "EPS_MIN"]
 
 FRICTION_MODES = ("edges", "indeterminate")
 KINDS = ("global", "region", "safety", "control")
 INNER_FORMS = ("sublevel", "containment")
-# the least positivity margin relative to ‖V‖_max that a check accepts: ten times the
-# identity tolerance (`sos.check.RES_TOL`), which could absorb a smaller one
-EPS_MIN = 1e-6
+EPS_MIN = 1e-6        # least positivity margin relative to ‖V‖_max that a check accepts:
+                      # ten times the identity tolerance (`sos.check.RES_TOL`), which could
+                      # absorb a smaller one
 
 
 class Role(enum.StrEnum):
@@ -80,14 +64,13 @@ class Role(enum.StrEnum):
     name a constraint by its Role — e.g. to fix the multiplier of `Role.OMEGA` — rather than
     retype the label. Per-contact labels ("φ(foot) ≥ 0", "J v ≤ 0 at foot", ...) carry the
     contact's name and stay formatted strings."""
-
-    OUTER = "g_O ≤ 1"  # 1 − g_O ≥ 0: the condition holds on G_O (33)
-    BOUNDARY = "g_O = 1"  # g_O − 1 = 0: on ∂G_O, in `boundary_condition` (33)
-    INNER = "g_I ≤ 1"  # 1 − g_I ≥ 0: on G_I, in `inner_condition` (Alg. 1)
-    OMEGA = "V ≥ 1"  # V − 1 ≥ 0: outside Ω₁, in the containment form (33)
-    CONE = "‖λ_T‖ ≤ μ"  # μ² − ‖λ_T‖² ≥ 0: the friction cone, (23) / (27)
-    FORCE_OPPOSES_SLIP = "λ_T ∥ −J_f v"  # (29), with λ_T an indeterminate
-    EDGE_ALONG_SLIP = "u ∥ J_f v"  # (29) on the 3D cone's edge circle λ_T = μu
+    OUTER = "g_O ≤ 1"                  # 1 − g_O ≥ 0: the condition holds on G_O (33)
+    BOUNDARY = "g_O = 1"               # g_O − 1 = 0: on ∂G_O, in `boundary_condition` (33)
+    INNER = "g_I ≤ 1"                  # 1 − g_I ≥ 0: on G_I, in `inner_condition` (Alg. 1)
+    OMEGA = "V ≥ 1"                    # V − 1 ≥ 0: outside Ω₁, in the containment form (33)
+    CONE = "‖λ_T‖ ≤ μ"                 # μ² − ‖λ_T‖² ≥ 0: the friction cone, (23) / (27)
+    FORCE_OPPOSES_SLIP = "λ_T ∥ −J_f v"    # (29), with λ_T an indeterminate
+    EDGE_ALONG_SLIP = "u ∥ J_f v"      # (29) on the 3D cone's edge circle λ_T = μu
 
     __repr__ = str.__repr__
 
@@ -97,42 +80,38 @@ class ConditionName(enum.StrEnum):
     equal to, hashing and printing as the name (as `Role`), so names in certificate files and
     program records compare equal to it. Contact conditions are named "impact at <contact>"
     (", slip ±" at a planar cone edge), unsafe ones `UNSAFE_PREFIX` + the set's name."""
-
-    POSITIVITY = "V positive"  # (30), (33)
-    CONTINUOUS = "continuous dynamics"  # (9), (35)
-    BOUNDARY = "V ≥ 1 on ∂G_O"  # (33)
-    INNER = "V ≤ 1 on G_I"  # Algorithm 1, INITIALIZE
-    CONTAINMENT = "g_I ≥ 1 outside Ω₁"  # (33)
+    POSITIVITY = "V positive"                  # (30), (33)
+    CONTINUOUS = "continuous dynamics"         # (9), (35)
+    BOUNDARY = "V ≥ 1 on ∂G_O"                 # (33)
+    INNER = "V ≤ 1 on G_I"                     # Algorithm 1, INITIALIZE
+    CONTAINMENT = "g_I ≥ 1 outside Ω₁"         # (33)
 
     __repr__ = str.__repr__
 
 
-INNER_LABEL = Role.INNER  # the label of G_I's constraint in `inner_condition` (an alias)
-UNSAFE_PREFIX = "V ≥ 1 on unsafe set "  # an `unsafe_condition`'s name, before the set's
+INNER_LABEL = Role.INNER      # the label of G_I's constraint in `inner_condition` (an alias)
+UNSAFE_PREFIX = "V ≥ 1 on unsafe set "   # an `unsafe_condition`'s name, before the set's
 
 
 @dataclass(frozen=True, eq=False)
 class Condition:
     """p ≥ 0 on {g_k ≥ 0} ∩ {h_l = 0} (modulo the circle ideal)."""
-
     name: str
     kind: str
     p: Polynomial
-    inequalities: tuple = ()  # tuple[Polynomial]
-    equalities: tuple = ()  # tuple[Polynomial]
-    indeterminates: tuple = ()  # tuple[Variable]: x plus any λ_T
+    inequalities: tuple = ()          # tuple[Polynomial]
+    equalities: tuple = ()            # tuple[Polynomial]
+    indeterminates: tuple = ()        # tuple[Variable]: x plus any λ_T
     ideal: CircleIdeal = field(default_factory=CircleIdeal)
-    labels: tuple = ()  # readable names of the inequalities
+    labels: tuple = ()                # readable names of the inequalities
     eq_labels: tuple = ()
-    equation: str = ""  # the paper's equation numbers
-    auxiliary: tuple = ()  # indeterminates that are not state (λ_T of (26)–(29))
+    equation: str = ""                # the paper's equation numbers
+    auxiliary: tuple = ()             # indeterminates that are not state (λ_T of (26)–(29))
 
     def __repr__(self):
         """Name, degree and sizes only: p and the constraints are too long to print."""
-        return (
-            f"Condition({self.name!r}, deg p={self.p.TotalDegree()}, "
-            f"{len(self.inequalities)} inequalities, {len(self.equalities)} equalities)"
-        )
+        return (f"Condition({self.name!r}, deg p={self.p.TotalDegree()}, "
+                f"{len(self.inequalities)} inequalities, {len(self.equalities)} equalities)")
 
 
 def quadratic_form(G, x) -> Polynomial:
@@ -195,7 +174,6 @@ class _Setting:
     (g_adm) and of G_O (g_reg, empty for a global analysis), and the lift z of H⁻¹ (empty:
     H⁻¹ is cleared by det H). Built once by `lyapunov_conditions` for its builders, one
     per condition family."""
-
     system: ContactSystem
     V: Polynomial
     g_reg: list
@@ -230,12 +208,9 @@ class _Setting:
         pm, n = self.pm, self.system.n
         if not self.z:
             return pm.Hinv_times(f), pm.detH, (), ()
-        return (
-            self.Z,
-            Polynomial(1.0),
-            tuple(pm.ideal.reduce(_dot(pm.H[j], self.Z) - f[j]) for j in range(n)),
-            tuple(f"(H z − f)_{j} = 0" for j in range(n)),
-        )
+        return (self.Z, Polynomial(1.0),
+                tuple(pm.ideal.reduce(_dot(pm.H[j], self.Z) - f[j]) for j in range(n)),
+                tuple(f"(H z − f)_{j} = 0" for j in range(n)))
 
 
 def _positivity_condition(s: _Setting, eps: float, positivity: str) -> Condition:
@@ -244,18 +219,9 @@ def _positivity_condition(s: _Setting, eps: float, positivity: str) -> Condition
     pm, x = s.pm, list(s.pm.x)
     norm2 = sum((Polynomial(xi * xi) for xi in x), Polynomial(0.0))
     lower = s.V - eps * norm2 if positivity == "local" else s.V * (1 + norm2) - eps * norm2
-    return Condition(
-        ConditionName.POSITIVITY,
-        "positivity",
-        pm.ideal.reduce(lower),
-        tuple(s.g_adm + s.g_reg),
-        (),
-        tuple(x),
-        pm.ideal,
-        tuple(s.l_adm + s.l_reg),
-        (),
-        "(30)",
-    )
+    return Condition(ConditionName.POSITIVITY, "positivity", pm.ideal.reduce(lower),
+                     tuple(s.g_adm + s.g_reg), (), tuple(x), pm.ideal,
+                     tuple(s.l_adm + s.l_reg), (), "(30)")
 
 
 def _continuous_condition(s: _Setting, controller) -> Condition:
@@ -270,34 +236,22 @@ def _continuous_condition(s: _Setting, controller) -> Condition:
             raise ValueError(f"controller has {len(u)} entries, B has {pm.B.shape[1]} columns")
         force = [f + _dot(pm.B[i], u) for i, f in enumerate(force)]
     vdot_num, det, bind, bind_l = s.times_Hinv(force)
-    pos_part = sum(
-        (s.V.Differentiate(xv) * pm.qdot[xv.get_id()] for xv in pm.positions), Polynomial(0.0)
-    )
+    pos_part = sum((s.V.Differentiate(xv) * pm.qdot[xv.get_id()] for xv in pm.positions),
+                   Polynomial(0.0))
     pdot = pm.ideal.reduce(-(pos_part * det + _dot(s.dVdv, vdot_num)))
-    return Condition(
-        ConditionName.CONTINUOUS,
-        "continuous",
-        pdot,
-        tuple(s.g_adm + s.g_reg),
-        bind,
-        tuple(pm.x) + s.z,
-        pm.ideal,
-        tuple(s.l_adm + s.l_reg),
-        bind_l,
-        "(35)" if controller is not None else "(9)",
-        auxiliary=s.z,
-    )
+    return Condition(ConditionName.CONTINUOUS, "continuous", pdot, tuple(s.g_adm + s.g_reg),
+                     bind, tuple(pm.x) + s.z, pm.ideal, tuple(s.l_adm + s.l_reg), bind_l,
+                     "(35)" if controller is not None else "(9)", auxiliary=s.z)
 
 
 @dataclass(frozen=True, eq=False)
 class _ContactSetting:
     """Contact i's part of D_i that every friction form shares: J v ≤ 0 (21), the other
     contacts' φ_j ≥ 0 (25) and G_O (g, labels); J_f v for the friction constraints."""
-
     i: int
     name: str
-    contact: object  # the system's `Contact`
-    Jfv: list  # J_f v, one Polynomial per friction direction
+    contact: object               # the system's `Contact`
+    Jfv: list                     # J_f v, one Polynomial per friction direction
     g: list
     labels: list
 
@@ -309,14 +263,9 @@ def _contact_setting(s: _Setting, i: int) -> _ContactSetting:
     Jv = _dot(pm.J[i], v)
     Jfv = [_dot(row, v) for row in pm.J_f[i]]
     g_other, l_other = _admissible(s.system, skip=i)
-    return _ContactSetting(
-        i,
-        name,
-        s.system.contacts[i],
-        Jfv,
-        [-1 * Jv] + g_other + s.g_reg,
-        [f"J v ≤ 0 at {name}"] + l_other + s.l_reg,
-    )
+    return _ContactSetting(i, name, s.system.contacts[i], Jfv,
+                           [-1 * Jv] + g_other + s.g_reg,
+                           [f"J v ≤ 0 at {name}"] + l_other + s.l_reg)
 
 
 def _contact_p(s: _Setting, k: _ContactSetting, lam_T):
@@ -324,10 +273,8 @@ def _contact_p(s: _Setting, k: _ContactSetting, lam_T):
     a tangential force λ_T (Polynomials, one per friction direction), with the lift's
     equalities and their labels."""
     pm, i = s.pm, k.i
-    gen = [
-        pm.J[i][j] + sum((pm.J_f[i][d, j] * lam_T[d] for d in range(len(lam_T))), Polynomial(0.0))
-        for j in range(s.system.n)
-    ]
+    gen = [pm.J[i][j] + sum((pm.J_f[i][d, j] * lam_T[d] for d in range(len(lam_T))),
+                            Polynomial(0.0)) for j in range(s.system.n)]
     w, _, eqs, eq_l = s.times_Hinv(gen)
     return pm.ideal.reduce(-1 * _dot(s.dVdv, w)), eqs, eq_l
 
@@ -336,19 +283,9 @@ def _frictionless_condition(s: _Setting, k: _ContactSetting) -> Condition:
     """(19) on (20), (21), (25) for a contact without friction directions (λ_T empty)."""
     pm = s.pm
     p, eqs, eq_l = _contact_p(s, k, [])
-    return Condition(
-        f"impact at {k.name}",
-        "contact",
-        p,
-        tuple(k.g),
-        eqs + (pm.phi[k.i],),
-        tuple(pm.x) + s.z,
-        pm.ideal,
-        tuple(k.labels),
-        eq_l + (_on_contact(k.name),),
-        "(19)–(21), (25)",
-        auxiliary=s.z,
-    )
+    return Condition(f"impact at {k.name}", "contact", p, tuple(k.g), eqs + (pm.phi[k.i],),
+                     tuple(pm.x) + s.z, pm.ideal, tuple(k.labels),
+                     eq_l + (_on_contact(k.name),), "(19)–(21), (25)", auxiliary=s.z)
 
 
 def _edge_conditions(s: _Setting, k: _ContactSetting) -> list[Condition]:
@@ -360,21 +297,11 @@ def _edge_conditions(s: _Setting, k: _ContactSetting) -> list[Condition]:
     for lam, slip in ((-mu, +1), (mu, -1)):
         sign = "+" if slip > 0 else "−"
         p, eqs, eq_l = _contact_p(s, k, [Polynomial(lam)])
-        out.append(
-            Condition(
-                f"impact at {k.name}, slip {sign}",
-                "contact",
-                p,
-                tuple(k.g + [slip * k.Jfv[0]]),
-                eqs + (pm.phi[k.i],),
-                tuple(pm.x) + s.z,
-                pm.ideal,
-                tuple(k.labels + [f"J_f v {'≥' if slip > 0 else '≤'} 0 at {k.name}"]),
-                eq_l + (_on_contact(k.name),),
-                "(19)–(25), λ_T at a cone edge",
-                auxiliary=s.z,
-            )
-        )
+        out.append(Condition(
+            f"impact at {k.name}, slip {sign}", "contact", p,
+            tuple(k.g + [slip * k.Jfv[0]]), eqs + (pm.phi[k.i],), tuple(pm.x) + s.z, pm.ideal,
+            tuple(k.labels + [f"J_f v {'≥' if slip > 0 else '≤'} 0 at {k.name}"]),
+            eq_l + (_on_contact(k.name),), "(19)–(25), λ_T at a cone edge", auxiliary=s.z))
     return out
 
 
@@ -388,18 +315,12 @@ def _circle_condition(s: _Setting, k: _ContactSetting) -> Condition:
     u = [Polynomial(1.0) - Polynomial(w), Polynomial(sv)]
     p, eqs, eq_l = _contact_p(s, k, [k.contact.mu * ui for ui in u])
     return Condition(
-        f"impact at {k.name}",
-        "contact",
-        p,
-        tuple(k.g + [-1 * _dot(u, Jfv)]),
+        f"impact at {k.name}", "contact", p, tuple(k.g + [-1 * _dot(u, Jfv)]),
         eqs + (pm.phi[k.i], u[0] * Jfv[1] - u[1] * Jfv[0]),
-        tuple(pm.x) + pm.slip + s.z,
-        CircleIdeal(pm.ideal.pairs + (pm.slip,)),
+        tuple(pm.x) + pm.slip + s.z, CircleIdeal(pm.ideal.pairs + (pm.slip,)),
         tuple(k.labels + [f"u·J_f v ≤ 0 at {k.name}"]),
         eq_l + (_on_contact(k.name), Role.EDGE_ALONG_SLIP),
-        "(19)–(21), (25)–(29), λ_T = μu on the cone's edge",
-        auxiliary=pm.slip + s.z,
-    )
+        "(19)–(21), (25)–(29), λ_T = μu on the cone's edge", auxiliary=pm.slip + s.z)
 
 
 def _indeterminate_condition(s: _Setting, k: _ContactSetting) -> Condition:
@@ -408,7 +329,7 @@ def _indeterminate_condition(s: _Setting, k: _ContactSetting) -> Condition:
     pm, c, name, Jfv = s.pm, k.contact, k.name, k.Jfv
     lam = [Variable(f"lamT_{name}_{d}") for d in range(c.dim)]
     L = [Polynomial(li) for li in lam]
-    cone = c.mu**2 - _dot(L, L)
+    cone = c.mu ** 2 - _dot(L, L)
     g = k.g + [-1 * Jfv[d] * L[d] for d in range(c.dim)] + [cone]
     lab = k.labels + [f"(J_f v)_{d} λ_T,{d} ≤ 0" for d in range(c.dim)] + [Role.CONE]
     h = [pm.phi[k.i]] + [cone * Jfv[d] for d in range(c.dim)]
@@ -417,19 +338,10 @@ def _indeterminate_condition(s: _Setting, k: _ContactSetting) -> Condition:
         h.append(L[0] * Jfv[1] - L[1] * Jfv[0])
         hl.append(Role.FORCE_OPPOSES_SLIP)
     p, eqs, eq_l = _contact_p(s, k, L)
-    return Condition(
-        f"impact at {name}",
-        "contact",
-        p,
-        tuple(g),
-        eqs + tuple(h),
-        tuple(pm.x) + tuple(lam) + s.z,
-        pm.ideal,
-        tuple(lab),
-        eq_l + tuple(hl),
-        "(19)–(25)" if c.dim == 1 else "(19)–(21), (25)–(29)",
-        auxiliary=tuple(lam) + s.z,
-    )
+    return Condition(f"impact at {name}", "contact", p, tuple(g), eqs + tuple(h),
+                     tuple(pm.x) + tuple(lam) + s.z, pm.ideal, tuple(lab), eq_l + tuple(hl),
+                     "(19)–(25)" if c.dim == 1 else "(19)–(21), (25)–(29)",
+                     auxiliary=tuple(lam) + s.z)
 
 
 def _contact_conditions(s: _Setting, i: int, friction: str) -> list[Condition]:
@@ -444,17 +356,9 @@ def _contact_conditions(s: _Setting, i: int, friction: str) -> list[Condition]:
     return [_indeterminate_condition(s, k)]
 
 
-def lyapunov_conditions(
-    system: ContactSystem,
-    V: Polynomial,
-    *,
-    region: Polynomial = None,
-    controller=None,
-    eps: float = 1e-3,
-    positivity: str | None = "local",
-    friction: str = "edges",
-    lift: tuple = (),
-) -> list[Condition]:
+def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynomial = None,
+                        controller=None, eps: float = 1e-3, positivity: str | None = "local",
+                        friction: str = "edges", lift: tuple = ()) -> list[Condition]:
     """Theorem 4's conditions for V on A (or A ∩ G_O when `region` = g_O is given): V
     positive (unless `positivity` is None), the continuous dynamics, then each contact's.
 
@@ -483,41 +387,22 @@ def boundary_condition(system: ContactSystem, V: Polynomial, g_O: Polynomial) ->
     """V ≥ 1 on A ∩ {g_O = 1} (33): the component of Ω₁ ∩ A at the rest stays inside G_O."""
     pm = system.poly
     g, l = _admissible(system)
-    return Condition(
-        ConditionName.BOUNDARY,
-        "boundary",
-        pm.ideal.reduce(V - 1),
-        tuple(g),
-        (pm.ideal.reduce(g_O - 1),),
-        tuple(pm.x),
-        pm.ideal,
-        tuple(l),
-        (Role.BOUNDARY,),
-        "(33)",
-    )
+    return Condition(ConditionName.BOUNDARY, "boundary", pm.ideal.reduce(V - 1), tuple(g),
+                     (pm.ideal.reduce(g_O - 1),), tuple(pm.x), pm.ideal, tuple(l),
+                     (Role.BOUNDARY,), "(33)")
 
 
 def inner_condition(system: ContactSystem, V: Polynomial, g_I: Polynomial) -> Condition:
     """V ≤ 1 on A ∩ G_I, G_I = {g_I ≤ 1} (Algorithm 1, INITIALIZE; bisection on ρ)."""
     pm = system.poly
     g, l = _admissible(system)
-    return Condition(
-        ConditionName.INNER,
-        "inner",
-        pm.ideal.reduce(1 - V),
-        tuple(g + [pm.ideal.reduce(1 - g_I)]),
-        (),
-        tuple(pm.x),
-        pm.ideal,
-        tuple(l + [Role.INNER]),
-        (),
-        "Alg. 1",
-    )
+    return Condition(ConditionName.INNER, "inner", pm.ideal.reduce(1 - V),
+                     tuple(g + [pm.ideal.reduce(1 - g_I)]), (), tuple(pm.x), pm.ideal,
+                     tuple(l + [Role.INNER]), (), "Alg. 1")
 
 
-def inner_containment_condition(
-    system: ContactSystem, V: Polynomial, g_I: Polynomial, region: Polynomial = None
-) -> Condition:
+def inner_containment_condition(system: ContactSystem, V: Polynomial, g_I: Polynomial,
+                                region: Polynomial = None) -> Condition:
     """g_I ≥ 1 on A ∖ Ω₁ (33), on A ∩ G_O ∖ Ω₁ when `region` = g_O is given — the compact
     form a quartic V needs (a quadratic g_I cannot dominate σ·(V − 1) at infinity), which
     certifies G_I ∩ G_O ∩ A ⊆ Ω₁. The inequality V − 1 ≥ 0 (`Role.OMEGA`) needs a fixed
@@ -525,23 +410,13 @@ def inner_containment_condition(
     pm = system.poly
     g, l = _admissible(system)
     g_reg, l_reg = _region(region)
-    return Condition(
-        ConditionName.CONTAINMENT,
-        "inner",
-        pm.ideal.reduce(g_I - 1),
-        tuple(g + [pm.ideal.reduce(V - 1)] + g_reg),
-        (),
-        tuple(pm.x),
-        pm.ideal,
-        tuple(l + [Role.OMEGA] + l_reg),
-        (),
-        "(33)",
-    )
+    return Condition(ConditionName.CONTAINMENT, "inner", pm.ideal.reduce(g_I - 1),
+                     tuple(g + [pm.ideal.reduce(V - 1)] + g_reg), (), tuple(pm.x), pm.ideal,
+                     tuple(l + [Role.OMEGA] + l_reg), (), "(33)")
 
 
-def unsafe_condition(
-    system: ContactSystem, V: Polynomial, unsafe, name: str, region: Polynomial = None
-) -> Condition:
+def unsafe_condition(system: ContactSystem, V: Polynomial, unsafe, name: str,
+                     region: Polynomial = None) -> Condition:
     """V ≥ 1 on A ∩ X_u with X_u = {u_k ≥ 0} (34); on A ∩ G_O ∩ X_u when `region` = g_O is
     given, which suffices: V ≥ 1 on ∂G_O keeps the certified component C inside G_O, so
     C ∩ X_u ⊆ G_O ∩ X_u, where V ≥ 1."""
@@ -549,34 +424,19 @@ def unsafe_condition(
     g, l = _admissible(system)
     g_reg, l_reg = _region(region)
     u = [pm.ideal.reduce(p) for p in unsafe]
-    return Condition(
-        f"{UNSAFE_PREFIX}{name}",
-        "unsafe",
-        pm.ideal.reduce(V - 1),
-        tuple(g + u + g_reg),
-        (),
-        tuple(pm.x),
-        pm.ideal,
-        tuple(l + [f"{name}[{k}] ≥ 0" for k in range(len(u))] + l_reg),
-        (),
-        "(34)",
-    )
+    return Condition(f"{UNSAFE_PREFIX}{name}", "unsafe", pm.ideal.reduce(V - 1),
+                     tuple(g + u + g_reg), (), tuple(pm.x), pm.ideal,
+                     tuple(l + [f"{name}[{k}] ≥ 0" for k in range(len(u))] + l_reg), (), "(34)")
 
 
 def _degree_in(p: Polynomial, ids: set) -> int:
     """The largest degree of p's monomials in the variables with ids `ids` (0 for p = 0)."""
-    return max(
-        (
-            sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
-            for m in p.monomial_to_coefficient_map()
-        ),
-        default=0,
-    )
+    return max((sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
+                for m in p.monomial_to_coefficient_map()), default=0)
 
 
-def unsafe_conditions(
-    system: ContactSystem, V: Polynomial, sets: dict, region: Polynomial = None
-) -> list[Condition]:
+def unsafe_conditions(system: ContactSystem, V: Polynomial, sets: dict,
+                      region: Polynomial = None) -> list[Condition]:
     """V ≥ 1 on A ∩ X_u,j (34) (∩ G_O for `region` = g_O) for every unsafe set, each proved
     as (1 + ‖y‖²)^k (V − 1) ≥ 0 with the smallest k ≥ 0 that lets the weighted V match the
     growth of its u_k in the non-angle coordinates y: an equivalent condition, as the weight
@@ -592,11 +452,8 @@ def unsafe_conditions(
         cond = unsafe_condition(system, V, us, name, region)
         k = math.ceil(max(_degree_in(u, ids) - _degree_in(V, ids) for u in us) / 2)
         if k > 0:
-            cond = dataclasses.replace(
-                cond,
-                p=pm.ideal.reduce(norm**k * cond.p),
-                equation=f"(34), weighted by (1 + ‖y‖²)^{k}",
-            )
+            cond = dataclasses.replace(cond, p=pm.ideal.reduce(norm ** k * cond.p),
+                                       equation=f"(34), weighted by (1 + ‖y‖²)^{k}")
         out.append(cond)
     return out
 
@@ -618,7 +475,6 @@ class Claim:
     V, g_O, g_I, controller are Polynomials in the analysis state; V may hold decision
     variables while an analysis searches it. eps is the absolute positivity margin
     (None for safety, which needs no positivity); lift: H⁻¹ lifted to indeterminates."""
-
     kind: str
     V: Polynomial
     g_O: Polynomial | None = None
@@ -650,13 +506,10 @@ class Claim:
                 out.append("a safety claim needs at least one unsafe set")
         else:
             eps = self.eps
-            if not (
-                isinstance(eps, (int, float))
-                and not isinstance(eps, bool)
-                and math.isfinite(eps)
-                and eps > 0
-            ):
-                out.append(f"the positivity margin eps must be a finite number > 0, got {eps!r}")
+            if not (isinstance(eps, (int, float)) and not isinstance(eps, bool)
+                    and math.isfinite(eps) and eps > 0):
+                out.append(f"the positivity margin eps must be a finite number > 0, got "
+                           f"{eps!r}")
             if self.unsafe:
                 out.append("only a safety claim has unsafe sets")
         if k == "global":
@@ -664,7 +517,8 @@ class Claim:
                 out.append("a global claim has no G_O, G_I or inner form")
         else:
             if self.g_I is None or self.inner not in INNER_FORMS:
-                out.append(f"needs g_I and an inner form in {INNER_FORMS}, got {self.inner!r}")
+                out.append(f"needs g_I and an inner form in {INNER_FORMS}, got "
+                           f"{self.inner!r}")
             if k in ("region", "control") and self.g_O is None:
                 out.append("needs g_O")
             if self.inner == "containment" and (k != "region" or self.g_O is None):
@@ -679,16 +533,9 @@ def claim_conditions(system: ContactSystem, claim: Claim) -> list[Condition]:
     inner inclusion, each unsafe set), with distinct names."""
     positivity = {"global": "global", "safety": None}.get(claim.kind, "local")
     z = lifted_variables(system) if claim.lift else ()
-    out = lyapunov_conditions(
-        system,
-        claim.V,
-        region=claim.g_O,
-        controller=claim.controller,
-        eps=claim.eps or 0.0,
-        positivity=positivity,
-        friction=claim.friction,
-        lift=z,
-    )
+    out = lyapunov_conditions(system, claim.V, region=claim.g_O, controller=claim.controller,
+                              eps=claim.eps or 0.0, positivity=positivity,
+                              friction=claim.friction, lift=z)
     if claim.g_O is not None:
         out.append(boundary_condition(system, claim.V, claim.g_O))
     if claim.inner == "sublevel":

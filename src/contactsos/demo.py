@@ -22,17 +22,11 @@ from .trust import validate
 
 def _region_row(label, r, E_star):
     m = region_metrics(r) if r.verified else {}
-    return (
-        "rimless wheel",
-        label,
-        r.verified,
-        f"{r.rho:.4g}" if r.rho else "—",
-        f"{m['trace_GI']:.3g}" if "trace_GI" in m else "—",
-        f"{m['volume']:.3g}" if "volume" in m else "—",
-        f"{m['max_energy'] / E_star:.3f}" if "max_energy" in m else "—",
-        r.stats.get("largest_block"),
-        r.stats.get("total_seconds", 0.0),
-    )
+    return ("rimless wheel", label, r.verified, f"{r.rho:.4g}" if r.rho else "—",
+            f"{m['trace_GI']:.3g}" if "trace_GI" in m else "—",
+            f"{m['volume']:.3g}" if "volume" in m else "—",
+            f"{m['max_energy'] / E_star:.3f}" if "max_energy" in m else "—",
+            r.stats.get("largest_block"), r.stats.get("total_seconds", 0.0))
 
 
 def _save(r, path, progress, validation=None):
@@ -47,9 +41,8 @@ def _save_proved(r, path, progress):
     carries the exact certificate, and `contactsos check` re-proves it in ℚ alone."""
     validation = validate(r) if r.verified else None
     if validation is not None:
-        progress(
-            f"  validated: {'proved' if validation.proved else 'verified'} — {validation.reason}"
-        )
+        progress(f"  validated: {'proved' if validation.proved else 'verified'} — "
+                 f"{validation.reason}")
     _save(r, path, progress, validation)
 
 
@@ -65,7 +58,7 @@ def run_demo(out: str = "out", progress=print, quartic: bool = False) -> bool:
     _write_summary(os.path.join(out, "report.md"), rows, time.perf_counter() - t, glider_note)
     progress(f"wrote {out}/report.md")
     ok = True
-    for row in rows:  # the third column of a row is its program's `verified`
+    for row in rows:    # the third column of a row is its program's `verified`
         ok &= row[2]
     return ok
 
@@ -79,19 +72,8 @@ def _bean_bag_rows(out, progress) -> list[tuple]:
         r = verify_global(bag, **kwargs)
         progress(f"bean bag, {label}: {r.reason}")
         _save_proved(r, os.path.join(out, f"bean_bag_{label.split()[0]}.json"), progress)
-        rows.append(
-            (
-                "bean bag",
-                f"global (30), {label}",
-                r.verified,
-                "—",
-                "—",
-                "—",
-                "—",
-                r.stats.get("largest_block"),
-                r.stats.get("solve_seconds", 0.0),
-            )
-        )
+        rows.append(("bean bag", f"global (30), {label}", r.verified, "—", "—", "—", "—",
+                     r.stats.get("largest_block"), r.stats.get("solve_seconds", 0.0)))
     return rows
 
 
@@ -103,22 +85,14 @@ def _rimless_wheel_rows(out, progress, quartic) -> list[tuple]:
     wheel = rimless_wheel()
     p = wheel.parameters
     E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))
-    runs = [
-        ("rimless_wheel", "region (33), quadratic V, bisection", dict(degree=2)),
-        (
-            "rimless_wheel_alternation",
-            "region (33), quadratic V, alternation",
-            dict(degree=2, method="alternation", max_iters=4),
-        ),
-    ]
+    runs = [("rimless_wheel", "region (33), quadratic V, bisection",
+             dict(degree=2)),
+            ("rimless_wheel_alternation", "region (33), quadratic V, alternation",
+             dict(degree=2, method="alternation", max_iters=4))]
     if quartic:
-        runs.append(
-            (
-                "rimless_wheel_quartic",
-                "region (33), quartic V, alternation from the quadratic's",
-                dict(degree=4, method="alternation", max_iters=4, tol=1e-3),
-            )
-        )
+        runs.append(("rimless_wheel_quartic",
+                     "region (33), quartic V, alternation from the quadratic's",
+                     dict(degree=4, method="alternation", max_iters=4, tol=1e-3)))
     rows, previous = [], None
     for stem, label, kwargs in runs:
         progress(f"rimless wheel, {label}")
@@ -144,28 +118,16 @@ def _perching_glider(out, progress) -> tuple[tuple, str]:
     glider = perching_glider()
     sets = unsafe_sets(glider)
     progress("perching glider, safety (34): nose strike and foot force, energy-degree V")
-    r = verify_safety(glider, sets, degree=3, quadratic_in_v=True, max_iters=8, progress=progress)
+    r = verify_safety(glider, sets, degree=3, quadratic_in_v=True, max_iters=8,
+                      progress=progress)
     progress(f"  {r.reason}")
     _save(r, os.path.join(out, "perching_glider_safety.json"), progress)
     if r.verified:
-        save_safety_slices(
-            r,
-            os.path.join(out, "perching_glider_safety_fig5.png"),
-            figure5_slices(glider),
-            sets,
-            r.stats.get("energy_level"),
-        )
-    row = (
-        "perching glider",
-        "safety (34), nose and foot force, energy-degree V",
-        r.verified,
-        f"{r.rho:.4g}" if r.rho else "—",
-        "—",
-        "—",
-        "—",
-        r.stats.get("largest_block"),
-        r.stats.get("total_seconds", 0.0),
-    )
+        save_safety_slices(r, os.path.join(out, "perching_glider_safety_fig5.png"),
+                           figure5_slices(glider), sets, r.stats.get("energy_level"))
+    row = ("perching glider", "safety (34), nose and foot force, energy-degree V",
+           r.verified, f"{r.rho:.4g}" if r.rho else "—", "—", "—", "—",
+           r.stats.get("largest_block"), r.stats.get("total_seconds", 0.0))
     return row, _glider_note(glider, sets, r, progress)
 
 
@@ -176,45 +138,33 @@ def _glider_note(glider, sets, r, progress) -> str:
     fc, levels = r.stats["first_contact"], r.stats.get("energy_levels", {})
     progress("perching glider: simulated upper bound on ρ (starts that reach an unsafe set)")
     escape = escape_bound(glider, sets, fc[r.stats["tightest"]], progress=progress)
-    return (
-        f"Glider: G_I(ρ) first meets the nose set at ρ = {fc['nose']:.3g} and the "
-        f"foot-force set at {fc['foot force']:.3g}; the energy reaches them at "
-        f"{levels.get('nose', float('nan')):.3g} J and "
-        f"{levels.get('foot force', float('nan')):.3g} J above the rest, so V = "
-        f"E/E_s (E_s = {r.stats.get('energy_level', float('nan')):.3g} J) would "
-        f"verify ρ = {r.stats.get('energy_rho', float('nan')):.4g}. The foot-force "
-        "set is proved through a cover by 64 half-planes in the force "
-        "(docs/benchmarks.md). By simulation (simcheck.escape_bound), a start at "
-        f"g_I = {escape.rho:.4g} reaches {escape.unsafe!r}: no certificate of (34) "
-        f"verifies ρ beyond it. Figure: perching_glider_safety_fig5.png (Fig. 5: "
-        "gray = unsafe sets, green = E = E_s)."
-    )
+    return (f"Glider: G_I(ρ) first meets the nose set at ρ = {fc['nose']:.3g} and the "
+            f"foot-force set at {fc['foot force']:.3g}; the energy reaches them at "
+            f"{levels.get('nose', float('nan')):.3g} J and "
+            f"{levels.get('foot force', float('nan')):.3g} J above the rest, so V = "
+            f"E/E_s (E_s = {r.stats.get('energy_level', float('nan')):.3g} J) would "
+            f"verify ρ = {r.stats.get('energy_rho', float('nan')):.4g}. The foot-force "
+            "set is proved through a cover by 64 half-planes in the force "
+            "(docs/benchmarks.md). By simulation (simcheck.escape_bound), a start at "
+            f"g_I = {escape.rho:.4g} reaches {escape.unsafe!r}: no certificate of (34) "
+            f"verifies ρ beyond it. Figure: perching_glider_safety_fig5.png (Fig. 5: "
+            "gray = unsafe sets, green = E = E_s).")
 
 
 def _write_summary(path, rows, seconds, glider_note) -> None:
     """The Markdown report: the table of `rows`, the legend of its columns and figures, and
     the glider's note."""
-    lines = [
-        "# contactsos demo",
-        "",
-        "| system | program | verified | ρ | Trace G_I | sampled volume | "
-        "max E / E* | largest Gram block | seconds |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    lines += [
-        f"| {a} | {b} | {'yes' if c else 'NO'} | {d} | {e} | {f} | {g} | {h} | {s:.2f} |"
-        for a, b, c, d, e, f, g, h, s in rows
-    ]
-    lines += [
-        "",
-        f"Total {seconds:.1f} s. E* = m g l (1 − cos α), the "
-        "single-support equilibrium's energy above the rest. Trace G_I in the frame "
-        "where the default G_O is the unit ball (smaller = larger G_I); volume: "
-        "Monte Carlo volume of the certified inner set in (z, θ, ẋ, ż, θ̇). Figures: "
-        "*_slice.png (velocities zero; blue = verified component of Ω₁ ∩ A, black = "
-        "G_I, magenta = G_O).",
-        "",
-        glider_note,
-    ]
+    lines = ["# contactsos demo", "",
+             "| system | program | verified | ρ | Trace G_I | sampled volume | "
+             "max E / E* | largest Gram block | seconds |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {a} | {b} | {'yes' if c else 'NO'} | {d} | {e} | {f} | {g} | {h} | "
+              f"{s:.2f} |" for a, b, c, d, e, f, g, h, s in rows]
+    lines += ["", f"Total {seconds:.1f} s. E* = m g l (1 − cos α), the "
+              "single-support equilibrium's energy above the rest. Trace G_I in the frame "
+              "where the default G_O is the unit ball (smaller = larger G_I); volume: "
+              "Monte Carlo volume of the certified inner set in (z, θ, ẋ, ż, θ̇). Figures: "
+              "*_slice.png (velocities zero; blue = verified component of Ω₁ ∩ A, black = "
+              "G_I, magenta = G_O).", "", glider_note]
     with open(path, "w") as fh:
         fh.write("\n".join(lines) + "\n")

@@ -67,24 +67,18 @@ def _finite_expression(e, what) -> Expression:
     if isinstance(e, (Expression, Variable)):
         out = as_expression(e)
         if _has_nonfinite(out):
-            raise ModelError(
-                f"{what} = {out} holds a coefficient that is inf or NaN: every "
-                "number in the model must be finite (check the parameters it "
-                "was built from)"
-            )
+            raise ModelError(f"{what} = {out} holds a coefficient that is inf or NaN: every "
+                             "number in the model must be finite (check the parameters it "
+                             "was built from)")
         return out
     if isinstance(e, Polynomial):
         return _finite_expression(e.ToExpression(), what)
     if not _is_real(e):
-        raise ModelError(
-            f"{what} is {e!r} ({type(e).__name__}): give a pydrake expression "
-            "in q, v or a real number"
-        )
+        raise ModelError(f"{what} is {e!r} ({type(e).__name__}): give a pydrake expression "
+                         "in q, v or a real number")
     if not math.isfinite(float(e)):
-        raise ModelError(
-            f"{what} is {e!r}: every number in the model must be finite (check "
-            "the parameters it was built from)"
-        )
+        raise ModelError(f"{what} is {e!r}: every number in the model must be finite (check "
+                         "the parameters it was built from)")
     return as_expression(e)
 
 
@@ -118,8 +112,7 @@ def _check_distinct(q, v, u) -> None:
                     f"the Variable {var.get_name()} is both {seen[var.get_id()]} and {role}: "
                     "every coordinate, velocity and input needs a Variable of its own (the "
                     f"velocity of q[i] is a separate Variable, e.g. Variable('"
-                    f"{var.get_name()}d'))"
-                )
+                    f"{var.get_name()}d'))")
             seen[var.get_id()] = role
 
 
@@ -129,10 +122,8 @@ def _coordinates(items, what, q) -> tuple:
     ids = {x.get_id() for x in q}
     for var in out:
         if not isinstance(var, Variable) or var.get_id() not in ids:
-            raise ModelError(
-                f"{var!r} in {what}= is not one of q = {list(q)}: give "
-                f"the system's own coordinate Variables ({IDENTITY})."
-            )
+            raise ModelError(f"{var!r} in {what}= is not one of q = {list(q)}: give "
+                             f"the system's own coordinate Variables ({IDENTITY}).")
     return out
 
 
@@ -141,29 +132,22 @@ IDENTITY_HINT = f"{IDENTITY}: build the model from its own q and v"
 V_HINT = f"{IDENTITY}: build V from this system's q and v (system.q, system.v)"
 
 
-def _foreign(
-    e: Expression, allowed: dict, what: str, may_use: str, hint: str = IDENTITY_HINT
-) -> None:
+def _foreign(e: Expression, allowed: dict, what: str, may_use: str,
+             hint: str = IDENTITY_HINT) -> None:
     """ModelError naming the variables of `e` whose ids are not keys of `allowed`."""
     bad = [x for x in e.GetVariables() if x.get_id() not in allowed]
     if not bad:
         return
     names = {x.get_name() for x in allowed.values()}
     twins = sorted({x.get_name() for x in bad if x.get_name() in names})
-    twin = (
-        ""
-        if not twins
-        else f" ({', '.join(twins)}: the name of one of the system's variables, but another "
-        "Variable, e.g. from another instance of the example)"
-        if len(twins) == 1
-        else f" ({', '.join(twins)}: names of the system's variables, but other Variables, "
-        "e.g. from another instance of the example)"
-    )
-    raise ModelError(
-        f"{what} depends on {sorted(x.get_name() for x in bad)}, which "
-        f"{'is' if len(bad) == 1 else 'are'} not among {may_use}{twin}. "
-        f"{hint}."
-    )
+    twin = ("" if not twins else
+            f" ({', '.join(twins)}: the name of one of the system's variables, but another "
+            "Variable, e.g. from another instance of the example)" if len(twins) == 1 else
+            f" ({', '.join(twins)}: names of the system's variables, but other Variables, "
+            "e.g. from another instance of the example)")
+    raise ModelError(f"{what} depends on {sorted(x.get_name() for x in bad)}, which "
+                     f"{'is' if len(bad) == 1 else 'are'} not among {may_use}{twin}. "
+                     f"{hint}.")
 
 
 @dataclass(frozen=True)
@@ -173,16 +157,13 @@ class Cover:
     safety (34) proves V ≥ 1 on every piece, which implies it on X_u; bounds, energy levels
     and plots use `exact`. Items as for any unsafe set: expressions in q, v, Polynomials in
     the analysis state x, or (numerator, denominator) pairs of either."""
-
     exact: tuple
     pieces: tuple
 
     def __post_init__(self):
         if not self.exact or not self.pieces or not all(self.pieces):
-            raise ModelError(
-                "a Cover needs the exact set's items and at least one piece, "
-                "each with at least one item"
-            )
+            raise ModelError("a Cover needs the exact set's items and at least one piece, "
+                             "each with at least one item")
 
 
 @dataclass(frozen=True, eq=False)
@@ -195,7 +176,6 @@ class Contact:
     mu:      Coulomb friction coefficient, μ ≥ 0.
     J, J_f:  explicit Jacobians (1×n and k×n) instead of differentiating phi / tangent.
     """
-
     phi: Expression
     tangent: object = None
     mu: float = 0.0
@@ -205,17 +185,13 @@ class Contact:
 
     def __post_init__(self):
         if not _is_real(self.mu) or not math.isfinite(float(self.mu)) or self.mu < 0:
-            raise ModelError(
-                f"contact {self.name!r}: friction coefficient μ = {self.mu!r} "
-                "must be a finite real number ≥ 0 (use μ = 0 for "
-                "frictionless)."
-            )
+            raise ModelError(f"contact {self.name!r}: friction coefficient μ = {self.mu!r} "
+                             "must be a finite real number ≥ 0 (use μ = 0 for "
+                             "frictionless).")
         if self.mu > 0 and self.tangent is None and self.J_f is None:
-            raise ModelError(
-                f"contact {self.name!r} has μ = {self.mu} > 0 but no tangent: "
-                "give `tangent=` (the contact point's tangential coordinate) "
-                "or `J_f=`."
-            )
+            raise ModelError(f"contact {self.name!r} has μ = {self.mu} > 0 but no tangent: "
+                             "give `tangent=` (the contact point's tangential coordinate) "
+                             "or `J_f=`.")
 
     @property
     def dim(self) -> int:
@@ -252,25 +228,9 @@ class ContactSystem:
                  exactly, so a wrong declaration costs speed, never soundness.
     """
 
-    def __init__(
-        self,
-        q,
-        v,
-        H,
-        C,
-        contacts,
-        *,
-        B=None,
-        u=None,
-        angles=(),
-        ignore=(),
-        equilibrium=None,
-        energy=None,
-        name="system",
-        parameters=None,
-        shapes=None,
-        mirror=(),
-    ):
+    def __init__(self, q, v, H, C, contacts, *, B=None, u=None, angles=(), ignore=(),
+                 equilibrium=None, energy=None, name="system", parameters=None,
+                 shapes=None, mirror=()):
         self._set_variables(q, v, u)
         in_q = {x.get_id(): x for x in self.q}
         in_qv = {**in_q, **{x.get_id(): x for x in self.v}}
@@ -278,7 +238,7 @@ class ContactSystem:
         self._set_contacts(contacts, in_q)
         self.angles = _coordinates(angles, "angles", self.q)
         self.ignore = _coordinates(ignore, "ignore", self.q)
-        self.energy = _finite_expression(energy, "energy") if energy is not None else None
+        self.energy = (_finite_expression(energy, "energy") if energy is not None else None)
         if self.energy is not None:
             _foreign(self.energy, in_qv, "energy", "the system's q and v")
         self.name = name
@@ -296,9 +256,8 @@ class ContactSystem:
         self.v = tuple(v)
         n = len(self.q)
         if n == 0 or len(self.v) != n:
-            raise ModelError(
-                f"q and v must have the same positive length; got {len(self.q)} and {len(self.v)}"
-            )
+            raise ModelError(f"q and v must have the same positive length; got {len(self.q)} "
+                             f"and {len(self.v)}")
         self.u = tuple(u) if u is not None else ()
         for what, group in (("q", self.q), ("v", self.v), ("u", self.u)):
             for var in group:
@@ -335,12 +294,8 @@ class ContactSystem:
             raise ModelError(f"contact names must be distinct: {names}")
         self.contact_names = tuple(names)
         for c, cname in zip(self.contacts, names):
-            _foreign(
-                _finite_expression(c.phi, f"φ of {cname}"),
-                in_q,
-                f"φ of {cname}",
-                "the system's q (a gap is a function of the configuration)",
-            )
+            _foreign(_finite_expression(c.phi, f"φ of {cname}"), in_q, f"φ of {cname}",
+                     "the system's q (a gap is a function of the configuration)")
 
     def _set_shapes(self, shapes, in_qv) -> None:
         """The default shapes; one given as an expression in q, v is checked now, so that a
@@ -349,28 +304,23 @@ class ContactSystem:
         self.shapes = dict(shapes or {})
         for key, shape in self.shapes.items():
             if isinstance(shape, (Expression, Variable)) or _is_real(shape):
-                _foreign(
-                    _finite_expression(shape, f"shape {key!r}"),
-                    in_qv,
-                    f"shape {key!r}",
-                    "the system's q and v",
-                )
+                _foreign(_finite_expression(shape, f"shape {key!r}"), in_qv,
+                         f"shape {key!r}", "the system's q and v")
 
     def _set_rest(self, equilibrium, mirror) -> None:
         """q₀ (default 0) as finite numbers, and the mirror coordinates, each 0 at q₀: the
         reflection q → −q has to map the rest to itself."""
-        self.q0 = self._as_q_array(equilibrium if equilibrium is not None else np.zeros(self.n))
+        self.q0 = self._as_q_array(equilibrium if equilibrium is not None
+                                   else np.zeros(self.n))
         if not np.all(np.isfinite(self.q0)):
             raise ModelError(f"the equilibrium {self.q0.tolist()} must be finite numbers")
         self.mirror = _coordinates(mirror, "mirror", self.q)
         qids = [x.get_id() for x in self.q]
         for var in self.mirror:
             if self.q0[qids.index(var.get_id())] != 0.0:
-                raise ModelError(
-                    f"mirror coordinate {var} is "
-                    f"{self.q0[qids.index(var.get_id())]} at the equilibrium; a "
-                    "reflection q → −q must fix the rest (shift the coordinate)"
-                )
+                raise ModelError(f"mirror coordinate {var} is "
+                                 f"{self.q0[qids.index(var.get_id())]} at the equilibrium; a "
+                                 "reflection q → −q must fix the rest (shift the coordinate)")
 
     def _set_jacobians(self, in_q) -> None:
         """J and J_f of every contact (`_jacobians`), which must depend on q alone: an
@@ -386,14 +336,13 @@ class ContactSystem:
     def _as_q_array(self, q) -> np.ndarray:
         if isinstance(q, dict):
             if not all(isinstance(k, Variable) for k in q):
-                raise ModelError(
-                    f"a configuration dict is keyed by the system's Variables "
-                    f"(q = {list(self.q)}); got keys {list(q)}"
-                )
+                raise ModelError(f"a configuration dict is keyed by the system's Variables "
+                                 f"(q = {list(self.q)}); got keys {list(q)}")
             ids = {k.get_id(): val for k, val in q.items()}
             missing = [x for x in self.q if x.get_id() not in ids]
             if missing:
-                raise ModelError(f"configuration misses values for {missing} ({IDENTITY})")
+                raise ModelError(f"configuration misses values for {missing} "
+                                 f"({IDENTITY})")
             try:
                 return np.array([float(ids[x.get_id()]) for x in self.q])
             except (TypeError, ValueError):
@@ -401,13 +350,11 @@ class ContactSystem:
         try:
             arr = np.asarray(q, dtype=float).ravel()
         except (TypeError, ValueError):
-            raise ModelError(
-                f"a configuration needs {self.n} real numbers (q = {list(self.q)}), got {q!r}"
-            ) from None
+            raise ModelError(f"a configuration needs {self.n} real numbers (q = "
+                             f"{list(self.q)}), got {q!r}") from None
         if arr.size != self.n:
-            raise ModelError(
-                f"a configuration needs {self.n} values (q = {list(self.q)}), got {arr.size}"
-            )
+            raise ModelError(f"a configuration needs {self.n} values (q = {list(self.q)}), "
+                             f"got {arr.size}")
         return arr
 
     def as_state(self, q, v=None) -> tuple[np.ndarray, np.ndarray]:
@@ -441,7 +388,8 @@ class ContactSystem:
             elif c.J_f is not None:
                 Jf.append(_expr_matrix(c.J_f, k, self.n, f"J_f of {name}"))
             else:
-                Jf.append(Jacobian(list(_expr_vector(c.tangent, f"tangent of {name}")), self.q))
+                Jf.append(Jacobian(list(_expr_vector(c.tangent, f"tangent of {name}")),
+                                   self.q))
         return tuple(J), tuple(Jf)
 
     # ------------------------------------------------------------- evaluation
@@ -467,9 +415,8 @@ class ContactSystem:
         phi = self.gaps(q0)
         bad = [(n, p) for n, p in zip(self.contact_names, phi) if p < -tol]
         if bad:
-            raise ModelError(
-                "the equilibrium penetrates: " + ", ".join(f"φ({n}) = {p:.3g} < 0" for n, p in bad)
-            )
+            raise ModelError("the equilibrium penetrates: " + ", ".join(
+                f"φ({n}) = {p:.3g} < 0" for n, p in bad))
         env = self._env(q0, np.zeros(self.n))
         Cq = self._eval(self.C, env)
         cols, bounds, A_ub = [], [], []
@@ -489,62 +436,37 @@ class ContactSystem:
                     A_ub.append((base, {base: -c.mu, base + 1: sign}))
             elif c.dim == 2:
                 for ang in np.linspace(0, 2 * np.pi, 16, endpoint=False):
-                    A_ub.append(
-                        (
-                            base,
-                            {
-                                base: -c.mu * np.cos(np.pi / 16),
-                                base + 1: np.cos(ang),
-                                base + 2: np.sin(ang),
-                            },
-                        )
-                    )
+                    A_ub.append((base, {base: -c.mu * np.cos(np.pi / 16),
+                                        base + 1: np.cos(ang), base + 2: np.sin(ang)}))
         if not cols:
             if np.max(np.abs(Cq)) > tol:
                 raise ModelError(
                     f"(q₀, 0) is not an equilibrium: no contact is closed at q₀ (φ = "
                     f"{np.round(phi, 6).tolist()}) and C(q₀, 0) = {np.round(Cq, 6).tolist()} "
-                    "≠ 0. Choose a rest configuration where the body is supported."
-                )
+                    "≠ 0. Choose a rest configuration where the body is supported.")
             return
         A_eq = np.array(cols).T
         A = np.zeros((len(A_ub), len(cols)))
         for r, (_, entries) in enumerate(A_ub):
             for j, val in entries.items():
                 A[r, j] = val
-        res = linprog(
-            np.zeros(len(cols)),
-            A_ub=A if len(A_ub) else None,
-            b_ub=np.zeros(len(A_ub)) if len(A_ub) else None,
-            A_eq=A_eq,
-            b_eq=Cq,
-            bounds=bounds,
-            method="highs",
-        )
+        res = linprog(np.zeros(len(cols)), A_ub=A if len(A_ub) else None,
+                      b_ub=np.zeros(len(A_ub)) if len(A_ub) else None,
+                      A_eq=A_eq, b_eq=Cq, bounds=bounds, method="highs")
         if res.status != 0:
             raise ModelError(
                 "(q₀, 0) is not an equilibrium: no contact forces with λ_N ≥ 0 inside the "
                 f"friction cones balance C(q₀, 0) = {np.round(Cq, 6).tolist()} (closed "
                 f"contacts: {[n for n, p in zip(self.contact_names, phi) if p <= tol]}). "
                 "A rest that needs tensile (pulling) contact force or more friction than μ "
-                "is not an equilibrium."
-            )
+                "is not an equilibrium.")
 
     @cached_property
     def fingerprint(self) -> str:
         """A hash of the model (dynamics, contacts, equilibrium) for certificate files."""
-        parts = [
-            self.name,
-            str(self.q),
-            str(self.v),
-            str(self.H.tolist()),
-            str(self.C.tolist()),
-            str(self.B.tolist()),
-            str(self.angles),
-            str(self.ignore),
-            np.array2string(self.q0, precision=12),
-            str(self.mirror),
-        ]
+        parts = [self.name, str(self.q), str(self.v), str(self.H.tolist()),
+                 str(self.C.tolist()), str(self.B.tolist()), str(self.angles),
+                 str(self.ignore), np.array2string(self.q0, precision=12), str(self.mirror)]
         for c, J, Jf in zip(self.contacts, self.J, self.J_f):
             parts += [str(c.phi), str(J.tolist()), str(Jf.tolist()), repr(c.mu)]
         return hashlib.sha256("|".join(parts).encode()).hexdigest()[:16]
@@ -554,20 +476,17 @@ class ContactSystem:
         return PolynomialModel(self)
 
     def __repr__(self):
-        return (
-            f"ContactSystem({self.name!r}, n={self.n}, contacts={list(self.contact_names)}, "
-            f"angles={list(self.angles)}, ignore={list(self.ignore)})"
-        )
+        return (f"ContactSystem({self.name!r}, n={self.n}, contacts={list(self.contact_names)}, "
+                f"angles={list(self.angles)}, ignore={list(self.ignore)})")
 
 
 @dataclass(frozen=True)
 class PositionCoord:
     """How one configuration coordinate enters the polynomial state."""
-
     q: Variable
     index: int
-    kind: str  # "translation", "angle" or "ignored"
-    vars: tuple = ()  # (x̃,) or (s, w)
+    kind: str            # "translation", "angle" or "ignored"
+    vars: tuple = ()     # (x̃,) or (s, w)
 
 
 class PolynomialModel:
@@ -614,31 +533,24 @@ class PolynomialModel:
         self.H = self._matrix(system.H, "H")
         self.C = self._vector(system.C, "C")
         self.B = self._matrix(system.B, "B") if system.u else np.zeros((system.n, 0), object)
-        self.phi = tuple(
-            self.convert(c.phi, f"φ of {n}") for c, n in zip(system.contacts, system.contact_names)
-        )
-        self.J = tuple(
-            self._vector(J, f"J of {n}") for J, n in zip(system.J, system.contact_names)
-        )
-        self.J_f = tuple(
-            self._matrix(Jf, f"J_f of {n}") if Jf.size else np.zeros((0, system.n), dtype=object)
-            for Jf, n in zip(system.J_f, system.contact_names)
-        )
+        self.phi = tuple(self.convert(c.phi, f"φ of {n}")
+                         for c, n in zip(system.contacts, system.contact_names))
+        self.J = tuple(self._vector(J, f"J of {n}")
+                       for J, n in zip(system.J, system.contact_names))
+        self.J_f = tuple(self._matrix(Jf, f"J_f of {n}") if Jf.size else
+                         np.zeros((0, system.n), dtype=object)
+                         for Jf, n in zip(system.J_f, system.contact_names))
         self.energy = None
-        if system.energy is not None:  # shifted so that the rest has zero energy
+        if system.energy is not None:   # shifted so that the rest has zero energy
             E = self.convert(system.energy, "energy")
-            self.energy = E - Polynomial(
-                E.EvaluatePartial({x: 0.0 for x in self.x}).ToExpression()
-            )
+            self.energy = E - Polynomial(E.EvaluatePartial({x: 0.0 for x in self.x})
+                                         .ToExpression())
         self.qdot = self._qdot()
         self._invert_H(name)
         # the slip direction of a 3D contact, u = (1 − w, s) on the unit circle: λ_T = μu
         # in (19) for friction="edges" (`conditions`); one pair serves every contact
-        self.slip = (
-            (Variable("s_slip"), Variable("w_slip"))
-            if any(c.dim == 2 for c in system.contacts)
-            else None
-        )
+        self.slip = ((Variable("s_slip"), Variable("w_slip"))
+                     if any(c.dim == 2 for c in system.contacts) else None)
         self.mirror = self._mirror_signs()
 
     # ---------------------------------------------------------------- convert
@@ -652,19 +564,16 @@ class PolynomialModel:
         if isinstance(expr, Polynomial):
             expr = expr.ToExpression()
         if not isinstance(expr, (Expression, Variable)) and not _is_real(expr):
-            raise ModelError(
-                f"{what} is {expr!r} ({type(expr).__name__}): give a pydrake "
-                "expression in the system's q and v"
-            )
+            raise ModelError(f"{what} is {expr!r} ({type(expr).__name__}): give a pydrake "
+                             "expression in the system's q and v")
         e = _finite_expression(expr, what)
         allowed = {x.get_id(): x for x in system.q + system.v + (system.u if inputs else ())}
-        _foreign(e, allowed, what, "the system's q, v" + (" and u" if inputs else ""), V_HINT)
+        _foreign(e, allowed, what, "the system's q, v" + (" and u" if inputs else ""),
+                 V_HINT)
         for var in e.GetVariables():
             if any(var.get_id() == x.get_id() for x in self._ignored):
-                raise ModelError(
-                    f"{what} depends on the ignored coordinate {var}: only "
-                    "cyclic coordinates that nothing depends on may be ignored."
-                )
+                raise ModelError(f"{what} depends on the ignored coordinate {var}: only "
+                                 "cyclic coordinates that nothing depends on may be ignored.")
         if self._sub_shift:
             e = e.Substitute(self._sub_shift)
         for t, c, (s, w) in self._c_vars.values():
@@ -679,13 +588,13 @@ class PolynomialModel:
                     f"(e.g. linearly, as a joint limit {th}_max − {th}): angles become s = "
                     f"sin, c = cos, so {th} itself has no polynomial form. Write it with "
                     f"sin/cos (e.g. sin({th}_max) − sin({th}), which has the same sign for "
-                    f"|{th}|, |{th}_max| < π/2), or do not declare {th} in angles=."
-                )
+                    f"|{th}|, |{th}_max| < π/2), or do not declare {th} in angles=.")
         indeterminates = self.x + (system.u if inputs else ())
         return _prune(self.ideal.reduce(to_polynomial(e, indeterminates, what)))
 
     def _vector(self, arr, what) -> np.ndarray:
-        return np.array([self.convert(e, f"{what}[{i}]") for i, e in enumerate(arr)], dtype=object)
+        return np.array([self.convert(e, f"{what}[{i}]") for i, e in enumerate(arr)],
+                        dtype=object)
 
     def _matrix(self, arr, what) -> np.ndarray:
         arr = np.asarray(arr, dtype=object)
@@ -703,8 +612,8 @@ class PolynomialModel:
                 out[c.vars[0].get_id()] = vj
             elif c.kind == "angle":
                 s, w = c.vars
-                out[s.get_id()] = (1 - Polynomial(w)) * vj  # d/dt sin = cos θ̇
-                out[w.get_id()] = Polynomial(s) * vj  # d/dt (1 − cos) = sin θ̇
+                out[s.get_id()] = (1 - Polynomial(w)) * vj      # d/dt sin = cos θ̇
+                out[w.get_id()] = Polynomial(s) * vj            # d/dt (1 − cos) = sin θ̇
         return out
 
     def _mirror_signs(self) -> dict:
@@ -730,14 +639,11 @@ class PolynomialModel:
         if constant:
             Hn = np.array([[h.ToExpression().Evaluate() for h in row] for row in self.H])
             if not np.allclose(Hn, Hn.T) or np.min(np.linalg.eigvalsh((Hn + Hn.T) / 2)) <= 0:
-                raise ModelError(
-                    f"H of {name} must be symmetric positive definite; "
-                    f"eigenvalues {np.linalg.eigvalsh((Hn + Hn.T) / 2)}"
-                )
+                raise ModelError(f"H of {name} must be symmetric positive definite; "
+                                 f"eigenvalues {np.linalg.eigvalsh((Hn + Hn.T) / 2)}")
             inv = np.linalg.inv(Hn)
-            self.Hadj = np.array(
-                [[Polynomial(float(inv[i, j])) for j in range(n)] for i in range(n)], dtype=object
-            )
+            self.Hadj = np.array([[Polynomial(float(inv[i, j])) for j in range(n)]
+                                      for i in range(n)], dtype=object)
             self.detH = Polynomial(1.0)
         else:
             self.Hadj, self.detH = _adjugate(self.H, self.ideal)
@@ -751,18 +657,14 @@ class PolynomialModel:
         pts = np.array([self.state(q, np.zeros(sys.n)) for q in qs])
         d = evaluate(self.detH, self.x, pts)
         if np.min(d) <= 0:
-            raise ModelError(
-                f"det H of {name} is not positive on sampled configurations "
-                f"(min {np.min(d):.3g}); H must be positive definite."
-            )
+            raise ModelError(f"det H of {name} is not positive on sampled configurations "
+                             f"(min {np.min(d):.3g}); H must be positive definite.")
 
     def Hinv_times(self, vec) -> np.ndarray:
         """adj(H)·vec (or H⁻¹·vec for constant H): multiply by 1/det H to get H⁻¹·vec."""
         n = self.system.n
-        return np.array(
-            [sum((self.Hadj[i, j] * vec[j] for j in range(n)), Polynomial(0.0)) for i in range(n)],
-            dtype=object,
-        )
+        return np.array([sum((self.Hadj[i, j] * vec[j] for j in range(n)),
+                             Polynomial(0.0)) for i in range(n)], dtype=object)
 
     # ------------------------------------------------------------------ states
     def state(self, q, v) -> np.ndarray:
@@ -839,7 +741,8 @@ def from_lagrangian(q, v, kinetic, potential, contacts, **kwargs) -> ContactSyst
     T, U = as_expression(kinetic), as_expression(potential)
     dT = Jacobian([T], v)[0]
     H = Jacobian(dT, v)
-    with np.errstate(invalid="ignore"):  # object arrays of Expressions: no float flags
+    with np.errstate(invalid="ignore"):   # object arrays of Expressions: no float flags
         Hv = H @ np.array(v, dtype=object)
-        C = Jacobian(Hv, q) @ np.array(v, dtype=object) - Jacobian([T], q)[0] + Jacobian([U], q)[0]
+        C = (Jacobian(Hv, q) @ np.array(v, dtype=object) - Jacobian([T], q)[0]
+             + Jacobian([U], q)[0])
     return ContactSystem(q, v, H, C, contacts, energy=T + U, **kwargs)

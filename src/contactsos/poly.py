@@ -54,7 +54,8 @@ def find_nonpolynomial(expr: Expression) -> Expression | None:
     return expr
 
 
-def to_polynomial(expr, indeterminates, what: str = "expression", coefficients=()) -> Polynomial:
+def to_polynomial(expr, indeterminates, what: str = "expression",
+                  coefficients=()) -> Polynomial:
     """Convert `expr` to a Polynomial in `indeterminates`; ModelError naming the first
     non-polynomial term otherwise, and naming the variables that are neither indeterminates
     nor declared `coefficients` (decision variables): Drake would silently read them as
@@ -67,15 +68,13 @@ def to_polynomial(expr, indeterminates, what: str = "expression", coefficients=(
         raise ModelError(
             f"{what} depends on {stray}, which are not among its variables "
             f"{[v.get_name() for v in indeterminates]}. Variables are matched by identity, "
-            "not by name: build it from the system's own q and v (system.q, system.v)."
-        )
+            "not by name: build it from the system's own q and v (system.q, system.v).")
     bad = find_nonpolynomial(expr)
     if bad is not None:
         raise ModelError(
             f"{what} is not polynomial after substitution: the term '{bad}' remains. "
             "Declare rotational coordinates in `angles=` (sin/cos become s, c with s²+c²=1), "
-            "clear rational terms by their denominator, or Taylor-expand the term."
-        )
+            "clear rational terms by their denominator, or Taylor-expand the term.")
     return Polynomial(expr, Variables(list(indeterminates)))
 
 
@@ -144,9 +143,8 @@ class CircleIdeal:
                 del powers[w.get_id()]
                 a, b = self._power_coeffs(k)
                 sid, wid = s.get_id(), w.get_id()
-                factor = [({sid: (s, e)}, c) for e, c in a] + [
-                    ({sid: (s, e), wid: (w, 1)}, c) for e, c in b
-                ]
+                factor = ([({sid: (s, e)}, c) for e, c in a]
+                          + [({sid: (s, e), wid: (w, 1)}, c) for e, c in b])
                 terms = [(_times(t, f), ct * cf) for t, ct in terms for f, cf in factor]
             for extra, c in terms:
                 key = _monomial(_times(powers, extra))
@@ -158,9 +156,8 @@ def substitute(p: Polynomial, subs) -> Polynomial:
     """Replace indeterminates by polynomials: `subs` is a list of (Variable, Polynomial)
     pairs (numeric coefficients). Works when p's coefficients hold decision variables, where
     Drake's SubstituteAndExpand can fail."""
-    subs = {
-        var.get_id(): val if isinstance(val, Polynomial) else Polynomial(val) for var, val in subs
-    }
+    subs = {var.get_id(): val if isinstance(val, Polynomial) else Polynomial(val)
+            for var, val in subs}
     cache: dict = {}
 
     def power(vid, k):
@@ -178,11 +175,8 @@ def substitute(p: Polynomial, subs) -> Polynomial:
             else:
                 kept[vid] = (var, k)
         base = _monomial(kept)
-        pieces = (
-            [(base, 1.0)]
-            if factor is None
-            else [(base * m2, c2) for m2, c2 in factor.monomial_to_coefficient_map().items()]
-        )
+        pieces = ([(base, 1.0)] if factor is None else
+                  [(base * m2, c2) for m2, c2 in factor.monomial_to_coefficient_map().items()])
         for key, c2 in pieces:
             term = coeff * c2
             out[key] = out[key] + term if key in out else term
@@ -221,7 +215,6 @@ def compile_polynomial(p: Polynomial, variables):
                 term *= powers[j][E[t, j]]
             out += term
         return out
-
     return f
 
 

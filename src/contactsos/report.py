@@ -21,7 +21,6 @@ def _slices(system, g_O):
     """Slice axes: the default position slice when two positions are kept, and a phase
     slice (a kept translation, else angle, against its velocity; the rest elsewhere)."""
     from .analysis.shapes import sampling_widths
-
     ignored = {y.get_id() for y in system.ignore}
     angles = {a.get_id() for a in system.angles}
     kept = [(j, x) for j, x in enumerate(system.q) if x.get_id() not in ignored]
@@ -30,17 +29,14 @@ def _slices(system, g_O):
     v = system.v[j]
     reach = sampling_widths(system, g_O).get(v.get_id(), 2.0)
     lo, hi = (-1.0, 1.0) if q.get_id() in angles else (-0.1, 0.3)
-    out.append(
-        (
-            f"{q.get_name()}_{v.get_name()}",
-            [(q, (system.q0[j] + lo, system.q0[j] + hi)), (v, (-reach, reach))],
-        )
-    )
+    out.append((f"{q.get_name()}_{v.get_name()}",
+                [(q, (system.q0[j] + lo, system.q0[j] + hi)), (v, (-reach, reach))]))
     return out
 
 
 def _level(validation) -> str:
-    return "proved" if validation.proved else "verified" if validation.verified else "NOT verified"
+    return ("proved" if validation.proved else "verified" if validation.verified
+            else "NOT verified")
 
 
 def _claim_line(claim) -> str:
@@ -58,11 +54,8 @@ def _claim_line(claim) -> str:
         parts.append(f"closed loop with {len(claim.controller)} input(s)")
     if claim.unsafe:
         names = ", ".join(n for n, _ in claim.unsafe[:4])
-        parts.append(
-            f"{len(claim.unsafe)} unsafe set(s) ({names}"
-            + ("…" if len(claim.unsafe) > 4 else "")
-            + ")"
-        )
+        parts.append(f"{len(claim.unsafe)} unsafe set(s) ({names}"
+                     + ("…" if len(claim.unsafe) > 4 else "") + ")")
     return "; ".join(parts)
 
 
@@ -76,7 +69,6 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
     """Re-validate the certificate file at `path` and write `<stem>_report.md` and its
     slice figures into out_dir; returns the written paths."""
     from .simcheck import certificate_result
-
     cert = load(path)
     system = cert.system()
     validation = check_file(path, n_samples=n_samples)
@@ -84,11 +76,8 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
     os.makedirs(out_dir, exist_ok=True)
     stem = os.path.splitext(os.path.basename(os.fspath(path)))[0]
     figures = _write_slices(result, system, out_dir, stem)
-    lines = (
-        _summary_lines(path, cert, system, validation)
-        + _validation_lines(validation)
-        + _slice_lines(figures)
-    )
+    lines = (_summary_lines(path, cert, system, validation) + _validation_lines(validation)
+             + _slice_lines(figures))
     md = os.path.join(out_dir, f"{stem}_report.md")
     with open(md, "w", encoding="utf-8") as fh:
         fh.write("\n".join(lines) + "\n")
@@ -98,7 +87,6 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
 def _write_slices(result, system, out_dir, stem) -> list[str]:
     """One PNG per slice of `_slices` (the certificate's own V, G_I and G_O); their paths."""
     from .plot import save_slice
-
     written = []
     for label, axes in _slices(system, result.g_O):
         fig = os.path.join(out_dir, f"{stem}_slice_{label}.png")
@@ -112,44 +100,31 @@ def _summary_lines(path, cert, system, validation) -> list[str]:
     own (untrusted) word, ρ, the claim, and the program's size and timings as recorded."""
     st = cert.section("stats")
     blocks = st.get("psd_blocks") if isinstance(st.get("psd_blocks"), list) else []
-    return [
-        f"# {system.name}: {cert['kind']} certificate",
-        "",
-        f"- file: `{os.fspath(path)}` (schema {cert['schema']}, model hash "
-        f"`{system.fingerprint}`), parameters "
-        + ", ".join(f"{k} = {v:.6g}" for k, v in system.parameters.items()),
-        f"- re-checked from the file alone: **{_level(validation)}** — "
-        f"{validation.reason} ({validation.seconds:.1f} s)",
-        f"- the file's own word (not trusted): "
-        f"{'verified' if cert['verified'] else 'not verified'} — "
-        f"{cert.get('reason', '')}",
-        f"- ρ = {_fmt(validation.rho, '.6g')}"
-        + (" (re-derived: g_I = inner shape / ρ)" if validation.rho is not None else "")
-        + (
-            f"; the analysis's bracket [{cert['bracket'][0]:.6g}, "
-            f"{cert['bracket'][1]:.6g}] (its upper end is the solver's failure, not "
-            "checked)"
-            if validation.rho is not None and cert.get("bracket")
-            else ""
-        ),
-        f"- claim: {_claim_line(validation.claim)}",
-        f"- SDP: {len(blocks)} PSD blocks (largest {st.get('largest_block', '—')}), "
-        f"{st.get('decision_variables', '—')} variables, "
-        f"{st.get('equality_rows', '—')} equality rows; solver {st.get('solver', '—')} "
-        f"({st.get('raw', '—')})",
-        f"- time: build {_fmt(st.get('build_seconds'), '.2f')} s, solve "
-        f"{_fmt(st.get('solve_seconds'), '.2f')} s"
-        + (
-            f", all attempts {_fmt(st['solve_seconds_total'], '.2f')} s"
-            if "solve_seconds_total" in st
-            else ""
-        )
-        + (
-            f", whole analysis {_fmt(st['total_seconds'], '.1f')} s"
-            if "total_seconds" in st
-            else ""
-        ),
-    ]
+    return [f"# {system.name}: {cert['kind']} certificate", "",
+            f"- file: `{os.fspath(path)}` (schema {cert['schema']}, model hash "
+            f"`{system.fingerprint}`), parameters "
+            + ", ".join(f"{k} = {v:.6g}" for k, v in system.parameters.items()),
+            f"- re-checked from the file alone: **{_level(validation)}** — "
+            f"{validation.reason} ({validation.seconds:.1f} s)",
+            f"- the file's own word (not trusted): "
+            f"{'verified' if cert['verified'] else 'not verified'} — "
+            f"{cert.get('reason', '')}",
+            f"- ρ = {_fmt(validation.rho, '.6g')}"
+            + (" (re-derived: g_I = inner shape / ρ)" if validation.rho is not None else "")
+            + (f"; the analysis's bracket [{cert['bracket'][0]:.6g}, "
+               f"{cert['bracket'][1]:.6g}] (its upper end is the solver's failure, not "
+               "checked)" if validation.rho is not None and cert.get("bracket") else ""),
+            f"- claim: {_claim_line(validation.claim)}",
+            f"- SDP: {len(blocks)} PSD blocks (largest {st.get('largest_block', '—')}), "
+            f"{st.get('decision_variables', '—')} variables, "
+            f"{st.get('equality_rows', '—')} equality rows; solver {st.get('solver', '—')} "
+            f"({st.get('raw', '—')})",
+            f"- time: build {_fmt(st.get('build_seconds'), '.2f')} s, solve "
+            f"{_fmt(st.get('solve_seconds'), '.2f')} s"
+            + (f", all attempts {_fmt(st['solve_seconds_total'], '.2f')} s"
+               if "solve_seconds_total" in st else "")
+            + (f", whole analysis {_fmt(st['total_seconds'], '.1f')} s"
+               if "total_seconds" in st else "")]
 
 
 def _yes(b) -> str:
@@ -159,37 +134,26 @@ def _yes(b) -> str:
 def _validation_lines(validation) -> list[str]:
     """The validation section: the legend, one table row per condition, the exact
     certificate's outcome and the conditions' notes."""
-    lines = [
-        "",
-        "## Validation",
-        "",
-        "Margin: λ_min of σ₀'s Gram matrix; N₀ε+δ: what it must cover for Löfberg's "
-        "sufficient test (IEEE TAC 2009); residual ε: largest coefficient of the "
-        "recomputed identity; exact: rational certificate (Peyrl & Parrilo 2008); "
-        "samples: admissible points, worst: smallest p there. Passes: tolerance test "
-        "and samples; proved: Löfberg's test or exact.",
-        "",
-        "| condition | margin | N₀ε+δ | residual | Löfberg | exact | samples | worst "
-        "| passes | proved |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    lines = ["", "## Validation", "",
+             "Margin: λ_min of σ₀'s Gram matrix; N₀ε+δ: what it must cover for Löfberg's "
+             "sufficient test (IEEE TAC 2009); residual ε: largest coefficient of the "
+             "recomputed identity; exact: rational certificate (Peyrl & Parrilo 2008); "
+             "samples: admissible points, worst: smallest p there. Passes: tolerance test "
+             "and samples; proved: Löfberg's test or exact.", "",
+             "| condition | margin | N₀ε+δ | residual | Löfberg | exact | samples | worst "
+             "| passes | proved |", "|---|---|---|---|---|---|---|---|---|---|"]
     for c in validation.conditions:
-        lines.append(
-            f"| {c.name} | {c.margin:.3g} | {c.bound:.2g} | {c.residual:.2g} | "
-            f"{_yes(c.lofberg)} | {_yes(c.exact)} | {c.samples} | "
-            f"{c.worst_sample:.3g} | {_yes(c.passed)} | {_yes(c.proved)} |"
-        )
+        lines.append(f"| {c.name} | {c.margin:.3g} | {c.bound:.2g} | {c.residual:.2g} | "
+                     f"{_yes(c.lofberg)} | {_yes(c.exact)} | {c.samples} | "
+                     f"{c.worst_sample:.3g} | {_yes(c.passed)} | {_yes(c.proved)} |")
     if validation.exact is not None:
         ex = validation.exact
-        lines += [
-            "",
-            f"Exact certificate: {'passed' if ex.passed else 'failed'} in "
-            f"{ex.seconds:.2f} s ({ex.rows} coefficient equations, {ex.unknowns} "
-            "unknowns; largest denominator "
-            f"{max([r.denominator_bits for r in ex.records] + [0])} bits; V's "
-            f"coefficients moved by ≤ {ex.shared_change:.2g} from the file's)"
-            + ("" if ex.passed else f": {ex.note}"),
-        ]
+        lines += ["", f"Exact certificate: {'passed' if ex.passed else 'failed'} in "
+                  f"{ex.seconds:.2f} s ({ex.rows} coefficient equations, {ex.unknowns} "
+                  "unknowns; largest denominator "
+                  f"{max([r.denominator_bits for r in ex.records] + [0])} bits; V's "
+                  f"coefficients moved by ≤ {ex.shared_change:.2g} from the file's)"
+                  + ("" if ex.passed else f": {ex.note}")]
     notes = [f"- {c.name}: {c.note}" for c in validation.conditions if c.note]
     if notes:
         lines += ["", "Notes:", ""] + notes
@@ -200,8 +164,5 @@ def _slice_lines(figures) -> list[str]:
     """The slices section: the figures (by file name, beside the report) and their legend."""
     lines = ["", "## Slices", ""]
     lines += [f"![{f}]({f})" for f in map(os.path.basename, figures)]
-    return lines + [
-        "",
-        "Velocities zero unless on an axis; blue: the verified component of "
-        "Ω₁ ∩ A containing the rest; red: inadmissible; black: ∂G_I; magenta: ∂G_O.",
-    ]
+    return lines + ["", "Velocities zero unless on an axis; blue: the verified component of "
+                    "Ω₁ ∩ A containing the rest; red: inadmissible; black: ∂G_I; magenta: ∂G_O."]

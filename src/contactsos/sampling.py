@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from pydrake.symbolic import Polynomial
 
 from .poly import compile_polynomial, quadratic_form_matrix
@@ -20,21 +21,16 @@ __all__ = ["SampleCheck", "sample_condition", "box_widths", "inner_box"]
 @dataclass(frozen=True)
 class SampleCheck:
     name: str
-    samples: int  # admissible points evaluated
-    worst: float  # smallest p seen (≥ −tol when passed)
-    worst_point: tuple  # where (analysis coordinates of the condition)
+    samples: int              # admissible points evaluated
+    worst: float              # smallest p seen (≥ −tol when passed)
+    worst_point: tuple        # where (analysis coordinates of the condition)
     passed: bool
     note: str = ""
 
     def as_dict(self) -> dict:
-        return {
-            "name": self.name,
-            "samples": self.samples,
-            "worst": float(self.worst),
-            "worst_point": [float(v) for v in self.worst_point],
-            "passed": self.passed,
-            "note": self.note,
-        }
+        return {"name": self.name, "samples": self.samples, "worst": float(self.worst),
+                "worst_point": [float(v) for v in self.worst_point], "passed": self.passed,
+                "note": self.note}
 
 
 def box_widths(G, variables, pairs) -> dict:
@@ -47,10 +43,8 @@ def box_widths(G, variables, pairs) -> dict:
     for s, w in pairs:
         if s.get_id() in out and w.get_id() in out:
             bs, bw = out[s.get_id()], out[w.get_id()]
-            out[s.get_id()] = min(
-                np.arcsin(min(1.0, bs)) if bs < 1 else np.pi,
-                np.arccos(max(-1.0, 1 - bw)) if bw < 2 else np.pi,
-            )
+            out[s.get_id()] = min(np.arcsin(min(1.0, bs)) if bs < 1 else np.pi,
+                                  np.arccos(max(-1.0, 1 - bw)) if bw < 2 else np.pi)
     return out
 
 
@@ -60,7 +54,7 @@ def inner_box(inequality, variables, pairs, half_widths) -> dict:
     not by rejection from the outer one."""
     q = Polynomial(1.0) - inequality
     ids = {u.get_id() for m in q.monomial_to_coefficient_map() for u in m.GetVariables()}
-    for s, w in pairs:  # an angle's pair enters whole
+    for s, w in pairs:                      # an angle's pair enters whole
         if s.get_id() in ids or w.get_id() in ids:
             ids |= {s.get_id(), w.get_id()}
     used = [v for v in variables if v.get_id() in ids]
@@ -120,7 +114,7 @@ def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
     k = len(cols) + len(pairs)
     for _ in range(iters):
         Xa = X[active]
-        r = np.column_stack([f(Xa) for f in hs])  # n × m
+        r = np.column_stack([f(Xa) for f in hs])                  # n × m
         moving = np.max(np.abs(r), axis=1) > 1e-13
         active, Xa, r = active[moving], Xa[moving], r[moving]
         if not len(active):
@@ -130,36 +124,23 @@ def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
             J[:, :, a] = (np.column_stack([f(moved(Xa, a, eps)) for f in hs]) - r) / eps
         m = r.shape[1]
         reg = 1e-12 * np.eye(min(m, k))
-        if m <= k:  # underdetermined: δ = −Jᵀ (J Jᵀ)⁻¹ r
+        if m <= k:       # underdetermined: δ = −Jᵀ (J Jᵀ)⁻¹ r
             y = np.linalg.solve(np.einsum("nma,nba->nmb", J, J) + reg, r[..., None])[..., 0]
             step = -np.einsum("nma,nm->na", J, y)
-        else:  # overdetermined: δ = −(JᵀJ)⁻¹ Jᵀ r
-            step = -np.linalg.solve(
-                np.einsum("nma,nmb->nab", J, J) + reg, np.einsum("nma,nm->na", J, r)[..., None]
-            )[..., 0]
+        else:            # overdetermined: δ = −(JᵀJ)⁻¹ Jᵀ r
+            step = -np.linalg.solve(np.einsum("nma,nmb->nab", J, J) + reg,
+                                    np.einsum("nma,nm->na", J, r)[..., None])[..., 0]
         Xa = X[active]
-        Xa[:, cols] += step[:, : len(cols)]
+        Xa[:, cols] += step[:, :len(cols)]
         for j, (s, w) in enumerate(pairs):
             turn(Xa, s, w, step[:, len(cols) + j])
         X[active] = Xa
     return X
 
 
-def sample_condition(
-    name,
-    p,
-    inequalities,
-    equalities,
-    variables,
-    pairs,
-    n=100_000,
-    half_widths=None,
-    tol=1e-7,
-    seed=0,
-    batches=20,
-    auxiliary=(),
-    floor: float = 0.0,
-) -> SampleCheck:
+def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_000,
+                     half_widths=None, tol=1e-7, seed=0, batches=20,
+                     auxiliary=(), floor: float = 0.0) -> SampleCheck:
     """Check p ≥ −tol·max(max|p|, floor) on ≥ n admissible samples (rejection from a box),
     or on those found among batches·n draws when the set is thin (`trust` draws more):
     relative to the sampled values' own size, or to `floor` (the size of V, as for the
@@ -174,33 +155,20 @@ def sample_condition(
     non-angle coordinates are moved onto the equalities (∂G_O = {g_O = 1}) from each draw;
     samples that do not reach them (|h| > 1e-9) are rejected."""
     variables = list(variables)
-    draw = _admissible_draws(
-        variables,
-        pairs,
-        inequalities,
-        equalities,
-        auxiliary,
-        half_widths or {},
-        n,
-        np.random.default_rng(seed),
-    )
+    draw = _admissible_draws(variables, pairs, inequalities, equalities, auxiliary,
+                             half_widths or {}, n, np.random.default_rng(seed))
     pfun = compile_polynomial(p, variables)
     kept, worst, worst_pt, scale = _lowest(draw, pfun, n, batches, float(floor))
     if kept == 0:
-        return SampleCheck(
-            name,
-            0,
-            np.nan,
-            (),
-            True,
-            "not sampled: no admissible sample (the set is thin or empty)",
-        )
+        return SampleCheck(name, 0, np.nan, (), True,
+                           "not sampled: no admissible sample (the set is thin or empty)")
     passed = worst >= -tol * scale
     note = "" if passed else f"p = {worst:.4g} < 0 at a sampled admissible point"
     return SampleCheck(name, kept, worst, worst_pt, passed, note)
 
 
-def _admissible_draws(variables, pairs, inequalities, equalities, auxiliary, half_widths, n, rng):
+def _admissible_draws(variables, pairs, inequalities, equalities, auxiliary, half_widths, n,
+                      rng):
     """draw() -> one batch of n draws from the box (`_draw`), moved onto the equalities
     (`_moved_onto_equalities`, `_solve_auxiliary`) and kept where every inequality holds
     and every equality to 1e-9 (rows over `variables`)."""
@@ -213,12 +181,11 @@ def _admissible_draws(variables, pairs, inequalities, equalities, auxiliary, hal
         X = _draw(variables, pairs, half_widths, n, rng)
         if hfuns:
             X = _solve_auxiliary(X, aux, hfuns, moved_pairs)
-        for g in gfuns:  # each test on the samples that passed the ones before
+        for g in gfuns:          # each test on the samples that passed the ones before
             X = X[g(X) >= 0]
         for h in efuns:
             X = X[np.abs(h(X)) <= 1e-9]
         return X
-
     return draw
 
 
@@ -229,31 +196,21 @@ def _moved_onto_equalities(variables, pairs, equalities, auxiliary):
     that none of those columns enter (e.g. a gap φ(θ) = 0 in angles only)."""
     angle_ids = {v.get_id() for pair in pairs for v in pair}
     aux_ids = {a.get_id() for a in auxiliary}
-    aux = [
-        i
-        for i, v in enumerate(variables)  # an auxiliary pair turns (below)
-        if v.get_id() in aux_ids and v.get_id() not in angle_ids
-    ]
-    uses = [
-        {v.get_id() for m in h.monomial_to_coefficient_map() for v in m.GetVariables()}
-        for h in equalities
-    ]
+    aux = [i for i, v in enumerate(variables)          # an auxiliary pair turns (below)
+           if v.get_id() in aux_ids and v.get_id() not in angle_ids]
+    uses = [{v.get_id() for m in h.monomial_to_coefficient_map() for v in m.GetVariables()}
+            for h in equalities]
     used = set().union(*uses)
-    if equalities and not auxiliary:  # e.g. g_O = 1: move the non-angle coordinates onto it
-        aux = [
-            i
-            for i, v in enumerate(variables)
-            if v.get_id() not in angle_ids and v.get_id() in used
-        ]
+    if equalities and not auxiliary:   # e.g. g_O = 1: move the non-angle coordinates onto it
+        aux = [i for i, v in enumerate(variables)
+               if v.get_id() not in angle_ids and v.get_id() in used]
     # an equality in none of those (e.g. a gap φ(θ) = 0 in angles only) moves its angles
     moving = {variables[i].get_id() for i in aux}
     stuck = set().union(*[u for u in uses if not u & (moving | aux_ids)]) | aux_ids
     index = {v.get_id(): i for i, v in enumerate(variables)}
-    moved_pairs = [
-        (index[s.get_id()], index[w.get_id()])
-        for s, w in pairs
-        if {s.get_id(), w.get_id()} & stuck and s.get_id() in index and w.get_id() in index
-    ]
+    moved_pairs = [(index[s.get_id()], index[w.get_id()]) for s, w in pairs
+                   if {s.get_id(), w.get_id()} & stuck
+                   and s.get_id() in index and w.get_id() in index]
     return aux, moved_pairs
 
 
@@ -266,7 +223,7 @@ def _lowest(draw, pfun, n, batches, scale):
         X = draw()
         if not len(X):
             if kept == 0 and batch >= 2:
-                break  # three empty batches: the set is thin for this sampler
+                break            # three empty batches: the set is thin for this sampler
             continue
         vals = pfun(X)
         kept += len(vals)

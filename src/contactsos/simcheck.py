@@ -22,8 +22,8 @@ from __future__ import annotations
 import multiprocessing
 import signal
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.symbolic import Expression, Variable
@@ -41,33 +41,14 @@ from .poly import compile_polynomial, evaluate
 from .simulation import StopReason, compile_function, simulate_many
 from .sos import Status
 
-__all__ = [
-    "CONVERGED",
-    "NOT_CONVERGED",
-    "FAILED",
-    "INADMISSIBLE",
-    "NOT_RUN",
-    "LABELS",
-    "EmpiricalRegion",
-    "Escape",
-    "EscapeBound",
-    "SimulationReport",
-    "escape_bound",
-    "empirical_region",
-    "overlay_region",
-    "plot_trajectory",
-    "validate_by_simulation",
-    "certificate_result",
-]
+__all__ = ["CONVERGED", "NOT_CONVERGED", "FAILED", "INADMISSIBLE", "NOT_RUN", "LABELS",
+           "EmpiricalRegion", "Escape", "EscapeBound", "SimulationReport", "escape_bound",
+           "empirical_region", "overlay_region", "plot_trajectory",
+           "validate_by_simulation", "certificate_result"]
 
 CONVERGED, NOT_CONVERGED, FAILED, INADMISSIBLE, NOT_RUN = 1, 0, -1, -2, -3
-LABELS = {
-    CONVERGED: "converged",
-    NOT_CONVERGED: "not converged",
-    FAILED: "step failed",
-    INADMISSIBLE: "inadmissible",
-    NOT_RUN: "not run (interrupted)",
-}
+LABELS = {CONVERGED: "converged", NOT_CONVERGED: "not converged", FAILED: "step failed",
+          INADMISSIBLE: "inadmissible", NOT_RUN: "not run (interrupted)"}
 PENETRATION_TOL = 1e-6
 """A sample with φ_i < −PENETRATION_TOL has left the admissible set A."""
 REST_TOL = 1e-9
@@ -77,7 +58,7 @@ CONVERGENCE_TOL = 1e-3
 
 
 # ------------------------------------------------------------------- batched runner
-_JOB = None  # (system, simulate_many keywords, summarize) read by forked workers
+_JOB = None     # (system, simulate_many keywords, summarize) read by forked workers
 
 
 def _run_chunk(chunk):
@@ -87,22 +68,22 @@ def _run_chunk(chunk):
 
 
 def _ignore_sigint():
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C
 
 
 def _chunks(system, Q, V, kwargs, summarize, workers: int, batch: int):
     """Simulate the rows of Q, V in batches of `batch` on `workers` forked processes;
     yields (first row, summarize(trajectories)) per batch as batches finish."""
     global _JOB
-    if not (isinstance(workers, int) and workers >= 1 and isinstance(batch, int) and batch >= 1):
-        raise ContactSOSError(
-            f"workers and batch must be integers ≥ 1; got {workers!r}, {batch!r}"
-        )
-    size = min(batch, -(-len(Q) // workers))  # at least one batch per worker
-    parts = [(s, Q[s : s + size], V[s : s + size]) for s in range(0, len(Q), size)]
+    if not (isinstance(workers, int) and workers >= 1 and isinstance(batch, int)
+            and batch >= 1):
+        raise ContactSOSError(f"workers and batch must be integers ≥ 1; got {workers!r}, "
+                              f"{batch!r}")
+    size = min(batch, -(-len(Q) // workers))          # at least one batch per worker
+    parts = [(s, Q[s:s + size], V[s:s + size]) for s in range(0, len(Q), size)]
     if not parts:
         return
-    simulate_many(system, Q[:1], V[:1], 0.0)  # compile the model once, before forking
+    simulate_many(system, Q[:1], V[:1], 0.0)      # compile the model once, before forking
     _JOB = (system, kwargs, summarize)
     try:
         if workers == 1 or len(parts) <= 1:
@@ -116,17 +97,8 @@ def _chunks(system, Q, V, kwargs, summarize, workers: int, batch: int):
         _JOB = None
 
 
-def _collect(
-    system,
-    Q,
-    V,
-    kwargs,
-    summarize,
-    workers: int,
-    batch: int,
-    rows: list,
-    on_batch: Callable | None = None,
-) -> None:
+def _collect(system, Q, V, kwargs, summarize, workers: int, batch: int, rows: list,
+             on_batch: Callable | None = None) -> None:
     """rows[i] = summarize's entry for row i of Q, V, filled batch by batch as `_chunks`
     finishes them, with on_batch(rows filled) after each batch. The worker processes are
     stopped however it ends; a KeyboardInterrupt propagates, leaving finished batches in."""
@@ -134,12 +106,12 @@ def _collect(
     done = 0
     try:
         for first, chunk in runs:
-            rows[first : first + len(chunk)] = chunk
+            rows[first:first + len(chunk)] = chunk
             done += len(chunk)
             if on_batch is not None:
                 on_batch(done)
     finally:
-        runs.close()  # stops the worker processes
+        runs.close()            # stops the worker processes
 
 
 def _say(progress):
@@ -170,7 +142,6 @@ class EmpiricalRegion:
     label:       per grid point one of LABELS (an int array; all arrays are read-only);
     T, dt, tol:  horizon, step, and the convergence test ‖x(T)‖∞ ≤ tol on the analysis
                  state; interrupted: stopped by KeyboardInterrupt (points NOT_RUN)."""
-
     system: ContactSystem
     axes: tuple
     fixed: dict
@@ -191,21 +162,10 @@ class EmpiricalRegion:
         return {name: int((self.label == code).sum()) for code, name in LABELS.items()}
 
 
-def empirical_region(
-    system: ContactSystem,
-    axes,
-    fixed=None,
-    grid=21,
-    T: float = 5.0,
-    controller: Callable | None = None,
-    *,
-    dt: float = 1e-3,
-    tol: float = CONVERGENCE_TOL,
-    rest_tol: float | None = REST_TOL,
-    workers: int = 2,
-    batch: int = 125,
-    progress=None,
-) -> EmpiricalRegion:
+def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float = 5.0,
+                     controller: Callable | None = None, *, dt: float = 1e-3,
+                     tol: float = CONVERGENCE_TOL, rest_tol: float | None = REST_TOL,
+                     workers: int = 2, batch: int = 125, progress=None) -> EmpiricalRegion:
     """Simulate from every admissible point of a slice (`slice_states`) for T seconds and
     label it CONVERGED when the final state is within `tol` of the equilibrium set (the
     rest, any value of ignored coordinates), NOT_CONVERGED, FAILED (the step solver
@@ -218,24 +178,16 @@ def empirical_region(
     say = _say(progress)
 
     def summarize(trajs):
-        return [
-            FAILED
-            if tr.status is StopReason.STEP_FAILED
-            else CONVERGED
-            if _converged(system, tr.q[-1], tr.v[-1], tol)
-            else NOT_CONVERGED
-            for tr in trajs
-        ]
+        return [FAILED if tr.status is StopReason.STEP_FAILED else
+                CONVERGED if _converged(system, tr.q[-1], tr.v[-1], tol) else NOT_CONVERGED
+                for tr in trajs]
 
     kwargs = dict(T=T, dt=dt, controller=controller, chatter_window=None, rest_tol=rest_tol)
     labels: list = [None] * ok.size
 
     def report(done):
-        say(
-            f"empirical region: {done}/{ok.size} states simulated, "
-            f"{labels.count(CONVERGED)} converged ({time.perf_counter() - start:.1f} s)"
-        )
-
+        say(f"empirical region: {done}/{ok.size} states simulated, "
+            f"{labels.count(CONVERGED)} converged ({time.perf_counter() - start:.1f} s)")
     interrupted = False
     try:
         _collect(system, Q[ok], V[ok], kwargs, summarize, workers, batch, labels, report)
@@ -246,19 +198,8 @@ def empirical_region(
     label = label.reshape(X1.shape)
     for arr in (X1, X2, label):
         arr.flags.writeable = False
-    return EmpiricalRegion(
-        system,
-        tuple(axes),
-        dict(fixed or {}),
-        X1,
-        X2,
-        label,
-        T,
-        dt,
-        tol,
-        time.perf_counter() - start,
-        interrupted,
-    )
+    return EmpiricalRegion(system, tuple(axes), dict(fixed or {}), X1, X2, label, T, dt, tol,
+                           time.perf_counter() - start, interrupted)
 
 
 def overlay_region(region: EmpiricalRegion, ax=None, show_others: bool = True):
@@ -266,19 +207,17 @@ def overlay_region(region: EmpiricalRegion, ax=None, show_others: bool = True):
     with the same axes): converged initial states as red stars (Fig. 7b), the others as
     grey dots and failed steps as black crosses. Returns the handles by label."""
     import matplotlib.pyplot as plt
-
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4.5))
-    styles = {
-        CONVERGED: dict(marker="*", color="#d62728", s=40, label="converged"),
-        NOT_CONVERGED: dict(marker=".", color="0.45", s=12, label="not converged"),
-        FAILED: dict(marker="x", color="k", s=20, label="step failed"),
-    }
+    styles = {CONVERGED: dict(marker="*", color="#d62728", s=40, label="converged"),
+              NOT_CONVERGED: dict(marker=".", color="0.45", s=12, label="not converged"),
+              FAILED: dict(marker="x", color="k", s=20, label="step failed")}
     handles = {"ax": ax}
     for code, style in styles.items():
         mask = region.label == code
         if mask.any() and (show_others or code == CONVERGED):
-            handles[LABELS[code]] = ax.scatter(region.X1[mask], region.X2[mask], zorder=5, **style)
+            handles[LABELS[code]] = ax.scatter(region.X1[mask], region.X2[mask], zorder=5,
+                                               **style)
     return handles
 
 
@@ -287,17 +226,13 @@ def plot_trajectory(system: ContactSystem, traj, series=None, path=None):
     `series` ({label: values per sample}, e.g. V(x(t)) or the energy) when given; saved
     as PNG to `path` if given. Returns the figure."""
     import matplotlib
-
     if path is not None:
         matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
     panels = 3 if series else 2
     fig, axes = plt.subplots(panels, 1, figsize=(7, 2.4 * panels), sharex=True)
-    for ax, data, names, what in (
-        (axes[0], traj.q, system.q, "positions"),
-        (axes[1], traj.v, system.v, "velocities"),
-    ):
+    for ax, data, names, what in ((axes[0], traj.q, system.q, "positions"),
+                                  (axes[1], traj.v, system.v, "velocities")):
         for j, x in enumerate(names):
             ax.plot(traj.t, data[:, j], label=x.get_name())
         ax.set_ylabel(what)
@@ -319,7 +254,6 @@ def plot_trajectory(system: ContactSystem, traj, series=None, path=None):
 @dataclass(frozen=True)
 class Escape:
     """A trajectory that broke the certificate's promise (or whose step failed)."""
-
     index: int
     q0: tuple
     v0: tuple
@@ -338,7 +272,6 @@ class SimulationReport:
                set, with their initial states; failures: trajectories whose step failed.
     converged: trajectories ending within CONVERGENCE_TOL of the equilibrium set
                (informative: an invariance certificate does not promise convergence)."""
-
     system: str
     kind: str
     sampled: str
@@ -360,55 +293,33 @@ class SimulationReport:
     interrupted: bool = False
 
     def summary(self) -> str:
-        head = (
-            f"{self.system} ({self.kind}): {'PASSED' if self.passed else 'FAILED'} — "
-            f"{self.simulated}/{self.n} trajectories of {self.T:g} s from {self.sampled}"
-            f"{' (interrupted)' if self.interrupted else ''}"
-        )
-        lines = [
-            head,
-            f"  worst V = {self.worst_V:.6g} (level {self.level:g} + tol {self.tol:g}); "
-            f"{len(self.escapes)} escapes, {len(self.failures)} failed steps; "
-            f"{self.converged} converged, {self.at_rest} at rest before T; "
-            f"{self.seconds:.1f} s (sampling acceptance {self.acceptance:.3g})",
-        ]
+        head = (f"{self.system} ({self.kind}): {'PASSED' if self.passed else 'FAILED'} — "
+                f"{self.simulated}/{self.n} trajectories of {self.T:g} s from {self.sampled}"
+                f"{' (interrupted)' if self.interrupted else ''}")
+        lines = [head,
+                 f"  worst V = {self.worst_V:.6g} (level {self.level:g} + tol {self.tol:g}); "
+                 f"{len(self.escapes)} escapes, {len(self.failures)} failed steps; "
+                 f"{self.converged} converged, {self.at_rest} at rest before T; "
+                 f"{self.seconds:.1f} s (sampling acceptance {self.acceptance:.3g})"]
         for e in (self.escapes + self.failures)[:10]:
-            lines.append(
-                f"  #{e.index}: {e.reason} at t = {e.t:g} s from q0 = "
-                f"{np.round(e.q0, 6).tolist()}, v0 = {np.round(e.v0, 6).tolist()}"
-            )
+            lines.append(f"  #{e.index}: {e.reason} at t = {e.t:g} s from q0 = "
+                         f"{np.round(e.q0, 6).tolist()}, v0 = {np.round(e.v0, 6).tolist()}")
         return "\n".join(lines)
 
     def as_dict(self) -> dict:
-        out = {
-            k: getattr(self, k)
-            for k in (
-                "system",
-                "kind",
-                "sampled",
-                "level",
-                "tol",
-                "n",
-                "simulated",
-                "passed",
-                "worst_V",
-                "worst_index",
-                "converged",
-                "at_rest",
-                "T",
-                "dt",
-                "acceptance",
-                "seconds",
-                "interrupted",
-            )
-        }
+        out = {k: getattr(self, k) for k in (
+            "system", "kind", "sampled", "level", "tol", "n", "simulated", "passed",
+            "worst_V", "worst_index", "converged", "at_rest", "T", "dt", "acceptance",
+            "seconds", "interrupted")}
         out["escapes"] = [vars(e) | {"q0": list(e.q0), "v0": list(e.v0)} for e in self.escapes]
-        out["failures"] = [vars(e) | {"q0": list(e.q0), "v0": list(e.v0)} for e in self.failures]
+        out["failures"] = [vars(e) | {"q0": list(e.q0), "v0": list(e.v0)}
+                           for e in self.failures]
         return out
 
 
 def _check_fingerprint(system, fingerprint, name):
-    check_model({"system": {"fingerprint": fingerprint, "name": name}}, system, "the certificate")
+    check_model({"system": {"fingerprint": fingerprint, "name": name}}, system,
+                 "the certificate")
 
 
 def certificate_result(system: ContactSystem, certificate) -> Result:
@@ -416,15 +327,12 @@ def certificate_result(system: ContactSystem, certificate) -> Result:
     if isinstance(certificate, Result):
         _check_fingerprint(system, certificate.system.fingerprint, certificate.system.name)
         if certificate.V is None:
-            raise ContactSOSError(
-                f"the result has no V ({certificate.reason}): nothing to validate"
-            )
+            raise ContactSOSError(f"the result has no V ({certificate.reason}): nothing to "
+                                  "validate")
         return certificate
     if not isinstance(certificate, dict):
-        raise ContactSOSError(
-            f"expected a Result or a certificate dict (certificate.load), "
-            f"got {type(certificate).__name__}"
-        )
+        raise ContactSOSError(f"expected a Result or a certificate dict (certificate.load), "
+                              f"got {type(certificate).__name__}")
     cert = certificate if isinstance(certificate, Certificate) else from_dict(certificate)
     check_model(cert, system, cert.path)
     claim = cert.claim(system)
@@ -432,20 +340,10 @@ def certificate_result(system: ContactSystem, certificate) -> Result:
         status = Status(cert["status"])
     except ValueError:
         raise CertificateError(f"{cert.path}: unknown status {cert['status']!r}") from None
-    return Result(
-        cert["kind"],
-        system,
-        bool(cert["verified"]),
-        status,
-        str(cert.get("reason", "")),
-        claim.V,
-        rho=cert.number("rho"),
-        g_I=claim.g_I,
-        g_O=claim.g_O,
-        controller=claim.controller,
-        claim=claim,
-        shape=cert.shape(system),
-    )
+    return Result(cert["kind"], system, bool(cert["verified"]), status,
+                  str(cert.get("reason", "")), claim.V, rho=cert.number("rho"),
+                  g_I=claim.g_I, g_O=claim.g_O, controller=claim.controller, claim=claim,
+                  shape=cert.shape(system))
 
 
 def _unsafe_tests(system, unsafe) -> list[Callable]:
@@ -474,18 +372,16 @@ def _box_sampler(system, inside, rng, bounds):
     coords = np.array([j for j, x in enumerate(every) if x.get_id() not in ignored])
     cap = np.where(angle[coords], np.pi, 1e3)
     if not inside(center[None])[0]:
-        raise ContactSOSError(
-            "the rest state is not in the set to sample (need V(0) < 1, "
-            "g_I(0) ≤ 1, resp. V(0) ≤ level): nothing certified around it"
-        )
-    ladder = 2.0 ** (-np.arange(80)[::-1] / 2)  # 1e-12 … 1, increasing
-    reach = np.zeros((2, len(coords)))  # rows: below, above the rest
+        raise ContactSOSError("the rest state is not in the set to sample (need V(0) < 1, "
+                              "g_I(0) ≤ 1, resp. V(0) ≤ level): nothing certified around it")
+    ladder = 2.0 ** (-np.arange(80)[::-1] / 2)          # 1e-12 … 1, increasing
+    reach = np.zeros((2, len(coords)))                  # rows: below, above the rest
     for c, j in enumerate(coords):
         for side, sign in enumerate((-1.0, 1.0)):
             pts = np.tile(center, (ladder.size, 1))
             pts[:, j] += sign * cap[c] * ladder
             ok = inside(pts)
-            count = ladder.size if ok.all() else int(np.argmin(ok))  # inside from 0 out
+            count = ladder.size if ok.all() else int(np.argmin(ok))   # inside from 0 out
             reach[side, c] = cap[c] * ladder[count - 1] if count else 0.0
     lo = np.maximum.reduce([1.5 * reach[0], 0.25 * reach[1], 1e-9 * cap])
     hi = np.maximum.reduce([1.5 * reach[1], 0.25 * reach[0], 1e-9 * cap])
@@ -514,10 +410,8 @@ def _box_sampler(system, inside, rng, bounds):
         unbounded = (np.maximum(lo, hi) > cap) & ~angle[coords]
         if unbounded.any():
             names = [every[coords[c]].get_name() for c in np.flatnonzero(unbounded)]
-            raise ContactSOSError(
-                f"the set to sample seems unbounded along {names} (beyond "
-                "±1e3); pass bounds={Variable: (lo, hi)}"
-            )
+            raise ContactSOSError(f"the set to sample seems unbounded along {names} (beyond "
+                                  "±1e3); pass bounds={Variable: (lo, hi)}")
         lo, hi = np.minimum(lo, cap), np.minimum(hi, cap)
     return draw
 
@@ -528,37 +422,22 @@ def _sample(system, inside, n, rng, bounds):
     kept, drawn, accepted = [], 0, 0
     while accepted < n:
         if drawn >= 20_000_000:
-            raise ContactSOSError(
-                f"only {accepted} of {drawn} draws fell in the set to "
-                "sample: it is too thin for rejection sampling"
-            )
+            raise ContactSOSError(f"only {accepted} of {drawn} draws fell in the set to "
+                                  "sample: it is too thin for rejection sampling")
         S = draw(min(50_000, max(1000, 4 * n)))
         drawn += len(S)
         kept.append(S[inside(S)])
         accepted += len(kept[-1])
     S = np.concatenate(kept)[:n]
-    return S[:, : system.n], S[:, system.n :], accepted / drawn
+    return S[:, :system.n], S[:, system.n:], accepted / drawn
 
 
-def validate_by_simulation(
-    system: ContactSystem,
-    certificate,
-    n: int = 1000,
-    T: float = 3.0,
-    seed: int = 0,
-    progress=None,
-    workers: int = 2,
-    *,
-    dt: float = 1e-3,
-    tol: float = 1e-3,
-    level: float | None = None,
-    unsafe=None,
-    controller: Callable | None = None,
-    bounds=None,
-    rest_tol: float | None = REST_TOL,
-    batch: int = 125,
-    penetration: float = PENETRATION_TOL,
-) -> SimulationReport:
+def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
+                           T: float = 3.0, seed: int = 0, progress=None, workers: int = 2, *,
+                           dt: float = 1e-3, tol: float = 1e-3, level: float | None = None,
+                           unsafe=None, controller: Callable | None = None, bounds=None,
+                           rest_tol: float | None = REST_TOL, batch: int = 125,
+                           penetration: float = PENETRATION_TOL) -> SimulationReport:
     """Simulate n trajectories from random states in the certified set and check the
     certificate along them (module docstring).
 
@@ -586,38 +465,22 @@ def validate_by_simulation(
     scale = max(lvl, float(np.max(np.abs(result.value(Q0, V0))))) if len(Q0) else lvl
     summarize = _promise_checks(system, result, tests, lvl, tol * scale, tol, penetration)
     kwargs = dict(T=T, dt=dt, controller=controller, chatter_window=None, rest_tol=rest_tol)
-    rows, interrupted = _checked_runs(
-        system, Q0, V0, kwargs, summarize, workers, batch, _say(progress), start
-    )
-    return _report(
-        system,
-        result,
-        rows,
-        Q0,
-        V0,
-        sampled,
-        lvl,
-        tol,
-        T,
-        dt,
-        acceptance,
-        time.perf_counter() - start,
-        interrupted,
-    )
+    rows, interrupted = _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch,
+                                      _say(progress), start)
+    return _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance,
+                   time.perf_counter() - start, interrupted)
 
 
 def _closed_loop(system, result, unsafe, controller):
     """The controller to simulate with, once the result's promise has what it needs: unsafe
     sets for a safety result, a controller for a control result (default: its own)."""
     if result.kind == "safety" and not unsafe:
-        raise ContactSOSError(
-            "a safety certificate promises to avoid unsafe sets: pass them as unsafe=[...]"
-        )
+        raise ContactSOSError("a safety certificate promises to avoid unsafe sets: pass "
+                              "them as unsafe=[...]")
     if result.kind == "control" and controller is None:
         if not result.controller:
-            raise ContactSOSError(
-                "a control certificate holds for the closed loop: pass controller=u(q, v)"
-            )
+            raise ContactSOSError("a control certificate holds for the closed loop: pass "
+                                  "controller=u(q, v)")
         controller = controller_function(system, result.controller)
     return controller
 
@@ -636,11 +499,10 @@ def _sampled_set(system, result, level):
         sampled = f"{{V ≤ {lvl:g}}} ∩ A"
 
     def inside(S):
-        Q, V = S[:, : system.n], S[:, system.n :]
+        Q, V = S[:, :system.n], S[:, system.n:]
         if result.g_I is not None:
             return result.inner_contains(Q, V)
         return result.admissible(Q, V) & (result.value(Q, V) <= lvl)
-
     return lvl, sampled, inside
 
 
@@ -652,20 +514,16 @@ def _promise_checks(system, result, tests, lvl, slack, tol, penetration):
 
     def broken(tr, X, values):
         """(mask over the samples, reason) per promise of the certificate."""
-        checks = [
-            (values > lvl + slack, f"V > {lvl:g}(1 + {tol:g})"),
-            (values > values[0] + slack, f"V rose by more than {tol:g} of its scale"),
-        ]
+        checks = [(values > lvl + slack, f"V > {lvl:g}(1 + {tol:g})"),
+                  (values > values[0] + slack, f"V rose by more than {tol:g} of its scale")]
         if result.g_O is not None:
             checks.append((evaluate(result.g_O, x, X) > 1 + tol, "left G_O"))
         for i, phi in enumerate(system.poly.phi):
-            checks.append(
-                (evaluate(phi, x, X) < -penetration, f"penetrated {system.contact_names[i]}")
-            )
+            checks.append((evaluate(phi, x, X) < -penetration,
+                           f"penetrated {system.contact_names[i]}"))
         for j, test in enumerate(tests):
-            checks.append(
-                (np.asarray(test(tr.q, tr.v), dtype=bool).reshape(-1), f"entered unsafe set {j}")
-            )
+            checks.append((np.asarray(test(tr.q, tr.v), dtype=bool).reshape(-1),
+                           f"entered unsafe set {j}"))
         return checks
 
     def summarize(trajs):
@@ -675,19 +533,10 @@ def _promise_checks(system, result, tests, lvl, slack, tol, penetration):
             values = evaluate(result.V, x, X)
             first = [(int(np.argmax(m)), why) for m, why in broken(tr, X, values) if m.any()]
             k, why = min(first) if first else (None, None)
-            out.append(
-                (
-                    float(values.max()),
-                    None if k is None else float(tr.t[k]),
-                    why,
-                    _converged(system, tr.q[-1], tr.v[-1], CONVERGENCE_TOL),
-                    tr.status.value,
-                    tr.message,
-                    float(tr.t[-1]),
-                )
-            )
+            out.append((float(values.max()), None if k is None else float(tr.t[k]), why,
+                        _converged(system, tr.q[-1], tr.v[-1], CONVERGENCE_TOL),
+                        tr.status.value, tr.message, float(tr.t[-1])))
         return out
-
     return summarize
 
 
@@ -698,12 +547,9 @@ def _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch, say, start)
 
     def report(done):
         seen = [r for r in rows if r is not None]
-        say(
-            f"validate-sim: {done}/{len(rows)} trajectories, "
+        say(f"validate-sim: {done}/{len(rows)} trajectories, "
             f"{sum(r[2] is not None for r in seen)} escapes, worst V "
-            f"{max(r[0] for r in seen):.6g} ({time.perf_counter() - start:.1f} s)"
-        )
-
+            f"{max(r[0] for r in seen):.6g} ({time.perf_counter() - start:.1f} s)")
     try:
         _collect(system, Q0, V0, kwargs, summarize, workers, batch, rows, report)
     except KeyboardInterrupt:
@@ -713,9 +559,8 @@ def _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch, say, start)
     return rows, False
 
 
-def _report(
-    system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance, seconds, interrupted
-) -> SimulationReport:
+def _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance, seconds,
+            interrupted) -> SimulationReport:
     done = [(i, r) for i, r in enumerate(rows) if r is not None]
     escapes, failures = [], []
     for i, (worst, t, why, _, status, message, end) in done:
@@ -726,26 +571,13 @@ def _report(
     worst_index = max(done, key=lambda ir: ir[1][0])[0] if done else None
     passed = not interrupted and len(done) == len(rows) and not escapes and not failures
     return SimulationReport(
-        system=system.name,
-        kind=result.kind,
-        sampled=sampled,
-        level=lvl,
-        tol=tol,
-        n=len(rows),
-        simulated=len(done),
-        passed=passed,
-        worst_V=rows[worst_index][0] if done else float("nan"),
-        worst_index=worst_index,
-        escapes=tuple(escapes),
-        failures=tuple(failures),
+        system=system.name, kind=result.kind, sampled=sampled, level=lvl, tol=tol,
+        n=len(rows), simulated=len(done), passed=passed,
+        worst_V=rows[worst_index][0] if done else float("nan"), worst_index=worst_index,
+        escapes=tuple(escapes), failures=tuple(failures),
         converged=sum(r[3] for _, r in done),
-        at_rest=sum(r[4] == StopReason.AT_REST.value for _, r in done),
-        T=T,
-        dt=dt,
-        acceptance=acceptance,
-        seconds=seconds,
-        interrupted=interrupted,
-    )
+        at_rest=sum(r[4] == StopReason.AT_REST.value for _, r in done), T=T, dt=dt,
+        acceptance=acceptance, seconds=seconds, interrupted=interrupted)
 
 
 # ------------------------------------------------------------ safety: an upper bound
@@ -757,7 +589,6 @@ class EscapeBound:
     evidence (a time-stepped trajectory, confirmed at dt/2), not a proof. start: that x₀
     (q0, v0), entering `unsafe` at time t. rounds: (ρ sampled, trajectories, escapes) per
     round."""
-
     system: str
     rho: float
     q0: tuple | None
@@ -771,22 +602,15 @@ class EscapeBound:
     interrupted: bool = False
 
     def summary(self) -> str:
-        head = (
-            f"{self.system}: simulated escape bound ρ = {self.rho:.4g}"
-            if self.q0
-            else f"{self.system}: no simulated start reached an unsafe set"
-        )
+        head = (f"{self.system}: simulated escape bound ρ = {self.rho:.4g}" if self.q0 else
+                f"{self.system}: no simulated start reached an unsafe set")
         lines = [head + (" (interrupted)" if self.interrupted else "")]
         if self.q0:
-            lines.append(
-                f"  from q0 = {np.round(self.q0, 6).tolist()}, v0 = "
-                f"{np.round(self.v0, 6).tolist()}: enters {self.unsafe!r} at "
-                f"t = {self.t:.3g} s"
-            )
-        lines += [
-            f"  G_I({r:.4g}): {m} trajectories of {self.T:g} s, {e} escapes"
-            for r, m, e in self.rounds
-        ]
+            lines.append(f"  from q0 = {np.round(self.q0, 6).tolist()}, v0 = "
+                         f"{np.round(self.v0, 6).tolist()}: enters {self.unsafe!r} at "
+                         f"t = {self.t:.3g} s")
+        lines += [f"  G_I({r:.4g}): {m} trajectories of {self.T:g} s, {e} escapes"
+                  for r, m, e in self.rounds]
         return "\n".join(lines)
 
 
@@ -807,24 +631,12 @@ def _entries(system, sets):
                     hits.append((float(tr.t[int(np.argmax(inside))]), name))
             out.append(min(hits) if hits else None)
         return out
-
     return summarize
 
 
-def escape_bound(
-    system: ContactSystem,
-    unsafe,
-    rho: float,
-    *,
-    inner=None,
-    n: int = 2000,
-    rounds: int = 6,
-    T: float = 3.0,
-    dt: float = 1e-3,
-    seed: int = 0,
-    workers: int = 2,
-    progress=None,
-) -> EscapeBound:
+def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: int = 2000,
+                 rounds: int = 6, T: float = 3.0, dt: float = 1e-3, seed: int = 0,
+                 workers: int = 2, progress=None) -> EscapeBound:
     """An upper bound on the ρ that program (34) can verify, by simulation: sample n states
     uniformly in {inner < ρ} ∩ A, simulate them for T, and take the least inner(x₀) of a
     start that enters an unsafe set (its escape confirmed at dt/2); resample below it, for
@@ -833,24 +645,12 @@ def escape_bound(
     system's "inner" shape. Beside the first-contact bound (G_I meets X_u) it brackets the
     true optimum from above with states that do reach X_u (docs/benchmarks.md)."""
     start = time.perf_counter()
-    if not (
-        isinstance(n, int)
-        and n >= 1
-        and isinstance(rounds, int)
-        and rounds >= 1
-        and np.isfinite(rho)
-        and rho > 0
-    ):
-        raise ContactSOSError(
-            f"need integers n, rounds ≥ 1 and a finite ρ > 0; got n = {n!r}, "
-            f"rounds = {rounds!r}, ρ = {rho!r}"
-        )
-    g = compile_polynomial(
-        shape_polynomial(  # g_I, the inner shape
-            system, default_shapes(system)[0] if inner is None else inner, "inner"
-        ),
-        system.poly.x,
-    )
+    if not (isinstance(n, int) and n >= 1 and isinstance(rounds, int) and rounds >= 1
+            and np.isfinite(rho) and rho > 0):
+        raise ContactSOSError(f"need integers n, rounds ≥ 1 and a finite ρ > 0; got n = {n!r}, "
+                              f"rounds = {rounds!r}, ρ = {rho!r}")
+    g = compile_polynomial(shape_polynomial(           # g_I, the inner shape
+        system, default_shapes(system)[0] if inner is None else inner, "inner"), system.poly.x)
     summarize = _entries(system, unsafe_polynomials(system, unsafe))
     kwargs = dict(T=T, dt=dt, chatter_window=None, rest_tol=REST_TOL)
     rng, say = np.random.default_rng(seed), _say(progress)
@@ -860,14 +660,11 @@ def escape_bound(
             Q0, V0 = _starts_below(system, g, rho, n, rng)
             found = _escaping(system, Q0, V0, kwargs, summarize, workers)
             done.append((rho, n, len(found)))
-            confirmed = _confirmed_escape(
-                system, summarize, Q0, V0, found, g(system.poly.states(Q0, V0)), T, dt
-            )
-            say(
-                f"escape-bound: G_I({rho:.4g}): {len(found)} of {n} escape"
+            confirmed = _confirmed_escape(system, summarize, Q0, V0, found,
+                                          g(system.poly.states(Q0, V0)), T, dt)
+            say(f"escape-bound: G_I({rho:.4g}): {len(found)} of {n} escape"
                 + (f"; least confirmed g_I = {confirmed[0]:.4g}" if confirmed else "")
-                + f" ({time.perf_counter() - start:.0f} s)"
-            )
+                + f" ({time.perf_counter() - start:.0f} s)")
             if confirmed is None:
                 break
             best, rho = confirmed, confirmed[0]
@@ -875,19 +672,8 @@ def escape_bound(
         interrupted = True
         say("escape-bound: interrupted; reporting the rounds done")
     rho_b, q0, v0, t, name = best if best else (np.inf, None, None, None, None)
-    return EscapeBound(
-        system.name,
-        rho_b,
-        q0,
-        v0,
-        name,
-        t,
-        tuple(done),
-        T,
-        dt,
-        time.perf_counter() - start,
-        interrupted,
-    )
+    return EscapeBound(system.name, rho_b, q0, v0, name, t, tuple(done), T, dt,
+                       time.perf_counter() - start, interrupted)
 
 
 def _starts_below(system, g, rho, n, rng):
@@ -895,9 +681,8 @@ def _starts_below(system, g, rho, n, rng):
     pm = system.poly
 
     def inside(S):
-        Q, V = S[:, : system.n], S[:, system.n :]
+        Q, V = S[:, :system.n], S[:, system.n:]
         return (g(pm.states(Q, V)) < rho) & _admissible(system, Q, V)
-
     Q0, V0, _ = _sample(system, inside, n, rng, None)
     return Q0, V0
 
@@ -914,17 +699,8 @@ def _confirmed_escape(system, summarize, Q0, V0, found, levels, T, dt):
     whose escape a re-simulation at dt/2 repeats — a time-stepping artefact is not evidence:
     (g_I(x₀), q0, v0, time, unsafe set), or None."""
     for i in sorted(found, key=lambda i: levels[i])[:3]:
-        again = summarize(
-            simulate_many(
-                system,
-                Q0[i : i + 1],
-                V0[i : i + 1],
-                T,
-                dt / 2,
-                chatter_window=None,
-                rest_tol=REST_TOL,
-            )
-        )[0]
+        again = summarize(simulate_many(system, Q0[i:i + 1], V0[i:i + 1], T, dt / 2,
+                                        chatter_window=None, rest_tol=REST_TOL))[0]
         if again is not None:
             return (float(levels[i]), tuple(Q0[i]), tuple(V0[i])) + again
     return None

@@ -42,9 +42,9 @@ SAP solver is such a convex relaxation: landing while sliding, it hops; docs/sim
 from __future__ import annotations
 
 import weakref
-from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.symbolic import ExpressionKind
@@ -53,18 +53,8 @@ from .errors import ModelError
 from .model import ContactSystem
 from .poly import as_expression, is_constant
 
-__all__ = [
-    "CONE_EDGES",
-    "ALIGN_ITERATIONS",
-    "StopReason",
-    "Trajectory",
-    "ImpactPath",
-    "simulate",
-    "simulate_many",
-    "routh_impact",
-    "lemke",
-    "compile_function",
-]
+__all__ = ["CONE_EDGES", "ALIGN_ITERATIONS", "StopReason", "Trajectory", "ImpactPath",
+           "simulate", "simulate_many", "routh_impact", "lemke", "compile_function"]
 
 CONE_EDGES = 8
 """Edges of the inscribed polyhedral friction cone of a 3D contact (Contact.dim == 2)."""
@@ -73,27 +63,11 @@ ALIGN_ITERATIONS = 4
 
 # --------------------------------------------------------------- expression compiler
 _K = ExpressionKind
-_CALLS = {
-    _K.Sin: "sin",
-    _K.Cos: "cos",
-    _K.Tan: "tan",
-    _K.Asin: "arcsin",
-    _K.Acos: "arccos",
-    _K.Atan: "arctan",
-    _K.Atan2: "arctan2",
-    _K.Sinh: "sinh",
-    _K.Cosh: "cosh",
-    _K.Tanh: "tanh",
-    _K.Exp: "exp",
-    _K.Log: "log",
-    _K.Sqrt: "sqrt",
-    _K.Abs: "abs",
-    _K.Ceil: "ceil",
-    _K.Floor: "floor",
-    _K.Min: "minimum",
-    _K.Max: "maximum",
-    _K.Pow: "power",
-}
+_CALLS = {_K.Sin: "sin", _K.Cos: "cos", _K.Tan: "tan", _K.Asin: "arcsin", _K.Acos: "arccos",
+          _K.Atan: "arctan", _K.Atan2: "arctan2", _K.Sinh: "sinh", _K.Cosh: "cosh",
+          _K.Tanh: "tanh", _K.Exp: "exp", _K.Log: "log", _K.Sqrt: "sqrt", _K.Abs: "abs",
+          _K.Ceil: "ceil", _K.Floor: "floor", _K.Min: "minimum", _K.Max: "maximum",
+          _K.Pow: "power"}
 _NAMESPACE = {name: getattr(np, name) for name in _CALLS.values()}
 
 
@@ -115,31 +89,24 @@ class _Emitter:
         if kind == _K.Var:
             name = self.names.get(args[0].get_id())
             if name is None:
-                raise ModelError(
-                    f"{self.what} depends on {args[0]}, which is neither in q "
-                    "nor in v: substitute parameters by numbers."
-                )
+                raise ModelError(f"{self.what} depends on {args[0]}, which is neither in q "
+                                 "nor in v: substitute parameters by numbers.")
             return name
-        if kind in (_K.Add, _K.Mul):  # args: a constant (dropped if 0 or 1), then terms
+        if kind in (_K.Add, _K.Mul):     # args: a constant (dropped if 0 or 1), then terms
             unit = 0.0 if kind == _K.Add else 1.0
             terms = [self(a) for a in args if not (isinstance(a, float) and a == unit)]
             code = (" + " if kind == _K.Add else " * ").join(terms)
         elif kind == _K.Div:
             code = f"{self(args[0])} / {self(args[1])}"
-        elif (
-            kind == _K.Pow
-            and args[1].get_kind() == _K.Constant
-            and float(args[1].Evaluate()).is_integer()
-        ):
+        elif kind == _K.Pow and args[1].get_kind() == _K.Constant \
+                and float(args[1].Evaluate()).is_integer():
             code = f"{self(args[0])} ** {int(args[1].Evaluate())}"
         elif kind in _CALLS:
             code = f"{_CALLS[kind]}({', '.join(self(a) for a in args)})"
         else:
-            raise ModelError(
-                f"{self.what}: cannot compile the term '{e}' ({kind.name}); "
-                "use arithmetic and elementary functions only."
-            )
-        if code not in self.memo:  # the code names its operands: a structural key
+            raise ModelError(f"{self.what}: cannot compile the term '{e}' ({kind.name}); "
+                             "use arithmetic and elementary functions only.")
+        if code not in self.memo:      # the code names its operands: a structural key
             self.memo[code] = f"t{len(self.lines)}"
             self.lines.append(f"    {self.memo[code]} = {code}")
         return self.memo[code]
@@ -154,15 +121,8 @@ def _compile(system: ContactSystem, exprs, what: str) -> Callable:
     outs = [emit(as_expression(e)) for e in exprs]
     qs = ", ".join(f"q{i}" for i in range(system.n))
     vs = ", ".join(f"v{i}" for i in range(system.n))
-    src = "\n".join(
-        [
-            "def f(Q, V, out):",
-            f"    {qs}, = Q.T",
-            f"    {vs}, = V.T",
-            *emit.lines,
-            *(f"    out[{i}] = {o}" for i, o in enumerate(outs)),
-        ]
-    )
+    src = "\n".join(["def f(Q, V, out):", f"    {qs}, = Q.T", f"    {vs}, = V.T",
+                     *emit.lines, *(f"    out[{i}] = {o}" for i, o in enumerate(outs))])
     namespace = dict(_NAMESPACE)
     exec(compile(src, f"<contactsos {what}>", "exec"), namespace)
     f, count = namespace["f"], len(outs)
@@ -201,16 +161,13 @@ class _Model:
         self.dims = [c.dim for c in system.contacts]
         self.mu = np.array([c.mu for c in system.contacts], dtype=float)
         self.frictional = [d > 0 and mu > 0 for d, mu in zip(self.dims, self.mu)]
-        self._dyn = _compile(
-            system, [*system.H.ravel(), *system.C, *system.B.ravel()], "the dynamics H, C, B"
-        )
+        self._dyn = _compile(system, [*system.H.ravel(), *system.C, *system.B.ravel()],
+                             "the dynamics H, C, B")
         jf = [e for Jf in system.J_f for e in Jf.ravel()]
-        self._geo = _compile(
-            system,
-            [*(c.phi for c in system.contacts), *(e for J in system.J for e in J), *jf],
-            "the contacts φ, J, J_f",
-        )
-        self.W = None  # H⁻¹ once when H does not depend on q
+        self._geo = _compile(system, [*(c.phi for c in system.contacts),
+                                      *(e for J in system.J for e in J), *jf],
+                             "the contacts φ, J, J_f")
+        self.W = None           # H⁻¹ once when H does not depend on q
         if all(is_constant(h) for h in system.H.ravel()):
             zero = np.zeros((1, self.n))
             self.W = np.linalg.inv(self.dynamics(zero, zero)[0][0])
@@ -218,20 +175,17 @@ class _Model:
     def dynamics(self, Q, V):
         n, k, b = self.n, self.k, Q.shape[0]
         a = self._dyn(Q, V)
-        return (
-            a[: n * n].T.reshape(b, n, n),
-            a[n * n : n * n + n].T,
-            a[n * n + n :].T.reshape(b, n, k),
-        )
+        return (a[:n * n].T.reshape(b, n, n), a[n * n:n * n + n].T,
+                a[n * n + n:].T.reshape(b, n, k))
 
     def contacts(self, Q, V):
         n, m, b = self.n, self.m, Q.shape[0]
         a = self._geo(Q, V)
         Jf, start = [], m + m * n
         for d in self.dims:
-            Jf.append(a[start : start + d * n].T.reshape(b, d, n))
+            Jf.append(a[start:start + d * n].T.reshape(b, d, n))
             start += d * n
-        return a[:m].T, a[m : m + m * n].T.reshape(b, m, n), Jf
+        return a[:m].T, a[m:m + m * n].T.reshape(b, m, n), Jf
 
     def inverse_inertia(self, H):
         """W = H⁻¹ per state, and a mask of the states whose H is singular or non-finite."""
@@ -241,7 +195,7 @@ class _Model:
         H = np.where(bad[:, None, None], np.eye(self.n), H)
         try:
             return np.linalg.inv(H), bad
-        except np.linalg.LinAlgError:  # some H singular: invert state by state
+        except np.linalg.LinAlgError:     # some H singular: invert state by state
             W = np.empty_like(H)
             for r, Hr in enumerate(H):
                 try:
@@ -334,19 +288,18 @@ def _groups(mask: np.ndarray):
     if len(mask) == 1:
         yield mask[0], np.zeros(1, dtype=int)
         return
-    if mask.shape[1] <= 62:  # a pattern as the bits of an integer
+    if mask.shape[1] <= 62:                       # a pattern as the bits of an integer
         keys = mask.astype(np.int64) @ (np.int64(1) << np.arange(mask.shape[1]))
     else:
         keys = np.unique(mask, axis=0, return_inverse=True)[1].ravel()
-    _, first, inverse, counts = np.unique(
-        keys, return_index=True, return_inverse=True, return_counts=True
-    )
+    _, first, inverse, counts = np.unique(keys, return_index=True, return_inverse=True,
+                                          return_counts=True)
     rows = np.split(np.argsort(inverse, kind="stable"), np.cumsum(counts)[:-1])
     for f, members in zip(first, rows):
         yield mask[f], members
 
 
-RETRIES = 8  # random covering vectors tried on an LCP that Lemke with e = 1 did not solve
+RETRIES = 8    # random covering vectors tried on an LCP that Lemke with e = 1 did not solve
 
 
 def _batch_lcp(M, q, guess):
@@ -360,7 +313,8 @@ def _batch_lcp(M, q, guess):
         cand = np.zeros((len(rows), q.shape[1]))
         if S.any():
             try:
-                cand[:, S] = np.linalg.solve(M[rows][:, S][:, :, S], -q[rows][:, S, None])[:, :, 0]
+                cand[:, S] = np.linalg.solve(M[rows][:, S][:, :, S],
+                                             -q[rows][:, S, None])[:, :, 0]
             except np.linalg.LinAlgError:
                 continue
         good = (cand >= 0).all(axis=1) & _solves(M[rows], q[rows], cand)
@@ -385,12 +339,11 @@ def _batch_lcp(M, q, guess):
 # --------------------------------------------------------------------- time stepping
 class StopReason(Enum):
     """Why a simulation stopped."""
-
-    HORIZON = "horizon"  # reached the final time T
-    AT_REST = "at_rest"  # v stayed within rest_tol of 0 over a step: a fixed point
-    LEFT_REGION = "left_region"  # stop_region(q, v) returned False
-    CHATTER = "chatter"  # the active contact set switched at half the recent steps
-    STEP_FAILED = "step_failed"  # LCP unsolved, singular H or a non-finite state
+    HORIZON = "horizon"            # reached the final time T
+    AT_REST = "at_rest"            # v stayed within rest_tol of 0 over a step: a fixed point
+    LEFT_REGION = "left_region"    # stop_region(q, v) returned False
+    CHATTER = "chatter"            # the active contact set switched at half the recent steps
+    STEP_FAILED = "step_failed"    # LCP unsolved, singular H or a non-finite state
 
 
 @dataclass(frozen=True, eq=False)
@@ -402,7 +355,6 @@ class Trajectory:
                Λ_T in J_f coordinates (zero-padded to 2 entries); force ≈ impulse / dt.
     active:    K×m: the contact carried a normal impulse during the step.
     """
-
     t: np.ndarray
     q: np.ndarray
     v: np.ndarray
@@ -450,10 +402,8 @@ class _Stepper:
         phi, J, Jf = model.contacts(q, v)
         vstar = v + dt * np.einsum("bij,bj->bi", W, tau)
         failed |= ~(np.isfinite(vstar).all(axis=1) & np.isfinite(phi).all(axis=1))
-        why = {
-            r: "singular H, or a non-finite free velocity (H, C, B u) or gap φ"
-            for r in np.flatnonzero(failed)
-        }
+        why = {r: "singular H, or a non-finite free velocity (H, C, B u) or gap φ"
+               for r in np.flatnonzero(failed)}
         closed = (phi + dt * np.einsum("bij,bj->bi", J, vstar) <= 0) & ~failed[:, None]
         v_next, impulses = vstar.copy(), np.zeros((len(q), model.m, 3))
         todo = closed.any(axis=1)
@@ -464,10 +414,8 @@ class _Stepper:
                 vn, imp, ok = self._aligned(rows, c, W, vstar, phi, J, Jf, ids)
                 v_next[rows], impulses[rows] = vn, imp
                 for r in rows[~ok]:
-                    why[r] = (
-                        f"Lemke's algorithm found no solution of the contact LCP "
-                        f"(closed contacts {list(c)}); try a smaller dt"
-                    )
+                    why[r] = (f"Lemke's algorithm found no solution of the contact LCP "
+                              f"(closed contacts {list(c)}); try a smaller dt")
                 failed[rows[~ok]] = True
             opened = (phi + dt * np.einsum("bij,bj->bi", J, v_next) < 0) & ~closed
             opened &= ~failed[:, None]
@@ -493,10 +441,10 @@ class _Stepper:
         pending = np.arange(len(rows))
         for _ in range(ALIGN_ITERATIONS):
             sel = rows[pending]
-            edges = {i: _cone_edges(model.dims[i], self.cone_edges, slips[i][pending]) for i in fr}
+            edges = {i: _cone_edges(model.dims[i], self.cone_edges, slips[i][pending])
+                     for i in fr}
             v_next[pending], impulses[pending], ok[pending] = self._solve(
-                sel, c, edges, W, vstar, phi, J, Jf, ids
-            )
+                sel, c, edges, W, vstar, phi, J, Jf, ids)
             aligned = ~ok[pending]
             for i in spatial:
                 s = np.einsum("bdn,bn->bd", Jf[i][sel], v_next[pending])
@@ -521,8 +469,8 @@ class _Stepper:
         start = a
         for j, (i, Di) in enumerate(zip(edges, D)):
             e = Di.shape[2]
-            M[:, start : start + e, p + j] = 1.0
-            M[:, p + j, start : start + e] = -1.0
+            M[:, start:start + e, p + j] = 1.0
+            M[:, p + j, start:start + e] = -1.0
             M[:, p + j, cl.index(i)] = model.mu[i]
             start += e
         qv = np.zeros((b, p + f))
@@ -537,26 +485,16 @@ class _Stepper:
         start = a
         for i, E in edges.items():
             e = E.shape[2]
-            tangential = np.einsum("bde,be->bd", E, z[:, start : start + e])
-            impulses[:, i, 1 : 1 + tangential.shape[1]] = tangential
+            tangential = np.einsum("bde,be->bd", E, z[:, start:start + e])
+            impulses[:, i, 1:1 + tangential.shape[1]] = tangential
             start += e
         return vstar[rows] + np.einsum("bnp,bp->bn", WG, z[:, :p]), impulses, ok
 
 
-def simulate(
-    system: ContactSystem,
-    q0,
-    v0,
-    T: float,
-    dt: float = 1e-3,
-    controller: Callable | None = None,
-    stop_region: Callable | None = None,
-    *,
-    cone_edges: int = CONE_EDGES,
-    chatter_window: int | None = 100,
-    rest_tol: float | None = None,
-    progress: Callable | None = None,
-) -> Trajectory:
+def simulate(system: ContactSystem, q0, v0, T: float, dt: float = 1e-3,
+             controller: Callable | None = None, stop_region: Callable | None = None, *,
+             cone_edges: int = CONE_EDGES, chatter_window: int | None = 100,
+             rest_tol: float | None = None, progress: Callable | None = None) -> Trajectory:
     """Simulate from (q0, v0) (dicts keyed by the system's Variables, or arrays) for
     round(T/dt) steps of the Stewart–Trinkle stepper (module docstring).
 
@@ -571,35 +509,16 @@ def simulate(
     Raises ModelError for bad input (wrong sizes, a penetrating q0, dt ≤ 0, a controller
     without inputs or returning the wrong size). Speed: benchmarks/simulate_bench.py."""
     q, v = system.as_state(q0, v0)
-    return simulate_many(
-        system,
-        q[None],
-        v[None],
-        T,
-        dt,
-        controller,
-        stop_region,
-        cone_edges=cone_edges,
-        chatter_window=chatter_window,
-        rest_tol=rest_tol,
-        progress=progress,
-    )[0]
+    return simulate_many(system, q[None], v[None], T, dt, controller, stop_region,
+                         cone_edges=cone_edges, chatter_window=chatter_window,
+                         rest_tol=rest_tol, progress=progress)[0]
 
 
-def simulate_many(
-    system: ContactSystem,
-    Q0,
-    V0,
-    T: float,
-    dt: float = 1e-3,
-    controller: Callable | None = None,
-    stop_region: Callable | None = None,
-    *,
-    cone_edges: int = CONE_EDGES,
-    chatter_window: int | None = 100,
-    rest_tol: float | None = None,
-    progress: Callable | None = None,
-) -> list[Trajectory]:
+def simulate_many(system: ContactSystem, Q0, V0, T: float, dt: float = 1e-3,
+                  controller: Callable | None = None, stop_region: Callable | None = None, *,
+                  cone_edges: int = CONE_EDGES, chatter_window: int | None = 100,
+                  rest_tol: float | None = None, progress: Callable | None = None
+                  ) -> list[Trajectory]:
     """`simulate` for a batch: initial states are the rows of Q0, V0 (arrays over q, v),
     stepped together by the vectorised stepper; one Trajectory per row, each with its own
     status. `controller` and `stop_region` are called per trajectory. Memory grows as
@@ -616,11 +535,11 @@ def simulate_many(
     phi = model.contacts(Q0, V0)[0]
     if np.any(phi < -1e-9):
         r = int(np.flatnonzero((phi < -1e-9).any(axis=1))[0])
-        bad = ", ".join(
-            f"φ({name}) = {p:.3g}" for name, p in zip(system.contact_names, phi[r]) if p < -1e-9
-        )
+        bad = ", ".join(f"φ({name}) = {p:.3g}" for name, p in zip(system.contact_names, phi[r])
+                        if p < -1e-9)
         where = f" (initial state {r})" if len(Q0) > 1 else ""
-        raise ModelError(f"the initial configuration penetrates{where} ({bad}); start with φ ≥ 0.")
+        raise ModelError(f"the initial configuration penetrates{where} ({bad}); start with "
+                         "φ ≥ 0.")
     run = _Run(model, Q0, V0, steps, dt, cone_edges)
     run.check(0, np.arange(len(Q0)), stop_region, None, None)
     every = max(1, steps // 20)
@@ -639,10 +558,8 @@ def _batch_states(model, Q0, V0):
     Q0 = np.atleast_2d(np.asarray(Q0, dtype=float))
     V0 = np.zeros_like(Q0) if V0 is None else np.atleast_2d(np.asarray(V0, dtype=float))
     if Q0.ndim != 2 or Q0.shape[1] != model.n or V0.shape != Q0.shape:
-        raise ModelError(
-            f"initial states must be rows of {model.n} positions and "
-            f"{model.n} velocities; got shapes {Q0.shape} and {V0.shape}"
-        )
+        raise ModelError(f"initial states must be rows of {model.n} positions and "
+                         f"{model.n} velocities; got shapes {Q0.shape} and {V0.shape}")
     return Q0, V0
 
 
@@ -657,7 +574,7 @@ class _Run:
         self.Q[:, 0], self.V[:, 0] = Q0, V0
         self.impulses = np.zeros((b, steps, m, 3))
         self.active = np.zeros((b, steps, m), dtype=bool)
-        self.switches = np.zeros((b, steps + 1), dtype=int)  # cumulative active-set changes
+        self.switches = np.zeros((b, steps + 1), dtype=int)   # cumulative active-set changes
         self.length = np.full(b, steps)
         self.alive = np.ones(b, dtype=bool)
         self.status = [StopReason.HORIZON] * b
@@ -669,31 +586,20 @@ class _Run:
 
     def step(self, k, ids, controller):
         q, v = self.Q[ids, k - 1], self.V[ids, k - 1]
-        u = (
-            None
-            if controller is None
-            else np.array([_control(controller, qr, vr, self.model.k) for qr, vr in zip(q, v)])
-        )
+        u = None if controller is None else np.array(
+            [_control(controller, qr, vr, self.model.k) for qr, vr in zip(q, v)])
         q, v, imp, failed, why = self.stepper(q, v, u, ids)
         for j in np.flatnonzero(failed):
-            self._stop(
-                ids[j],
-                k - 1,
-                StopReason.STEP_FAILED,
-                f"step {k} (t = {k * self.dt:g} s): {why[j]}",
-            )
+            self._stop(ids[j], k - 1, StopReason.STEP_FAILED,
+                       f"step {k} (t = {k * self.dt:g} s): {why[j]}")
         ok = ids[~failed]
         self.Q[ok, k], self.V[ok, k] = q[~failed], v[~failed]
         self.impulses[ok, k - 1] = imp[~failed]
         normal = imp[~failed, :, 0]
-        self.active[ok, k - 1] = (
-            normal > np.maximum(1e-14, 1e-9 * normal.max(axis=1, initial=0.0))[:, None]
-        )
-        changed = (
-            (self.active[ok, k - 1] != self.active[ok, k - 2]).any(axis=1)
-            if k > 1
+        self.active[ok, k - 1] = normal > np.maximum(
+            1e-14, 1e-9 * normal.max(axis=1, initial=0.0))[:, None]
+        changed = (self.active[ok, k - 1] != self.active[ok, k - 2]).any(axis=1) if k > 1 \
             else np.zeros(len(ok), dtype=bool)
-        )
         self.switches[ok, k] = self.switches[ok, k - 1] + changed
 
     def check(self, k, ids, stop_region, window, rest_tol):
@@ -701,56 +607,34 @@ class _Run:
         sample k."""
         t = k * self.dt
         for r in ids:
-            if stop_region is not None and not stop_region(
-                self.Q[r, k].copy(), self.V[r, k].copy()
-            ):
-                self._stop(
-                    r,
-                    k,
-                    StopReason.LEFT_REGION,
-                    f"left stop_region at t = {t:g} s"
-                    if k
-                    else "the initial state is outside stop_region",
-                )
+            if stop_region is not None and not stop_region(self.Q[r, k].copy(),
+                                                           self.V[r, k].copy()):
+                self._stop(r, k, StopReason.LEFT_REGION, f"left stop_region at t = {t:g} s"
+                           if k else "the initial state is outside stop_region")
         ids = ids[self.alive[ids]]
         if k and rest_tol is not None:
-            rest = (np.abs(self.V[ids, k]).max(axis=1) <= rest_tol) & (
-                np.abs(self.V[ids, k - 1]).max(axis=1) <= rest_tol
-            )
+            rest = (np.abs(self.V[ids, k]).max(axis=1) <= rest_tol) & \
+                (np.abs(self.V[ids, k - 1]).max(axis=1) <= rest_tol)
             for r in ids[rest]:
-                self._stop(
-                    r, k, StopReason.AT_REST, f"at rest at t = {t:g} s (|v| ≤ {rest_tol:g})"
-                )
+                self._stop(r, k, StopReason.AT_REST,
+                           f"at rest at t = {t:g} s (|v| ≤ {rest_tol:g})")
             ids = ids[~rest]
         if window and k > window:
             switches = self.switches[ids, k] - self.switches[ids, k - window]
             for r, s in zip(ids, switches):
                 if 2 * s >= window:
-                    self._stop(
-                        r,
-                        k,
-                        StopReason.CHATTER,
-                        (
-                            f"the active contact set switched at {s} of the last {window} steps "
-                            f"(t = {t:g} s); reduce dt or check the controller"
-                        ),
-                    )
+                    self._stop(r, k, StopReason.CHATTER, (
+                        f"the active contact set switched at {s} of the last {window} steps "
+                        f"(t = {t:g} s); reduce dt or check the controller"))
 
     def trajectories(self, names) -> list[Trajectory]:
         out = []
         for r, k in enumerate(self.length):
-            out.append(
-                Trajectory(
-                    t=self.dt * np.arange(k + 1),
-                    q=self.Q[r, : k + 1].copy(),
-                    v=self.V[r, : k + 1].copy(),
-                    impulses=self.impulses[r, :k].copy(),
-                    active=self.active[r, :k].copy(),
-                    contact_names=names,
-                    status=self.status[r],
-                    message=self.message[r],
-                )
-            )
+            out.append(Trajectory(t=self.dt * np.arange(k + 1), q=self.Q[r, :k + 1].copy(),
+                                  v=self.V[r, :k + 1].copy(),
+                                  impulses=self.impulses[r, :k].copy(),
+                                  active=self.active[r, :k].copy(), contact_names=names,
+                                  status=self.status[r], message=self.message[r]))
         return out
 
 
@@ -777,25 +661,15 @@ class ImpactPath:
     impulses:   (K+1)×k×3, the cumulative [Λ_N, Λ_T] per contact at the vertices (Λ_T in
                 J_f coordinates, zero-padded to 2 entries).
     v_plus:     the post-impact velocity v⁺ = velocities[-1]."""
-
     contacts: tuple[str, ...]
     velocities: np.ndarray
     impulses: np.ndarray
     v_plus: np.ndarray
 
 
-def routh_impact(
-    system: ContactSystem,
-    q,
-    v_minus,
-    contacts=None,
-    weights=None,
-    *,
-    gap_tol: float = 1e-9,
-    tol: float = 1e-10,
-    substeps: int = 100,
-    max_segments: int = 10_000,
-) -> ImpactPath:
+def routh_impact(system: ContactSystem, q, v_minus, contacts=None, weights=None, *,
+                 gap_tol: float = 1e-9, tol: float = 1e-10, substeps: int = 100,
+                 max_segments: int = 10_000) -> ImpactPath:
     """Resolve an impact at configuration q by Routh's method (eqs. 6–8).
 
     The path parameter is the total normal impulse s = Σ Λ_N,i. Approaching contacts
@@ -817,31 +691,16 @@ def routh_impact(
     model = _model(system)
     qa, v = system.as_state(q, v_minus)
     if not (tol > 0 and substeps >= 1 and max_segments >= 1):
-        raise ModelError(
-            f"need tol > 0, substeps ≥ 1 and max_segments ≥ 1; got {tol}, "
-            f"{substeps}, {max_segments}"
-        )
+        raise ModelError(f"need tol > 0, substeps ≥ 1 and max_segments ≥ 1; got {tol}, "
+                         f"{substeps}, {max_segments}")
     H, phi, J, Jf = model.state(qa, v)
     idx = _impact_contacts(system, contacts, phi, J @ v, gap_tol)
     w = _impact_weights(system, weights, idx)
-    path = _Routh(
-        np.linalg.inv(H),
-        J[idx],
-        [Jf[i] for i in idx],
-        model.mu[idx],
-        [model.frictional[i] for i in idx],
-        w,
-        v,
-        tol,
-        substeps,
-    )
+    path = _Routh(np.linalg.inv(H), J[idx], [Jf[i] for i in idx], model.mu[idx],
+                  [model.frictional[i] for i in idx], w, v, tol, substeps)
     velocities, impulses = path.run(max_segments)
-    return ImpactPath(
-        contacts=tuple(system.contact_names[i] for i in idx),
-        velocities=velocities,
-        impulses=impulses,
-        v_plus=velocities[-1].copy(),
-    )
+    return ImpactPath(contacts=tuple(system.contact_names[i] for i in idx),
+                      velocities=velocities, impulses=impulses, v_plus=velocities[-1].copy())
 
 
 def _impact_contacts(system, contacts, phi, Jv, gap_tol) -> list[int]:
@@ -852,13 +711,12 @@ def _impact_contacts(system, contacts, phi, Jv, gap_tol) -> list[int]:
     for c in contacts:
         if isinstance(c, str) and c in names:
             idx.append(names.index(c))
-        elif isinstance(c, (int, np.integer)) and not isinstance(c, bool) and 0 <= c < len(names):
+        elif isinstance(c, (int, np.integer)) and not isinstance(c, bool) \
+                and 0 <= c < len(names):
             idx.append(int(c))
         else:
-            raise ModelError(
-                f"unknown contact {c!r}; the contacts are {list(names)} "
-                f"(names or indices 0..{len(names) - 1})"
-            )
+            raise ModelError(f"unknown contact {c!r}; the contacts are {list(names)} "
+                             f"(names or indices 0..{len(names) - 1})")
     if len(set(idx)) != len(idx):
         raise ModelError(f"contacts {list(contacts)} name a contact twice")
     return idx
@@ -871,7 +729,8 @@ def _impact_weights(system, weights, idx) -> np.ndarray:
         names = [system.contact_names[i] for i in idx]
         unknown = set(weights) - set(names)
         if unknown:
-            raise ModelError(f"weights for contacts {sorted(unknown)} not in the impact {names}")
+            raise ModelError(f"weights for contacts {sorted(unknown)} not in the impact "
+                             f"{names}")
         weights = [weights.get(name, 1.0) for name in names]
     w = np.asarray(weights, dtype=float).ravel()
     if w.size != len(idx) or not np.all(np.isfinite(w)) or np.any(w <= 0):
@@ -886,12 +745,12 @@ class _Routh:
         self.W, self.Jn, self.Jt, self.mu, self.fr, self.w = W, Jn, Jt, mu, frictional, w
         self.v = v.copy()
         self.k = len(w)
-        self.edges = [
-            _cone_edges(J.shape[0], CONE_EDGES, np.zeros((1, J.shape[0])))[0] for J in Jt
-        ]
+        self.edges = [_cone_edges(J.shape[0], CONE_EDGES, np.zeros((1, J.shape[0])))[0]
+                      for J in Jt]
         scale = np.abs(np.concatenate([Jn @ v, *(Jt[i] @ v for i in range(self.k))]))
         self.vtol = tol * (1.0 + scale.max(initial=0.0))
-        frictionless = sum(max(0.0, -Jn[i] @ v) / (Jn[i] @ W @ Jn[i]) for i in range(self.k))
+        frictionless = sum(max(0.0, -Jn[i] @ v) / (Jn[i] @ W @ Jn[i])
+                           for i in range(self.k))
         spatial = any(f and Jt[i].shape[0] == 2 for i, f in enumerate(frictional))
         self.cap = frictionless / substeps if spatial and frictionless > 0 else np.inf
 
@@ -911,10 +770,8 @@ class _Routh:
             imp = imp + h * np.column_stack([r, t])
             vs.append(self.v.copy())
             imps.append(imp.copy())
-        raise ModelError(
-            f"Routh's path did not end within {max_segments} segments "
-            "(an ill-posed, Painlevé-like impact?)"
-        )
+        raise ModelError(f"Routh's path did not end within {max_segments} segments "
+                         "(an ill-posed, Painlevé-like impact?)")
 
     def _rates(self, c, slips, approach):
         """Impulse rates per unit total normal impulse on the next segment: r (k), t (k×2),
@@ -923,16 +780,11 @@ class _Routh:
         contacts solve an LCP (as in the stepper: 0 ≤ r_j ⊥ J_j v̄' ≥ 0, Coulomb cone)."""
         zero = [j for j in range(self.k) if j not in approach and abs(c[j]) <= self.vtol]
         recv = approach + zero
-        sliding = {
-            i: -slips[i] / np.linalg.norm(slips[i])
-            for i in recv
-            if self.fr[i] and np.linalg.norm(slips[i]) > self.vtol
-        }
+        sliding = {i: -slips[i] / np.linalg.norm(slips[i]) for i in recv
+                   if self.fr[i] and np.linalg.norm(slips[i]) > self.vtol}
         stick = [i for i in recv if self.fr[i] and i not in sliding]
-        g = {
-            i: self.Jn[i] + self.mu[i] * (sliding[i] @ self.Jt[i]) if i in sliding else self.Jn[i]
-            for i in recv
-        }
+        g = {i: self.Jn[i] + self.mu[i] * (sliding[i] @ self.Jt[i]) if i in sliding
+             else self.Jn[i] for i in recv}
         Wb = self.W @ sum(self.w[i] * g[i] for i in approach)
         D = [self.Jt[i].T @ self.edges[i] for i in stick]
         G = np.hstack([np.reshape([g[j] for j in zero], (-1, len(Wb))).T, *D])
@@ -945,8 +797,8 @@ class _Routh:
         start = len(zero)
         for s, (i, Di) in enumerate(zip(stick, D)):
             e = Di.shape[1]
-            M[start : start + e, p + s] = 1.0
-            M[p + s, start : start + e] = -1.0
+            M[start:start + e, p + s] = 1.0
+            M[p + s, start:start + e] = -1.0
             if i in zero:
                 M[p + s, zero.index(i)] = self.mu[i]
             else:
@@ -954,21 +806,19 @@ class _Routh:
             start += e
         z = lemke(M, qv)
         if z is None:
-            raise ModelError(
-                "Routh's path: no impulse rates satisfy the contact and friction "
-                "laws (an ill-posed, Painlevé-like impact)."
-            )
+            raise ModelError("Routh's path: no impulse rates satisfy the contact and friction "
+                             "laws (an ill-posed, Painlevé-like impact).")
         r = np.zeros(self.k)
         r[approach] = self.w[approach]
-        r[zero] = z[: len(zero)]
+        r[zero] = z[:len(zero)]
         t = np.zeros((self.k, 2))
         for i, d in sliding.items():
-            t[i, : d.size] = self.mu[i] * r[i] * d
+            t[i, :d.size] = self.mu[i] * r[i] * d
         start = len(zero)
         for i, Di in zip(stick, D):
             e = Di.shape[1]
-            tangential = self.edges[i] @ z[start : start + e]
-            t[i, : tangential.size] = tangential
+            tangential = self.edges[i] @ z[start:start + e]
+            t[i, :tangential.size] = tangential
             start += e
         total = r.sum()
         return r / total, t / total, (Wb + WG @ z[:p]) / total, sliding
@@ -976,21 +826,16 @@ class _Routh:
     def _length(self, c, slips, vd, approach, sliding):
         """Impulse to the next event: a normal velocity or a slip reaching zero."""
         cd = self.Jn @ vd
-        ends = [
-            -c[i] / cd[i]
-            for i in range(self.k)
-            if cd[i] > 0 and c[i] < -self.vtol or cd[i] < 0 and c[i] > self.vtol
-        ]
+        ends = [-c[i] / cd[i] for i in range(self.k)
+                if cd[i] > 0 and c[i] < -self.vtol or cd[i] < 0 and c[i] > self.vtol]
         for i, d in sliding.items():
-            along = -d @ (self.Jt[i] @ vd)  # rate of the slip along its direction −d
+            along = -d @ (self.Jt[i] @ vd)       # rate of the slip along its direction −d
             slip = -d @ slips[i]
             if along < 0 and slip > 0:
                 ends.append(slip / -along)
         if sliding and any(d.size == 2 for d in sliding.values()):
             ends.append(self.cap)
         if not ends:
-            raise ModelError(
-                "Routh's path does not end: the normal velocity of "
-                f"{approach} never reaches zero (a Painlevé-like impact)."
-            )
+            raise ModelError("Routh's path does not end: the normal velocity of "
+                             f"{approach} never reaches zero (a Painlevé-like impact).")
         return min(ends)

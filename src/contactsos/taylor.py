@@ -47,7 +47,8 @@ def taylor_about_rest(system: ContactSystem, expr, order: int) -> Expression:
     return taylor_expand(expr, _rest(system), order)
 
 
-def taylor_system(system: ContactSystem, order: int = 3, name: str | None = None) -> ContactSystem:
+def taylor_system(system: ContactSystem, order: int = 3,
+                  name: str | None = None) -> ContactSystem:
     """`system` with every term replaced by its Taylor polynomial about the rest (module
     docstring). Angles become ordinary coordinates (no sin/cos substitution is needed);
     ignored coordinates stay ignored, and so does a declared mirror (an expansion about a
@@ -57,39 +58,23 @@ def taylor_system(system: ContactSystem, order: int = 3, name: str | None = None
 
     def expand(arr, k=order):
         return np.vectorize(lambda e: taylor_expand(e, point, k), otypes=[object])(
-            np.asarray(arr, dtype=object)
-        )
+            np.asarray(arr, dtype=object))
 
     contacts = []
     for c in system.contacts:
         if c.J is not None or c.J_f is not None:
-            raise ModelError(
-                f"contact {c.name!r} gives explicit J / J_f; taylor_system "
-                "expands φ and the tangent and differentiates them, so give "
-                "`phi=` and `tangent=` instead"
-            )
-        tangent = (
-            None
-            if c.tangent is None
-            else list(expand(np.atleast_1d(np.asarray(c.tangent, dtype=object))))
-        )
-        contacts.append(
-            Contact(phi=taylor_expand(c.phi, point, order), tangent=tangent, mu=c.mu, name=c.name)
-        )
+            raise ModelError(f"contact {c.name!r} gives explicit J / J_f; taylor_system "
+                             "expands φ and the tangent and differentiates them, so give "
+                             "`phi=` and `tangent=` instead")
+        tangent = None if c.tangent is None else list(expand(np.atleast_1d(
+            np.asarray(c.tangent, dtype=object))))
+        contacts.append(Contact(phi=taylor_expand(c.phi, point, order), tangent=tangent,
+                                mu=c.mu, name=c.name))
     shapes = {key: taylor_expand(val, point, 2) for key, val in system.shapes.items()}
     return ContactSystem(
-        system.q,
-        system.v,
-        expand(system.H),
-        expand(system.C),
-        contacts,
-        B=expand(system.B) if system.u else None,
-        u=system.u or None,
-        ignore=system.ignore,
-        equilibrium=system.q0,
-        mirror=system.mirror,
+        system.q, system.v, expand(system.H), expand(system.C), contacts,
+        B=expand(system.B) if system.u else None, u=system.u or None,
+        ignore=system.ignore, equilibrium=system.q0, mirror=system.mirror,
         energy=None if system.energy is None else taylor_expand(system.energy, point, order),
         name=name or f"{system.name}_taylor{order}",
-        parameters=dict(system.parameters, taylor_order=order),
-        shapes=shapes,
-    )
+        parameters=dict(system.parameters, taylor_order=order), shapes=shapes)

@@ -46,32 +46,25 @@ from fractions import Fraction
 import numpy as np
 from pydrake.symbolic import Expression, Polynomial, Variable
 
+from .certificate import check_model, finite as cert_number, from_dict, load, result_to_dict
 from .analysis.shapes import sampling_widths
-from .certificate import check_model, from_dict, load, result_to_dict
-from .certificate import finite as cert_number
 from .conditions import EPS_MIN, INNER_LABEL, claim_conditions, lifted_variables
-from .defaults import N_SAMPLES
 from .errors import CertificateError, ModelError
+from .defaults import N_SAMPLES
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
 from .sos.check import Identity, check_identity, untie
 from .sos.exact import SHARED_BOX, ExactReport, exact_identities, verify_exact
 from .sos.program import presolve
-from .sos.symmetry import Mirror
 from .sos.trivial import Case, is_empty_set
+from .sos.symmetry import Mirror
 
-__all__ = [
-    "ConditionValidation",
-    "Validation",
-    "validate",
-    "check_file",
-    "check_certificate",
-    "EXACT_MOVE",
-]
+__all__ = ["ConditionValidation", "Validation", "validate", "check_file",
+           "check_certificate", "EXACT_MOVE"]
 
-BATCHES = 120  # at most BATCHES·n candidate points per condition
+BATCHES = 120                # at most BATCHES·n candidate points per condition
 EXACT_MOVE = 2 * SHARED_BOX  # an exact V within this of V (relative to ‖V‖) is V's proof
-SAME_P = 1e-9  # a recorded p within this (relative) is the model's
+SAME_P = 1e-9                # a recorded p within this (relative) is the model's
 
 
 @dataclass(frozen=True)
@@ -79,10 +72,9 @@ class ConditionValidation:
     """One condition's report. `passed`: tolerance test and samples; `proved`: its identity
     also proved (Löfberg's test or exactly). `exact` is None when no exact certificate was
     attempted; `sampled` is None when the set had no admissible sample."""
-
     name: str
     margin: float
-    bound: float  # N₀·ε + δ₀, what the margin must cover (Löfberg)
+    bound: float               # N₀·ε + δ₀, what the margin must cover (Löfberg)
     residual: float
     multiplier_min_eig: float
     lofberg: bool
@@ -98,10 +90,8 @@ class ConditionValidation:
         return self.lofberg or bool(self.exact)
 
     def as_dict(self) -> dict:
-        return {
-            k: (float(v) if isinstance(v, (float, np.floating)) else v)
-            for k, v in self.__dict__.items()
-        }
+        return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
+                for k, v in self.__dict__.items()}
 
 
 @dataclass(frozen=True)
@@ -109,14 +99,13 @@ class Validation:
     """The gate's verdict. `V_exact`: ((Monomial, Fraction), ...), the exact V the proof is
     about when it is not the certificate's float V; `rho`: re-derived from g_I and the inner
     shape (None without a shape)."""
-
-    verified: bool  # every condition passes (and a Result's solver succeeded)
-    proved: bool  # and every identity proved, for the V the certificate carries
+    verified: bool             # every condition passes (and a Result's solver succeeded)
+    proved: bool               # and every identity proved, for the V the certificate carries
     reason: str
-    conditions: tuple  # tuple[ConditionValidation]
+    conditions: tuple          # tuple[ConditionValidation]
     exact: ExactReport | None
     seconds: float
-    source: str = ""  # "result" or the file checked
+    source: str = ""           # "result" or the file checked
     rho: float | None = None
     V_exact: tuple | None = None
     claim: object = None
@@ -128,33 +117,20 @@ class Validation:
         return [c.as_dict() for c in self.conditions]
 
     def as_dict(self) -> dict:
-        return {
-            "verified": self.verified,
-            "proved": self.proved,
-            "reason": self.reason,
-            "seconds": self.seconds,
-            "source": self.source,
-            "rho": self.rho,
-            "conditions": self.report(),
-            "exact": self.exact.as_dict() if self.exact is not None else None,
-        }
+        return {"verified": self.verified, "proved": self.proved, "reason": self.reason,
+                "seconds": self.seconds, "source": self.source, "rho": self.rho,
+                "conditions": self.report(),
+                "exact": self.exact.as_dict() if self.exact is not None else None}
 
     def summary(self) -> str:
         """A table for the terminal."""
-        level = (
-            "VERIFIED AND PROVED"
-            if self.proved
-            else "VERIFIED, NOT PROVED"
-            if self.verified
-            else "NOT VERIFIED"
-        )
+        level = ("VERIFIED AND PROVED" if self.proved else "VERIFIED, NOT PROVED"
+                 if self.verified else "NOT VERIFIED")
         lines = [f"{self.source}: {level} — {self.reason} ({self.seconds:.2f} s)"]
         if self.rho is not None:
             lines.append(f"  ρ = {self.rho:.6g} (re-derived: g_I = shape/ρ)")
-        lines.append(
-            f"  {'condition':34s} {'margin':>10s} {'N₀ε+δ':>9s} {'residual':>9s} "
-            f"{'Löfberg':>7s} {'exact':>5s} {'samples':>8s} {'worst':>10s}"
-        )
+        lines.append(f"  {'condition':34s} {'margin':>10s} {'N₀ε+δ':>9s} {'residual':>9s} "
+                     f"{'Löfberg':>7s} {'exact':>5s} {'samples':>8s} {'worst':>10s}")
         for c in self.conditions:
             exact = "—" if c.exact is None else ("yes" if c.exact else "NO")
             lines.append(
@@ -162,18 +138,15 @@ class Validation:
                 f"{c.name[:27]:27s} {c.margin:10.3g} "
                 f"{c.bound:9.2g} {c.residual:9.2g} {'yes' if c.lofberg else 'no':>7s} "
                 f"{exact:>5s} {c.samples:8d} {c.worst_sample:10.3g}"
-                + (f"  {c.note}" if c.note else "")
-            )
+                + (f"  {c.note}" if c.note else ""))
         if self.verified and not self.proved:
             lines.append("  * passes the tolerance test and the samples; identity not proved")
         if self.exact is not None:
-            lines.append(
-                f"  exact certificate: {'passed' if self.exact.passed else 'FAILED'} "
-                f"in {self.exact.seconds:.2f} s ({self.exact.rows} rows, "
-                f"{self.exact.unknowns} unknowns; V moved by "
-                f"{self.exact.shared_change:.2g})"
-                + (f" — {self.exact.note}" if not self.exact.passed else "")
-            )
+            lines.append(f"  exact certificate: {'passed' if self.exact.passed else 'FAILED'} "
+                         f"in {self.exact.seconds:.2f} s ({self.exact.rows} rows, "
+                         f"{self.exact.unknowns} unknowns; V moved by "
+                         f"{self.exact.shared_change:.2g})"
+                         + (f" — {self.exact.note}" if not self.exact.passed else ""))
         return "\n".join(lines)
 
 
@@ -187,44 +160,26 @@ def validate(result, n_samples: int = N_SAMPLES, exact: bool | None = None) -> V
     t0 = time.perf_counter()
     solution = result.solution
     if solution is None or not solution.has_values or result.claim is None:
-        return Validation(
-            False,
-            False,
-            f"not verified: no solved certificate ({result.reason})",
-            (),
-            None,
-            time.perf_counter() - t0,
-            "result",
-        )
+        return Validation(False, False, f"not verified: no solved certificate ({result.reason})",
+                          (), None, time.perf_counter() - t0, "result")
     cert = from_dict(result_to_dict(result), "result")
-    status_note = (
-        ""
-        if solution.status is Status.SOLVED
-        else f"solver {solution.solver} reported {solution.status.value}"
-    )
-    return check_certificate(
-        cert, result.system, n_samples, exact, "result", status_note, own_exact=True
-    )
+    status_note = ("" if solution.status is Status.SOLVED else
+                   f"solver {solution.solver} reported {solution.status.value}")
+    return check_certificate(cert, result.system, n_samples, exact, "result", status_note,
+                             own_exact=True)
 
 
-def check_file(
-    path, n_samples: int = N_SAMPLES, exact: bool | None = None, system=None
-) -> Validation:
+def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
+               system=None) -> Validation:
     """Re-validate a certificate file without a solver (module docstring); `system`: the
     model, when it is not a built-in example the file names."""
     cert = load(path, system)
     return check_certificate(cert, system or cert.system(), n_samples, exact, str(path))
 
 
-def check_certificate(
-    cert,
-    system,
-    n_samples: int = N_SAMPLES,
-    exact: bool | None = None,
-    source: str = "the certificate",
-    status_note: str = "",
-    own_exact: bool = False,
-) -> Validation:
+def check_certificate(cert, system, n_samples: int = N_SAMPLES, exact: bool | None = None,
+                      source: str = "the certificate", status_note: str = "",
+                      own_exact: bool = False) -> Validation:
     """The gate on a loaded certificate (`certificate.Certificate`) for `system`.
     own_exact: an exact V found here proves the certificate (a Result's: the Validation
     carries it); otherwise (a file) only an exact V the file records does."""
@@ -232,7 +187,7 @@ def check_certificate(
         raise ModelError(f"n_samples = {n_samples!r}: give an integer ≥ 1")
     try:
         return _check(cert, system, n_samples, exact, source, status_note, own_exact)
-    except OverflowError as exc:  # e.g. a recorded power that overflows a float
+    except OverflowError as exc:          # e.g. a recorded power that overflows a float
         raise CertificateError(f"{source} holds a number out of range ({exc})") from None
 
 
@@ -241,12 +196,9 @@ def _check(cert, system, n_samples, exact, source, status_note, own_exact) -> Va
     check_model(cert, system, source)
     claim = cert.claim(system)
     plan = _plan(cert, system, claim, source)
-    samples = [
-        None
-        if is_empty_set(i.trivial)
-        else _sample(i, plan.widths(i.condition), n_samples, c.scale)
-        for i, c in zip(plan.idents, plan.checks)
-    ]
+    samples = [None if is_empty_set(i.trivial) else
+               _sample(i, plan.widths(i.condition), n_samples, c.scale)
+               for i, c in zip(plan.idents, plan.checks)]
     report, V_exact, counts, note = None, None, True, ""
     if cert.has_exact:
         report, V_exact = _recorded_exact(plan, cert, system)
@@ -256,11 +208,11 @@ def _check(cert, system, n_samples, exact, source, status_note, own_exact) -> Va
     weak = _weakness(claim)
     if weak:
         parts.append(weak)
-    rows = _rows(plan.idents, plan.checks, samples, report, counts, n_samples, V_exact is None)
+    rows = _rows(plan.idents, plan.checks, samples, report, counts, n_samples,
+                 V_exact is None)
     parts += [f"{r.name}: {r.note}" for r in rows if not r.passed]
-    unsampled = [
-        r.name for r, i in zip(rows, plan.idents) if not is_empty_set(i.trivial) and not r.samples
-    ]
+    unsampled = [r.name for r, i in zip(rows, plan.idents)
+                 if not is_empty_set(i.trivial) and not r.samples]
     return _verdict(rows, parts, unsampled, note, t0, source, plan, report, V_exact)
 
 
@@ -276,7 +228,6 @@ class _Plan:
     multiplier, so that an exact V must keep it (p ≡ 0) too. `search`: the same pair in the
     frame the certificate was written in (where its solver worked), for the exact step's
     search; `to_checked`: the ratio that moves what it finds back (`_reframed`)."""
-
     system: object
     claim: object
     idents: list
@@ -292,7 +243,8 @@ class _Plan:
         """The sampling box of a condition: G_I's for the inner conditions, else G_O's (θ
         through its bound)."""
         claim = self.claim
-        shape = claim.g_I if claim.g_I is not None and INNER_LABEL in cond.labels else claim.g_O
+        shape = (claim.g_I if claim.g_I is not None and INNER_LABEL in cond.labels
+                 else claim.g_O)
         return sampling_widths(self.system, shape)
 
     @property
@@ -300,14 +252,10 @@ class _Plan:
         """Whether V enters a constraint (the containment form's V ≥ 1): then an exact V
         cannot be solved for (the identity would be bilinear) and the exact step keeps V."""
         ids = {c.get_id() for c in self.var_of.values()}
-        return any(
-            v.get_id() in ids
-            for i in self.symbolic
-            if not i.trivial
-            for g in i.condition.inequalities + i.condition.equalities
-            for c in g.monomial_to_coefficient_map().values()
-            for v in c.GetVariables()
-        )
+        return any(v.get_id() in ids for i in self.symbolic if not i.trivial
+                   for g in i.condition.inequalities + i.condition.equalities
+                   for c in g.monomial_to_coefficient_map().values()
+                   for v in c.GetVariables())
 
 
 def _plan(cert, system, claim, source) -> _Plan:
@@ -317,9 +265,8 @@ def _plan(cert, system, claim, source) -> _Plan:
     (its recorded scales, powers of two) to the state's units, exactly."""
     entries = {e["name"]: e for e in cert.conditions}
     if not cert.section("program") or not entries:
-        raise CertificateError(
-            f"{source} holds no certificate (the analysis did not solve): nothing to re-prove"
-        )
+        raise CertificateError(f"{source} holds no certificate (the analysis did not solve): "
+                               "nothing to re-prove")
     required = claim_conditions(system, claim)
     names = [c.name for c in required]
     missing = [n for n in names if n not in entries]
@@ -329,8 +276,7 @@ def _plan(cert, system, claim, source) -> _Plan:
             f"{source} does not certify the conditions its {claim.kind!r} claim requires"
             + (f"; missing: {missing}" if missing else "")
             + (f"; not required: {extra}" if extra else "")
-            + ": an incomplete or mismatched file"
-        )
+            + ": an incomplete or mismatched file")
     lift = lifted_variables(system) if claim.lift else ()
     written = cert.compile_options(list(system.poly.x) + list(lift))
     terms = claim.V.monomial_to_coefficient_map()
@@ -339,61 +285,42 @@ def _plan(cert, system, claim, source) -> _Plan:
     Vs = Polynomial({m: Expression(c) for m, c in zip(terms, cs)})
     symbolic = {c.name: c for c in claim_conditions(system, dataclasses.replace(claim, V=Vs))}
     frames = {}
-    for frame, options in (
-        ("checked", dataclasses.replace(written, scale=())),
-        ("written", written),
-    ):
+    for frame, options in (("checked", dataclasses.replace(written, scale=())),
+                           ("written", written)):
         ratio = _ratio(written.scale, options.scale)
-        frames[frame] = _identities(
-            required, symbolic, options, ratio, entries, cert, system, source
-        )
+        frames[frame] = _identities(required, symbolic, options, ratio, entries, cert,
+                                    system, source)
     (idents, sym), search = frames["checked"], frames["written"]
-    checks = [
-        check_identity(i) if i.trivial else check_identity(s, env) for i, s in zip(idents, sym)
-    ]
-    return _Plan(
-        system,
-        claim,
-        idents,
-        sym,
-        env,
-        dict(zip(terms, cs)),
-        checks,
-        _derived_rho(cert, system, claim, source),
-        search,
-        _ratio(written.scale, ()),
-    )
+    checks = [check_identity(i) if i.trivial else check_identity(s, env)
+              for i, s in zip(idents, sym)]
+    return _Plan(system, claim, idents, sym, env, dict(zip(terms, cs)), checks,
+                 _derived_rho(cert, system, claim, source), search,
+                 _ratio(written.scale, ()))
 
 
 def _identities(required, symbolic, options, ratio, entries, cert, system, source):
     """(numeric identities, symbolic identities) of the required conditions presolved with
     `options`, the certificate's multipliers moved into that frame by `ratio`."""
-    mirror = Mirror.from_signs(system.poly.mirror)  # a tied image is stored "fixed": untie
+    mirror = Mirror.from_signs(system.poly.mirror)     # a tied image is stored "fixed": untie
     idents, sym = [], []
     for cond in required:
         entry = entries[cond.name]
         pre, _, trivial = presolve(cond, options)
-        if trivial:  # re-derived, whatever the file says
+        if trivial:                                     # re-derived, whatever the file says
             ident = Identity(cond.name, pre if pre is not None else cond, (), trivial)
             idents.append(ident)
-            sym.append(
-                ident
-                if is_empty_set(trivial)
-                else Identity(cond.name, presolve(symbolic[cond.name], options)[0])
-            )
+            sym.append(ident if is_empty_set(trivial) else Identity(
+                cond.name, presolve(symbolic[cond.name], options)[0]))
             continue
         if entry["trivial"]:
-            raise CertificateError(
-                f"{source} calls {cond.name!r} trivial "
-                f"({entry['trivial']}), but the model's condition is not: "
-                "a mismatched or edited file"
-            )
+            raise CertificateError(f"{source} calls {cond.name!r} trivial "
+                                   f"({entry['trivial']}), but the model's condition is not: "
+                                   "a mismatched or edited file")
         _same_p(entry, pre, ratio, source)
         blocks = tuple(_reframed(b, ratio) for b in cert.blocks(entry, pre))
         idents.append(untie(Identity(cond.name, pre, blocks), mirror))
-        sym.append(
-            untie(Identity(cond.name, presolve(symbolic[cond.name], options)[0], blocks), mirror)
-        )
+        sym.append(untie(Identity(cond.name, presolve(symbolic[cond.name], options)[0],
+                                  blocks), mirror))
     return idents, sym
 
 
@@ -409,12 +336,8 @@ def _factor(m, ratio) -> float:
 
 
 def _reframed_polynomial(P: Polynomial, ratio) -> Polynomial:
-    return Polynomial(
-        {
-            m: Expression(c.Evaluate() * _factor(m, ratio))
-            for m, c in P.monomial_to_coefficient_map().items()
-        }
-    )
+    return Polynomial({m: Expression(c.Evaluate() * _factor(m, ratio))
+                       for m, c in P.monomial_to_coefficient_map().items()})
 
 
 def _reframed(block, ratio):
@@ -434,20 +357,18 @@ def _same_p(entry, pre, ratio, source):
     """The recorded p (in the certificate's frame) is the model's (else the file is of
     another ε, friction or options)."""
     from .certificate import polynomial_from_json
-
     if entry.get("p") is None:
         raise CertificateError(f"{source}: condition {entry['name']!r} records no p")
-    recorded = _reframed_polynomial(
-        polynomial_from_json(entry["p"], pre.indeterminates, f"the p of {entry['name']!r}"), ratio
-    )
+    recorded = _reframed_polynomial(polynomial_from_json(
+        entry["p"], pre.indeterminates, f"the p of {entry['name']!r}"), ratio)
     diff = (pre.p - recorded).monomial_to_coefficient_map().values()
-    scale = max([0.0] + [abs(c.Evaluate()) for c in pre.p.monomial_to_coefficient_map().values()])
+    scale = max([0.0] + [abs(c.Evaluate()) for c in pre.p.monomial_to_coefficient_map()
+                         .values()])
     if any(abs(c.Evaluate()) > SAME_P * max(scale, 1e-300) for c in diff):
         raise CertificateError(
             f"{source}: condition {entry['name']!r} re-expanded from the model differs from "
             "the one certified (another ε, friction model or compile options?); re-run the "
-            "analysis and save it again"
-        )
+            "analysis and save it again")
 
 
 def _derived_rho(cert, system, claim, source) -> float | None:
@@ -471,21 +392,15 @@ def _derived_rho(cert, system, claim, source) -> float | None:
         raise CertificateError(f"{source}: g_I is not a multiple of the inner shape")
     derived = S[top].Evaluate() / G[top].Evaluate()
     size = abs(S[top].Evaluate())
-    if (
-        not derived > 0
-        or set(S) != set(G)
-        or any(abs(S[m].Evaluate() - derived * G[m].Evaluate()) > 1e-12 * size for m in S)
-    ):
+    if not derived > 0 or set(S) != set(G) or any(
+            abs(S[m].Evaluate() - derived * G[m].Evaluate()) > 1e-12 * size for m in S):
         raise CertificateError(f"{source}: g_I is not the inner shape divided by a ρ > 0")
     if rho is None or abs(rho - derived) > 1e-12 * derived:
-        raise CertificateError(
-            f"{source} records ρ = {rho}, but its g_I is the inner shape "
-            f"divided by {derived:.6g}: an edited file"
-        )
+        raise CertificateError(f"{source} records ρ = {rho}, but its g_I is the inner shape "
+                               f"divided by {derived:.6g}: an edited file")
     if not (abs(lo - derived) <= 1e-12 * derived and hi >= lo):
-        raise CertificateError(
-            f"{source}: the bracket {bracket} does not start at ρ = {derived:.6g}"
-        )
+        raise CertificateError(f"{source}: the bracket {bracket} does not start at ρ = "
+                               f"{derived:.6g}")
     return derived
 
 
@@ -495,28 +410,17 @@ def _weakness(claim) -> str:
         return ""
     size = max(abs(c.Evaluate()) for c in claim.V.monomial_to_coefficient_map().values())
     if claim.eps < EPS_MIN * size:
-        return (
-            f"the positivity margin eps = {claim.eps:.3g} is {claim.eps / size:.3g} of V's "
-            f"scale, below {EPS_MIN:g}: too small to show V positive definite"
-        )
+        return (f"the positivity margin eps = {claim.eps:.3g} is {claim.eps / size:.3g} of V's "
+                f"scale, below {EPS_MIN:g}: too small to show V positive definite")
     return ""
 
 
 def _sample(ident: Identity, widths, n, scale) -> SampleCheck:
     cond = ident.condition
-    return sample_condition(
-        ident.name,
-        cond.p,
-        list(cond.inequalities),
-        list(cond.equalities),
-        cond.indeterminates,
-        cond.ideal.pairs,
-        n=n,
-        half_widths=widths,
-        batches=BATCHES,
-        auxiliary=cond.auxiliary,
-        floor=scale,
-    )
+    return sample_condition(ident.name, cond.p, list(cond.inequalities),
+                            list(cond.equalities), cond.indeterminates, cond.ideal.pairs, n=n,
+                            half_widths=widths, batches=BATCHES, auxiliary=cond.auxiliary,
+                            floor=scale)
 
 
 # ------------------------------------------------------------------ the exact step
@@ -536,17 +440,10 @@ def _times(ident: Identity, c: float, p=None) -> Identity:
     if c == 1.0 or (ident.trivial and ident.trivial.case is not Case.ZERO):
         return ident
     cond = ident.condition
-    return Identity(
-        ident.name,
-        dataclasses.replace(cond, p=c * (cond.p if p is None else p)),
-        tuple(
-            dataclasses.replace(
-                b, value=(c * b.value if b.kind == "fixed" else c * np.asarray(b.value))
-            )
-            for b in ident.blocks
-        ),
-        ident.trivial,
-    )
+    return Identity(ident.name, dataclasses.replace(cond, p=c * (cond.p if p is None else p)),
+                    tuple(dataclasses.replace(b, value=(c * b.value if b.kind == "fixed"
+                                                        else c * np.asarray(b.value)))
+                          for b in ident.blocks), ident.trivial)
 
 
 def _unscaled(report: ExactReport, c: float) -> ExactReport:
@@ -554,23 +451,14 @@ def _unscaled(report: ExactReport, c: float) -> ExactReport:
     if c == 1.0:
         return report
     f = Fraction(c)
-    block = lambda b: dataclasses.replace(
-        b,
-        value=(
-            tuple(tuple(v / f for v in row) for row in b.value)
-            if b.kind == "sos"
-            else tuple(v / f for v in b.value)
-        ),
-    )
-    records = tuple(
-        dataclasses.replace(r, blocks=tuple(map(block, r.blocks))) for r in report.records
-    )
-    return dataclasses.replace(
-        report,
-        records=records,
-        shared=tuple((n, v / f) for n, v in report.shared),
-        shared_change=report.shared_change / c,
-    )
+    block = lambda b: dataclasses.replace(b, value=(
+        tuple(tuple(v / f for v in row) for row in b.value) if b.kind == "sos"
+        else tuple(v / f for v in b.value)))
+    records = tuple(dataclasses.replace(r, blocks=tuple(map(block, r.blocks)))
+                    for r in report.records)
+    return dataclasses.replace(report, records=records,
+                               shared=tuple((n, v / f) for n, v in report.shared),
+                               shared_change=report.shared_change / c)
 
 
 def _moved_report(report: ExactReport, ratio) -> ExactReport:
@@ -582,21 +470,12 @@ def _moved_report(report: ExactReport, ratio) -> ExactReport:
 
     def block(b):
         R = [Fraction(_factor(m, ratio)) for m in b.basis]
-        value = (
-            tuple(
-                tuple(v * R[i] * R[j] for j, v in enumerate(row)) for i, row in enumerate(b.value)
-            )
-            if b.kind == "sos"
-            else tuple(v * R[i] for i, v in enumerate(b.value))
-        )
+        value = (tuple(tuple(v * R[i] * R[j] for j, v in enumerate(row))
+                       for i, row in enumerate(b.value)) if b.kind == "sos"
+                 else tuple(v * R[i] for i, v in enumerate(b.value)))
         return dataclasses.replace(b, value=value)
-
-    return dataclasses.replace(
-        report,
-        records=tuple(
-            dataclasses.replace(r, blocks=tuple(map(block, r.blocks))) for r in report.records
-        ),
-    )
+    return dataclasses.replace(report, records=tuple(
+        dataclasses.replace(r, blocks=tuple(map(block, r.blocks))) for r in report.records))
 
 
 def _recorded_exact(plan: _Plan, cert, system):
@@ -607,10 +486,8 @@ def _recorded_exact(plan: _Plan, cert, system):
         idents, pins = plan.idents, []
     else:
         if plan.V_in_constraints:
-            raise CertificateError(
-                "an exact V is recorded for a claim whose constraints "
-                "hold V (containment form): no such certificate is written"
-            )
+            raise CertificateError("an exact V is recorded for a claim whose constraints "
+                                   "hold V (containment form): no such certificate is written")
         _check_exact_V(plan.claim.V, V_exact, plan.var_of)
         idents, pins = plan.symbolic, [(plan.var_of[m], c) for m, c in V_exact]
     recorded = {i.name: cert.exact_blocks(i.condition) for i in idents if not i.trivial}
@@ -631,21 +508,15 @@ def _exact_step(plan: _Plan, own_exact):
         return report, None, True, ""
     env = {vid: c * v for vid, v in plan.env.items()}
     moved = back(exact_identities([_times(i, c) for i in symbolic], env))
-    if not moved.passed:  # V fixed, the identities were independent: their own passes
+    if not moved.passed:       # V fixed, the identities were independent: their own passes
         return report, None, True, ""
     by_name = {v.get_name(): m for m, v in plan.var_of.items()}
     found = tuple((by_name[name], value) for name, value in moved.shared if name in by_name)
     if own_exact:
         return moved, found, True, ""
-    return (
-        moved,
-        found,
-        False,
-        (
-            f"an exact V within {moved.shared_change:.2g} of the file's V is proved, but the "
-            "file does not record it (`contactsos check FILE --record-exact` writes it in)"
-        ),
-    )
+    return moved, found, False, (
+        f"an exact V within {moved.shared_change:.2g} of the file's V is proved, but the "
+        "file does not record it (`contactsos check FILE --record-exact` writes it in)")
 
 
 def _check_exact_V(V, V_exact, var_of):
@@ -656,11 +527,9 @@ def _check_exact_V(V, V_exact, var_of):
         raise CertificateError("the recorded exact V is over other monomials than V")
     far = max(abs(float(c) - coeffs[m].Evaluate()) for m, c in V_exact)
     if far > EXACT_MOVE * size:
-        raise CertificateError(
-            f"the recorded exact V differs from V by {far:.3g} "
-            f"({far / size:.3g} of V's scale, more than {EXACT_MOVE:g}): "
-            "it is another function"
-        )
+        raise CertificateError(f"the recorded exact V differs from V by {far:.3g} "
+                               f"({far / size:.3g} of V's scale, more than {EXACT_MOVE:g}): "
+                               "it is another function")
 
 
 # ------------------------------------------------------------------ the verdict
@@ -670,10 +539,11 @@ def _rows(idents, checks, samples, report, counts, n_samples, floats) -> list:
     that Löfberg's test (run on the floats) proves it too."""
     rows = []
     for ident, c, s in zip(idents, checks, samples):
-        # p ≡ 0 for V's floats: settled for them, and for an exact V only if not ZERO
+        # p ≡ 0 for V's floats: settled for them, and for an exact V unless it is ZERO
         settled = bool(ident.trivial) and (floats or ident.trivial.case is not Case.ZERO)
-        lofberg = c.strict and (floats or bool(settled))  # says nothing of V_exact
-        ex = None if report is None or settled else (report.record(ident.name).passed and counts)
+        lofberg = c.strict and (floats or bool(settled))                # says nothing of V_exact
+        ex = None if report is None or settled else (
+            report.record(ident.name).passed and counts)
         notes = [c.note] if c.note else []
         sampled = None if s is None or s.samples == 0 else s.passed
         if s is not None:
@@ -683,60 +553,28 @@ def _rows(idents, checks, samples, report, counts, n_samples, floats) -> list:
                 notes.append(f"sampled at {s.samples} of the {n_samples} points asked for")
         if not (lofberg or ex):
             why = report.record(ident.name).note if ex is not None else ""
-            notes.append(
-                "identity not proved: "
-                + ("margin below N₀ε + δ" if c.margin < c.bound else "Löfberg's test fails")
-                + (f"; exact: {why or 'no exact certificate'}" if ex is not None else "")
-            )
-        rows.append(
-            ConditionValidation(
-                ident.name,
-                c.margin,
-                c.bound,
-                c.residual,
-                c.multiplier_min_eig,
-                lofberg,
-                ex,
-                s.samples if s else 0,
-                s.worst if s else float("nan"),
-                sampled,
-                c.passed and sampled is not False,
-                "; ".join(notes),
-            )
-        )
+            notes.append("identity not proved: " + (
+                "margin below N₀ε + δ" if c.margin < c.bound else "Löfberg's test fails")
+                + (f"; exact: {why or 'no exact certificate'}" if ex is not None else ""))
+        rows.append(ConditionValidation(
+            ident.name, c.margin, c.bound, c.residual, c.multiplier_min_eig, lofberg, ex,
+            s.samples if s else 0, s.worst if s else float("nan"), sampled,
+            c.passed and sampled is not False, "; ".join(notes)))
     return rows
 
 
 def _verdict(rows, parts, unsampled, note, t0, source, plan, report, V_exact) -> Validation:
     ok = not parts
     unproved = [r.name for r in rows if r.passed and not r.proved]
-    sampled = (
-        f"; {len(unsampled)} with no admissible sample ({', '.join(unsampled)})"
-        if unsampled
-        else ", and sampled"
-    )
+    sampled = (f"; {len(unsampled)} with no admissible sample ({', '.join(unsampled)})"
+               if unsampled else ", and sampled")
     if not ok:
         reason = "not verified: " + "; ".join(parts)
     elif unproved:
-        reason = (
-            f"every condition within tolerance{sampled}; {len(unproved)} of {len(rows)} "
-            f"not proved ({', '.join(unproved)})" + (f": {note}" if note else "")
-        )
+        reason = (f"every condition within tolerance{sampled}; {len(unproved)} of {len(rows)} "
+                  f"not proved ({', '.join(unproved)})" + (f": {note}" if note else ""))
     else:
-        reason = (
-            "every condition proved"
-            + sampled
-            + ("" if V_exact is None else " (for the exact V the certificate carries)")
-        )
-    return Validation(
-        ok,
-        ok and not unproved,
-        reason,
-        tuple(rows),
-        report,
-        time.perf_counter() - t0,
-        source,
-        plan.rho,
-        V_exact,
-        plan.claim,
-    )
+        reason = "every condition proved" + sampled + (
+            "" if V_exact is None else " (for the exact V the certificate carries)")
+    return Validation(ok, ok and not unproved, reason, tuple(rows), report,
+                      time.perf_counter() - t0, source, plan.rho, V_exact, plan.claim)

@@ -26,36 +26,16 @@ import time
 import numpy as np
 
 from ..conditions import ConditionName, Role, inner_containment_condition, quadratic_form
-from ..defaults import N_SAMPLES
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, Putinar, SOSProblem, Status
-from .bilinear import (
-    FINAL_TRIES,
-    Iterate,
-    Step,
-    accept,
-    alternate,
-    certify_latest,
-    fixed_outer_multipliers,
-    improve_trace,
-    initialize,
-    inner_within,
-    matrix_value,
-    outer_multiplier_table,
-    shape_matrix,
-    still,
-    weighted_trace,
-)
-from .common import (
-    candidate,
-    check_arguments,
-    claim_problem,
-    guard_size,
-    multiplier_polynomials,
-    numeric,
-    solve_certified,
-)
+from .bilinear import (FINAL_TRIES, Iterate, Step, accept, alternate, certify_latest,
+                       fixed_outer_multipliers, improve_trace, initialize, inner_within,
+                       matrix_value, outer_multiplier_table, shape_matrix, still,
+                       weighted_trace)
+from ..defaults import N_SAMPLES
+from .common import (candidate, check_arguments, claim_problem, guard_size,
+                     multiplier_polynomials, numeric, solve_certified)
 from .regional import bisect_region, outer_conditions, region_claim, region_setup
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
@@ -63,28 +43,15 @@ from .shapes import containment_limit, quadratic_matrix
 __all__ = ["alternate_region"]
 
 OMEGA, CONTAINMENT = Role.OMEGA, ConditionName.CONTAINMENT
-POLISH_STEPS = 6  # bisection steps on the best iterate's G_I when none certifies
+POLISH_STEPS = 6           # bisection steps on the best iterate's G_I when none certifies
 
 
-def alternate_region(
-    system: ContactSystem,
-    degree: int = 4,
-    *,
-    inner=None,
-    outer=None,
-    solver: str = "clarabel",
-    max_iters: int = 10,
-    tol: float = 0.01,
-    init_scale: float = 0.25,
-    search_outer: bool = True,
-    eps: float = 1e-3,
-    friction: str = "edges",
-    initial: Result | None = None,
-    options: CompileOptions | None = None,
-    solver_options: dict | None = None,
-    n_samples: int = N_SAMPLES,
-    progress=None,
-) -> Result:
+def alternate_region(system: ContactSystem, degree: int = 4, *, inner=None, outer=None,
+                     solver: str = "clarabel", max_iters: int = 10, tol: float = 0.01,
+                     init_scale: float = 0.25, search_outer: bool = True, eps: float = 1e-3,
+                     friction: str = "edges", initial: Result | None = None,
+                     options: CompileOptions | None = None, solver_options: dict | None = None,
+                     n_samples: int = N_SAMPLES, progress=None) -> Result:
     """Alternate on (33) from G_O = `outer` and G_I = {inner ≤ init_scale·ρ_max} (small, as
     the paper starts, so as not to bias toward energy), until Trace G_I improves by less
     than `tol` (relative) over an iteration or after `max_iters` iterations (G + V steps).
@@ -94,19 +61,8 @@ def alternate_region(
     `result.history` holds every half-step: cost, status, seconds."""
     check_arguments(degree=degree, eps=eps, n_samples=n_samples, max_iters=max_iters, tol=tol)
     guard_size(system, degree, options)
-    run = _Alternation(
-        system,
-        degree,
-        inner,
-        outer,
-        solver,
-        eps,
-        friction,
-        options,
-        solver_options,
-        n_samples,
-        progress,
-    )
+    run = _Alternation(system, degree, inner, outer, solver, eps, friction, options,
+                       solver_options, n_samples, progress)
     best = run.initialize(init_scale) if initial is None else run.start_from(initial)
     if isinstance(best, Result):
         return best
@@ -121,58 +77,33 @@ def _certifies_containment(sol) -> bool:
 class _Alternation:
     """One run of the alternation: the problem's fixed data and its history."""
 
-    def __init__(
-        self,
-        system,
-        degree,
-        inner,
-        outer,
-        solver,
-        eps,
-        friction,
-        options,
-        solver_options,
-        n_samples,
-        progress,
-    ):
+    def __init__(self, system, degree, inner, outer, solver, eps, friction, options,
+                 solver_options, n_samples, progress):
         self.shape, self.g_O0, self.options, self.widths, mirror = region_setup(
-            system, inner, outer, options
-        )
+            system, inner, outer, options)
         self.system, self.solver, self.eps, self.friction = system, solver, eps, friction
         self.solver_options, self.n_samples, self.mirror = solver_options, n_samples, mirror
         self.x = list(system.poly.x)
         self.G_O0 = quadratic_matrix(system, self.g_O0)
         if self.G_O0 is None or np.min(np.linalg.eigvalsh(self.G_O0)) <= 0:
-            raise ModelError(
-                "the alternation searches quadratic shapes: `outer` must be a "
-                "positive definite quadratic form in the analysis state"
-            )
+            raise ModelError("the alternation searches quadratic shapes: `outer` must be a "
+                             "positive definite quadratic form in the analysis state")
         self.weights = np.sqrt(np.diag(np.linalg.inv(self.G_O0)))
         self.signs = [-1 if mirror and x_i.get_id() in mirror.flip else 1 for x_i in self.x]
         self.V, self.v_dec = candidate(system, degree, mirror=mirror)
         self.say = progress or (lambda *_: None)
         self.history, self.t_start = [], time.perf_counter()
-        self.initial = None  # (result, its iterate) when started from initial=
-        self.last_v_sol = None  # the latest solution that holds every G_O multiplier
+        self.initial = None          # (result, its iterate) when started from initial=
+        self.last_v_sol = None       # the latest solution that holds every G_O multiplier
         self.search_outer = True
 
     def solve(self, problem, step):
-        sol, verdict, stats = solve_certified(
-            problem,
-            self.solver,
-            self.options,
-            self.solver_options,
-            self.n_samples,
-            self.widths,
-            iterate=True,
-        )
-        entry = {
-            "step": step,
-            "status": sol.status.value,
-            "checked": verdict.verified,
-            "solve_seconds": stats["solve_seconds_total"],
-            "largest_block": stats["largest_block"],
-        }
+        sol, verdict, stats = solve_certified(problem, self.solver, self.options,
+                                              self.solver_options, self.n_samples,
+                                              self.widths, iterate=True)
+        entry = {"step": step, "status": sol.status.value, "checked": verdict.verified,
+                 "solve_seconds": stats["solve_seconds_total"],
+                 "largest_block": stats["largest_block"]}
         self.history.append(entry)
         return sol, verdict, entry
 
@@ -181,53 +112,31 @@ class _Alternation:
         three times. The starting iterate, or a not-verified Result."""
         system = self.system
         sol, verdict, entry, rho0 = initialize(
-            system,
-            self.V,
-            self.v_dec,
-            self.shape,
-            self.g_O0,
+            system, self.V, self.v_dec, self.shape, self.g_O0,
             init_scale * containment_limit(system, self.shape, self.g_O0),
             lambda problem: self.solve(problem, "initialize"),
-            self.say,
-            self.eps,
-            self.friction,
-            self.mirror,
-        )
+            self.say, self.eps, self.friction, self.mirror)
         if not verdict.verified:
-            return Result(
-                "region",
-                system,
-                False,
-                sol.status,
-                f"not verified: no V found even for a small G_I ({verdict.reason})",
-                None,
-                {"total_seconds": time.perf_counter() - self.t_start},
-                verdict,
-                sol,
-                g_O=self.g_O0,
-                history=tuple(self.history),
-            )
+            return Result("region", system, False, sol.status,
+                          f"not verified: no V found even for a small G_I ({verdict.reason})",
+                          None, {"total_seconds": time.perf_counter() - self.t_start},
+                          verdict, sol, g_O=self.g_O0, history=tuple(self.history))
         G_I0 = quadratic_matrix(system, self.shape)
         if G_I0 is None:
-            raise ModelError(
-                "the alternation searches quadratic shapes: `inner` must be a "
-                "quadratic form in the analysis state"
-            )
+            raise ModelError("the alternation searches quadratic shapes: `inner` must be a "
+                             "quadratic form in the analysis state")
         G_I0 = G_I0 / rho0
         cost = float(weighted_trace(G_I0, self.weights))
         entry["trace_GI"] = cost
-        return Iterate(
-            numeric(sol, self.V), G_I0, self.G_O0, cost, "initialize", cost, sol, verdict
-        )
+        return Iterate(numeric(sol, self.V), G_I0, self.G_O0, cost, "initialize", cost,
+                       sol, verdict)
 
     def start_from(self, r: Result) -> Iterate:
         """The starting iterate at a verified region result: its V and shapes."""
         system = self.system
         if r.kind != "region" or not r.verified or r.g_I is None or r.g_O is None:
-            raise ModelError(
-                "initial= must be a verified region result (verify_region) "
-                f"with inner and outer shapes; got {r!r}"
-            )
+            raise ModelError("initial= must be a verified region result (verify_region) "
+                             f"with inner and outer shapes; got {r!r}")
         if r.system.name != system.name:
             raise ModelError(f"initial= certifies {r.system.name}, not {system.name}")
         G_I, G_O = quadratic_matrix(system, r.g_I), quadratic_matrix(system, r.g_O)
@@ -273,26 +182,12 @@ class _Alternation:
             g_O = quadratic_form(GO, x)
         GI, GI_blocks, GI_vars = inner_within(GO, "DI", n, self.signs)
         conds.append(inner_containment_condition(self.system, Vn, quadratic_form(GI, x), g_O))
-        certs = (
-            fixed_outer_multipliers(conds, outer_multiplier_table(self.last_v_sol))
-            if GO_vars
-            else {}
-        )
-        problem = SOSProblem(
-            conds,
-            GO_vars + GI_vars,
-            certs,
-            GO_blocks + GI_blocks,
-            mirror=still(self.mirror, Vn),
-            V=Vn,
-        )
-        return self._step(
-            problem,
-            GI,
-            best,
-            f"G {it}",
-            lambda sol: dict(G_O=matrix_value(GO, sol) if GO_vars else GO),
-        )
+        certs = (fixed_outer_multipliers(conds, outer_multiplier_table(self.last_v_sol))
+                 if GO_vars else {})
+        problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
+                             mirror=still(self.mirror, Vn), V=Vn)
+        return self._step(problem, GI, best, f"G {it}", lambda sol: dict(
+            G_O=matrix_value(GO, sol) if GO_vars else GO))
 
     def v_step(self, it, best: Iterate):
         """G_O and σ_Ω (from the G-step) fixed → V, G_I and the G_O multipliers."""
@@ -301,29 +196,24 @@ class _Alternation:
         g_O = quadratic_form(best.G_O, x)
         GI, GI_blocks, GI_vars = inner_within(best.G_O, "DI", n, self.signs)
         conds = outer_conditions(self.system, self.V, g_O, self.eps, self.friction)
-        conds.append(inner_containment_condition(self.system, self.V, quadratic_form(GI, x), g_O))
+        conds.append(inner_containment_condition(self.system, self.V, quadratic_form(GI, x),
+                                                 g_O))
         certs = {CONTAINMENT: Putinar(fixed=((OMEGA, sigma_omega),))}
-        problem = SOSProblem(
-            conds, self.v_dec + GI_vars, certs, GI_blocks, mirror=still(self.mirror, g_O), V=self.V
-        )
-        return self._step(problem, GI, best, f"V {it}", lambda sol: dict(V=numeric(sol, self.V)))
+        problem = SOSProblem(conds, self.v_dec + GI_vars, certs, GI_blocks,
+                             mirror=still(self.mirror, g_O), V=self.V)
+        return self._step(problem, GI, best, f"V {it}",
+                          lambda sol: dict(V=numeric(sol, self.V)))
 
     def _step(self, problem, GI, best: Iterate, step: str, found):
         """Improve Trace G_I in `problem`; (the accepted iterate or None, history entry)."""
-        sol, verdict, entry = improve_trace(self.solve, problem, GI, self.weights, best.cost, step)
+        sol, verdict, entry = improve_trace(self.solve, problem, GI, self.weights, best.cost,
+                                            step)
         kind, it = step.split()
-        if not accept(
-            verdict, sol, GI, self.weights, best.cost, entry, self.say, f"iteration {it} {kind}"
-        ):
+        if not accept(verdict, sol, GI, self.weights, best.cost, entry, self.say,
+                      f"iteration {it} {kind}"):
             return None, entry
-        return best.moved(
-            G_I=matrix_value(GI, sol),
-            cost=entry["trace_GI"],
-            solution=sol,
-            verdict=verdict,
-            step=step,
-            **found(sol),
-        ), entry
+        return best.moved(G_I=matrix_value(GI, sol), cost=entry["trace_GI"], solution=sol,
+                          verdict=verdict, step=step, **found(sol)), entry
 
     def final(self, trail, stop, status) -> Result:
         """Certify the latest (V, G_I, G_O) with every multiplier free; when that program is
@@ -341,143 +231,76 @@ class _Alternation:
         claim = region_claim(it.V, g_O, g_I, self.eps, self.friction, inner="containment")
         sol, verdict, stats = solve_certified(
             claim_problem(self.system, claim, mirror=still(self.mirror, it.V, g_O, g_I)),
-            self.solver,
-            self.options,
-            self.solver_options,
-            self.n_samples,
-            self.widths,
-        )
-        self.say(
-            f"final certificate of {it.step} (Trace G_I = {it.cost:.5g}): "
-            f"{'verified' if verdict.verified else 'not verified'} "
-            f"({sol.status.value}, {stats['solve_seconds_total']:.2f} s)"
-        )
-        self.history.append(
-            {
-                "step": f"final ({it.step})",
-                "status": sol.status.value,
-                "verified": verdict.verified,
-                "solve_seconds": stats["solve_seconds_total"],
-                "trace_GI": it.cost,
-                "attempts": stats["attempts"],
-            }
-        )
+            self.solver, self.options, self.solver_options, self.n_samples, self.widths)
+        self.say(f"final certificate of {it.step} (Trace G_I = {it.cost:.5g}): "
+                 f"{'verified' if verdict.verified else 'not verified'} "
+                 f"({sol.status.value}, {stats['solve_seconds_total']:.2f} s)")
+        self.history.append({"step": f"final ({it.step})", "status": sol.status.value,
+                             "verified": verdict.verified,
+                             "solve_seconds": stats["solve_seconds_total"],
+                             "trace_GI": it.cost, "attempts": stats["attempts"]})
         return sol, verdict, stats
 
     def certified(self, it: Iterate, sol, verdict, stats, stop, status) -> Result:
         """The Result of iterate `it`'s final program."""
         history = self.history
-        stats = dict(
-            stats,
-            total_seconds=time.perf_counter() - self.t_start,
-            iterations=sum(1 for h in history if str(h["step"]).startswith("V ")),
-            trace_GI=it.cost,
-            volume_proxy=-it.cost,
-            stopped=stop,
-            certified_iterate=it.step,
-            G_I=it.G_I.tolist(),
-            G_O=it.G_O.tolist(),
-            eps=self.eps,
-            friction=self.friction,
-        )
-        reason = (
-            f"verified: alternation ({stop}); Trace G_I = {it.cost:.5g} from "
-            f"{it.initial_cost:.5g} (iterate {it.step})"
-            if verdict.verified
-            else f"{verdict.reason} (alternation: {stop})"
-        )
+        stats = dict(stats, total_seconds=time.perf_counter() - self.t_start,
+                     iterations=sum(1 for h in history if str(h["step"]).startswith("V ")),
+                     trace_GI=it.cost, volume_proxy=-it.cost, stopped=stop,
+                     certified_iterate=it.step, G_I=it.G_I.tolist(),
+                     G_O=it.G_O.tolist(), eps=self.eps, friction=self.friction)
+        reason = (f"verified: alternation ({stop}); Trace G_I = {it.cost:.5g} from "
+                  f"{it.initial_cost:.5g} (iterate {it.step})" if verdict.verified
+                  else f"{verdict.reason} (alternation: {stop})")
         claim = sol.program.problem.claim
-        return Result(
-            "region",
-            self.system,
-            verdict.verified,
-            status if status is Status.INTERRUPTED else sol.status,
-            reason,
-            it.V,
-            stats,
-            verdict,
-            sol,
-            g_I=claim.g_I,
-            g_O=claim.g_O,
-            history=tuple(history),
-            claim=claim,
-        )
+        return Result("region", self.system, verdict.verified,
+                      status if status is Status.INTERRUPTED else sol.status, reason, it.V,
+                      stats, verdict, sol, g_I=claim.g_I, g_O=claim.g_O,
+                      history=tuple(history), claim=claim)
 
     def polish(self, best: Iterate, stop, status) -> Result:
         """No accepted iterate is strictly certifiable: keep the best iterate's shapes and
         bisect on the scale of G_I with V searched afresh (program (33) with V ≤ 1 on G_I,
         the better-conditioned form of §IV-B) — a certificate for {g_I ≤ ρ} ∩ A, ρ ≤ 1;
         or the `initial=` result when that one is larger (`keep_initial`)."""
-        self.say(
-            "final certificates not verified: bisecting on the scale of the best iterate's G_I"
-        )
+        self.say("final certificates not verified: bisecting on the scale of the best "
+                 "iterate's G_I")
         degree = max(m.total_degree() for m in best.V.monomial_to_coefficient_map())
-        r = bisect_region(
-            self.system,
-            degree,
-            inner=best.G_I,
-            outer=best.G_O,
-            solver=self.solver,
-            rho_max=1.0,
-            max_iters=POLISH_STEPS,
-            tol=0.02,
-            eps=self.eps,
-            friction=self.friction,
-            options=self.options,
-            solver_options=self.solver_options,
-            n_samples=self.n_samples,
-            progress=self.say,
-        )
+        r = bisect_region(self.system, degree, inner=best.G_I, outer=best.G_O,
+                          solver=self.solver, rho_max=1.0, max_iters=POLISH_STEPS, tol=0.02,
+                          eps=self.eps, friction=self.friction, options=self.options,
+                          solver_options=self.solver_options, n_samples=self.n_samples,
+                          progress=self.say)
         trace = best.cost / r.rho if r.verified else None
         if self.initial is not None and (trace is None or trace >= best.initial_cost):
             kept = self.keep_initial(best, stop, status, trace)
             if kept.verified or not r.verified:
                 return kept
-        stats = dict(
-            r.stats,
-            total_seconds=time.perf_counter() - self.t_start,
-            stopped=stop,
-            trace_GI=trace,
-            volume_proxy=-trace if trace else None,
-            certified_iterate=f"{best.step} scaled by ρ",
-            eps=self.eps,
-            friction=self.friction,
-        )
-        reason = (
-            f"verified: alternation ({stop}), then bisection on its G_I: "
-            f"ρ = {r.rho:.4g}, Trace G_I = {trace:.5g}"
-            if r.verified
-            else f"{r.reason} (alternation: {stop}; bisection on its shapes failed too)"
-        )
-        return dataclasses.replace(
-            r, reason=reason, stats=stats, history=tuple(self.history) + r.history
-        )
+        stats = dict(r.stats, total_seconds=time.perf_counter() - self.t_start, stopped=stop,
+                     trace_GI=trace, volume_proxy=-trace if trace else None,
+                     certified_iterate=f"{best.step} scaled by ρ", eps=self.eps,
+                     friction=self.friction)
+        reason = (f"verified: alternation ({stop}), then bisection on its G_I: "
+                  f"ρ = {r.rho:.4g}, Trace G_I = {trace:.5g}" if r.verified else
+                  f"{r.reason} (alternation: {stop}; bisection on its shapes failed too)")
+        return dataclasses.replace(r, reason=reason, stats=stats,
+                                   history=tuple(self.history) + r.history)
 
     def keep_initial(self, best: Iterate, stop, status, trace) -> Result:
         """The given verified result, when nothing the alternation certified improves on
         it: `initial=` can only be improved on, never made worse. A result read from a
         certificate file carries no solved program; its (V, G_I, G_O) is certified anew."""
         r, first = self.initial
-        found = (
-            f"the rescaled best iterate reaches Trace G_I = {trace:.5g}"
-            if trace
-            else "the rescaled best iterate did not verify"
-        )
-        self.say(f"{found}: keeping the initial certificate (Trace G_I = {best.initial_cost:.5g})")
+        found = f"the rescaled best iterate reaches Trace G_I = {trace:.5g}" if trace else \
+            "the rescaled best iterate did not verify"
+        self.say(f"{found}: keeping the initial certificate (Trace G_I = "
+                 f"{best.initial_cost:.5g})")
         if r.solution is None or not r.solution.has_values:
             return self.certified(first, *self.certify(first), stop, status)
-        stats = dict(
-            r.stats,
-            total_seconds=time.perf_counter() - self.t_start,
-            stopped=stop,
-            trace_GI=best.initial_cost,
-            volume_proxy=-best.initial_cost,
-            certified_iterate="initial",
-        )
-        reason = (
-            f"verified: the initial certificate, Trace G_I = {best.initial_cost:.5g} "
-            f"(alternation: {stop}; no iterate was strictly certifiable and {found})"
-        )
-        return dataclasses.replace(
-            r, reason=reason, stats=stats, history=r.history + tuple(self.history)
-        )
+        stats = dict(r.stats, total_seconds=time.perf_counter() - self.t_start, stopped=stop,
+                     trace_GI=best.initial_cost, volume_proxy=-best.initial_cost,
+                     certified_iterate="initial")
+        reason = (f"verified: the initial certificate, Trace G_I = {best.initial_cost:.5g} "
+                  f"(alternation: {stop}; no iterate was strictly certifiable and {found})")
+        return dataclasses.replace(r, reason=reason, stats=stats,
+                                   history=r.history + tuple(self.history))

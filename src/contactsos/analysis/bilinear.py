@@ -10,8 +10,8 @@ counts when its certificate passes the independent check and Trace G_I did not g
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass, field
+from collections.abc import Callable
 
 import numpy as np
 from pydrake.symbolic import Polynomial, Variable
@@ -24,30 +24,14 @@ from .certify import numeric_solution_env
 from .common import multiplier_polynomials
 from .regional import outer_conditions
 
-__all__ = [
-    "Iterate",
-    "Step",
-    "alternate",
-    "certify_latest",
-    "shape_matrix",
-    "weighted_trace",
-    "matrix_value",
-    "inner_within",
-    "still",
-    "improve_trace",
-    "initialize",
-    "accept",
-    "outer_multiplier_table",
-    "fixed_outer_multipliers",
-    "OUTER",
-    "BOUNDARY",
-    "TARGETS",
-    "FINAL_TRIES",
-]
+__all__ = ["Iterate", "Step", "alternate", "certify_latest", "shape_matrix",
+           "weighted_trace", "matrix_value", "inner_within", "still", "improve_trace",
+           "initialize", "accept", "outer_multiplier_table", "fixed_outer_multipliers",
+           "OUTER", "BOUNDARY", "TARGETS", "FINAL_TRIES"]
 
-OUTER, BOUNDARY = Role.OUTER, Role.BOUNDARY  # the G_O constraints' roles
-TARGETS = (0.8, 0.95)  # sufficient-decrease fallbacks of a half-step (`improve_trace`)
-FINAL_TRIES = 3  # accepted iterates tried, latest first, for the final certificate
+OUTER, BOUNDARY = Role.OUTER, Role.BOUNDARY     # the G_O constraints' roles
+TARGETS = (0.8, 0.95)      # sufficient-decrease fallbacks of a half-step (`improve_trace`)
+FINAL_TRIES = 3            # accepted iterates tried, latest first, for the final certificate
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,7 +39,6 @@ class Iterate:
     """One accepted state of an alternation: V, the shape matrices, the cost Trace G_I (and
     the starting one), the step that produced it; for Algorithm 1 also the controller u,
     the G_O multipliers (`outer_multiplier_table`) and the iteration number."""
-
     V: Polynomial
     G_I: np.ndarray
     G_O: np.ndarray
@@ -76,22 +59,13 @@ class Iterate:
 class Step:
     """What one iteration did: the iterates it accepted, in order; why to stop ("" to go
     on); whether a gain below tol may end the run after it."""
-
     states: tuple
     stop: str = ""
     may_stop: bool = True
 
 
-def alternate(
-    best: Iterate,
-    iteration: Callable,
-    first: int,
-    max_iters: int,
-    tol: float,
-    say,
-    tol_name: str = "tol",
-    done: Callable | None = None,
-):
+def alternate(best: Iterate, iteration: Callable, first: int, max_iters: int, tol: float,
+              say, tol_name: str = "tol", done: Callable | None = None):
     """Run iteration(it, best) → Step for it = first..max_iters until a Step says stop, the
     relative gain in cost of an iteration is below tol (when the Step may stop), or the
     range ends; done(it, best, gain) after every completed iteration. Ctrl-C ends the run
@@ -160,7 +134,6 @@ def matrix_value(M, solution):
     def one(e):
         e = as_expression(e)
         return e.Evaluate({v: env[v.get_id()] for v in e.GetVariables()})
-
     return np.vectorize(one, otypes=[float])(M)
 
 
@@ -168,7 +141,7 @@ def inner_within(GO, name, n, signs):
     """G_I = G_O + D with D ⪰ 0: then {g_I ≤ 1} ⊆ {g_O ≤ 1}, so Trace G_I measures the
     inner set G_I ∩ A itself (containment is proved on G_O)."""
     D, blocks, variables = shape_matrix(name, n, signs)
-    with np.errstate(invalid="ignore"):  # object arrays of Expressions: no float flags
+    with np.errstate(invalid="ignore"):   # object arrays of Expressions: no float flags
         return GO + D, blocks, variables
 
 
@@ -187,21 +160,16 @@ def improve_trace(solve, problem, GI, weights, best_cost, step):
         if out[1].verified:
             break
         slack = Variable("trace_slack")
-        out = solve(
-            dataclasses.replace(
-                problem,
-                decision_variables=problem.decision_variables + [slack],
-                equalities=list(problem.equalities) + [trace + slack - f * best_cost],
-                bounds=list(problem.bounds) + [(slack, 0.0, np.inf)],
-            ),
-            f"{step} (Trace G_I ≤ {f:g}·best)",
-        )
+        out = solve(dataclasses.replace(
+            problem, decision_variables=problem.decision_variables + [slack],
+            equalities=list(problem.equalities) + [trace + slack - f * best_cost],
+            bounds=list(problem.bounds) + [(slack, 0.0, np.inf)]),
+            f"{step} (Trace G_I ≤ {f:g}·best)")
     return out
 
 
-def initialize(
-    system, V, v_dec, shape, g_O, rho0, solve_one, say, eps, friction, mirror, controller=None
-):
+def initialize(system, V, v_dec, shape, g_O, rho0, solve_one, say, eps, friction, mirror,
+               controller=None):
     """INITIALIZE (Algorithm 1): u, G_O and G_I = {shape ≤ ρ₀} fixed, (33) with V ≤ 1 on
     A ∩ G_I and no cost; ρ₀ halved up to three times while infeasible. solve_one(problem)
     → (solution, verdict, history entry). Returns those of the last attempt and its ρ₀."""
@@ -212,11 +180,9 @@ def initialize(
         conds.append(inner_condition(system, V, (1.0 / rho0) * shape))
         sol, verdict, entry = solve_one(SOSProblem(conds, v_dec, mirror=mirror, V=V))
         entry["rho0"] = rho0
-        say(
-            f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
+        say(f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
             f"{'feasible' if verdict.verified else 'failed'} "
-            f"({sol.status.value}, {entry['solve_seconds']:.2f} s)"
-        )
+            f"({sol.status.value}, {entry['solve_seconds']:.2f} s)")
         if verdict.verified:
             break
     return sol, verdict, entry, rho0
@@ -228,21 +194,15 @@ def accept(verdict, sol, GI, weights, best_cost, entry, say, label) -> bool:
     if verdict.verified:
         entry["trace_GI"] = float(weighted_trace(matrix_value(GI, sol), weights))
         if entry["trace_GI"] > best_cost * (1 + 1e-6) + 1e-9:
-            entry["why"] = (
-                f"Trace G_I rose from {best_cost:.6g} to {entry['trace_GI']:.6g}: solver tolerance"
-            )
+            entry["why"] = (f"Trace G_I rose from {best_cost:.6g} to "
+                            f"{entry['trace_GI']:.6g}: solver tolerance")
     else:
         entry["why"] = verdict.reason
     entry["accepted"] = "why" not in entry
-    say(
-        f"{label}-step: "
-        + (
-            f"Trace G_I = {entry['trace_GI']:.6g}"
-            if entry["accepted"]
-            else f"not accepted: {entry['why']}"
-        )
-        + f" ({sol.status.value}, {entry['solve_seconds']:.2f} s)"
-    )
+    say(f"{label}-step: "
+        + (f"Trace G_I = {entry['trace_GI']:.6g}" if entry["accepted"] else
+           f"not accepted: {entry['why']}")
+        + f" ({sol.status.value}, {entry['solve_seconds']:.2f} s)")
     return entry["accepted"]
 
 
@@ -268,18 +228,11 @@ def fixed_outer_multipliers(conds, table: dict) -> dict:
     it keeps the program linear in G_O."""
     certs = {}
     for cond in conds:
-        labels = [lab for lab in (OUTER, BOUNDARY) if lab in cond.labels or lab in cond.eq_labels]
+        labels = [lab for lab in (OUTER, BOUNDARY)
+                  if lab in cond.labels or lab in cond.eq_labels]
         if labels:
             have = table.get(cond.name, {})
-            certs[cond.name] = Putinar(
-                fixed=tuple(
-                    (
-                        lab,
-                        polynomial_from_json(have[lab], cond.indeterminates)
-                        if lab in have
-                        else Polynomial(),
-                    )
-                    for lab in labels
-                )
-            )
+            certs[cond.name] = Putinar(fixed=tuple(
+                (lab, polynomial_from_json(have[lab], cond.indeterminates) if lab in have
+                 else Polynomial()) for lab in labels))
     return certs

@@ -9,32 +9,19 @@ import numpy as np
 from pydrake.symbolic import Expression, MonomialBasis, Polynomial, Variable, Variables
 
 from ..conditions import EPS_MIN, Claim, claim_conditions
-from ..defaults import N_SAMPLES
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status, compile_problem
-from ..sos.check import gram_polynomial, numeric_polynomial
 from ..sos.program import face_of
+from ..sos.check import gram_polynomial, numeric_polynomial
 from ..sos.symmetry import Mirror
+from ..defaults import N_SAMPLES
 from .certify import certify, numeric_solution_env
 
-__all__ = [
-    "candidate",
-    "degree_in",
-    "kept_monomials",
-    "fixed_polynomial",
-    "solve_certified",
-    "numeric",
-    "problem_mirror",
-    "multiplier_polynomials",
-    "check_arguments",
-    "power_of_two",
-    "size_of",
-    "claim_problem",
-    "numeric_claim",
-    "predicted_block",
-    "guard_size",
-]
+__all__ = ["candidate", "degree_in", "kept_monomials", "fixed_polynomial",
+           "solve_certified", "numeric", "problem_mirror", "multiplier_polynomials",
+           "check_arguments", "power_of_two", "size_of", "claim_problem", "numeric_claim",
+           "predicted_block", "guard_size"]
 
 
 def power_of_two(d: float) -> float:
@@ -67,18 +54,12 @@ def check_arguments(**given) -> None:
             if not (_is_int(v) and v >= 0):
                 raise ModelError(f"{name} = {v!r}: give an integer ≥ 0")
         elif name == "eps":
-            if not (
-                isinstance(v, (int, float))
-                and not isinstance(v, bool)
-                and math.isfinite(v)
-                and v >= EPS_MIN
-            ):
-                raise ModelError(
-                    f"eps = {v!r}: the positivity margin must be a finite number "
-                    f"≥ {EPS_MIN:g} (relative to V's scale; below that the check's "
-                    "tolerance could absorb it and V would not be shown positive "
-                    "definite)"
-                )
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                    and math.isfinite(v) and v >= EPS_MIN):
+                raise ModelError(f"eps = {v!r}: the positivity margin must be a finite number "
+                                 f"≥ {EPS_MIN:g} (relative to V's scale; below that the check's "
+                                 "tolerance could absorb it and V would not be shown positive "
+                                 "definite)")
         elif name == "tol":
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v < 1):
                 raise ModelError(f"tol = {v!r}: give a relative tolerance in (0, 1)")
@@ -114,34 +95,25 @@ def predicted_block(system: ContactSystem, degree: int, lift: bool = False) -> i
     return -(-n // 2) if pm.mirror else n
 
 
-def guard_size(
-    system: ContactSystem, degree: int, options: CompileOptions | None, lift: bool = False
-) -> None:
+def guard_size(system: ContactSystem, degree: int, options: CompileOptions | None,
+               lift: bool = False) -> None:
     """Refuse, before anything is built, a V whose predicted largest Gram block exceeds
     options.max_block (solve time grows like the block's sixth power)."""
     limit = (options or CompileOptions()).max_block
     block = predicted_block(system, degree, lift)
     if block > limit:
-        coeffs = (
-            sum(
-                1
-                for m in MonomialBasis(Variables(list(system.poly.x)), degree)
-                if system.poly.ideal.is_standard(m)
-            )
-            - 1
-        )
+        coeffs = sum(1 for m in MonomialBasis(Variables(list(system.poly.x)), degree)
+                     if system.poly.ideal.is_standard(m)) - 1
         raise ModelError(
             f"a V of degree {degree} on {system.name} ({len(system.poly.x)} state variables, "
             f"≈ {coeffs} coefficients) predicts Gram blocks ≈ {block} wide, past the limit "
             f"{limit}: a solve would take hours to days (time grows like the block's sixth "
             "power). Lower the degree, or raise CompileOptions(max_block=...) (CLI "
-            "--max-block) to try anyway."
-        )
+            "--max-block) to try anyway.")
 
 
-def candidate(
-    system: ContactSystem, degree: int, name: str = "V", mirror: Mirror | None = None, keep=None
-) -> tuple[Polynomial, list]:
+def candidate(system: ContactSystem, degree: int, name: str = "V",
+              mirror: Mirror | None = None, keep=None) -> tuple[Polynomial, list]:
     """A polynomial of the given degree in the analysis state with unknown coefficients,
     no constant term (V(0) = 0), in the quotient basis (at most linear in each w);
     with a mirror, only its invariant monomials; with `keep`, only the monomials
@@ -149,13 +121,9 @@ def candidate(
     if degree < 1:
         raise ModelError(f"a Lyapunov candidate needs degree ≥ 1, got {degree}")
     pm = system.poly
-    monos = [
-        m
-        for m in MonomialBasis(Variables(list(pm.x)), degree)
-        if m.total_degree() > 0
-        and pm.ideal.is_standard(m)
-        and (mirror is None or mirror.sign(m) > 0)
-    ]
+    monos = [m for m in MonomialBasis(Variables(list(pm.x)), degree)
+             if m.total_degree() > 0 and pm.ideal.is_standard(m)
+             and (mirror is None or mirror.sign(m) > 0)]
     monos = kept_monomials(system, monos, keep)
     coeffs = [Variable(f"{name}{k}") for k in range(len(monos))]
     V = Polynomial({m: Expression(c) for m, c in zip(monos, coeffs)})
@@ -165,7 +133,8 @@ def candidate(
 def degree_in(m, ids: set) -> int:
     """Degree of a monomial, or of a polynomial's monomials, in the variables `ids`."""
     if isinstance(m, Polynomial):
-        return max((degree_in(mono, ids) for mono in m.monomial_to_coefficient_map()), default=0)
+        return max((degree_in(mono, ids) for mono in m.monomial_to_coefficient_map()),
+                   default=0)
     return sum(k for v, k in m.get_powers().items() if v.get_id() in ids)
 
 
@@ -184,14 +153,11 @@ def fixed_polynomial(system: ContactSystem, V, what="V", shift=True) -> Polynomi
     pm = system.poly
     if isinstance(V, str):
         if V != "energy":
-            raise ModelError(
-                f"{what}={V!r}: give a pydrake expression in the system's q, v or 'energy'"
-            )
+            raise ModelError(f"{what}={V!r}: give a pydrake expression in the system's q, v or "
+                             "'energy'")
         if pm.energy is None:
-            raise ModelError(
-                f"{what}='energy' but {system.name} has no energy; pass "
-                "energy= to ContactSystem or use from_lagrangian"
-            )
+            raise ModelError(f"{what}='energy' but {system.name} has no energy; pass "
+                             "energy= to ContactSystem or use from_lagrangian")
         return pm.energy
     P = V if isinstance(V, Polynomial) and _in_state(V, pm) else pm.convert(V, what)
     if shift:
@@ -205,20 +171,13 @@ def _in_state(P: Polynomial, pm) -> bool:
 
 
 REGULARIZATIONS = (0.0, 1e-4, 1e-2, 1e-3)
-ITERATE_REGULARIZATIONS = (0.0, 1e-3)  # an alternation's half-step has fallbacks of its own
-CENTER = 1e-3  # margin bound of the facial-reduction attempt (`CompileOptions.center`)
+ITERATE_REGULARIZATIONS = (0.0, 1e-3)     # an alternation's half-step has fallbacks of its own
+CENTER = 1e-3           # margin bound of the facial-reduction attempt (`CompileOptions.center`)
 
 
-def solve_certified(
-    problem: SOSProblem,
-    solver: str,
-    options: CompileOptions | None,
-    solver_options=None,
-    n_samples: int = N_SAMPLES,
-    half_widths=None,
-    regularizations=REGULARIZATIONS,
-    iterate: bool = False,
-):
+def solve_certified(problem: SOSProblem, solver: str, options: CompileOptions | None,
+                    solver_options=None, n_samples: int = N_SAMPLES, half_widths=None,
+                    regularizations=REGULARIZATIONS, iterate: bool = False):
     """Compile, solve, and certify; returns (solution, verdict, stats).
 
     Degenerate SOS programs (no strictly feasible point, e.g. dV/dt ≡ 0 in free flight for
@@ -237,24 +196,16 @@ def solve_certified(
 
     def attempt(opts, **tag):
         solution = compile_problem(problem, opts).solve(solver, solver_options)
-        verdict = certify(
-            solution, n_samples=n_samples, half_widths=half_widths, allow_inaccurate=iterate
-        )
-        attempts.append(
-            {
-                **tag,
-                "status": solution.status.value,
-                "verified": verdict.verified,
-                "solve_seconds": solution.solve_seconds,
-                **({} if verdict.verified else {"reason": verdict.reason}),
-            }
-        )
+        verdict = certify(solution, n_samples=n_samples, half_widths=half_widths,
+                          allow_inaccurate=iterate)
+        attempts.append({**tag, "status": solution.status.value,
+                         "verified": verdict.verified, "solve_seconds": solution.solve_seconds,
+                         **({} if verdict.verified else {"reason": verdict.reason})})
         return solution, verdict
 
     for weight in regularizations:
-        solution, verdict = attempt(
-            dataclasses.replace(options, regularize=weight), regularize=weight
-        )
+        solution, verdict = attempt(dataclasses.replace(options, regularize=weight),
+                                    regularize=weight)
         if verdict.verified or solution.status in (Status.INFEASIBLE, Status.CRASHED):
             break
         if weight == 0.0 and not iterate and solution.status is Status.INACCURATE:
@@ -264,26 +215,19 @@ def solve_certified(
             if face:
                 solution, verdict = attempt(
                     dataclasses.replace(options, face=options.face | face, center=CENTER),
-                    regularize=0.0,
-                    face=len(face),
-                    center=CENTER,
-                )
+                    regularize=0.0, face=len(face), center=CENTER)
                 if verdict.verified:
                     break
-    stats = dict(
-        solution.stats,
-        attempts=attempts,
-        solve_seconds_total=sum(a["solve_seconds"] for a in attempts),
-    )
+    stats = dict(solution.stats, attempts=attempts,
+                 solve_seconds_total=sum(a["solve_seconds"] for a in attempts))
     return solution, verdict, stats
 
 
 def claim_problem(system: ContactSystem, claim: Claim, decision=(), **fields) -> SOSProblem:
     """The SOSProblem of `claim`'s complete conditions (`conditions.claim_conditions`), over
     `decision` (the searched coefficients the claim's polynomials hold)."""
-    return SOSProblem(
-        claim_conditions(system, claim), list(decision), V=claim.V, claim=claim, **fields
-    )
+    return SOSProblem(claim_conditions(system, claim), list(decision), V=claim.V, claim=claim,
+                      **fields)
 
 
 def numeric_claim(solution) -> Claim | None:
@@ -295,13 +239,9 @@ def numeric_claim(solution) -> Claim | None:
     env = numeric_solution_env(solution)
     num = lambda P: None if P is None else numeric_polynomial(P, env)
     return dataclasses.replace(
-        claim,
-        V=num(claim.V),
-        g_O=num(claim.g_O),
-        g_I=num(claim.g_I),
+        claim, V=num(claim.V), g_O=num(claim.g_O), g_I=num(claim.g_I),
         controller=None if claim.controller is None else tuple(map(num, claim.controller)),
-        unsafe=tuple((name, tuple(map(num, us))) for name, us in claim.unsafe),
-    )
+        unsafe=tuple((name, tuple(map(num, us))) for name, us in claim.unsafe))
 
 
 def numeric(solution, P: Polynomial) -> Polynomial:
@@ -320,9 +260,8 @@ def multiplier_polynomials(solution, condition: str) -> dict:
             if m.fixed is not None:
                 poly = numeric_polynomial(m.fixed, env)
             elif m.free:
-                poly = Polynomial(
-                    {b: Expression(env[c.get_id()]) for b, c in zip(m.basis, m.gram)}
-                )
+                poly = Polynomial({b: Expression(env[c.get_id()])
+                                   for b, c in zip(m.basis, m.gram)})
             else:
                 Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(m.gram)
                 poly = gram_polynomial(m.basis, Q)

@@ -47,82 +47,34 @@ import numpy as np
 from pydrake.symbolic import Variable
 
 from ..conditions import Claim, ConditionName, Role, inner_condition, quadratic_form
-from ..defaults import N_SAMPLES
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, Putinar, SOSProblem, Status
-from .bilinear import (
-    FINAL_TRIES,
-    Iterate,
-    Step,
-    accept,
-    alternate,
-    certify_latest,
-    fixed_outer_multipliers,
-    improve_trace,
-    initialize,
-    inner_within,
-    matrix_value,
-    outer_multiplier_table,
-    shape_matrix,
-    weighted_trace,
-)
+from .bilinear import (FINAL_TRIES, Iterate, Step, accept, alternate, certify_latest,
+                       fixed_outer_multipliers, improve_trace, initialize, inner_within,
+                       matrix_value, outer_multiplier_table, shape_matrix, weighted_trace)
+from ..defaults import N_SAMPLES
 from .checkpoint import CHECKPOINT_SCHEMA, load_checkpoint, save_checkpoint
-from .common import (
-    candidate,
-    check_arguments,
-    claim_problem,
-    fixed_polynomial,
-    guard_size,
-    multiplier_polynomials,
-    numeric,
-    numeric_claim,
-    solve_certified,
-)
-from .controllers import (
-    STRUCTURES,
-    control_mirror,
-    controller_candidate,
-    controller_function,
-    controller_polynomials,
-    in_basis,
-    input_parities,
-    structure_filters,
-)
+from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
+                     multiplier_polynomials, numeric, numeric_claim, solve_certified)
+from .controllers import (STRUCTURES, control_mirror, controller_candidate,
+                          controller_function, controller_polynomials, in_basis,
+                          input_parities, structure_filters)
 from .regional import outer_conditions, region_setup
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
 
-__all__ = [
-    "design_controller",
-    "certify_controller",
-    "closed_loop_problem",
-    "controller_candidate",
-    "controller_function",
-    "controller_polynomials",
-    "input_parities",
-    "load_checkpoint",
-    "CHECKPOINT_SCHEMA",
-    "STRUCTURES",
-]
+__all__ = ["design_controller", "certify_controller", "closed_loop_problem",
+           "controller_candidate", "controller_function", "controller_polynomials",
+           "input_parities", "load_checkpoint", "CHECKPOINT_SCHEMA", "STRUCTURES"]
 
-INNER, INNER_LABEL = ConditionName.INNER, Role.INNER  # G_I ∩ A ⊆ Ω₁, G_I's constraint
-GAMMA_SETTLED = 1e-3  # |γ − 1| below which ITERATIONA skips max γ (`_Design.iteration`)
+INNER, INNER_LABEL = ConditionName.INNER, Role.INNER     # G_I ∩ A ⊆ Ω₁, G_I's constraint
+GAMMA_SETTLED = 1e-3        # |γ − 1| below which ITERATIONA skips max γ (`_Design.iteration`)
 
 
-def closed_loop_problem(
-    system: ContactSystem,
-    u: list,
-    V,
-    g_I,
-    g_O,
-    *,
-    V_degree: int = 4,
-    eps: float = 1e-3,
-    friction: str = "edges",
-    options: CompileOptions | None = None,
-    structure: str = "general",
-):
+def closed_loop_problem(system: ContactSystem, u: list, V, g_I, g_O, *, V_degree: int = 4,
+                        eps: float = 1e-3, friction: str = "edges",
+                        options: CompileOptions | None = None, structure: str = "general"):
     """(33) with (35) for the closed loop u (Polynomials in x) on the shapes g_I, g_O, every
     multiplier free; V None: a V of V_degree and `structure` is searched. Returns the
     SOSProblem, its compile options, the sampling half-widths, V and g_I, g_O as
@@ -135,38 +87,17 @@ def closed_loop_problem(
     else:
         V, decision = fixed_polynomial(system, V, "V", shift=False), []
         mirror, _ = control_mirror(system, mirror, u, V)
-    claim = Claim(
-        "control",
-        V,
-        g_O=g_On,
-        g_I=shape,
-        inner="sublevel",
-        controller=tuple(u),
-        eps=eps,
-        friction=friction,
-    )
-    return (claim_problem(system, claim, decision, mirror=mirror), options, widths, V, shape, g_On)
+    claim = Claim("control", V, g_O=g_On, g_I=shape, inner="sublevel", controller=tuple(u),
+                  eps=eps, friction=friction)
+    return (claim_problem(system, claim, decision, mirror=mirror), options, widths, V, shape,
+            g_On)
 
 
-def certify_controller(
-    system: ContactSystem,
-    controller,
-    V,
-    g_I,
-    g_O,
-    *,
-    V_degree: int = 4,
-    solver: str = "clarabel",
-    eps: float = 1e-3,
-    friction: str = "edges",
-    options: CompileOptions | None = None,
-    solver_options=None,
-    n_samples: int = N_SAMPLES,
-    history=(),
-    stats=None,
-    reason: str = "",
-    structure: str = "general",
-) -> Result:
+def certify_controller(system: ContactSystem, controller, V, g_I, g_O, *,
+                       V_degree: int = 4, solver: str = "clarabel", eps: float = 1e-3,
+                       friction: str = "edges", options: CompileOptions | None = None,
+                       solver_options=None, n_samples: int = N_SAMPLES, history=(),
+                       stats=None, reason: str = "", structure: str = "general") -> Result:
     """The closed-loop certificate (33) with (35) for a given u, G_I, G_O and V — every
     multiplier free — solved and checked independently; V None: a V of V_degree is searched
     too (INITIALIZE's program on these shapes), of the given `structure`
@@ -177,18 +108,10 @@ def certify_controller(
     t0 = time.perf_counter()
     u = controller_polynomials(system, controller)
     problem, options, widths, V, shape, g_On = closed_loop_problem(
-        system,
-        u,
-        V,
-        g_I,
-        g_O,
-        V_degree=V_degree,
-        eps=eps,
-        friction=friction,
-        options=options,
-        structure=structure,
-    )
-    sol, verdict, st = solve_certified(problem, solver, options, solver_options, n_samples, widths)
+        system, u, V, g_I, g_O, V_degree=V_degree, eps=eps, friction=friction,
+        options=options, structure=structure)
+    sol, verdict, st = solve_certified(problem, solver, options, solver_options, n_samples,
+                                       widths)
     if problem.decision_variables:
         V = numeric(sol, V) if sol.has_values else None
     st = dict(st, **(stats or {}), eps=eps, certify_seconds=time.perf_counter() - t0)
@@ -196,22 +119,9 @@ def certify_controller(
         why = f"verified: {reason}" if reason else verdict.reason
     else:
         why = f"{verdict.reason} ({reason})" if reason else verdict.reason
-    return Result(
-        "control",
-        system,
-        verdict.verified,
-        sol.status,
-        why,
-        V,
-        st,
-        verdict,
-        sol,
-        g_I=shape,
-        g_O=g_On,
-        history=tuple(history),
-        controller=tuple(u),
-        claim=numeric_claim(sol),
-    )
+    return Result("control", system, verdict.verified, sol.status, why, V, st, verdict, sol,
+                  g_I=shape, g_O=g_On, history=tuple(history), controller=tuple(u),
+                  claim=numeric_claim(sol))
 
 
 def _outer_around(G_I, name, n, signs):
@@ -219,12 +129,8 @@ def _outer_around(G_I, name, n, signs):
     to G_I − G_O by equalities). Returns G_O, the PSD blocks, the Variables, the equalities."""
     GO, GO_blocks, GO_vars = shape_matrix(name, n, signs)
     E, E_blocks, E_vars = shape_matrix(name + "_gap", n, signs)
-    ties = [
-        E[i, j] - (G_I[i, j] - GO[i, j])
-        for i in range(n)
-        for j in range(i, n)
-        if isinstance(E[i, j], Variable)
-    ]
+    ties = [E[i, j] - (G_I[i, j] - GO[i, j]) for i in range(n) for j in range(i, n)
+            if isinstance(E[i, j], Variable)]
     return GO, GO_blocks + E_blocks, GO_vars + E_vars, ties
 
 
@@ -233,28 +139,14 @@ def _shifted(cond, gamma, V, ideal):
     return dataclasses.replace(cond, p=ideal.reduce(cond.p + (V * gamma - V)))
 
 
-def design_controller(
-    system: ContactSystem,
-    u_degree: int = 3,
-    V_degree: int = 4,
-    *,
-    inner=None,
-    outer=None,
-    initial=None,
-    eps: float = 0.01,
-    max_iters: int = 50,
-    solver: str = "clarabel",
-    progress=None,
-    checkpoint=None,
-    init_scale: float = 0.25,
-    positivity_eps: float = 1e-3,
-    friction: str = "edges",
-    options: CompileOptions | None = None,
-    solver_options: dict | None = None,
-    n_samples: int = N_SAMPLES,
-    iterate_samples: int = N_SAMPLES // 10,
-    structure: str = "general",
-) -> Result:
+def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 4, *,
+                      inner=None, outer=None, initial=None, eps: float = 0.01,
+                      max_iters: int = 50, solver: str = "clarabel", progress=None,
+                      checkpoint=None, init_scale: float = 0.25,
+                      positivity_eps: float = 1e-3, friction: str = "edges",
+                      options: CompileOptions | None = None, solver_options: dict | None = None,
+                      n_samples: int = N_SAMPLES, iterate_samples: int = N_SAMPLES // 10,
+                      structure: str = "general") -> Result:
     """Algorithm 1 (module docstring): a feedback u(x) of degree `u_degree` (u(0) = 0) and a
     V of degree `V_degree` certifying the closed loop on G_I ∩ G_O ∩ A.
 
@@ -279,128 +171,67 @@ def design_controller(
         have none).
     Returns Result(kind="control") with `controller` (Polynomials in system.poly.x), V,
     g_I, g_O; `history` holds every step, `stats["iterations"]` the iterations run."""
-    check_arguments(
-        u_degree=u_degree, V_degree=V_degree, n_samples=n_samples, iterate_samples=iterate_samples
-    )
+    check_arguments(u_degree=u_degree, V_degree=V_degree, n_samples=n_samples,
+                    iterate_samples=iterate_samples)
     check_arguments(eps=positivity_eps)
     guard_size(system, V_degree, options)
     if not (eps >= 0 and 0 < init_scale <= 1 and max_iters >= 0):
         raise ModelError("need eps ≥ 0, 0 < init_scale ≤ 1 and max_iters ≥ 0")
-    design = _Design(
-        system,
-        u_degree,
-        V_degree,
-        inner,
-        outer,
-        initial,
-        positivity_eps,
-        friction,
-        options,
-        structure,
-        solver,
-        solver_options,
-        iterate_samples,
-        progress,
-    )
-    final_kw = dict(
-        V_degree=V_degree,
-        solver=solver,
-        eps=positivity_eps,
-        friction=friction,
-        options=design.final_options,
-        solver_options=solver_options,
-        n_samples=n_samples,
-    )
+    design = _Design(system, u_degree, V_degree, inner, outer, initial, positivity_eps,
+                     friction, options, structure, solver, solver_options, iterate_samples,
+                     progress)
+    final_kw = dict(V_degree=V_degree, solver=solver, eps=positivity_eps, friction=friction,
+                    options=design.final_options, solver_options=solver_options,
+                    n_samples=n_samples)
     return design.run(eps, max_iters, checkpoint, init_scale, final_kw)
 
 
 class _Design:
     """One run of Algorithm 1: the fixed data, the searched V and u, and the history."""
 
-    def __init__(
-        self,
-        system,
-        u_degree,
-        V_degree,
-        inner,
-        outer,
-        initial,
-        eps,
-        friction,
-        options,
-        structure,
-        solver,
-        solver_options,
-        samples,
-        progress,
-    ):
+    def __init__(self, system, u_degree, V_degree, inner, outer, initial, eps, friction,
+                 options, structure, solver, solver_options, samples, progress):
         self.t_start = time.perf_counter()
         self.system, self.eps, self.friction, self.structure = system, eps, friction, structure
         self.solver, self.solver_options, self.samples = solver, solver_options, samples
         self.shape, self.g_O0, self.final_options, self.widths, mirror = region_setup(
-            system, inner, outer, options
-        )
+            system, inner, outer, options)
         keep_V, keep_u, self.options = structure_filters(system, structure, self.final_options)
         self.u0 = tuple(controller_polynomials(system, initial))
         G_O0, S = quadratic_matrix(system, self.g_O0), quadratic_matrix(system, self.shape)
         if G_O0 is None or S is None or np.min(np.linalg.eigvalsh(G_O0)) <= 0:
-            raise ModelError(
-                "control design searches quadratic shapes: `inner` and `outer` "
-                "must be quadratic forms in the analysis state, `outer` positive "
-                "definite"
-            )
+            raise ModelError("control design searches quadratic shapes: `inner` and `outer` "
+                             "must be quadratic forms in the analysis state, `outer` positive "
+                             "definite")
         self.G_O0, self.weights = G_O0, np.sqrt(np.diag(np.linalg.inv(G_O0)))
         self.mirror, parities = control_mirror(system, mirror, self.u0)
-        self.signs = [
-            -1 if self.mirror and xi.get_id() in self.mirror.flip else 1 for xi in system.poly.x
-        ]
-        self.U, self.u_dec = controller_candidate(
-            system, u_degree, parities, self.mirror, keep=keep_u
-        )
+        self.signs = [-1 if self.mirror and xi.get_id() in self.mirror.flip else 1
+                      for xi in system.poly.x]
+        self.U, self.u_dec = controller_candidate(system, u_degree, parities, self.mirror,
+                                                  keep=keep_u)
         for j, (P, C) in enumerate(zip(self.u0, self.U)):
             if not in_basis(P, C):
                 raise ModelError(
                     f"initial controller[{j}] has terms outside the searched {structure} "
                     f"controllers of degree ≤ {u_degree}: raise u_degree"
-                    + ("" if structure == "general" else " or use structure='general'")
-                )
+                    + ("" if structure == "general" else " or use structure='general'"))
         self.V, self.v_dec = candidate(system, V_degree, mirror=self.mirror, keep=keep_V)
-        self.settings = {
-            "u_degree": u_degree,
-            "V_degree": V_degree,
-            "positivity_eps": eps,
-            "friction": friction,
-            "mirror": self.mirror is not None,
-            "weights": self.weights.tolist(),
-            "structure": structure,
-        }
+        self.settings = {"u_degree": u_degree, "V_degree": V_degree, "positivity_eps": eps,
+                         "friction": friction, "mirror": self.mirror is not None,
+                         "weights": self.weights.tolist(), "structure": structure}
         self.say = progress or (lambda *_: None)
         self.history: list = []
         self.gamma, self.t_iteration = 0.0, self.t_start
 
     def solve(self, problem, step, it):
-        sol, verdict, stats = solve_certified(
-            problem,
-            self.solver,
-            self.options,
-            self.solver_options,
-            self.samples,
-            self.widths,
-            iterate=True,
-        )
-        self.history.append(
-            {
-                "iteration": it,
-                "step": step,
-                "status": sol.status.value,
-                "checked": verdict.verified,
-                "solve_seconds": stats["solve_seconds_total"],
-                "build_seconds": stats["build_seconds"],
-                "largest_block": stats["largest_block"],
-                "psd_blocks": len(stats["psd_blocks"]),
-                "variables": stats["decision_variables"],
-            }
-        )
+        sol, verdict, stats = solve_certified(problem, self.solver, self.options,
+                                              self.solver_options, self.samples,
+                                              self.widths, iterate=True)
+        self.history.append({
+            "iteration": it, "step": step, "status": sol.status.value,
+            "checked": verdict.verified, "solve_seconds": stats["solve_seconds_total"],
+            "build_seconds": stats["build_seconds"], "largest_block": stats["largest_block"],
+            "psd_blocks": len(stats["psd_blocks"]), "variables": stats["decision_variables"]})
         return sol, verdict, self.history[-1]
 
     def run(self, eps, max_iters, checkpoint, init_scale, final_kw) -> Result:
@@ -410,64 +241,37 @@ class _Design:
             best = self.resume(checkpoint) if resumed else self.start(init_scale, checkpoint)
         except KeyboardInterrupt:
             self.say("interrupted: certifying the best iterate so far")
-            return self.not_started(
-                Status.INTERRUPTED, "not verified: interrupted before INITIALIZE found a V"
-            )
+            return self.not_started(Status.INTERRUPTED,
+                                    "not verified: interrupted before INITIALIZE found a V")
         if isinstance(best, Result):
             return best
         trail, stop, interrupted = alternate(
-            best,
-            self.iteration,
-            best.iteration + 1,
-            max_iters,
-            eps,
-            self.say,
-            tol_name="eps",
-            done=lambda it, state, gain: self.done(it, state, gain, checkpoint),
-        )
+            best, self.iteration, best.iteration + 1, max_iters, eps, self.say,
+            tol_name="eps", done=lambda it, state, gain: self.done(it, state, gain, checkpoint))
         self.say(f"control design stopped: {stop}")
         iterations = [h for h in self.history if h["step"] == "iteration"]
-        stats = {
-            "iterations": len(iterations),
-            "resumed": resumed,
-            "stopped": stop,
-            "iterate_structure": self.structure,  # the final V is general
-            "termination_eps": eps,
-            "initial_trace_GI": best.initial_cost,
-            "gammas": [h["gamma"] for h in iterations],
-            "iteration_seconds": [h["seconds"] for h in iterations],
-        }
+        stats = {"iterations": len(iterations), "resumed": resumed, "stopped": stop,
+                 "iterate_structure": self.structure,      # the final V is general
+                 "termination_eps": eps, "initial_trace_GI": best.initial_cost,
+                 "gammas": [h["gamma"] for h in iterations],
+                 "iteration_seconds": [h["seconds"] for h in iterations]}
         final = self.final(trail, stats, stop, final_kw)
         return dataclasses.replace(
-            final,
-            status=Status.INTERRUPTED if interrupted else final.status,
+            final, status=Status.INTERRUPTED if interrupted else final.status,
             history=tuple(self.history),
-            stats=dict(final.stats, total_seconds=time.perf_counter() - self.t_start),
-        )
+            stats=dict(final.stats, total_seconds=time.perf_counter() - self.t_start))
 
     def not_started(self, status, reason, verdict=None, solution=None) -> Result:
-        return Result(
-            "control",
-            self.system,
-            False,
-            status,
-            reason,
-            None,
-            {"total_seconds": time.perf_counter() - self.t_start},
-            verdict,
-            solution,
-            g_O=self.g_O0 if solution is not None else None,
-            history=tuple(self.history),
-            controller=self.u0,
-        )
+        return Result("control", self.system, False, status, reason, None,
+                      {"total_seconds": time.perf_counter() - self.t_start}, verdict, solution,
+                      g_O=self.g_O0 if solution is not None else None,
+                      history=tuple(self.history), controller=self.u0)
 
     def resume(self, checkpoint) -> Iterate:
         best, history = load_checkpoint(checkpoint, self.system, self.settings)
         self.history[:] = history
-        self.say(
-            f"resumed from {checkpoint} after iteration {best.iteration} "
-            f"(Trace G_I = {best.cost:.6g})"
-        )
+        self.say(f"resumed from {checkpoint} after iteration {best.iteration} "
+                 f"(Trace G_I = {best.cost:.6g})")
         return best
 
     def start(self, init_scale, checkpoint):
@@ -476,40 +280,19 @@ class _Design:
         not-verified Result."""
         system, shape, g_O0 = self.system, self.shape, self.g_O0
         sol, verdict, entry, rho0 = initialize(
-            system,
-            self.V,
-            self.v_dec,
-            shape,
-            g_O0,
+            system, self.V, self.v_dec, shape, g_O0,
             init_scale * containment_limit(system, shape, g_O0),
-            lambda problem: self.solve(problem, "initialize", 0),
-            self.say,
-            self.eps,
-            self.friction,
-            self.mirror,
-            controller=self.u0,
-        )
+            lambda problem: self.solve(problem, "initialize", 0), self.say, self.eps,
+            self.friction, self.mirror, controller=self.u0)
         if not verdict.verified:
             return self.not_started(
-                sol.status,
-                "not verified: INITIALIZE found no V for the initial controller, "
-                f"even for a small G_I ({verdict.reason})",
-                verdict,
-                sol,
-            )
+                sol.status, "not verified: INITIALIZE found no V for the initial controller, "
+                f"even for a small G_I ({verdict.reason})", verdict, sol)
         G_I = quadratic_matrix(system, shape) / rho0
         cost = float(weighted_trace(G_I, self.weights))
         entry["trace_GI"] = cost
-        best = Iterate(
-            numeric(sol, self.V),
-            G_I,
-            self.G_O0,
-            cost,
-            "initialize",
-            cost,
-            u=self.u0,
-            outer=outer_multiplier_table(sol),
-        )
+        best = Iterate(numeric(sol, self.V), G_I, self.G_O0, cost, "initialize", cost,
+                       u=self.u0, outer=outer_multiplier_table(sol))
         if checkpoint is not None:
             save_checkpoint(checkpoint, system, self.settings, best, self.history)
         return best
@@ -519,9 +302,8 @@ class _Design:
         solves its feasibility form at once (any γ, u, G_O; the history names the step
         "A (feasibility)"): max γ then sits on a degenerate face, and B rescales V anyway."""
         self.t_iteration = time.perf_counter()
-        settled = any(
-            abs(h["gamma"] - 1) < GAMMA_SETTLED for h in self.history if h["step"] == "iteration"
-        )
+        settled = any(abs(h["gamma"] - 1) < GAMMA_SETTLED for h in self.history
+                      if h["step"] == "iteration")
         after_a, why = self.a_step(it, best, settled)
         if after_a is None:
             return Step((), f"ITERATIONA {it} not accepted ({why})")
@@ -536,53 +318,31 @@ class _Design:
         x, n, Vb, G_I = list(self.system.poly.x), len(self.signs), best.V, best.G_I
         gamma = Variable("gamma")
         GO, GO_blocks, GO_vars, ties = _outer_around(G_I, "GO", n, self.signs)
-        conds = [
-            _shifted(c, gamma, Vb, self.system.poly.ideal)
-            if c.kind in ("positivity", "boundary")
-            else c
-            for c in outer_conditions(
-                self.system, Vb, quadratic_form(GO, x), self.eps, self.friction, controller=self.U
-            )
-        ]
+        conds = [_shifted(c, gamma, Vb, self.system.poly.ideal)
+                 if c.kind in ("positivity", "boundary") else c
+                 for c in outer_conditions(self.system, Vb, quadratic_form(GO, x), self.eps,
+                                           self.friction, controller=self.U)]
         conds.append(inner_condition(self.system, Vb * gamma, quadratic_form(G_I, x)))
-        problem = SOSProblem(
-            conds,
-            [gamma] + self.u_dec + GO_vars,
-            fixed_outer_multipliers(conds, best.outer),
-            GO_blocks,
-            ties,
-            cost=-gamma,
-            mirror=self.mirror,
-            V=Vb,
-        )
+        problem = SOSProblem(conds, [gamma] + self.u_dec + GO_vars,
+                             fixed_outer_multipliers(conds, best.outer), GO_blocks, ties,
+                             cost=-gamma, mirror=self.mirror, V=Vb)
         verdict = None
         if not settled:
             sol, verdict, entry = self.solve(problem, "A", it)
-        if verdict is None or not verdict.verified:  # max γ degenerate: any feasible point
-            sol, verdict, entry = self.solve(
-                dataclasses.replace(problem, cost=None), "A (feasibility)", it
-            )
-        gam = (
-            float(matrix_value(np.array([gamma], dtype=object), sol)[0])
-            if verdict.verified
-            else 0.0
-        )
+        if verdict is None or not verdict.verified:   # max γ degenerate: any feasible point
+            sol, verdict, entry = self.solve(dataclasses.replace(problem, cost=None),
+                                             "A (feasibility)", it)
+        gam = (float(matrix_value(np.array([gamma], dtype=object), sol)[0])
+               if verdict.verified else 0.0)
         entry["gamma"] = self.gamma = gam
-        self.say(
-            f"iteration {it} A-step: "
-            + (f"γ = {gam:.6g}" if verdict.verified else f"not accepted: {verdict.reason}")
-            + f" ({sol.status.value}, {entry['solve_seconds']:.2f} s)"
-        )
+        self.say(f"iteration {it} A-step: " + (f"γ = {gam:.6g}" if verdict.verified else
+                                                f"not accepted: {verdict.reason}")
+                 + f" ({sol.status.value}, {entry['solve_seconds']:.2f} s)")
         if not verdict.verified or gam <= 0:
             return None, verdict.reason if not verdict.verified else f"γ = {gam}"
-        return best.moved(
-            V=Vb * gam,
-            u=tuple(numeric(sol, P) for P in self.U),
-            G_O=matrix_value(GO, sol),
-            step=f"A {it}",
-            solution=sol,
-            verdict=verdict,
-        ), ""
+        return best.moved(V=Vb * gam, u=tuple(numeric(sol, P) for P in self.U),
+                          G_O=matrix_value(GO, sol), step=f"A {it}", solution=sol,
+                          verdict=verdict), ""
 
     def b_step(self, it, after_a: Iterate):
         """ITERATIONB: u, G_O and the multiplier σ of g_I ≤ 1 fixed → V, G_I = G_O + D and
@@ -591,103 +351,56 @@ class _Design:
         x, n = list(self.system.poly.x), len(self.signs)
         g_O = quadratic_form(after_a.G_O, x)
         GI, GI_blocks, GI_vars = inner_within(after_a.G_O, "DI", n, self.signs)
-        conds = outer_conditions(
-            self.system, self.V, g_O, self.eps, self.friction, controller=list(after_a.u)
-        )
+        conds = outer_conditions(self.system, self.V, g_O, self.eps, self.friction,
+                                 controller=list(after_a.u))
         conds.append(inner_condition(self.system, self.V, quadratic_form(GI, x)))
-        problem = SOSProblem(
-            conds,
-            self.v_dec + GI_vars,
-            {INNER: Putinar(fixed=((INNER_LABEL, sigma),))},
-            GI_blocks,
-            mirror=self.mirror,
-            V=self.V,
-        )
-        sol, verdict, entry = improve_trace(
-            lambda p, step: self.solve(p, step, it), problem, GI, self.weights, after_a.cost, "B"
-        )
-        if not accept(
-            verdict, sol, GI, self.weights, after_a.cost, entry, self.say, f"iteration {it} B"
-        ):
+        problem = SOSProblem(conds, self.v_dec + GI_vars,
+                             {INNER: Putinar(fixed=((INNER_LABEL, sigma),))}, GI_blocks,
+                             mirror=self.mirror, V=self.V)
+        sol, verdict, entry = improve_trace(lambda p, step: self.solve(p, step, it), problem,
+                                            GI, self.weights, after_a.cost, "B")
+        if not accept(verdict, sol, GI, self.weights, after_a.cost, entry, self.say,
+                      f"iteration {it} B"):
             return None, entry
-        return after_a.moved(
-            V=numeric(sol, self.V),
-            G_I=matrix_value(GI, sol),
-            cost=entry["trace_GI"],
-            outer=outer_multiplier_table(sol),
-            step=f"B {it}",
-            solution=sol,
-            verdict=verdict,
-        ), entry
+        return after_a.moved(V=numeric(sol, self.V), G_I=matrix_value(GI, sol),
+                             cost=entry["trace_GI"], outer=outer_multiplier_table(sol),
+                             step=f"B {it}", solution=sol, verdict=verdict), entry
 
     def done(self, it, best: Iterate, gain, checkpoint) -> None:
         """Record a completed iteration, write the checkpoint, report progress."""
         seconds = time.perf_counter() - self.t_iteration
-        self.history.append(
-            {
-                "iteration": it,
-                "step": "iteration",
-                "gamma": self.gamma,
-                "trace_GI": best.cost,
-                "gain": gain,
-                "seconds": seconds,
-            }
-        )
+        self.history.append({"iteration": it, "step": "iteration", "gamma": self.gamma,
+                             "trace_GI": best.cost, "gain": gain, "seconds": seconds})
         if checkpoint is not None:
-            save_checkpoint(
-                checkpoint, self.system, self.settings, best.moved(iteration=it), self.history
-            )
-        self.say(
-            f"iteration {it}: γ = {self.gamma:.5g}, Trace G_I = {best.cost:.6g} "
-            f"({-100 * gain:+.2f} %), {seconds:.1f} s"
-        )
+            save_checkpoint(checkpoint, self.system, self.settings, best.moved(iteration=it),
+                            self.history)
+        self.say(f"iteration {it}: γ = {self.gamma:.5g}, Trace G_I = {best.cost:.6g} "
+                 f"({-100 * gain:+.2f} %), {seconds:.1f} s")
 
     def final(self, trail, stats, stop, final_kw) -> Result:
         """`certify_controller` on the latest iterate's u, G_I and G_O, V searched afresh:
         the iterate's V is where ITERATIONB's cost pushed V ≤ 1 on G_I to zero margin, and
         with it fixed the program has no strictly feasible point. When that program is not
         SOLVED and checked, on the accepted iterates before it, at most FINAL_TRIES."""
-        return certify_latest(
-            trail,
-            lambda state: self.certify(state, stats, stop, final_kw),
-            lambda r: r.verified,
-            FINAL_TRIES,
-        )[1]
+        return certify_latest(trail, lambda state: self.certify(state, stats, stop, final_kw),
+                              lambda r: r.verified, FINAL_TRIES)[1]
 
     def certify(self, state: Iterate, stats, stop, final_kw) -> Result:
         x = list(self.system.poly.x)
         final = certify_controller(
-            self.system,
-            list(state.u),
-            None,
-            quadratic_form(state.G_I, x),
-            quadratic_form(state.G_O, x),
-            **final_kw,
-            stats=dict(
-                stats,
-                trace_GI=state.cost,
-                volume_proxy=-state.cost,
-                certified_iterate=state.step,
-                G_I=state.G_I.tolist(),
-                G_O=state.G_O.tolist(),
-            ),
+            self.system, list(state.u), None, quadratic_form(state.G_I, x),
+            quadratic_form(state.G_O, x), **final_kw,
+            stats=dict(stats, trace_GI=state.cost, volume_proxy=-state.cost,
+                       certified_iterate=state.step, G_I=state.G_I.tolist(),
+                       G_O=state.G_O.tolist()),
             reason=f"Algorithm 1 ({stop}); Trace G_I = {state.cost:.5g} from "
-            f"{state.initial_cost:.5g} ({state.step})",
-        )
-        self.say(
-            f"final certificate of {state.step}: "
-            f"{'verified' if final.verified else 'not verified'} "
-            f"({final.status.value}, {final.stats['solve_seconds_total']:.2f} s)"
-        )
-        self.history.append(
-            {
-                "step": "final",
-                "iterate": state.step,
-                "status": final.status.value,
-                "verified": final.verified,
-                "trace_GI": state.cost,
-                "solve_seconds": final.stats["solve_seconds_total"],
-                "attempts": final.stats.get("attempts", []),
-            }
-        )
+                   f"{state.initial_cost:.5g} ({state.step})")
+        self.say(f"final certificate of {state.step}: "
+                 f"{'verified' if final.verified else 'not verified'} "
+                 f"({final.status.value}, {final.stats['solve_seconds_total']:.2f} s)")
+        self.history.append({"step": "final", "iterate": state.step,
+                             "status": final.status.value, "verified": final.verified,
+                             "trace_GI": state.cost,
+                             "solve_seconds": final.stats["solve_seconds_total"],
+                             "attempts": final.stats.get("attempts", [])})
         return final

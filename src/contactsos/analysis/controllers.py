@@ -15,16 +15,8 @@ from ..sos import CompileOptions
 from ..sos.symmetry import Mirror, equal
 from .common import kept_monomials
 
-__all__ = [
-    "STRUCTURES",
-    "structure_filters",
-    "controller_polynomials",
-    "input_parities",
-    "controller_candidate",
-    "controller_function",
-    "in_basis",
-    "control_mirror",
-]
+__all__ = ["STRUCTURES", "structure_filters", "controller_polynomials", "input_parities",
+           "controller_candidate", "controller_function", "in_basis", "control_mirror"]
 
 # structure → (V's monomials, u's monomials) kept, by (velocity degree, total degree)
 STRUCTURES = {
@@ -53,17 +45,14 @@ def controller_polynomials(system: ContactSystem, controller) -> list[Polynomial
     pm = system.poly
     k = pm.B.shape[1]
     if k == 0:
-        raise ModelError(
-            f"{system.name} has no inputs (B is n×0): there is nothing to "
-            "control; give ContactSystem B= and u="
-        )
+        raise ModelError(f"{system.name} has no inputs (B is n×0): there is nothing to "
+                         "control; give ContactSystem B= and u=")
     if controller is None:
         return [Polynomial() for _ in range(k)]
     entries = list(controller)
     if len(entries) != k:
-        raise ModelError(
-            f"the controller has {len(entries)} entries; {system.name} has {k} inputs"
-        )
+        raise ModelError(f"the controller has {len(entries)} entries; {system.name} has {k} "
+                         "inputs")
     ids = {x.get_id() for x in pm.x}
     out = []
     for j, e in enumerate(entries):
@@ -73,10 +62,8 @@ def controller_polynomials(system: ContactSystem, controller) -> list[Polynomial
             P = pm.convert(e, f"controller[{j}]")
         at_rest = float(P.EvaluatePartial({x: 0.0 for x in pm.x}).ToExpression().Evaluate())
         if abs(at_rest) > 1e-9:
-            raise ModelError(
-                f"controller[{j}] is {at_rest:.4g} at the rest, not 0: the rest "
-                "would not be an equilibrium of the closed loop"
-            )
+            raise ModelError(f"controller[{j}] is {at_rest:.4g} at the rest, not 0: the rest "
+                             "would not be an equilibrium of the closed loop")
         out.append(P)
     return out
 
@@ -107,29 +94,18 @@ def input_parities(system: ContactSystem, mirror: Mirror | None) -> list[int] | 
     return out
 
 
-def controller_candidate(
-    system: ContactSystem,
-    degree: int,
-    parities=None,
-    mirror: Mirror | None = None,
-    name: str = "u",
-    keep=None,
-) -> tuple[list[Polynomial], list]:
+def controller_candidate(system: ContactSystem, degree: int, parities=None,
+                         mirror: Mirror | None = None, name: str = "u", keep=None
+                         ) -> tuple[list[Polynomial], list]:
     """u_k(x) with unknown coefficients over the standard monomials of degree 1..`degree`
     (u(0) = 0), restricted to parity parities[k] under the mirror when given and to the
     monomials `kept_monomials` keeps."""
     if degree < 1:
         raise ModelError(f"a feedback law needs degree ≥ 1, got {degree}")
     pm = system.poly
-    monos = kept_monomials(
-        system,
-        [
-            m
-            for m in MonomialBasis(Variables(list(pm.x)), degree)
-            if m.total_degree() > 0 and pm.ideal.is_standard(m)
-        ],
-        keep,
-    )
+    monos = kept_monomials(system, [m for m in MonomialBasis(Variables(list(pm.x)), degree)
+                                    if m.total_degree() > 0 and pm.ideal.is_standard(m)],
+                           keep)
     u, variables = [], []
     for k in range(pm.B.shape[1]):
         mk = [m for m in monos if parities is None or mirror.sign(m) == parities[k]]
@@ -144,7 +120,6 @@ def controller_function(system: ContactSystem, controller) -> Callable:
     rewritten in the system's q, v (x̃ = q − q₀, s = sin(q − q₀), w = 1 − cos(q − q₀)) and
     compiled to numpy (`simulation.compile_function`)."""
     from ..simulation import compile_function
-
     pm = system.poly
     back = {}
     for c in pm.coords:
@@ -153,17 +128,16 @@ def controller_function(system: ContactSystem, controller) -> Callable:
             back[c.vars[0]] = d
         elif c.kind == "angle":
             back[c.vars[0]], back[c.vars[1]] = sin(d), 1 - cos(d)
-    exprs = [P.ToExpression().Substitute(back) for P in controller_polynomials(system, controller)]
+    exprs = [P.ToExpression().Substitute(back)
+             for P in controller_polynomials(system, controller)]
     return compile_function(system, exprs)
 
 
 def in_basis(P: Polynomial, U: Polynomial) -> bool:
     """Every monomial of the numeric P is one that the candidate U can hold."""
     allowed = set(U.monomial_to_coefficient_map())
-    return all(
-        m in allowed or abs(c.Evaluate()) <= 1e-12
-        for m, c in P.monomial_to_coefficient_map().items()
-    )
+    return all(m in allowed or abs(c.Evaluate()) <= 1e-12
+               for m, c in P.monomial_to_coefficient_map().items())
 
 
 def control_mirror(system, mirror, controller, *fixed):

@@ -34,7 +34,7 @@ def region_metrics(result: Result, n: int = 200_000, seed: int = 0) -> dict:
     GI = quadratic_matrix(system, result.g_I)
     w = _unit_frame_weights(system)
     if GI is not None and w is not None:
-        out["trace_GI"] = float(np.sum(w**2 * np.diag(GI)))
+        out["trace_GI"] = float(np.sum(w ** 2 * np.diag(GI)))
     wo, wi = sampling_widths(system, result.g_O), sampling_widths(system, result.g_I)
     widths = {k: min(wo.get(k, np.inf), wi.get(k, np.inf)) for k in set(wo) | set(wi)}
     rng = np.random.default_rng(seed)
@@ -56,7 +56,6 @@ def region_metrics(result: Result, n: int = 200_000, seed: int = 0) -> dict:
     out.update(samples=n, inside=int(inside.sum()), volume=float(box * inside.mean()))
     if pm.energy is not None and inside.any():
         from ..poly import evaluate
-
         E = evaluate(pm.energy, pm.x, pm.states(Q[inside], Vel[inside]))
         out["max_energy"] = float(E.max())
     return out

@@ -4,11 +4,11 @@ that searches G_I and G_O too (`alternation.alternate_region`)."""
 
 from __future__ import annotations
 
-from ..defaults import N_SAMPLES, REGION_MAX_ITERS
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions
 from .alternation import alternate_region
+from ..defaults import N_SAMPLES, REGION_MAX_ITERS
 from .common import check_arguments, guard_size
 from .regional import bisect_region
 from .result import Result
@@ -16,25 +16,13 @@ from .result import Result
 __all__ = ["verify_region"]
 
 
-def verify_region(
-    system: ContactSystem,
-    degree: int = 2,
-    method: str = "bisection",
-    *,
-    inner=None,
-    outer=None,
-    solver: str = "clarabel",
-    max_iters: int = REGION_MAX_ITERS,
-    tol: float = 0.01,
-    rho_max: float | None = None,
-    eps: float = 1e-3,
-    friction: str = "edges",
-    initial: Result | None = None,
-    options: CompileOptions | None = None,
-    solver_options: dict | None = None,
-    n_samples: int = N_SAMPLES,
-    progress=None,
-) -> Result:
+def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisection", *,
+                  inner=None, outer=None, solver: str = "clarabel",
+                  max_iters: int = REGION_MAX_ITERS, tol: float = 0.01,
+                  rho_max: float | None = None, eps: float = 1e-3,
+                  friction: str = "edges", initial: Result | None = None,
+                  options: CompileOptions | None = None, solver_options: dict | None = None,
+                  n_samples: int = N_SAMPLES, progress=None) -> Result:
     """Largest verified inner set for a V of `degree` (program (33)).
 
     inner, outer: shapes (expressions in q, v with sin/cos allowed; Polynomials or matrices
@@ -48,19 +36,9 @@ def verify_region(
     (Theorem 2); `Result.inner_contains` tests its inner approximation G_I ∩ G_O ∩ A."""
     check_arguments(degree=degree, eps=eps, n_samples=n_samples, max_iters=max_iters, tol=tol)
     guard_size(system, degree, options)
-    common = dict(
-        inner=inner,
-        outer=outer,
-        solver=solver,
-        max_iters=max_iters,
-        tol=tol,
-        eps=eps,
-        friction=friction,
-        options=options,
-        solver_options=solver_options,
-        n_samples=n_samples,
-        progress=progress,
-    )
+    common = dict(inner=inner, outer=outer, solver=solver, max_iters=max_iters, tol=tol,
+                  eps=eps, friction=friction, options=options, solver_options=solver_options,
+                  n_samples=n_samples, progress=progress)
     if method == "alternation":
         return alternate_region(system, degree, initial=initial, **common)
     if method != "bisection":

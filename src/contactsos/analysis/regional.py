@@ -17,39 +17,23 @@ from dataclasses import dataclass, replace
 from pydrake.symbolic import Polynomial
 
 from ..conditions import Claim, boundary_condition, lyapunov_conditions
-from ..defaults import N_SAMPLES, REGION_MAX_ITERS
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
+from ..defaults import N_SAMPLES, REGION_MAX_ITERS
 from .common import candidate, claim_problem, numeric_claim, problem_mirror, solve_certified
 from .result import Result
 from .shapes import containment_limit, frame_scale, sampling_widths, shape_polynomial
 
-__all__ = [
-    "outer_conditions",
-    "region_claim",
-    "region_program",
-    "default_shapes",
-    "scaled_options",
-    "scaled_widths",
-    "region_setup",
-    "bisect_region",
-    "bisect_rho",
-    "Bisection",
-]
+__all__ = ["outer_conditions", "region_claim", "region_program", "default_shapes",
+           "scaled_options", "scaled_widths", "region_setup", "bisect_region", "bisect_rho",
+           "Bisection"]
 
 
 def outer_conditions(system, V, g_O, eps=1e-3, friction="edges", controller=None):
     """The conditions of (33) that live on G_O: V − ε‖x‖² ≥ 0, (9) — or (35) with a
     controller u(x) — and (19)–(25) on A ∩ G_O, and V ≥ 1 on A ∩ {g_O = 1}."""
-    conds = lyapunov_conditions(
-        system,
-        V,
-        region=g_O,
-        controller=controller,
-        eps=eps,
-        positivity="local",
-        friction=friction,
-    )
+    conds = lyapunov_conditions(system, V, region=g_O, controller=controller, eps=eps,
+                                positivity="local", friction=friction)
     conds.append(boundary_condition(system, V, g_O))
     return conds
 
@@ -59,13 +43,11 @@ def region_claim(V, g_O, g_I, eps=1e-3, friction="edges", inner="sublevel") -> C
     return Claim("region", V, g_O=g_O, g_I=g_I, inner=inner, eps=eps, friction=friction)
 
 
-def region_program(
-    system, V, decision, g_O, shape, rho, eps=1e-3, friction="edges", mirror=None
-) -> SOSProblem:
+def region_program(system, V, decision, g_O, shape, rho, eps=1e-3, friction="edges",
+                   mirror=None) -> SOSProblem:
     """Program (33) at a fixed inner scale: the SOSProblem for trial ρ."""
-    return claim_problem(
-        system, region_claim(V, g_O, (1.0 / rho) * shape, eps, friction), decision, mirror=mirror
-    )
+    return claim_problem(system, region_claim(V, g_O, (1.0 / rho) * shape, eps, friction),
+                         decision, mirror=mirror)
 
 
 def default_shapes(system: ContactSystem):
@@ -103,50 +85,29 @@ def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | 
     return shape, g_O, options, scaled_widths(options, widths), mirror
 
 
-def bisect_region(
-    system: ContactSystem,
-    degree: int,
-    *,
-    inner=None,
-    outer=None,
-    solver: str = "clarabel",
-    max_iters: int = REGION_MAX_ITERS,
-    tol: float = 0.01,
-    rho_max: float | None = None,
-    eps: float = 1e-3,
-    friction: str = "edges",
-    options: CompileOptions | None = None,
-    solver_options: dict | None = None,
-    n_samples: int = N_SAMPLES,
-    progress=None,
-) -> Result:
+def bisect_region(system: ContactSystem, degree: int, *, inner=None, outer=None,
+                  solver: str = "clarabel", max_iters: int = REGION_MAX_ITERS, tol: float = 0.01,
+                  rho_max: float | None = None, eps: float = 1e-3, friction: str = "edges",
+                  options: CompileOptions | None = None, solver_options: dict | None = None,
+                  n_samples: int = N_SAMPLES, progress=None) -> Result:
     """Program (33) with fixed shapes, ρ bisected on (0, ρ_max] for the largest verified
     {inner ≤ ρ} ∩ A (ρ_max: the largest ρ with {inner ≤ ρ} ⊆ G_O unless given)."""
     shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options)
     hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
     V, decision = candidate(system, degree, mirror=mirror)
-    found = bisect_rho(
-        lambda rho: region_program(system, V, decision, g_O, shape, rho, eps, friction, mirror),
-        hi,
-        solver,
-        options,
-        solver_options,
-        n_samples,
-        widths,
-        max_iters,
-        tol,
-        progress,
-    )
+    found = bisect_rho(lambda rho: region_program(system, V, decision, g_O, shape, rho, eps,
+                                                  friction, mirror),
+                       hi, solver, options, solver_options, n_samples, widths, max_iters, tol,
+                       progress)
     return found.result("region", system, shape, g_O, eps=eps, friction=friction)
 
 
 @dataclass(frozen=True)
 class Bisection:
     """What `bisect_rho` found: the bracket [lo, hi], the best verified solve, history."""
-
     lo: float
     hi: float
-    best: tuple | None  # (solution, verdict, stats) at lo
+    best: tuple | None          # (solution, verdict, stats) at lo
     history: tuple
     status: Status
     seconds: float
@@ -155,52 +116,25 @@ class Bisection:
         lo, hi = self.lo, self.hi
         if self.best is None:
             last = self.history[-1]["reason"] if self.history else ""
-            reason = "not verified: no trial ρ was verified" + (f" (last: {last})" if last else "")
+            reason = "not verified: no trial ρ was verified" + (f" (last: {last})" if last
+                                                                 else "")
             status = self.status if self.history else Status.INTERRUPTED
-            return Result(
-                kind,
-                system,
-                False,
-                status,
-                reason,
-                None,
-                {"total_seconds": self.seconds, **extra},
-                None,
-                None,
-                None,
-                (lo, hi),
-                None,
-                g_O,
-                self.history,
-            )
+            return Result(kind, system, False, status, reason, None,
+                          {"total_seconds": self.seconds, **extra}, None, None, None,
+                          (lo, hi), None, g_O, self.history)
         solution, verdict, stats = self.best
         stats = dict(stats, total_seconds=self.seconds, iterations=len(self.history), **extra)
         status = solution.status if self.status is Status.UNKNOWN else self.status
         claim = numeric_claim(solution)
         assert claim is not None  # a verified solve has values and a claim
-        return Result(
-            kind,
-            system,
-            True,
-            status,
-            f"verified for rho = {lo:.5g} (bracket [{lo:.5g}, {hi:.5g}])",
-            claim.V,
-            stats,
-            verdict,
-            solution,
-            lo,
-            (lo, hi),
-            claim.g_I,
-            g_O,
-            self.history,
-            claim=claim,
-            shape=shape,
-        )
+        return Result(kind, system, True, status,
+                      f"verified for rho = {lo:.5g} (bracket [{lo:.5g}, {hi:.5g}])",
+                      claim.V, stats, verdict, solution, lo, (lo, hi), claim.g_I, g_O,
+                      self.history, claim=claim, shape=shape)
 
 
-def bisect_rho(
-    problem_at, hi, solver, options, solver_options, n_samples, widths, max_iters, tol, progress
-) -> Bisection:
+def bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
+               max_iters, tol, progress) -> Bisection:
     """Bisect on ρ ∈ (0, hi]: problem_at(ρ) → SOSProblem. A ρ counts as verified only when
     SOLVED and independently checked; Ctrl-C returns the bracket reached so far."""
     say = progress or (lambda *_: None)
@@ -209,31 +143,21 @@ def bisect_rho(
     rho, status = hi, Status.UNKNOWN
     try:
         for it in range(max_iters):
-            solution, verdict, stats = solve_certified(
-                problem_at(rho), solver, options, solver_options, n_samples, widths
-            )
+            solution, verdict, stats = solve_certified(problem_at(rho), solver, options,
+                                                       solver_options, n_samples, widths)
             ok = verdict.verified
-            history.append(
-                {
-                    "step": it,
-                    "rho": rho,
-                    "status": solution.status.value,
-                    "verified": ok,
-                    "solve_seconds": stats["solve_seconds_total"],
-                    "reason": "" if ok else verdict.reason,
-                }
-            )
-            say(
-                f"bisection {it + 1}/{max_iters}: rho = {rho:.5g} "
+            history.append({"step": it, "rho": rho, "status": solution.status.value,
+                            "verified": ok, "solve_seconds": stats["solve_seconds_total"],
+                            "reason": "" if ok else verdict.reason})
+            say(f"bisection {it + 1}/{max_iters}: rho = {rho:.5g} "
                 f"{'verified' if ok else 'not verified'} ({solution.status.value}, "
-                f"{stats['solve_seconds_total']:.2f} s)"
-            )
+                f"{stats['solve_seconds_total']:.2f} s)")
             if ok:
                 lo, best = rho, (solution, verdict, stats)
             else:
                 hi = rho
             if hi - lo <= tol * hi:
-                break  # also when the upper limit itself verified
+                break   # also when the upper limit itself verified
             rho = 0.5 * (lo + hi)
     except KeyboardInterrupt:
         status = Status.INTERRUPTED

@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.symbolic import Polynomial
 
-from ..conditions import Claim
 from ..model import ContactSystem
 from ..poly import evaluate
+from ..conditions import Claim
 from ..sos import Solution, Status
 from .certify import Verdict
 from .common import multiplier_polynomials
@@ -35,7 +35,6 @@ class Result:
                (`conditions.Claim`: V, g_O, g_I, the inner form, controller, eps, friction,
                lift, unsafe sets): the independent check rebuilds the conditions from it.
     shape:     the inner shape s with g_I = s/ρ (bisection), from which ρ is re-derived."""
-
     kind: str
     system: ContactSystem
     verified: bool
@@ -78,10 +77,8 @@ class Result:
 
     def __repr__(self):
         extra = f", rho={self.rho:.4g}" if self.rho is not None else ""
-        return (
-            f"Result({self.kind}, {self.system.name}, verified={self.verified}, "
-            f"status={self.status.value}{extra})"
-        )
+        return (f"Result({self.kind}, {self.system.name}, verified={self.verified}, "
+                f"status={self.status.value}{extra})")
 
     # ---------------------------------------------------------------- states
     def _x(self, q, v=None) -> np.ndarray:
@@ -115,10 +112,8 @@ class Result:
         component C of Ω₁ ∩ A (Theorem 2) when G_I ∩ G_O ∩ A is connected — so for
         ellipsoids G_I, G_O and gaps φ_i linear in x, as for the examples' flat ground."""
         if self.g_I is None:
-            raise ValueError(
-                "this result has no inner set g_I (a global result certifies "
-                "every sublevel set of V on A instead)"
-            )
+            raise ValueError("this result has no inner set g_I (a global result certifies "
+                             "every sublevel set of V on A instead)")
         X = self._x(q, v)
         x = self.system.poly.x
         ok = evaluate(self.g_I, x, X) <= 1
@@ -143,11 +138,8 @@ class Result:
         if self.verdict is None:
             return list(self.stats.get("failing", []))
         rows = self.verdict.report()
-        return [
-            r["condition"]
-            for r in rows
-            if not (r.get("sos_passed", True) and r.get("sample_passed", True))
-        ]
+        return [r["condition"] for r in rows
+                if not (r.get("sos_passed", True) and r.get("sample_passed", True))]
 
     def report(self) -> list[dict]:
         return self.verdict.report() if self.verdict else []
@@ -157,7 +149,6 @@ class Result:
         `trust.validate(self)` Validation, the file also records the exact certificate
         it found (and the exact V it is for), which `contactsos check` re-proves in ℚ."""
         from ..certificate import save
-
         return save(self, path, validation)
 
 
@@ -196,9 +187,5 @@ class ControlResult(Result):
         return self.stats.get("trace_GI")
 
 
-_CLASSES = {
-    "global": GlobalResult,
-    "region": RegionResult,
-    "safety": SafetyResult,
-    "control": ControlResult,
-}
+_CLASSES = {"global": GlobalResult, "region": RegionResult, "safety": SafetyResult,
+            "control": ControlResult}

@@ -36,30 +36,19 @@ from pydrake.symbolic import ExpressionKind, Polynomial
 from scipy.optimize import minimize
 
 from ..conditions import UNSAFE_PREFIX, Claim, lifted_variables, unsafe_conditions
-from ..defaults import N_SAMPLES
 from ..errors import ModelError
 from ..model import ContactSystem, Cover
 from ..poly import as_expression, compile_polynomial, evaluate
 from ..sos import CompileOptions
-from .common import (
-    candidate,
-    check_arguments,
-    claim_problem,
-    fixed_polynomial,
-    guard_size,
-    problem_mirror,
-)
+from ..defaults import N_SAMPLES
+from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
+                     problem_mirror)
 from .regional import bisect_rho, default_shapes, scaled_options, scaled_widths
 from .result import Result
 from .shapes import lifted_scale, sampling_widths, shape_polynomial
 
-__all__ = [
-    "verify_safety",
-    "unsafe_polynomials",
-    "proved_polynomials",
-    "first_contact",
-    "unsafe_conditions",
-]
+__all__ = ["verify_safety", "unsafe_polynomials", "proved_polynomials", "first_contact",
+           "unsafe_conditions"]
 
 
 def _numerator(system: ContactSystem, item, what: str):
@@ -88,11 +77,9 @@ def _check_positive(system, D, what, n=20_000, seed=0):
     V = rng.uniform(-10, 10, (n, system.n))
     d = evaluate(D, system.poly.x, system.poly.states(Q, V))
     if not np.min(d) > 0:
-        raise ModelError(
-            f"the denominator of {what} is not positive on sampled states (min "
-            f"{np.min(d):.3g}): clear it by a denominator known to be > 0 "
-            "(e.g. det H or its square) or give the set as a polynomial"
-        )
+        raise ModelError(f"the denominator of {what} is not positive on sampled states (min "
+                         f"{np.min(d):.3g}): clear it by a denominator known to be > 0 "
+                         "(e.g. det H or its square) or give the set as a polynomial")
 
 
 def _named_sets(unsafe):
@@ -120,9 +107,8 @@ def _polynomial_sets(system: ContactSystem, unsafe, pieces: bool = True):
         exact[name] = _set_polynomials(system, name, list(items.exact))
         K = len(items.pieces)
         for k, piece in enumerate(items.pieces if pieces else ()):
-            proved[f"{name} [{k}/{K}]"] = _set_polynomials(
-                system, f"{name} [{k}/{K}]", list(piece)
-            )
+            proved[f"{name} [{k}/{K}]"] = _set_polynomials(system, f"{name} [{k}/{K}]",
+                                                           list(piece))
     return exact, proved
 
 
@@ -150,8 +136,8 @@ def first_contact(system: ContactSystem, shape, sets, starts: int = 2000, seed: 
 
     def x_of(z):
         q = system.q0.copy()
-        q[keep] += z[: len(keep)]
-        return pm.state(q, z[len(keep) :])[None, :]
+        q[keep] += z[:len(keep)]
+        return pm.state(q, z[len(keep):])[None, :]
 
     def val(P):
         f = compile_polynomial(P, pm.x)
@@ -159,9 +145,8 @@ def first_contact(system: ContactSystem, shape, sets, starts: int = 2000, seed: 
 
     cons = [{"type": "ineq", "fun": val(u)} for u in sets]
     cons += [{"type": "ineq", "fun": val(phi)} for phi in pm.phi]
-    Z = np.column_stack(
-        [rng.uniform(-np.pi, np.pi, (starts, len(keep))), rng.uniform(-6, 6, (starts, n))]
-    )
+    Z = np.column_stack([rng.uniform(-np.pi, np.pi, (starts, len(keep))),
+                         rng.uniform(-6, 6, (starts, n))])
     X = np.array([x_of(z)[0] for z in Z])
     ok = np.ones(starts, bool)
     for P in list(sets) + list(pm.phi):
@@ -171,13 +156,8 @@ def first_contact(system: ContactSystem, shape, sets, starts: int = 2000, seed: 
     vals = evaluate(shape, pm.x, X)
     best = np.inf
     for z in Z[ok][np.argsort(vals[ok])[:20]]:
-        res = minimize(
-            val(shape),
-            z,
-            constraints=cons,
-            method="SLSQP",
-            options={"maxiter": 200, "ftol": 1e-12},
-        )
+        res = minimize(val(shape), z, constraints=cons, method="SLSQP",
+                       options={"maxiter": 200, "ftol": 1e-12})
         if res.success and all(c["fun"](res.x) >= -1e-9 for c in cons):
             best = min(best, res.fun)
     return float(best)
@@ -198,26 +178,12 @@ def _sampled_margins(verdict, sets) -> dict:
     return out
 
 
-def verify_safety(
-    system: ContactSystem,
-    unsafe,
-    *,
-    inner=None,
-    outer=None,
-    degree: int = 4,
-    method: str = "bisection",
-    quadratic_in_v: bool = False,
-    lift: bool | None = None,
-    solver: str = "clarabel",
-    max_iters: int = 10,
-    tol: float = 0.01,
-    rho_max: float | None = None,
-    friction: str = "edges",
-    options: CompileOptions | None = None,
-    solver_options: dict | None = None,
-    n_samples: int = N_SAMPLES,
-    progress=None,
-) -> Result:
+def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degree: int = 4,
+                  method: str = "bisection", quadratic_in_v: bool = False,
+                  lift: bool | None = None, solver: str = "clarabel", max_iters: int = 10,
+                  tol: float = 0.01, rho_max: float | None = None, friction: str = "edges",
+                  options: CompileOptions | None = None, solver_options: dict | None = None,
+                  n_samples: int = N_SAMPLES, progress=None) -> Result:
     """Program (34): the largest {inner < ρ} ∩ A from which no trajectory reaches an unsafe
     set, for a V of `degree`. `unsafe`: {name: [u_k, ...]} with X_u = {u_k ≥ 0} (see the
     module docstring for rational u_k). outer=None means G_O = ℝⁿ (the paper's choice for
@@ -244,7 +210,7 @@ def verify_safety(
         raise ModelError(f"verify_safety supports method='bisection', got {method!r}")
     if rho_max is not None and not (np.isfinite(rho_max) and rho_max > 0):
         raise ModelError(f"rho_max = {rho_max}: the first ρ to try must be a number > 0")
-    sets, proved = _polynomial_sets(system, unsafe)  # exact: bounds, energy; proved: (34)
+    sets, proved = _polynomial_sets(system, unsafe)    # exact: bounds, energy; proved: (34)
     shape, g_O = _safety_shapes(system, inner, outer)
     bounds = {name: first_contact(system, shape, us) for name, us in sets.items()}
     tightest = min(bounds, key=bounds.get)
@@ -255,57 +221,21 @@ def verify_safety(
         lift = any(h.TotalDegree() > 0 for h in system.poly.H.ravel())
     options, widths = _safety_frame(system, shape, g_O, hi, options, lift)
     guard_size(system, degree, options, lift)
-    mirror = problem_mirror(
-        system, options, shape, g_O, *[u for us in proved.values() for u in us]
-    )
-    V, decision = candidate(
-        system,
-        degree,
-        mirror=mirror,
-        keep=(lambda dv, d: dv in (0, 2)) if quadratic_in_v else None,
-    )
+    mirror = problem_mirror(system, options, shape, g_O,
+                            *[u for us in proved.values() for u in us])
+    V, decision = candidate(system, degree, mirror=mirror,
+                            keep=(lambda dv, d: dv in (0, 2)) if quadratic_in_v else None)
     unsafe = tuple((name, tuple(us)) for name, us in proved.items())
-    found = bisect_rho(
-        lambda rho: claim_problem(
-            system,
-            Claim(
-                "safety",
-                V,
-                g_O=g_O,
-                g_I=(1.0 / rho) * shape,
-                inner="sublevel",
-                friction=friction,
-                lift=bool(lift),
-                unsafe=unsafe,
-            ),
-            decision,
-            mirror=mirror,
-        ),
-        hi,
-        solver,
-        options,
-        solver_options,
-        n_samples,
-        widths,
-        max_iters,
-        tol,
-        progress,
-    )
+    found = bisect_rho(lambda rho: claim_problem(system, Claim(
+        "safety", V, g_O=g_O, g_I=(1.0 / rho) * shape, inner="sublevel", friction=friction,
+        lift=bool(lift), unsafe=unsafe), decision, mirror=mirror), hi, solver, options,
+        solver_options, n_samples, widths, max_iters, tol, progress)
     margins = _sampled_margins(found.best[1], sets) if found.best else {}
-    return found.result(
-        "safety",
-        system,
-        shape,
-        g_O,
-        first_contact=bounds,
-        tightest=tightest,
-        unsafe_margins=margins,
-        binding=min(margins, key=margins.get) if margins else None,
-        friction=friction,
-        lift=lift,
-        quadratic_in_v=quadratic_in_v,
-        **_energy_bounds(system, shape, sets),
-    )
+    return found.result("safety", system, shape, g_O, first_contact=bounds,
+                        tightest=tightest, unsafe_margins=margins,
+                        binding=min(margins, key=margins.get) if margins else None,
+                        friction=friction, lift=lift, quadratic_in_v=quadratic_in_v,
+                        **_energy_bounds(system, shape, sets))
 
 
 def _safety_shapes(system: ContactSystem, inner, outer):
@@ -328,11 +258,8 @@ def _energy_bounds(system: ContactSystem, shape, sets) -> dict:
     level = min(levels.values())
     if not np.isfinite(level):
         return {}
-    return {
-        "energy_level": level,
-        "energy_levels": levels,
-        "energy_rho": first_contact(system, shape, [E - level]),
-    }
+    return {"energy_level": level, "energy_levels": levels,
+            "energy_rho": first_contact(system, shape, [E - level])}
 
 
 def _safety_frame(system: ContactSystem, shape, g_O, hi, options, lift):
@@ -346,11 +273,8 @@ def _safety_frame(system: ContactSystem, shape, g_O, hi, options, lift):
         angles = {x.get_id() for pair in system.poly.ideal.pairs for x in pair}
         widths = {vid: 2 * w for vid, w in widths.items() if vid not in angles}
     widths = scaled_widths(options, widths)
-    if lift:  # eliminating z through a row of H z = f with a constant entry raises degrees
+    if lift:    # eliminating z through a row of H z = f with a constant entry raises degrees
         z = lifted_variables(system)
-        options = dataclasses.replace(
-            options,
-            eliminate=False,
-            scale=options.scale + tuple((x.get_id(), lifted_scale(system)) for x in z),
-        )
+        options = dataclasses.replace(options, eliminate=False, scale=options.scale + tuple(
+            (x.get_id(), lifted_scale(system)) for x in z))
     return options, widths

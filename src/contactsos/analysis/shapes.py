@@ -7,19 +7,13 @@ from pydrake.symbolic import Polynomial
 
 from ..errors import ModelError
 from ..model import ContactSystem
-from ..poly import evaluate, quadratic_form_matrix
+from ..poly import quadratic_form_matrix
 from ..sampling import box_widths
+from ..poly import evaluate
 from .common import fixed_polynomial, power_of_two
 
-__all__ = [
-    "shape_polynomial",
-    "quadratic_matrix",
-    "diagonal_shape",
-    "sampling_widths",
-    "containment_limit",
-    "frame_scale",
-    "lifted_scale",
-]
+__all__ = ["shape_polynomial", "quadratic_matrix", "diagonal_shape", "sampling_widths",
+           "containment_limit", "frame_scale", "lifted_scale"]
 
 
 def shape_polynomial(system: ContactSystem, shape, what: str) -> Polynomial:
@@ -30,7 +24,8 @@ def shape_polynomial(system: ContactSystem, shape, what: str) -> Polynomial:
         G = np.asarray(shape, dtype=float)
         n = len(pm.x)
         if G.shape != (n, n):
-            raise ModelError(f"{what} matrix must be {n}×{n} over x = {list(pm.x)}, got {G.shape}")
+            raise ModelError(f"{what} matrix must be {n}×{n} over x = {list(pm.x)}, got "
+                             f"{G.shape}")
         P = Polynomial()
         for i in range(n):
             for j in range(n):
@@ -40,10 +35,8 @@ def shape_polynomial(system: ContactSystem, shape, what: str) -> Polynomial:
     P = fixed_polynomial(system, shape, what=what, shift=False)
     c0 = P.EvaluatePartial({x: 0.0 for x in pm.x}).ToExpression().Evaluate()
     if abs(c0) > 1e-12:
-        raise ModelError(
-            f"{what} must vanish at the rest (its value there is {c0:.3g}); "
-            "the region {g ≤ 1} must contain the equilibrium"
-        )
+        raise ModelError(f"{what} must vanish at the rest (its value there is {c0:.3g}); "
+                         "the region {g ≤ 1} must contain the equilibrium")
     return P
 
 
@@ -90,11 +83,8 @@ def frame_scale(system: ContactSystem, shape: Polynomial | None) -> tuple:
     set is within √2 of the unit ball per axis, and whose change of variables is exact in
     binary floating point (docs/exact_rimless_wheel.md). () without a bounded shape."""
     angle_ids = {v.get_id() for pair in system.poly.ideal.pairs for v in pair}
-    return tuple(
-        (vid, power_of_two(w))
-        for vid, w in sampling_widths(system, shape).items()
-        if vid not in angle_ids
-    )
+    return tuple((vid, power_of_two(w)) for vid, w in sampling_widths(system, shape).items()
+                 if vid not in angle_ids)
 
 
 def lifted_scale(system: ContactSystem) -> float:
@@ -106,3 +96,4 @@ def lifted_scale(system: ContactSystem) -> float:
     at = lambda rows: np.array([[evaluate(P, pm.x, rest)[0] for P in row] for row in rows])
     F = [pm.C] + list(pm.J) + [row for Jf in pm.J_f for row in Jf]
     return power_of_two(max(1.0, float(np.max(np.abs(np.linalg.solve(at(pm.H), at(F).T))))))
+

@@ -20,28 +20,19 @@ from dataclasses import dataclass
 
 from ..errors import ModelError
 
-__all__ = [
-    "Rule",
-    "positive",
-    "nonnegative",
-    "interval",
-    "finite",
-    "integer",
-    "checked",
-    "check_parameters",
-]
+__all__ = ["Rule", "positive", "nonnegative", "interval", "finite", "integer", "checked",
+           "check_parameters"]
 
 
 @dataclass(frozen=True)
 class Rule:
     """lo < value < hi (or ≤ at a closed end); `what` says what the parameter is."""
-
     what: str = ""
     lo: float = -math.inf
     hi: float = math.inf
     lo_closed: bool = False
     hi_closed: bool = False
-    whole: bool = False  # an integer (3.0 from the command line is accepted)
+    whole: bool = False          # an integer (3.0 from the command line is accepted)
 
     def describe(self) -> str:
         if self.whole:
@@ -105,13 +96,11 @@ def check_parameters(example: str, values: dict, rules: dict, optional=()) -> di
             continue
         about = f" ({rule.what})" if rule.what else ""
         if not _is_real(value) or not math.isfinite(float(value)):
-            raise ModelError(
-                f"{example}: parameter {name} = {value!r}{about} must be {rule.describe()}"
-            )
+            raise ModelError(f"{example}: parameter {name} = {value!r}{about} must be "
+                             f"{rule.describe()}")
         if not rule.admits(float(value)):
-            raise ModelError(
-                f"{example}: parameter {name} = {value!r}{about} must be {rule.describe()}"
-            )
+            raise ModelError(f"{example}: parameter {name} = {value!r}{about} must be "
+                             f"{rule.describe()}")
         if rule.whole:
             out[name] = int(value)
     return out
@@ -121,7 +110,6 @@ def checked(**rules):
     """Decorator of an example factory: `check_parameters` on its bound arguments (defaults
     included) before the body runs. The signature is kept (inspect.signature follows
     __wrapped__), so the command line's --param still lists the factory's parameters."""
-
     def wrap(fn):
         sig = inspect.signature(fn)
         unknown = set(rules) - set(sig.parameters)
@@ -133,8 +121,7 @@ def checked(**rules):
         def factory(*args, **kwargs):
             bound = sig.bind(*args, **kwargs)
             bound.apply_defaults()
-            return fn(**check_parameters(fn.__name__, dict(bound.arguments), rules, optional))
-
+            return fn(**check_parameters(fn.__name__, dict(bound.arguments), rules,
+                                         optional))
         return factory
-
     return wrap

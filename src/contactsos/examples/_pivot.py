@@ -19,10 +19,8 @@ def on_lowest_contact(system, height: int):
     """A `through` map for slice plots (`plot.slice_grid`): shift q[height] (a coordinate in
     which every gap is z + …, e.g. the body's height) by −min_i φ_i, so each state rests on
     its lowest contact instead of penetrating or floating."""
-
     def lowered(Q, V):
         Q = Q.copy()
         Q[:, height] -= np.array([system.gaps(q).min() for q in Q])
         return Q, V
-
     return lowered

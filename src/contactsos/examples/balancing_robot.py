@@ -15,34 +15,21 @@ from ._pivot import on_lowest_contact, tipping_barrier
 __all__ = ["balancing_robot", "pd_controller", "closed_loop_energy", "robot_slices"]
 
 
-@checked(
-    m_base=positive("the base's mass in kg"),
-    I_base=positive("the base's moment of inertia in kg m²"),
-    l=positive("the spoke length in m"),
-    alpha=interval(0.0, math.pi / 2, "the half-angle between the legs in rad"),
-    m_torso=positive("the torso's mass in kg"),
-    l_torso=positive("the torso mass's distance from the hip in m"),
-    I_torso=nonnegative("the torso's own moment of inertia in kg m²"),
-    g=positive("gravity in m/s²"),
-    mu=nonnegative("the Coulomb friction coefficient"),
-    kp=finite("the PD stiffness in N m/rad"),
-    kd=nonnegative("the PD damping in N m s"),
-    taylor_order=integer(1, "the Taylor order, or None for the exact model"),
-)
-def balancing_robot(
-    m_base: float = 1.0,
-    I_base: float = 0.1,
-    l: float = 1.0,
-    alpha: float = math.pi / 8,
-    m_torso: float = 1.0,
-    l_torso: float = 0.5,
-    I_torso: float = 0.0,
-    g: float = 9.81,
-    mu: float = 1.0,
-    kp: float | None = None,
-    kd: float = 1.0,
-    taylor_order: int | None = None,
-) -> ContactSystem:
+@checked(m_base=positive("the base's mass in kg"),
+         I_base=positive("the base's moment of inertia in kg m²"),
+         l=positive("the spoke length in m"),
+         alpha=interval(0.0, math.pi / 2, "the half-angle between the legs in rad"),
+         m_torso=positive("the torso's mass in kg"),
+         l_torso=positive("the torso mass's distance from the hip in m"),
+         I_torso=nonnegative("the torso's own moment of inertia in kg m²"),
+         g=positive("gravity in m/s²"), mu=nonnegative("the Coulomb friction coefficient"),
+         kp=finite("the PD stiffness in N m/rad"), kd=nonnegative("the PD damping in N m s"),
+         taylor_order=integer(1, "the Taylor order, or None for the exact model"))
+def balancing_robot(m_base: float = 1.0, I_base: float = 0.1, l: float = 1.0,
+                    alpha: float = math.pi / 8, m_torso: float = 1.0, l_torso: float = 0.5,
+                    I_torso: float = 0.0, g: float = 9.81, mu: float = 1.0,
+                    kp: float | None = None, kd: float = 1.0,
+                    taylor_order: int | None = None) -> ContactSystem:
     """q = (x, z, θ, β): (x, z) the centre of mass of the whole robot, θ the base angle, β the
     torso's absolute angle; u the hip torque on the joint angle ψ = β − θ, so B = (0, 0, −1, 1).
 
@@ -82,41 +69,21 @@ def balancing_robot(
     xd, zd, thd, bed = Variable("xd"), Variable("zd"), Variable("thetad"), Variable("betad")
     u = Variable("u")
     z0 = l * math.cos(alpha) + eps
-    I_beta = I_torso + m_base * m_torso / M * l_torso**2
-    kinetic = 0.5 * M * (xd**2 + zd**2) + 0.5 * I_base * thd**2 + 0.5 * I_beta * bed**2
+    I_beta = I_torso + m_base * m_torso / M * l_torso ** 2
+    kinetic = 0.5 * M * (xd ** 2 + zd ** 2) + 0.5 * I_base * thd ** 2 + 0.5 * I_beta * bed ** 2
     system = ContactSystem(
-        q=[x, z, th, be],
-        v=[xd, zd, thd, bed],
+        q=[x, z, th, be], v=[xd, zd, thd, bed],
         H=[[M, 0, 0, 0], [0, M, 0, 0], [0, 0, I_base, 0], [0, 0, 0, I_beta]],
-        C=[0, M * g, 0, 0],
-        B=[[0], [0], [-1], [1]],
-        u=[u],
+        C=[0, M * g, 0, 0], B=[[0], [0], [-1], [1]], u=[u],
         contacts=_feet(x, z, th, be, eps, l, alpha, mu),
-        angles=[th, be],
-        ignore=[x],
-        equilibrium={x: 0.0, z: z0, th: 0.0, be: 0.0},
-        mirror=[x, th, be],
-        energy=kinetic + M * g * z,
-        name="balancing_robot",
+        angles=[th, be], ignore=[x], equilibrium={x: 0.0, z: z0, th: 0.0, be: 0.0},
+        mirror=[x, th, be], energy=kinetic + M * g * z, name="balancing_robot",
         shapes=_shapes(kinetic, z, th, be, z0, M * g, l * math.sin(alpha), k_joint),
-        parameters={
-            "m_base": m_base,
-            "I_base": I_base,
-            "l": l,
-            "alpha": alpha,
-            "m_torso": m_torso,
-            "l_torso": l_torso,
-            "I_torso": I_torso,
-            "g": g,
-            "mu": mu,
-            "kp": kp,
-            "kd": kd,
-            "taylor_order": None,
-        },
-    )
-    return (
-        system if taylor_order is None else taylor_system(system, taylor_order, name=system.name)
-    )
+        parameters={"m_base": m_base, "I_base": I_base, "l": l, "alpha": alpha,
+                    "m_torso": m_torso, "l_torso": l_torso, "I_torso": I_torso, "g": g,
+                    "mu": mu, "kp": kp, "kd": kd, "taylor_order": None})
+    return (system if taylor_order is None
+            else taylor_system(system, taylor_order, name=system.name))
 
 
 def _gains(kp, m_torso, g, l_torso) -> tuple[float, float]:
@@ -126,11 +93,9 @@ def _gains(kp, m_torso, g, l_torso) -> tuple[float, float]:
     kp = 2 * m_torso * g * l_torso if kp is None else float(kp)
     k_joint = kp - m_torso * g * l_torso
     if k_joint <= 0:
-        raise ModelError(
-            f"kp = {kp} must exceed m_torso g l_torso = "
-            f"{m_torso * g * l_torso:.4g} N m for the PD loop to hold the torso "
-            "up (the shapes use the closed-loop stiffness kp − m g l_torso)"
-        )
+        raise ModelError(f"kp = {kp} must exceed m_torso g l_torso = "
+                         f"{m_torso * g * l_torso:.4g} N m for the PD loop to hold the torso "
+                         "up (the shapes use the closed-loop stiffness kp − m g l_torso)")
     return kp, k_joint
 
 
@@ -140,15 +105,9 @@ def _feet(x, z, th, be, eps, l, alpha, mu) -> list[Contact]:
     (x, z) is the whole robot's centre of mass and the torso mass sits at
     hub + l_torso (−sin β, cos β)."""
     hub_x, hub_z = x + eps * sin(be), z - eps * cos(be)
-    return [
-        Contact(
-            phi=hub_z - l * cos(th + sign * alpha),
-            tangent=hub_x + l * sin(th + sign * alpha),
-            mu=mu,
-            name=name,
-        )
-        for name, sign in (("foot_right", 1.0), ("foot_left", -1.0))
-    ]
+    return [Contact(phi=hub_z - l * cos(th + sign * alpha),
+                    tangent=hub_x + l * sin(th + sign * alpha), mu=mu, name=name)
+            for name, sign in (("foot_right", 1.0), ("foot_left", -1.0))]
 
 
 def _shapes(kinetic, z, th, be, z0, weight, half_stance, k_joint) -> dict:
@@ -165,11 +124,8 @@ def _shapes(kinetic, z, th, be, z0, weight, half_stance, k_joint) -> dict:
     negative and is replaced by the closed loop's k_joint = kp − m g l_torso."""
     rise, angle = tipping_barrier(z0, half_stance)
     E_star = weight * rise
-    Q = (
-        kinetic
-        + E_star * (((z - z0) / rise) ** 2 + 2 * (1 - cos(th)) / angle**2)
-        + k_joint * (1 - cos(be - th))
-    )
+    Q = (kinetic + E_star * (((z - z0) / rise) ** 2 + 2 * (1 - cos(th)) / angle ** 2)
+         + k_joint * (1 - cos(be - th)))
     return {"inner": Q / (E_star / 4), "outer": Q / E_star}
 
 
@@ -200,28 +156,20 @@ def closed_loop_energy(robot: ContactSystem) -> Expression:
     p = robot.parameters
     spring = p["kp"] * (1 - cos(psi))
     order = p["taylor_order"]
-    return robot.energy + (
-        spring if order is None else taylor_about_rest(robot, spring, order + 1)
-    )
+    return robot.energy + (spring if order is None
+                           else taylor_about_rest(robot, spring, order + 1))
 
 
-def robot_slices(
-    robot: ContactSystem, theta: float = 0.2, beta: float = 0.8, rate: float = 8.0
-) -> list[dict]:
+def robot_slices(robot: ContactSystem, theta: float = 0.2, beta: float = 0.8,
+                 rate: float = 8.0) -> list[dict]:
     """The two slices of Fig. 7 for `plot.save_slices` (half-widths theta, beta in rad, rate
     in rad/s): (a) base angle θ against torso angle β with velocities zero, standing on the
     lowest foot (z lowered by min_i φ_i); (b) the angular velocities θ̇, β̇ at the rest,
     simulated from a grid of initial states ("simulate": converged ones marked, Fig. 7b)."""
     th, be = robot.q[2], robot.q[3]
-    return [
-        {
-            "axes": [(th, (-theta, theta)), (be, (-beta, beta))],
-            "through": on_lowest_contact(robot, 1),
-            "title": "(a) base and torso angles, velocities zero, on the lowest foot",
-        },
-        {
-            "axes": [(robot.v[2], (-rate, rate)), (robot.v[3], (-rate, rate))],
-            "simulate": True,
-            "title": "(b) angular velocities at the rest; ★ simulated, converged",
-        },
-    ]
+    return [{"axes": [(th, (-theta, theta)), (be, (-beta, beta))],
+             "through": on_lowest_contact(robot, 1),
+             "title": "(a) base and torso angles, velocities zero, on the lowest foot"},
+            {"axes": [(robot.v[2], (-rate, rate)), (robot.v[3], (-rate, rate))],
+             "simulate": True,
+             "title": "(b) angular velocities at the rest; ★ simulated, converged"}]

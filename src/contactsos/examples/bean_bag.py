@@ -8,11 +8,8 @@ from ..model import Contact, ContactSystem
 from ._params import checked, nonnegative, positive
 
 
-@checked(
-    m=positive("the mass in kg"),
-    g=positive("gravity in m/s²"),
-    mu=nonnegative("the Coulomb friction coefficient"),
-)
+@checked(m=positive("the mass in kg"), g=positive("gravity in m/s²"),
+         mu=nonnegative("the Coulomb friction coefficient"))
 def bean_bag(m: float = 1.0, g: float = 9.81, mu: float = 0.5) -> ContactSystem:
     """q = (y, z), φ = z, tangent y; m ÿ = λ_T, m z̈ = −m g + λ_N.
 
@@ -24,15 +21,8 @@ def bean_bag(m: float = 1.0, g: float = 9.81, mu: float = 0.5) -> ContactSystem:
     y, z = Variable("y"), Variable("z")
     yd, zd = Variable("yd"), Variable("zd")
     return ContactSystem(
-        q=[y, z],
-        v=[yd, zd],
-        H=[[m, 0], [0, m]],
-        C=[0, m * g],
+        q=[y, z], v=[yd, zd], H=[[m, 0], [0, m]], C=[0, m * g],
         contacts=[Contact(phi=z, tangent=y, mu=mu, name="ground")],
-        ignore=[y],
-        equilibrium={y: 0.0, z: 0.0},
-        mirror=[y],
-        energy=0.5 * m * (yd**2 + zd**2) + m * g * z,
-        name="bean_bag",
-        parameters={"m": m, "g": g, "mu": mu},
-    )
+        ignore=[y], equilibrium={y: 0.0, z: 0.0}, mirror=[y],
+        energy=0.5 * m * (yd ** 2 + zd ** 2) + m * g * z,
+        name="bean_bag", parameters={"m": m, "g": g, "mu": mu})

@@ -11,24 +11,14 @@ from ._params import checked, nonnegative, positive
 from ._pivot import on_lowest_contact, tipping_barrier
 
 
-@checked(
-    m=positive("the mass in kg"),
-    h=positive("the centre of mass's height above the feet in m"),
-    r=positive("the radius of the feet's circle in m"),
-    I_h=positive("the moment of inertia about a horizontal axis in kg m²"),
-    I_z=positive("the moment of inertia about the vertical in kg m²"),
-    g=positive("gravity in m/s²"),
-    mu=nonnegative("the Coulomb friction coefficient"),
-)
-def stool(
-    m: float = 2.0,
-    h: float = 0.36,
-    r: float = 0.2,
-    I_h: float = 0.04,
-    I_z: float = 0.04,
-    g: float = 9.81,
-    mu: float = 0.5,
-) -> ContactSystem:
+@checked(m=positive("the mass in kg"),
+         h=positive("the centre of mass's height above the feet in m"),
+         r=positive("the radius of the feet's circle in m"),
+         I_h=positive("the moment of inertia about a horizontal axis in kg m²"),
+         I_z=positive("the moment of inertia about the vertical in kg m²"),
+         g=positive("gravity in m/s²"), mu=nonnegative("the Coulomb friction coefficient"))
+def stool(m: float = 2.0, h: float = 0.36, r: float = 0.2, I_h: float = 0.04,
+          I_z: float = 0.04, g: float = 9.81, mu: float = 0.5) -> ContactSystem:
     """q = (x, y, z, θ, φ): centre of mass (x, y, z) and attitude R = R_y(θ) R_x(φ) (pitch θ,
     roll φ, no yaw); feet at body points (r cos γ_i, r sin γ_i, −h), γ_i = 0, ±2π/3. Each foot
     is a 3D contact (φ_i = its height, tangents its x and y; Contact.dim = 2).
@@ -60,56 +50,34 @@ def stool(
     xd, yd, zd, thd, phd = (Variable(n) for n in ("xd", "yd", "zd", "thetad", "phid"))
     st, ct, sp, cp = sin(th), cos(th), sin(ph), cos(ph)
     feet = []
-    half = r * math.sqrt(3.0) / 2  # feet 1 and 2 exact mirror images (y → −y)
+    half = r * math.sqrt(3.0) / 2      # feet 1 and 2 exact mirror images (y → −y)
     for i, (bx, by) in enumerate(((r, 0.0), (-r / 2, half), (-r / 2, -half))):
-        bz = -h  # foot in the body frame
-        feet.append(
-            Contact(
-                phi=z - st * bx + ct * sp * by + ct * cp * bz,
-                tangent=[x + ct * bx + st * sp * by + st * cp * bz, y + cp * by - sp * bz],
-                mu=mu,
-                name=f"foot{i}",
-            )
-        )
-    kinetic = 0.5 * (
-        m * (xd**2 + yd**2 + zd**2) + I_h * phd**2 + (I_h * cp**2 + I_z * sp**2) * thd**2
-    )
+        bz = -h                                                    # foot in the body frame
+        feet.append(Contact(
+            phi=z - st * bx + ct * sp * by + ct * cp * bz,
+            tangent=[x + ct * bx + st * sp * by + st * cp * bz, y + cp * by - sp * bz],
+            mu=mu, name=f"foot{i}"))
+    kinetic = 0.5 * (m * (xd ** 2 + yd ** 2 + zd ** 2) + I_h * phd ** 2
+                     + (I_h * cp ** 2 + I_z * sp ** 2) * thd ** 2)
     rise, tilt = tipping_barrier(h, r / 2)
     E_star = m * g * rise
-    Q = kinetic + E_star * (((z - h) / rise) ** 2 + 2 * (2 - ct - cp) / tilt**2)
+    Q = kinetic + E_star * (((z - h) / rise) ** 2 + 2 * (2 - ct - cp) / tilt ** 2)
     return from_lagrangian(
-        [x, y, z, th, ph],
-        [xd, yd, zd, thd, phd],
-        kinetic,
-        m * g * z,
-        feet,
-        angles=[th, ph],
-        ignore=[x, y],
-        equilibrium={x: 0.0, y: 0.0, z: h, th: 0.0, ph: 0.0},
+        [x, y, z, th, ph], [xd, yd, zd, thd, phd], kinetic, m * g * z, feet,
+        angles=[th, ph], ignore=[x, y], equilibrium={x: 0.0, y: 0.0, z: h, th: 0.0, ph: 0.0},
         mirror=[y, ph],
-        name="stool",
-        shapes={"inner": Q / (E_star / 4), "outer": Q / E_star},
-        parameters={"m": m, "h": h, "r": r, "I_h": I_h, "I_z": I_z, "g": g, "mu": mu},
-    )
+        name="stool", shapes={"inner": Q / (E_star / 4), "outer": Q / E_star},
+        parameters={"m": m, "h": h, "r": r, "I_h": I_h, "I_z": I_z, "g": g, "mu": mu})
 
 
-def stool_slices(
-    system: ContactSystem, half_angle: float = 0.3, half_rate: float = 3.0
-) -> list[dict]:
+def stool_slices(system: ContactSystem, half_angle: float = 0.3, half_rate: float = 3.0
+                 ) -> list[dict]:
     """Two slices for `plot.save_slices`, each standing on its lowest foot (z lowered by
     min_i φ_i, which φ_i = z + … allows): (a) pitch θ against roll φ at rest; (b) roll φ
     against its rate φ̇."""
     th, ph = system.q[3], system.q[4]
     on_lowest_foot = on_lowest_contact(system, 2)
-    return [
-        {
-            "axes": [(ph, (-half_angle, half_angle)), (th, (-half_angle, half_angle))],
-            "through": on_lowest_foot,
-            "title": "(a) attitude at rest, on the lowest foot",
-        },
-        {
-            "axes": [(ph, (-half_angle, half_angle)), (system.v[4], (-half_rate, half_rate))],
-            "through": on_lowest_foot,
-            "title": "(b) roll and roll rate, on the lowest foot",
-        },
-    ]
+    return [{"axes": [(ph, (-half_angle, half_angle)), (th, (-half_angle, half_angle))],
+             "through": on_lowest_foot, "title": "(a) attitude at rest, on the lowest foot"},
+            {"axes": [(ph, (-half_angle, half_angle)), (system.v[4], (-half_rate, half_rate))],
+             "through": on_lowest_foot, "title": "(b) roll and roll rate, on the lowest foot"}]

@@ -46,63 +46,47 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from pydrake.symbolic import DecomposeAffineExpression, Polynomial
 from scipy.linalg import block_diag
 from scipy.sparse.linalg import lsqr
+from pydrake.symbolic import DecomposeAffineExpression, Polynomial
 
 from ..poly import as_expression
-from .symmetry import equal
 from .trivial import Trivial
+from .symmetry import equal
 
-__all__ = [
-    "ConditionCheck",
-    "ProgramCheck",
-    "Block",
-    "Identity",
-    "identity",
-    "identities",
-    "mirrored",
-    "check_identity",
-    "check_record",
-    "check_solution",
-    "project",
-    "scale_floor",
-    "numeric_polynomial",
-    "gram_polynomial",
-    "decision_values",
-    "least_norm_correction",
-    "problem_psd_min",
-]
+__all__ = ["ConditionCheck", "ProgramCheck", "Block", "Identity", "identity", "identities",
+           "mirrored", "check_identity", "check_record", "check_solution", "project",
+           "scale_floor",
+           "numeric_polynomial", "gram_polynomial", "decision_values", "least_norm_correction",
+           "problem_psd_min"]
 
 PSD_TOL = 1e-7
 RES_TOL = 1e-7
 UNIT_ROUNDOFF = np.finfo(float).eps / 2
-ROUNDING = 8  # residual coefficients ≤ ROUNDING·u·Σ|terms| are rounding noise
+ROUNDING = 8                 # residual coefficients ≤ ROUNDING·u·Σ|terms| are rounding noise
 
 
 @dataclass(frozen=True)
 class ConditionCheck:
     name: str
-    margin: float  # λ_min of σ₀'s Gram matrix (inf when σ₀ is absent)
-    multiplier_min_eig: float  # smallest λ_min / max(1, ‖Q‖_max) over the multipliers
-    residual: float  # ε = max |coefficient| of the recomputed identity
-    strict: bool  # Löfberg's sufficient test holds
-    passed: bool  # the tolerance test holds
+    margin: float               # λ_min of σ₀'s Gram matrix (inf when σ₀ is absent)
+    multiplier_min_eig: float   # smallest λ_min / max(1, ‖Q‖_max) over the multipliers
+    residual: float             # ε = max |coefficient| of the recomputed identity
+    strict: bool                # Löfberg's sufficient test holds
+    passed: bool                # the tolerance test holds
     note: str = ""
-    bound: float = 0.0  # N₀·ε + δ₀: what the margin must cover for `strict`
-    scale: float = 0.0  # the identity's scale s, to which the tolerances are relative
+    bound: float = 0.0          # N₀·ε + δ₀: what the margin must cover for `strict`
+    scale: float = 0.0          # the identity's scale s, to which the tolerances are relative
 
     def as_dict(self) -> dict:
-        return {
-            k: (float(v) if isinstance(v, (float, np.floating)) else v)
-            for k, v in self.__dict__.items()
-        }
+        return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
+                for k, v in self.__dict__.items()}
 
 
 @dataclass(frozen=True)
 class ProgramCheck:
     conditions: tuple
-    psd_min_eig: float  # over the problem's own PSD matrices (G_I, G_O)
+    psd_min_eig: float          # over the problem's own PSD matrices (G_I, G_O)
     projected: bool
     passed: bool
 
@@ -117,7 +101,6 @@ class Block:
     kind "sos": value is the Gram matrix over `basis` (g ≡ 1: a block of σ₀);
     kind "free": value is the coefficient vector over `basis`;
     kind "fixed": value is the multiplier polynomial itself (alternation)."""
-
     label: str
     g: Polynomial
     kind: str
@@ -140,21 +123,16 @@ class Block:
 class Identity:
     """p ≡ Σ_blocks multiplier·g (mod I) for one condition; `condition` is presolved and its
     p, g may still hold the program's shared decision variables (V's coefficients)."""
-
     name: str
     condition: object
     blocks: tuple = ()
-    trivial: Trivial | None = None  # why no certificate is needed
+    trivial: Trivial | None = None   # why no certificate is needed
 
 
 def _is_one(p: Polynomial) -> bool:
     items = list(p.monomial_to_coefficient_map().items())
-    return (
-        len(items) == 1
-        and items[0][0].total_degree() == 0
-        and items[0][1].GetVariables().size() == 0
-        and items[0][1].Evaluate() == 1.0
-    )
+    return (len(items) == 1 and items[0][0].total_degree() == 0
+            and items[0][1].GetVariables().size() == 0 and items[0][1].Evaluate() == 1.0)
 
 
 def _equality_system(prog):
@@ -189,12 +167,8 @@ def project(prog, x: np.ndarray) -> np.ndarray:
 
 def numeric_polynomial(p: Polynomial, env) -> Polynomial:
     """env: {variable id: value}."""
-    return Polynomial(
-        {
-            m: as_expression(c.Evaluate({v: env[v.get_id()] for v in c.GetVariables()}))
-            for m, c in p.monomial_to_coefficient_map().items()
-        }
-    )
+    return Polynomial({m: as_expression(c.Evaluate({v: env[v.get_id()] for v in c.GetVariables()}))
+                       for m, c in p.monomial_to_coefficient_map().items()})
 
 
 def gram_polynomial(basis, Q) -> Polynomial:
@@ -224,15 +198,8 @@ def identity(rec, env) -> Identity:
         if m.fixed is not None:
             blocks.append(Block(m.label, m.g, "fixed", (), numeric_polynomial(m.fixed, env)))
         else:
-            blocks.append(
-                Block(
-                    m.label,
-                    m.g,
-                    "free" if m.free else "sos",
-                    tuple(m.basis),
-                    value(np.asarray(m.gram, dtype=object)),
-                )
-            )
+            blocks.append(Block(m.label, m.g, "free" if m.free else "sos", tuple(m.basis),
+                                value(np.asarray(m.gram, dtype=object))))
     return Identity(rec.name, rec.condition, tuple(blocks))
 
 
@@ -249,22 +216,14 @@ def mirrored(ident: Identity, name: str, target, mirror) -> Identity | None:
         if b.is_sigma0:
             label, g = b.label, b.g
         else:
-            pool = (
-                zip(target.eq_labels, target.equalities)
-                if b.kind == "free"
-                else zip(target.labels, target.inequalities)
-            )
+            pool = (zip(target.eq_labels, target.equalities) if b.kind == "free"
+                    else zip(target.labels, target.inequalities))
             image = mirror.apply(b.g)
             label, g = next(((lab, h) for lab, h in pool if equal(image, h)), (None, None))
             if g is None:
                 return None
-        value = (
-            D[:, None] * b.value * D[None, :]
-            if b.kind == "sos"
-            else D * b.value
-            if b.kind == "free"
-            else mirror.apply(b.value)
-        )
+        value = (D[:, None] * b.value * D[None, :] if b.kind == "sos" else
+                 D * b.value if b.kind == "free" else mirror.apply(b.value))
         blocks.append(Block(label, g, b.kind, b.basis, value))
     return Identity(name, target, tuple(blocks))
 
@@ -281,15 +240,9 @@ def untie(ident, mirror):
         return ident
     blocks = []
     for b in ident.blocks:
-        images = (
-            []
-            if b.kind != "fixed"
-            else [
-                o
-                for o in ident.blocks
-                if o.kind == "sos" and not o.is_sigma0 and equal(mirror.apply(o.g), b.g)
-            ]
-        )
+        images = [] if b.kind != "fixed" else [
+            o for o in ident.blocks if o.kind == "sos" and not o.is_sigma0
+            and equal(mirror.apply(o.g), b.g)]
         if not images:
             blocks.append(b)
             continue
@@ -310,18 +263,8 @@ def identities(solution, do_project=True) -> tuple:
     if mirror is not None:
         for k, rec in enumerate(program.records):
             if rec.trivial:
-                out[k] = next(
-                    (
-                        m
-                        for m in (
-                            mirrored(i, rec.name, rec.condition, mirror)
-                            for i in out
-                            if not i.trivial
-                        )
-                        if m
-                    ),
-                    out[k],
-                )
+                out[k] = next((m for m in (mirrored(i, rec.name, rec.condition, mirror)
+                                           for i in out if not i.trivial) if m), out[k])
     return tuple(out), env
 
 
@@ -340,7 +283,8 @@ def _l1(p: Polynomial) -> float:
 
 
 def _covered(mono_set, basis, ideal) -> bool:
-    products = {str(a * b) for a in basis for b in basis if not ideal or ideal.is_standard(a * b)}
+    products = {str(a * b) for a in basis for b in basis
+                if not ideal or ideal.is_standard(a * b)}
     return all(str(m) in products for m in mono_set)
 
 
@@ -360,24 +304,15 @@ def construction_size(p: Polynomial, env) -> float:
         if not variables:
             top = max(top, abs(c.Evaluate()))
             continue
-        coeffs, const = DecomposeAffineExpression(
-            c, {v.get_id(): i for i, v in enumerate(variables)}
-        )
-        top = max(
-            top,
-            abs(float(const)) + sum(abs(a * env[v.get_id()]) for a, v in zip(coeffs, variables)),
-        )
+        coeffs, const = DecomposeAffineExpression(c, {v.get_id(): i
+                                                      for i, v in enumerate(variables)})
+        top = max(top, abs(float(const)) + sum(abs(a * env[v.get_id()])
+                                               for a, v in zip(coeffs, variables)))
     return top
 
 
-def check_identity(
-    ident: Identity,
-    env=None,
-    psd_tol=PSD_TOL,
-    res_tol=RES_TOL,
-    fixed_ok: bool = False,
-    floor: float = 0.0,
-) -> ConditionCheck:
+def check_identity(ident: Identity, env=None, psd_tol=PSD_TOL, res_tol=RES_TOL,
+                   fixed_ok: bool = False, floor: float = 0.0) -> ConditionCheck:
     """Recompute one identity at the decision values env ({variable id: value}); tolerances
     relative to the identity's scale max(`construction_size`(p), floor) (module docstring). A fixed
     multiplier of an inequality (held by an alternation) is not proved SOS here: it fails
@@ -390,36 +325,22 @@ def check_identity(
     p = numeric_polynomial(cond.p, env)
     scale = max(construction_size(cond.p, env), floor)
     if scale == 0.0:
-        return ConditionCheck(
-            ident.name, np.inf, np.inf, 0.0, True, True, "p vanishes at these values"
-        )
+        return ConditionCheck(ident.name, np.inf, np.inf, 0.0, True, True,
+                              "p vanishes at these values")
     coeffs, magnitude, min_mult, mult_strict = _residual(ident, env, p, ideal, scale)
     residual = max([0.0] + [abs(c) for c in coeffs.values()])
-    unproved = [
-        b.label
-        for b in ident.blocks
-        if b.kind == "fixed" and b.label in cond.labels and not fixed_ok
-    ]
-    margin, bound, strict = _sigma0_margin(
-        [b for b in ident.blocks if b.is_sigma0], coeffs, residual, magnitude, mult_strict, ideal
-    )
+    unproved = [b.label for b in ident.blocks
+                if b.kind == "fixed" and b.label in cond.labels and not fixed_ok]
+    margin, bound, strict = _sigma0_margin([b for b in ident.blocks if b.is_sigma0], coeffs,
+                                           residual, magnitude, mult_strict, ideal)
     strict = strict and not unproved
     finite = np.isfinite(residual) and not np.isnan(margin) and not np.isnan(min_mult)
-    passed = bool(
-        finite
-        and min_mult >= -psd_tol
-        and margin >= -psd_tol * scale
-        and residual <= res_tol * scale
-        and not unproved
-    )
-    note = (
-        ""
-        if passed
-        else _failure_note(unproved, finite, min_mult, margin, residual, scale, psd_tol, res_tol)
-    )
-    return ConditionCheck(
-        ident.name, margin, min_mult, residual, strict and finite, passed, note, bound, scale
-    )
+    passed = bool(finite and min_mult >= -psd_tol and margin >= -psd_tol * scale
+                  and residual <= res_tol * scale and not unproved)
+    note = "" if passed else _failure_note(unproved, finite, min_mult, margin, residual, scale,
+                                           psd_tol, res_tol)
+    return ConditionCheck(ident.name, margin, min_mult, residual, strict and finite, passed,
+                          note, bound, scale)
 
 
 def _residual(ident: Identity, env, p: Polynomial, ideal, scale: float):
@@ -446,9 +367,8 @@ def _residual(ident: Identity, env, p: Polynomial, ideal, scale: float):
     return coeffs, magnitude, min_mult, mult_strict
 
 
-def _sigma0_margin(
-    sigma0: list, coeffs: dict, residual: float, magnitude: float, mult_strict: bool, ideal
-):
+def _sigma0_margin(sigma0: list, coeffs: dict, residual: float, magnitude: float,
+                   mult_strict: bool, ideal):
     """(σ₀'s λ_min, the bound it must exceed, strict): the identity holds exactly for a
     nearby PSD σ₀ when λ_min(σ₀) ≥ N·residual + its eigenvalue error and σ₀'s basis products
     cover every residual monomial above the rounding noise. Without σ₀ it holds exactly only
@@ -460,43 +380,28 @@ def _sigma0_margin(
         margin = _min_eig(Q0)
         bound = len(basis0) * residual + _eig_error(Q0)
         noise = ROUNDING * UNIT_ROUNDOFF * magnitude
-        strict = bool(
-            mult_strict
-            and margin >= bound
-            and _covered([m for m, c in coeffs.items() if abs(c) > noise], basis0, ideal)
-        )
+        strict = bool(mult_strict and margin >= bound and _covered(
+            [m for m, c in coeffs.items() if abs(c) > noise], basis0, ideal))
     elif mult_strict and residual == 0.0:
         strict = True
     return margin, bound, strict
 
 
-def _failure_note(
-    unproved: list,
-    finite: bool,
-    min_mult: float,
-    margin: float,
-    residual: float,
-    scale: float,
-    psd_tol: float,
-    res_tol: float,
-) -> str:
+def _failure_note(unproved: list, finite: bool, min_mult: float, margin: float,
+                  residual: float, scale: float, psd_tol: float, res_tol: float) -> str:
     """Why a check failed, one clause per failed test."""
     parts = [f"the fixed multiplier of {lab} is not proved SOS" for lab in unproved]
     if not finite:
         parts.append("a multiplier holds a value that is not a finite number")
     if min_mult < -psd_tol:
-        parts.append(
-            f"a multiplier Gram matrix has λ_min = {min_mult:.3g} of the identity's scale"
-        )
+        parts.append(f"a multiplier Gram matrix has λ_min = {min_mult:.3g} of the "
+                     "identity's scale")
     if margin < -psd_tol * scale:
-        parts.append(
-            f"σ₀'s Gram matrix has λ_min = {margin:.3g} "
-            f"({margin / scale:.3g} of the identity's scale)"
-        )
+        parts.append(f"σ₀'s Gram matrix has λ_min = {margin:.3g} "
+                     f"({margin / scale:.3g} of the identity's scale)")
     if residual > res_tol * scale:
-        parts.append(
-            f"identity residual {residual:.3g} ({residual / scale:.3g} of the identity's scale)"
-        )
+        parts.append(f"identity residual {residual:.3g} ({residual / scale:.3g} of the "
+                     "identity's scale)")
     return "; ".join(parts)
 
 
@@ -530,9 +435,8 @@ def problem_psd_min(program, env) -> float:
     return psd_min
 
 
-def check_solution(
-    solution, psd_tol=PSD_TOL, res_tol=RES_TOL, do_project=True, fixed_ok: bool = False
-) -> ProgramCheck:
+def check_solution(solution, psd_tol=PSD_TOL, res_tol=RES_TOL, do_project=True,
+                   fixed_ok: bool = False) -> ProgramCheck:
     """Project `solution` onto the equalities and check every certificate (`fixed_ok`:
     see `check_identity`)."""
     program = solution.program

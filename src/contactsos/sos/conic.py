@@ -35,9 +35,8 @@ class _Rows:
 
     def add(self, A, cols, rhs, sign=1.0):
         A = sp.coo_matrix(A)
-        self.parts.append(
-            (A.row + self.count, cols[A.col], sign * A.data, np.asarray(rhs, dtype=float))
-        )
+        self.parts.append((A.row + self.count, cols[A.col], sign * A.data,
+                           np.asarray(rhs, dtype=float)))
         self.count += A.shape[0]
 
     def inequality(self, A, cols, lo, hi):
@@ -54,22 +53,14 @@ def conic_form(prog):
     inequalities, bounding boxes and PSD constraints — what `sos.program` and `sos.exact`
     build. Anything else raises SolverError."""
     import clarabel
-
-    kinds = (
-        prog.linear_equality_constraints(),
-        prog.linear_constraints(),
-        prog.bounding_box_constraints(),
-        prog.positive_semidefinite_constraints(),
-    )
+    kinds = (prog.linear_equality_constraints(), prog.linear_constraints(),
+             prog.bounding_box_constraints(), prog.positive_semidefinite_constraints())
     if len(prog.GetAllConstraints()) != sum(map(len, kinds)):
-        raise SolverError(
-            "the clarabel package backend takes linear and PSD constraints "
-            "only; use solver='clarabel-drake'"
-        )
+        raise SolverError("the clarabel package backend takes linear and PSD constraints "
+                          "only; use solver='clarabel-drake'")
     if len(prog.GetAllCosts()) != len(prog.linear_costs()):
-        raise SolverError(
-            "the clarabel package backend takes linear costs only; use solver='clarabel-drake'"
-        )
+        raise SolverError("the clarabel package backend takes linear costs only; use "
+                          "solver='clarabel-drake'")
 
     def index(binding):
         return np.asarray(prog.FindDecisionVariableIndices(binding.variables()), dtype=int)
@@ -88,17 +79,15 @@ def conic_form(prog):
         nonneg.inequality(e.get_sparse_A(), index(b), e.lower_bound(), e.upper_bound())
     for b in prog.bounding_box_constraints():
         e = b.evaluator()
-        nonneg.inequality(
-            sp.identity(len(b.variables())), index(b), e.lower_bound(), e.upper_bound()
-        )
+        nonneg.inequality(sp.identity(len(b.variables())), index(b), e.lower_bound(),
+                          e.upper_bound())
     psd, psd_dims = _Rows(), []
     for b in prog.positive_semidefinite_constraints():
-        m, cols = b.evaluator().matrix_rows(), index(b)  # the matrix, column-major
+        m, cols = b.evaluator().matrix_rows(), index(b)      # the matrix, column-major
         pairs = [(i, j) for j in range(m) for i in range(j + 1)]
-        data = [-1.0 if i == j else -math.sqrt(2.0) for i, j in pairs]  # s = svec(X)
-        A = sp.coo_matrix(
-            (data, (range(len(pairs)), [i + j * m for i, j in pairs])), shape=(len(pairs), m * m)
-        )
+        data = [-1.0 if i == j else -math.sqrt(2.0) for i, j in pairs]   # s = svec(X)
+        A = sp.coo_matrix((data, (range(len(pairs)), [i + j * m for i, j in pairs])),
+                          shape=(len(pairs), m * m))
         psd.add(A, cols, np.zeros(len(pairs)))
         psd_dims.append(m)
     blocks, cones, offset = [], [], 0
@@ -119,7 +108,6 @@ def conic_form(prog):
 def solve_clarabel(prog, options: dict | None = None):
     """(raw status, x in prog.decision_variables() order, cost, seconds)."""
     import clarabel
-
     q, constant, A, b, cones = conic_form(prog)
     settings = clarabel.DefaultSettings()
     for key, val in {**DEFAULTS, **(options or {})}.items():
@@ -127,10 +115,7 @@ def solve_clarabel(prog, options: dict | None = None):
             raise SolverError(f"unknown Clarabel setting {key!r}")
         setattr(settings, key, val)
     t = time.perf_counter()
-    sol = clarabel.DefaultSolver(sp.csc_matrix((len(q), len(q))), q, A, b, cones, settings).solve()
-    return (
-        str(sol.status),
-        np.asarray(sol.x, dtype=float),
-        sol.obj_val + constant,
-        time.perf_counter() - t,
-    )
+    sol = clarabel.DefaultSolver(sp.csc_matrix((len(q), len(q))), q, A, b, cones,
+                                 settings).solve()
+    return str(sol.status), np.asarray(sol.x, dtype=float), sol.obj_val + constant, \
+        time.perf_counter() - t

@@ -60,75 +60,59 @@ from ..poly import CircleIdeal, as_expression
 from .check import identities, least_norm_correction
 from .trivial import Case
 
-__all__ = [
-    "ExactBlock",
-    "ExactRecord",
-    "ExactReport",
-    "exact_certificate",
-    "exact_identities",
-    "verify_exact",
-    "ldl_pivots",
-]
+__all__ = ["ExactBlock", "ExactRecord", "ExactReport", "exact_certificate", "exact_identities",
+           "verify_exact", "ldl_pivots"]
 
-DIAG_TOL = 1e-7  # a Gram diagonal ≤ DIAG_TOL·max(1, max diag) is on the face's kernel
-BITS = 48  # rounding grid 2^-BITS for the free unknowns
-DENSE = 4_000_000  # least-norm corrections by dense SVD up to this many matrix entries
-MARGIN = 1e-7  # a re-centred margin above this is strictly feasible (≫ solver accuracy)
-INFEASIBLE = 1e-5  # a re-centred margin below −INFEASIBLE: no PSD point on these faces
-SHRINK = 1e-7  # at the sparsest point, a diagonal ≤ SHRINK·scale is 0
-BINDING = 10  # a record whose margin is this close to the common one binds it (`_binding`)
-RECENTRE_OPTIONS = {
-    name: {"tol_feas": 1e-12, "tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12, "max_iter": 400}
-    for name in ("clarabel", "clarabel-drake")
-}
+DIAG_TOL = 1e-7      # a Gram diagonal ≤ DIAG_TOL·max(1, max diag) is on the face's kernel
+BITS = 48            # rounding grid 2^-BITS for the free unknowns
+DENSE = 4_000_000    # least-norm corrections by dense SVD up to this many matrix entries
+MARGIN = 1e-7        # a re-centred margin above this is strictly feasible (≫ solver accuracy)
+INFEASIBLE = 1e-5    # a re-centred margin below −INFEASIBLE: no PSD point on these faces
+SHRINK = 1e-7        # at the sparsest point, a diagonal ≤ SHRINK·scale is 0
+BINDING = 10         # a record whose margin is this close to the common one binds it (`_binding`)
+RECENTRE_OPTIONS = {name: {"tol_feas": 1e-12, "tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12,
+                           "max_iter": 400} for name in ("clarabel", "clarabel-drake")}
 SHARED_WEIGHT = 1e4  # in the least-norm correction, V's coefficients cost this much more
-SHARED_BOX = 1e-2  # re-centring moves a shared value v by ≤ SHARED_BOX·max(|v|,
-SHARED_FLOOR = 0.1  # SHARED_FLOOR·max |v|) (`_box`: scaling V scales the box; on a binding
-# margin it may end on the box's edge), the exact correction by as
-# much again
+SHARED_BOX = 1e-2    # re-centring moves a shared value v by ≤ SHARED_BOX·max(|v|,
+SHARED_FLOOR = 0.1   # SHARED_FLOOR·max |v|) (`_box`: scaling V scales the box; on a binding
+                     # margin it may end on the box's edge), the exact correction by as
+                     # much again
 
 
 @dataclass(frozen=True)
 class ExactBlock:
     """One multiplier in exact arithmetic: kind "sos" (value: the Gram matrix over `basis`,
     rows of Fractions) or "free" (value: τ's coefficients)."""
-
     label: str
     kind: str
-    basis: tuple  # Monomials
+    basis: tuple                  # Monomials
     value: tuple
 
 
 @dataclass(frozen=True)
 class ExactRecord:
     """One condition's exact certificate (or why there is none)."""
-
     name: str
     passed: bool
-    min_pivot: Fraction | None  # smallest positive LDLᵀ pivot over the record's blocks
-    faces: tuple  # ((label, N, rank), ...) per Gram block
-    denominator_bits: int  # largest denominator (bits) of the record's exact values
-    seconds: float  # building its rows and the exact checks
+    min_pivot: Fraction | None    # smallest positive LDLᵀ pivot over the record's blocks
+    faces: tuple                  # ((label, N, rank), ...) per Gram block
+    denominator_bits: int         # largest denominator (bits) of the record's exact values
+    seconds: float                # building its rows and the exact checks
     note: str = ""
-    blocks: tuple = ()  # tuple[ExactBlock] when computed
+    blocks: tuple = ()            # tuple[ExactBlock] when computed
 
     def as_dict(self) -> dict:
-        return {
-            "name": self.name,
-            "passed": self.passed,
-            "min_pivot": None if self.min_pivot is None else float(self.min_pivot),
-            "faces": [list(f) for f in self.faces],
-            "denominator_bits": self.denominator_bits,
-            "seconds": self.seconds,
-            "note": self.note,
-        }
+        return {"name": self.name, "passed": self.passed,
+                "min_pivot": None if self.min_pivot is None else float(self.min_pivot),
+                "faces": [list(f) for f in self.faces],
+                "denominator_bits": self.denominator_bits, "seconds": self.seconds,
+                "note": self.note}
 
 
 @dataclass(frozen=True)
 class ExactReport:
     """Exact certificate of a whole program. `shared`: the exact values of the shared decision
     variables ((name, Fraction), ...); `shared_change`: max |exact − numeric| over them."""
-
     records: tuple
     passed: bool
     seconds: float
@@ -148,15 +132,9 @@ class ExactReport:
         return [r for r in self.records if not r.passed]
 
     def as_dict(self) -> dict:
-        return {
-            "passed": self.passed,
-            "seconds": self.seconds,
-            "rows": self.rows,
-            "unknowns": self.unknowns,
-            "shared_change": self.shared_change,
-            "note": self.note,
-            "records": [r.as_dict() for r in self.records],
-        }
+        return {"passed": self.passed, "seconds": self.seconds, "rows": self.rows,
+                "unknowns": self.unknowns, "shared_change": self.shared_change,
+                "note": self.note, "records": [r.as_dict() for r in self.records]}
 
 
 class InconsistentSystem(Exception):
@@ -170,7 +148,6 @@ class InconsistentSystem(Exception):
 # ------------------------------------------------------------------ exact polynomials
 # A polynomial is {exponent tuple: {key: Fraction}}: key None is the constant part, an int
 # key a column of the exact system (the coefficient is affine in the unknowns).
-
 
 class _Ring:
     """Exact polynomials in one condition's indeterminates, reduced modulo its circle ideal
@@ -249,10 +226,8 @@ def _axpy(acc: dict, lin: dict, f: Fraction):
 
 def _numeric(p: dict) -> dict:
     if any(k is not None for lin in p.values() for k in lin):
-        raise ValueError(
-            "an SOS multiplier's constraint holds decision variables; only a "
-            "fixed multiplier may multiply such a constraint"
-        )
+        raise ValueError("an SOS multiplier's constraint holds decision variables; only a "
+                         "fixed multiplier may multiply such a constraint")
     return p
 
 
@@ -265,8 +240,8 @@ class _Shared:
 
     def __init__(self, env):
         self.env = env
-        self.col = {}  # variable id → column
-        self.vars = {}  # column → Variable
+        self.col = {}          # variable id → column
+        self.vars = {}         # column → Variable
 
     def affine(self, e) -> dict:
         vs = list(e.GetVariables())
@@ -290,7 +265,7 @@ class _Shared:
 
 # ------------------------------------------------------------------ faces
 def _rational(x: float, bits: int = BITS) -> Fraction:
-    return Fraction(round(float(x) * 2**bits), 2**bits)
+    return Fraction(round(float(x) * 2 ** bits), 2 ** bits)
 
 
 def face(Q: np.ndarray, floor: float) -> list:
@@ -303,15 +278,10 @@ def face(Q: np.ndarray, floor: float) -> list:
 
 def _full_faces(idents) -> dict:
     """Every Gram block on its whole basis (W = I)."""
-    return {
-        (k, jb): [
-            [Fraction(int(i == j)) for j in range(len(b.basis))] for i in range(len(b.basis))
-        ]
-        for k, ident in enumerate(idents)
-        if not ident.trivial
-        for jb, b in enumerate(ident.blocks)
-        if b.kind == "sos"
-    }
+    return {(k, jb): [[Fraction(int(i == j)) for j in range(len(b.basis))]
+                      for i in range(len(b.basis))]
+            for k, ident in enumerate(idents) if not ident.trivial
+            for jb, b in enumerate(ident.blocks) if b.kind == "sos"}
 
 
 def _initial_face(Q: np.ndarray):
@@ -326,16 +296,8 @@ def _refine(W, Q: np.ndarray, floor: float):
         return W
     Wsub = face(S, floor)
     r = len(Wsub[0]) if Wsub else 0
-    return [
-        [
-            sum(
-                (row[a] * Wsub[a][c] for a in range(len(row)) if row[a] and Wsub[a][c]),
-                Fraction(0),
-            )
-            for c in range(r)
-        ]
-        for row in W
-    ]
+    return [[sum((row[a] * Wsub[a][c] for a in range(len(row)) if row[a] and Wsub[a][c]),
+                 Fraction(0)) for c in range(r)] for row in W]
 
 
 def _start(W, Q: np.ndarray) -> np.ndarray:
@@ -376,26 +338,26 @@ def ldl_pivots(Q) -> list | None:
 class _BlockCols:
     ident: int
     label: str
-    kind: str  # "sos" | "free"
-    basis: tuple  # exponent tuples
-    cols: dict  # (i, j) → column (sos, i ≤ j in face coordinates) or j → col
-    W: list = None  # face basis (sos)
+    kind: str                 # "sos" | "free"
+    basis: tuple              # exponent tuples
+    cols: dict                # (i, j) → column (sos, i ≤ j in face coordinates) or j → col
+    W: list = None            # face basis (sos)
     g: dict = None
-    index: int = 0  # position in the identity's blocks
+    index: int = 0            # position in the identity's blocks
 
 
 class _System:
     def __init__(self, shared: _Shared):
         self.shared = shared
-        self.rows = {}  # (identity index, exponent) → {key: Fraction}
-        self.start = []  # float start value per non-shared column (offset by n_shared)
-        self.weight = []  # its weight in the Frobenius norm (2 for an off-diagonal entry)
+        self.rows = {}        # (identity index, exponent) → {key: Fraction}
+        self.start = []       # float start value per non-shared column (offset by n_shared)
+        self.weight = []      # its weight in the Frobenius norm (2 for an off-diagonal entry)
         self.blocks = []
 
     def new_col(self, start: float, weight: int = 1) -> int:
         self.start.append(start)
         self.weight.append(weight)
-        return -len(self.start)  # non-shared columns are negative until finalised
+        return -len(self.start)           # non-shared columns are negative until finalised
 
     def add(self, ident: int, poly: dict, sign: int):
         for e, lin in poly.items():
@@ -424,7 +386,7 @@ def _identity_rows(system: _System, k: int, ident, ring: _Ring, shared: _Shared,
         W = faces.get((k, jb)) or _initial_face(Q)
         S0 = _start(W, Q)
         r = len(W[0]) if W else 0
-        face_basis = [{} for _ in range(r)]  # c_a = Σ_i W_ia b_i
+        face_basis = [{} for _ in range(r)]        # c_a = Σ_i W_ia b_i
         for i, e in enumerate(basis):
             for a in range(r):
                 if W[i][a]:
@@ -460,10 +422,8 @@ def _eliminate(rows: list, rhs: list, priority) -> dict:
                 raise InconsistentSystem(r)
             continue
         big = max(abs(v) for v in row.values())
-        c = min(
-            (c for c, v in row.items() if abs(v) * 8 >= big),
-            key=lambda c: (priority(c), len(where[c])),
-        )
+        c = min((c for c, v in row.items() if abs(v) * 8 >= big),
+                key=lambda c: (priority(c), len(where[c])))
         for c2 in row:
             where[c2].discard(r)
         pv = row[c]
@@ -503,9 +463,8 @@ def _correct(rows: list, rhs: list, built) -> dict:
     covered = [any(c in slack for c in row) for row in rows]
     hard = [r for r, cov in enumerate(covered) if not cov]
     try:
-        d = _eliminate(
-            [rows[r] for r in hard], [rhs[r] for r in hard], lambda c: 1 if c < n_sh else 0
-        )
+        d = _eliminate([rows[r] for r in hard], [rhs[r] for r in hard],
+                       lambda c: 1 if c < n_sh else 0)
     except InconsistentSystem as exc:
         raise InconsistentSystem(hard[exc.row]) from None
     weight = built.system.weight
@@ -529,27 +488,22 @@ def _final(c, n_shared: int):
 @dataclass
 class _Built:
     """The joint exact system for one choice of faces."""
-
     idents: tuple
     shared: _Shared
     system: _System
     rings: dict
-    keys: list  # row → (identity index, exponent) or None (problem equality)
-    rows: list  # {final column: Fraction}; key None: the constant
+    keys: list                # row → (identity index, exponent) or None (problem equality)
+    rows: list                # {final column: Fraction}; key None: the constant
     n_shared: int
     start: np.ndarray
-    seconds: dict  # identity index → seconds to build its rows
+    seconds: dict             # identity index → seconds to build its rows
 
     def col(self, c: int) -> int:
         return _final(c, self.n_shared)
 
     def matrix(self):
-        ijv = [
-            (i, c, float(v))
-            for i, row in enumerate(self.rows)
-            for c, v in row.items()
-            if c is not None
-        ]
+        ijv = [(i, c, float(v)) for i, row in enumerate(self.rows) for c, v in row.items()
+               if c is not None]
         i, j, v = (list(t) for t in zip(*ijv)) if ijv else ([], [], [])
         A = sp.csc_matrix((v, (i, j)), shape=(len(self.rows), len(self.start)))
         return A, -np.array([float(row.get(None, 0)) for row in self.rows])
@@ -559,14 +513,14 @@ def _build(idents, env, problem, faces=None, pinned=()) -> _Built:
     shared = _Shared(env)
     system = _System(shared)
     eq_rows = []
-    if problem is not None:  # the problem's own unknowns are shared columns too
+    if problem is not None:     # the problem's own unknowns are shared columns too
         eq_rows = [shared.affine(as_expression(h)) for h in problem.equalities]
         for M in problem.psd:
             for e in np.asarray(M, dtype=object).ravel():
                 shared.affine(as_expression(e))
         for var, _, _ in problem.bounds:
             shared.column(var)
-    for var, value in pinned:  # a shared value held at an exact rational: var − value = 0
+    for var, value in pinned:   # a shared value held at an exact rational: var − value = 0
         eq_rows.append({shared.column(var): Fraction(1), None: -Fraction(value)})
     rings, seconds = {}, {}
     for k, ident in enumerate(idents):
@@ -579,10 +533,8 @@ def _build(idents, env, problem, faces=None, pinned=()) -> _Built:
         seconds[k] = time.perf_counter() - t
     n_sh = len(shared.col)
     keys = list(system.rows) + [None] * len(eq_rows)
-    rows = [
-        {_final(c, n_sh): v for c, v in lin.items()}
-        for lin in list(system.rows.values()) + eq_rows
-    ]
+    rows = [{_final(c, n_sh): v for c, v in lin.items()}
+            for lin in list(system.rows.values()) + eq_rows]
     start = np.array([env[shared.vars[c].get_id()] for c in range(n_sh)] + system.start)
     return _Built(tuple(idents), shared, system, rings, keys, rows, n_sh, start, seconds)
 
@@ -599,44 +551,35 @@ def _attempt(built: _Built, x: np.ndarray, bits: int, anchor: dict):
     """Round x after a float (weighted) least-norm correction, then correct exactly; V may
     not leave the trust box around its numeric values `anchor`."""
     A, b = built.matrix()
-    if len(built.rows):  # V's coefficients weighted SHARED_WEIGHT: Gram entries move first
+    if len(built.rows):     # V's coefficients weighted SHARED_WEIGHT: Gram entries move first
         D = np.ones(len(x))
-        D[: built.n_shared] = SHARED_WEIGHT
+        D[:built.n_shared] = SHARED_WEIGHT
         x = x + _least_norm(A @ sp.diags(1 / D), b - A @ x) / D
     u = [_rational(v, bits) for v in x]
     lhs = [{c: v for c, v in row.items() if c is not None} for row in built.rows]
-    residual = [
-        -row.get(None, 0) - sum(v * u[c] for c, v in lhs_row.items())
-        for row, lhs_row in zip(built.rows, lhs)
-    ]
+    residual = [-row.get(None, 0) - sum(v * u[c] for c, v in lhs_row.items())
+                for row, lhs_row in zip(built.rows, lhs)]
     try:
         d = _correct(lhs, residual, built)
     except InconsistentSystem as exc:
         key = built.keys[exc.row]
-        where = (
-            f"{built.idents[key[0]].name!r}, monomial exponent {key[1]}"
-            if key
-            else "the problem's own equalities"
-        )
-        return None, (
-            f"the exact coefficient-matching system is inconsistent on the chosen "
-            f"faces ({where}): a face was guessed too small or the numeric "
-            f"certificate is not near an exact one"
-        )
+        where = (f"{built.idents[key[0]].name!r}, monomial exponent {key[1]}" if key
+                 else "the problem's own equalities")
+        return None, (f"the exact coefficient-matching system is inconsistent on the chosen "
+                      f"faces ({where}): a face was guessed too small or the numeric "
+                      f"certificate is not near an exact one")
     for c, v in d.items():
         u[c] += v
     box = _box(built, anchor)
     for c in range(built.n_shared):
         var = built.shared.vars[c]
         v0 = anchor[var.get_id()]
-        if abs(float(u[c]) - v0) > 2 * box[c]:  # see SHARED_BOX
-            return None, (
-                f"the exact correction moves {var.get_name()} from {v0:.6g} to "
-                f"{float(u[c]):.6g}, beyond the trust box: on these faces the exact "
-                "equations admit no V near the numeric one (faces too small, or "
-                "tight conditions whose float coefficients agree only up to "
-                "rounding)"
-            )
+        if abs(float(u[c]) - v0) > 2 * box[c]:   # see SHARED_BOX
+            return None, (f"the exact correction moves {var.get_name()} from {v0:.6g} to "
+                          f"{float(u[c]):.6g}, beyond the trust box: on these faces the exact "
+                          "equations admit no V near the numeric one (faces too small, or "
+                          "tight conditions whose float coefficients agree only up to "
+                          "rounding)")
     return u, ""
 
 
@@ -644,7 +587,8 @@ def _box(built: _Built, anchor: dict) -> np.ndarray:
     """The trust box's half-width per shared value: SHARED_BOX·max(|value|, SHARED_FLOOR·the
     largest |value|) — relative to the value itself, so small coefficients stay small, and to
     the shared values' scale, so that scaling V scales the box."""
-    values = np.array([abs(anchor[built.shared.vars[c].get_id()]) for c in range(built.n_shared)])
+    values = np.array([abs(anchor[built.shared.vars[c].get_id()])
+                       for c in range(built.n_shared)])
     top = float(values.max()) if len(values) else 0.0
     return SHARED_BOX * np.maximum(values, SHARED_FLOOR * top if top > 0 else 1.0)
 
@@ -659,9 +603,7 @@ def _resolve(built: _Built, solver: str, anchor: dict, floors: dict | None = Non
     every block of a record in `floors` kept ⪰ floor·I; returns (x, None). (None, why)
     when the solver fails."""
     from pydrake.solvers import MathematicalProgram
-
     from .solvers import Status, run_solver
-
     prog = MathematicalProgram()
     n = len(built.start)
     u = prog.NewContinuousVariables(n, "u")
@@ -695,7 +637,7 @@ def _resolve(built: _Built, solver: str, anchor: dict, floors: dict | None = Non
     else:
         prog.AddLinearCost(trace)
     status, raw, x, _, _ = run_solver(prog, solver, RECENTRE_OPTIONS.get(solver))
-    if status not in (Status.SOLVED, Status.INACCURATE):  # only a start: the check is exact
+    if status not in (Status.SOLVED, Status.INACCURATE):   # only a start: the check is exact
         what = "re-centring" if floors is None else "sparsest-certificate"
         return None, f"the {what} SDP on the faces ended {status.value} ({raw})"
     return x[:n], (float(x[n]) if floors is None else None)
@@ -704,7 +646,6 @@ def _resolve(built: _Built, solver: str, anchor: dict, floors: dict | None = Non
 def _lift(built: _Built, x: np.ndarray):
     """Identities and shared values at a float point x of the system (Q = W S Wᵀ)."""
     import dataclasses
-
     env = dict(built.shared.env)
     env.update({built.shared.vars[c].get_id(): float(x[c]) for c in range(built.n_shared)})
     blocks = {k: iter([b for b in built.system.blocks if b.ident == k]) for k in built.rings}
@@ -728,15 +669,8 @@ def _lift(built: _Built, x: np.ndarray):
     return tuple(idents), env
 
 
-def exact_identities(
-    idents,
-    env,
-    problem=None,
-    bits: int = BITS,
-    solver: str = "clarabel",
-    rounds: int = 6,
-    pinned=(),
-) -> ExactReport:
+def exact_identities(idents, env, problem=None, bits: int = BITS, solver: str = "clarabel",
+                     rounds: int = 6, pinned=()) -> ExactReport:
     """Exact certificate of `idents` (sos.check.Identity) whose conditions may hold shared
     decision variables (start values env, {id: value}); problem: the SOSProblem whose own
     equalities, PSD matrices and bounds the shared values must also satisfy; pinned:
@@ -757,7 +691,7 @@ def exact_identities(
     u, note = _attempt(built, built.start, bits, env)
     records, passed, why = _outcome(built, u, note, problem)
     notes = [] if passed else [f"round 1: {why}"]
-    if not passed:  # faces read from a degenerate solution are unreliable
+    if not passed:              # faces read from a degenerate solution are unreliable
         built = _build(idents, env, problem, _full_faces(idents), pinned)
     for rnd in range(2, rounds + 1):
         if passed:
@@ -769,29 +703,27 @@ def exact_identities(
         u = u_next
         records, passed, why = _outcome(built, u, note, problem)
         repeated = notes[-1].endswith(why)
-        notes.append(f"round {rnd} (re-centred, margin {t:.3g}): " + ("passed" if passed else why))
+        notes.append(f"round {rnd} (re-centred, margin {t:.3g}): " +
+                     ("passed" if passed else why))
         if t > MARGIN or (repeated and not passed):
             break
     return _report(built, u, records, passed, notes, env, t0)
 
 
-def _independent(
-    idents, env, problem, bits: int, solver: str, rounds: int, t0: float
-) -> ExactReport:
+def _independent(idents, env, problem, bits: int, solver: str, rounds: int,
+                 t0: float) -> ExactReport:
     """Each identity searched on its own (nothing shared), the reports joined: one failure
     stays local."""
     parts = [exact_identities((i,), env, problem, bits, solver, rounds) for i in idents]
-    return ExactReport(
-        tuple(r for part in parts for r in part.records),
-        all(part.passed for part in parts),
-        time.perf_counter() - t0,
-        sum(part.rows for part in parts),
-        sum(part.unknowns for part in parts),
-        note="; ".join(f"{part.records[0].name}: {part.note}" for part in parts if part.note),
-    )
+    return ExactReport(tuple(r for part in parts for r in part.records),
+                       all(part.passed for part in parts), time.perf_counter() - t0,
+                       sum(part.rows for part in parts), sum(part.unknowns for part in parts),
+                       note="; ".join(f"{part.records[0].name}: {part.note}"
+                                      for part in parts if part.note))
 
 
-def _recentre(built: _Built, rnd: int, problem, solver: str, bits: int, anchor: dict, pinned):
+def _recentre(built: _Built, rnd: int, problem, solver: str, bits: int, anchor: dict,
+              pinned):
     """Round `rnd` after a failed rounding: re-solve on the faces of `built` for the largest
     common margin t, and round a strictly feasible point, or first move the binding records
     to their sparsest faces (t ≈ 0). Returns (stop, t, built, u, note): stop the note that
@@ -800,20 +732,12 @@ def _recentre(built: _Built, rnd: int, problem, solver: str, bits: int, anchor: 
     x, t = _resolve(built, solver, anchor)
     if x is None:
         return t, None, built, None, ""
-    if t > MARGIN:  # a strictly feasible point of these faces: round it
+    if t > MARGIN:          # a strictly feasible point of these faces: round it
         return (None, t, built, *_attempt(built, x, bits, anchor))
     if t < -INFEASIBLE:
-        return (
-            (
-                f"round {rnd}: no PSD point on these faces with V within the trust "
+        return (f"round {rnd}: no PSD point on these faces with V within the trust "
                 f"box (largest common margin {t:.3g}): a face is too small or the "
-                "numeric certificate is not near an exact one"
-            ),
-            t,
-            built,
-            None,
-            "",
-        )
+                "numeric certificate is not near an exact one"), t, built, None, ""
     # t ≈ 0: the binding records move to their sparsest faces
     floors = _binding(built, x, t)
     y, why = _resolve(built, solver, anchor, floors)
@@ -821,46 +745,26 @@ def _recentre(built: _Built, rnd: int, problem, solver: str, bits: int, anchor: 
         return why, t, built, None, ""
     faces, oblique = _sparsified(built, y, floors)
     if faces is None:
-        return (
-            (
-                f"round {rnd}: margin {t:.3g} ≈ 0 and no basis monomial left to drop: "
+        return (f"round {rnd}: margin {t:.3g} ≈ 0 and no basis monomial left to drop: "
                 f"{len(oblique)} Gram block(s) have a forced kernel along a combination "
                 f"of monomials ({'; '.join(oblique[:4])}{'…' if len(oblique) > 4 else ''}),"
-                " whose exact face this implementation does not find"
-            ),
-            t,
-            built,
-            None,
-            "",
-        )
+                " whose exact face this implementation does not find"), t, built, None, ""
     idents, env = _lift(built, y)
     built = _build(idents, env, problem, faces, pinned)
     return (None, t, built, *_attempt(built, built.start, bits, anchor))
 
 
-def _report(
-    built: _Built, u, records, passed: bool, notes: list, anchor: dict, t0: float
-) -> ExactReport:
+def _report(built: _Built, u, records, passed: bool, notes: list, anchor: dict,
+            t0: float) -> ExactReport:
     """The search's report: the exact shared values and how far they moved from `anchor`."""
     n_sh = built.n_shared
-    shared_vals = tuple((built.shared.vars[c].get_name(), u[c]) for c in range(n_sh)) if u else ()
-    change = (
-        max(
-            [0.0] + [abs(float(u[c]) - anchor[built.shared.vars[c].get_id()]) for c in range(n_sh)]
-        )
-        if u
-        else 0.0
-    )
-    return ExactReport(
-        tuple(records),
-        passed,
-        time.perf_counter() - t0,
-        len(built.rows),
-        len(built.start),
-        shared_vals,
-        change,
-        "; ".join(notes),
-    )
+    shared_vals = tuple((built.shared.vars[c].get_name(), u[c]) for c in range(n_sh)) if u \
+        else ()
+    change = max([0.0] + [abs(float(u[c]) - anchor[built.shared.vars[c].get_id()])
+                          for c in range(n_sh)]) if u else 0.0
+    return ExactReport(tuple(records), passed, time.perf_counter() - t0, len(built.rows),
+                       len(built.start), shared_vals, change,
+                       "; ".join(notes))
 
 
 def _binding(built: _Built, x: np.ndarray, t: float) -> dict:
@@ -922,16 +826,8 @@ def _outcome(built: _Built, u, note, problem):
     passed = u is not None and all(r.passed for r in records) and not extra
     bad = [r for r in records if not r.passed]
     why = note or "; ".join(
-        (
-            [
-                f"{len(bad)} condition(s) fail ({', '.join(r.name for r in bad)}), e.g. "
-                f"{bad[0].name}: {bad[0].note}"
-            ]
-            if bad
-            else []
-        )
-        + extra
-    )
+        ([f"{len(bad)} condition(s) fail ({', '.join(r.name for r in bad)}), e.g. "
+          f"{bad[0].name}: {bad[0].note}"] if bad else []) + extra)
     return records, passed, why
 
 
@@ -963,33 +859,24 @@ def _verify(k, ident, built: _Built, u) -> ExactRecord:
             bits = max([bits] + [v.denominator.bit_length() for v in coeffs.values()])
             for j, e in enumerate(blk.basis):
                 _sub(residual, ring.times(_monomial_poly(e), blk.g), coeffs[j])
-            blocks.append(
-                ExactBlock(
-                    blk.label, "free", monomials, tuple(coeffs[j] for j in range(len(blk.basis)))
-                )
-            )
+            blocks.append(ExactBlock(blk.label, "free", monomials,
+                                     tuple(coeffs[j] for j in range(len(blk.basis)))))
             continue
         r = len(blk.W[0]) if blk.W else 0
         S = [[Fraction(0)] * r for _ in range(r)]
         for (a, c), col in blk.cols.items():
             S[a][c] = S[c][a] = u[fix(col)]
         N = len(blk.basis)
-        WS = [
-            [sum(blk.W[i][a] * S[a][c] for a in range(r) if blk.W[i][a]) for c in range(r)]
-            for i in range(N)
-        ]
-        Q = [
-            [sum(WS[i][c] * blk.W[j][c] for c in range(r) if blk.W[j][c]) for j in range(N)]
-            for i in range(N)
-        ]
+        WS = [[sum(blk.W[i][a] * S[a][c] for a in range(r) if blk.W[i][a]) for c in range(r)]
+              for i in range(N)]
+        Q = [[sum(WS[i][c] * blk.W[j][c] for c in range(r) if blk.W[j][c]) for j in range(N)]
+             for i in range(N)]
         bits = max([bits] + [v.denominator.bit_length() for row in Q for v in row])
         for i in range(N):
             for j in range(i, N):
                 if Q[i][j]:
-                    prod = ring.times(
-                        _monomial_poly(tuple(x + y for x, y in zip(blk.basis[i], blk.basis[j]))),
-                        blk.g,
-                    )
+                    prod = ring.times(_monomial_poly(tuple(x + y for x, y in zip(
+                        blk.basis[i], blk.basis[j]))), blk.g)
                     _sub(residual, prod, Q[i][j] * (1 if i == j else 2))
         piv = ldl_pivots(Q)
         faces.append((blk.label, N, r))
@@ -1002,30 +889,17 @@ def _verify(k, ident, built: _Built, u) -> ExactRecord:
         if b.kind == "fixed":
             if b.label not in ident.condition.eq_labels:
                 bad.append(f"the fixed multiplier of {b.label} is not proved SOS here")
-            fixed = _evaluate(
-                ring.times(
-                    ring.polynomial(b.g, shared), _numeric(ring.polynomial(b.value, shared))
-                ),
-                value,
-            )
+            fixed = _evaluate(ring.times(ring.polynomial(b.g, shared),
+                                         _numeric(ring.polynomial(b.value, shared))), value)
             for e, c in fixed.items():
                 residual[e] = residual.get(e, 0) - c
     nonzero = [e for e, c in residual.items() if c != 0]
     if nonzero:
-        bad.append(
-            f"the exact identity has {len(nonzero)} nonzero coefficients "
-            f"(e.g. at exponent {nonzero[0]})"
-        )
-    return ExactRecord(
-        ident.name,
-        not bad,
-        min(pivots) if pivots else None,
-        tuple(faces),
-        bits,
-        built.seconds[k] + time.perf_counter() - t,
-        "; ".join(bad),
-        tuple(blocks),
-    )
+        bad.append(f"the exact identity has {len(nonzero)} nonzero coefficients "
+                   f"(e.g. at exponent {nonzero[0]})")
+    return ExactRecord(ident.name, not bad, min(pivots) if pivots else None, tuple(faces),
+                       bits, built.seconds[k] + time.perf_counter() - t, "; ".join(bad),
+                       tuple(blocks))
 
 
 def _evaluate(poly: dict, value: dict) -> dict:
@@ -1045,9 +919,8 @@ def _sub(residual: dict, numeric_poly: dict, f: Fraction):
 
 def _problem_checks(problem, shared, u) -> list:
     """The problem's own PSD matrices and bounds at the exact shared values."""
-    value = lambda e: sum(
-        (v * (u[c] if c is not None else 1) for c, v in shared.affine(e).items()), Fraction(0)
-    )
+    value = lambda e: sum((v * (u[c] if c is not None else 1)
+                           for c, v in shared.affine(e).items()), Fraction(0))
     out = []
     for M in problem.psd:
         M = np.asarray(M, dtype=object)
@@ -1071,17 +944,11 @@ def verify_exact(idents, pinned, certificate: dict) -> ExactReport:
     t0 = time.perf_counter()
     shared = _Shared({})
     value = {shared.column(var): Fraction(v) for var, v in pinned}
-    records = [
-        _verify_recorded(ident, shared, value, certificate.get(ident.name)) for ident in idents
-    ]
-    return ExactReport(
-        tuple(records),
-        all(r.passed for r in records),
-        time.perf_counter() - t0,
-        0,
-        0,
-        tuple((var.get_name(), Fraction(v)) for var, v in pinned),
-    )
+    records = [_verify_recorded(ident, shared, value, certificate.get(ident.name))
+               for ident in idents]
+    return ExactReport(tuple(records), all(r.passed for r in records),
+                       time.perf_counter() - t0, 0, 0,
+                       tuple((var.get_name(), Fraction(v)) for var, v in pinned))
 
 
 def _verify_recorded(ident, shared: _Shared, value: dict, blocks) -> ExactRecord:
@@ -1092,15 +959,8 @@ def _verify_recorded(ident, shared: _Shared, value: dict, blocks) -> ExactRecord
     ring = _Ring(cond.indeterminates, cond.ideal.pairs if cond.ideal else ())
     p = ring.polynomial(cond.p, shared)
     if any(k not in value for lin in p.values() for k in lin if k is not None):
-        return ExactRecord(
-            ident.name,
-            False,
-            None,
-            (),
-            0,
-            0.0,
-            "p holds decision variables the exact V does not fix",
-        )
+        return ExactRecord(ident.name, False, None, (), 0, 0.0,
+                           "p holds decision variables the exact V does not fix")
     polys = _evaluate(p, value)
     targets = {"σ₀": Polynomial(1.0), **dict(zip(cond.labels, cond.inequalities))}
     eq_targets = dict(zip(cond.eq_labels, cond.equalities))
@@ -1121,9 +981,8 @@ def _verify_recorded(ident, shared: _Shared, value: dict, blocks) -> ExactRecord
         for i in range(len(basis)):
             for j in range(i, len(basis)):
                 if Q[i][j]:
-                    prod = ring.times(
-                        _monomial_poly(tuple(x + y for x, y in zip(basis[i], basis[j]))), g
-                    )
+                    prod = ring.times(_monomial_poly(tuple(x + y for x, y in zip(
+                        basis[i], basis[j]))), g)
                     _sub(residual, prod, Q[i][j] * (1 if i == j else 2))
         piv = ldl_pivots(Q)
         faces.append((b.label, len(basis), len(basis)))
@@ -1133,20 +992,10 @@ def _verify_recorded(ident, shared: _Shared, value: dict, blocks) -> ExactRecord
             pivots += [p for p in piv if p > 0]
     nonzero = [e for e, c in residual.items() if c != 0]
     if nonzero:
-        bad.append(
-            f"the exact identity has {len(nonzero)} nonzero coefficients "
-            f"(e.g. at exponent {nonzero[0]})"
-        )
-    return ExactRecord(
-        ident.name,
-        not bad,
-        min(pivots) if pivots else None,
-        tuple(faces),
-        bits,
-        time.perf_counter() - t,
-        "; ".join(bad),
-        tuple(blocks or ()),
-    )
+        bad.append(f"the exact identity has {len(nonzero)} nonzero coefficients "
+                   f"(e.g. at exponent {nonzero[0]})")
+    return ExactRecord(ident.name, not bad, min(pivots) if pivots else None, tuple(faces),
+                       bits, time.perf_counter() - t, "; ".join(bad), tuple(blocks or ()))
 
 
 def exact_certificate(solved, bits: int = BITS) -> ExactReport:
@@ -1154,9 +1003,7 @@ def exact_certificate(solved, bits: int = BITS) -> ExactReport:
     `.solution` (an analysis Result)."""
     solution = getattr(solved, "solution", solved)
     if solution is None or not solution.has_values:
-        raise ValueError(
-            "exact_certificate needs a solved program with values; this result "
-            "has none (the solver failed)"
-        )
+        raise ValueError("exact_certificate needs a solved program with values; this result "
+                         "has none (the solver failed)")
     idents, env = identities(solution)
     return exact_identities(idents, env, solution.program.problem, bits)

@@ -34,16 +34,8 @@ from .solvers import Status, run_solver
 from .symmetry import Mirror, Orbit, orbits
 from .trivial import Case, Trivial
 
-__all__ = [
-    "Putinar",
-    "CompileOptions",
-    "SOSProblem",
-    "CompiledProgram",
-    "ProgramSize",
-    "Solution",
-    "compile_problem",
-    "face_of",
-]
+__all__ = ["Putinar", "CompileOptions", "SOSProblem", "CompiledProgram", "ProgramSize",
+           "Solution", "compile_problem", "face_of"]
 
 
 @dataclass(frozen=True)
@@ -55,7 +47,6 @@ class Putinar:
              keyed by the inequality's or equality's label (e.g. "g_O ≤ 1", "g_O = 1");
              that constraint may then hold decision variables (e.g. a searched G_O). A fixed
              inequality multiplier must be SOS: pass one taken from a checked certificate."""
-
     degree: int | None = None
     fixed: tuple = ()
 
@@ -68,29 +59,29 @@ class Putinar:
 
 @dataclass(frozen=True)
 class CompileOptions:
-    eliminate: bool = True  # substitute equalities linear in a translational variable
-    quotient: bool = True  # reduce modulo the circle ideal (else free multipliers)
-    drop_forced: bool = True  # drop monomials forced to vanish at the rest
-    degree_bump: int = 0  # raise every certificate degree by this (even) amount
-    kind_bump: tuple = ()  # ((condition kind, even bump), ...): raise only those
-    # (e.g. the impacts' identity 4 → 6, docs/benchmarks.md)
-    scale: tuple = ()  # ((variable id, d), ...): prove in x̂ with x = d·x̂, so
-    # G_O is about the unit ball (translations, velocities)
-    regularize: float = 0.0  # add regularize·Σ trace(Gram) to the cost (App. C): picks
-    # a small, well-centred certificate on degenerate faces
-    min_degree: int = 4  # a quadratic identity has only constant multipliers for
-    # linear φ_i, too weak near the rest's corner of A
-    symmetry: bool = True  # use the problem's mirror (when it has one)
-    newton: bool = True  # prune bases along gradings (`_prune_by_gradings`)
-    graded: tuple = ()  # groups of variable ids (e.g. the velocities): along each
-    # group's degree no term exceeds the condition's own
-    # (`_cap_by_gradings`), a restriction
-    face: frozenset = frozenset()  # (condition, multiplier label, str(monomial)) left out of
-    # the Gram bases: a restriction (see `face_of`)
-    center: float = 0.0  # feasibility programs: maximise a common margin
-    # t ∈ [0, center], every Gram Q − tI ⪰ 0 (a centred point)
-    max_block: int = 150  # refuse, before building, a V whose predicted largest
-    # Gram block is wider (`analysis.common.guard_size`)
+    eliminate: bool = True        # substitute equalities linear in a translational variable
+    quotient: bool = True         # reduce modulo the circle ideal (else free multipliers)
+    drop_forced: bool = True      # drop monomials forced to vanish at the rest
+    degree_bump: int = 0          # raise every certificate degree by this (even) amount
+    kind_bump: tuple = ()         # ((condition kind, even bump), ...): raise only those
+                                  # (e.g. the impacts' identity 4 → 6, docs/benchmarks.md)
+    scale: tuple = ()             # ((variable id, d), ...): prove in x̂ with x = d·x̂, so
+                                  # G_O is about the unit ball (translations, velocities)
+    regularize: float = 0.0       # add regularize·Σ trace(Gram) to the cost (App. C): picks
+                                  # a small, well-centred certificate on degenerate faces
+    min_degree: int = 4           # a quadratic identity has only constant multipliers for
+                                  # linear φ_i, too weak near the rest's corner of A
+    symmetry: bool = True         # use the problem's mirror (when it has one)
+    newton: bool = True           # prune bases along gradings (`_prune_by_gradings`)
+    graded: tuple = ()            # groups of variable ids (e.g. the velocities): along each
+                                  # group's degree no term exceeds the condition's own
+                                  # (`_cap_by_gradings`), a restriction
+    face: frozenset = frozenset() # (condition, multiplier label, str(monomial)) left out of
+                                  # the Gram bases: a restriction (see `face_of`)
+    center: float = 0.0           # feasibility programs: maximise a common margin
+                                  # t ∈ [0, center], every Gram Q − tI ⪰ 0 (a centred point)
+    max_block: int = 150          # refuse, before building, a V whose predicted largest
+                                  # Gram block is wider (`analysis.common.guard_size`)
 
 
 @dataclass
@@ -107,7 +98,6 @@ class SOSProblem:
                 its size at the solution is each identity's scale floor (`sos.check`).
     claim:      the `conditions.Claim` whose complete conditions these are, when they are
                 (a certificate's program; None for an alternation's intermediate step)."""
-
     conditions: list
     decision_variables: list = field(default_factory=list)
     certificates: dict = field(default_factory=dict)
@@ -122,7 +112,7 @@ class SOSProblem:
 
 @dataclass(frozen=True)
 class ProgramSize:
-    psd_blocks: tuple  # sizes of every PSD (Gram) block, largest first
+    psd_blocks: tuple          # sizes of every PSD (Gram) block, largest first
     decision_variables: int
     equality_rows: int
 
@@ -131,40 +121,34 @@ class ProgramSize:
         return self.psd_blocks[0] if self.psd_blocks else 0
 
     def __str__(self):
-        return (
-            f"{len(self.psd_blocks)} PSD blocks (largest {self.largest_block}), "
-            f"{self.decision_variables} variables, {self.equality_rows} equality rows"
-        )
+        return (f"{len(self.psd_blocks)} PSD blocks (largest {self.largest_block}), "
+                f"{self.decision_variables} variables, {self.equality_rows} equality rows")
 
     def as_dict(self) -> dict:
-        return {
-            "psd_blocks": list(self.psd_blocks),
-            "largest_block": self.largest_block,
-            "decision_variables": self.decision_variables,
-            "equality_rows": self.equality_rows,
-        }
+        return {"psd_blocks": list(self.psd_blocks), "largest_block": self.largest_block,
+                "decision_variables": self.decision_variables,
+                "equality_rows": self.equality_rows}
 
 
 @dataclass
 class Multiplier:
     label: str
-    g: Polynomial  # the constraint it multiplies (after presolve)
-    basis: tuple = ()  # Gram basis (SOS) or coefficient basis (free)
-    gram: object = None  # matrix of Variables (SOS) / vector of Variables (free)
-    fixed: Polynomial = None  # a fixed multiplier (alternation)
+    g: Polynomial                 # the constraint it multiplies (after presolve)
+    basis: tuple = ()             # Gram basis (SOS) or coefficient basis (free)
+    gram: object = None           # matrix of Variables (SOS) / vector of Variables (free)
+    fixed: Polynomial = None      # a fixed multiplier (alternation)
     free: bool = False
-    part: str = ""  # "even"/"odd": one parity block of a split multiplier
+    part: str = ""                # "even"/"odd": one parity block of a split multiplier
 
 
 @dataclass
 class CertificateRecord:
     """Every piece of one condition's certificate, kept by name for diagnostics."""
-
-    condition: Condition  # after presolve
+    condition: Condition          # after presolve
     original: Condition
     sigma0: Multiplier = None
     multipliers: list = field(default_factory=list)
-    eliminated: tuple = ()  # ((Variable, Polynomial), ...)
+    eliminated: tuple = ()        # ((Variable, Polynomial), ...)
     trivial: Trivial | None = None  # why no certificate is needed
 
     @property
@@ -175,10 +159,8 @@ class CertificateRecord:
         for m in self.multipliers:
             if m.label == label:
                 return m
-        raise KeyError(
-            f"condition {self.name!r} has no multiplier {label!r}; "
-            f"it has {[m.label for m in self.multipliers]}"
-        )
+        raise KeyError(f"condition {self.name!r} has no multiplier {label!r}; "
+                       f"it has {[m.label for m in self.multipliers]}")
 
 
 def _is_zero(e) -> bool:
@@ -200,12 +182,8 @@ def _numeric_constant(p: Polynomial):
 
 def _variable_ids(p: Polynomial) -> set:
     """Ids of the indeterminates that occur in p's monomials with a nonzero coefficient."""
-    return {
-        v.get_id()
-        for m, c in p.monomial_to_coefficient_map().items()
-        if not _is_zero(c)
-        for v in m.GetVariables()
-    }
+    return {v.get_id() for m, c in p.monomial_to_coefficient_map().items() if not _is_zero(c)
+            for v in m.GetVariables()}
 
 
 def _linear_elimination(h: Polynomial, candidates: dict):
@@ -214,7 +192,7 @@ def _linear_elimination(h: Polynomial, candidates: dict):
         powers = mono.get_powers()
         if mono.total_degree() != 1 or not is_constant(coeff):
             continue
-        ((y, _),) = powers.items()
+        (y, _), = powers.items()
         if y.get_id() not in candidates:
             continue
         a = coeff.Evaluate()
@@ -263,8 +241,7 @@ def presolve(cond: Condition, options: CompileOptions):
                 new_p = reduce(substitute(p, sub))
                 new_gs = [reduce(substitute(g, sub)) for g in gs]
                 if new_p.TotalDegree() > p.TotalDegree() or any(
-                    a.TotalDegree() > b.TotalDegree() for a, b in zip(new_gs, gs)
-                ):
+                        a.TotalDegree() > b.TotalDegree() for a, b in zip(new_gs, gs)):
                     continue
                 p, gs = new_p, new_gs
                 hs = [reduce(substitute(h2, sub)) for j, h2 in enumerate(hs) if j != l]
@@ -273,12 +250,8 @@ def presolve(cond: Condition, options: CompileOptions):
                 del candidates[y.get_id()]
                 changed = True
                 break
-    scale = [
-        (v, Polynomial(d * v))
-        for vid, d in options.scale
-        for v in [candidates.get(vid)]
-        if v is not None
-    ]
+    scale = [(v, Polynomial(d * v)) for vid, d in options.scale
+             for v in [candidates.get(vid)] if v is not None]
     if scale:
         p = substitute(p, scale)
         gs = [substitute(g, scale) for g in gs]
@@ -296,19 +269,9 @@ def presolve(cond: Condition, options: CompileOptions):
         reason = Trivial(Case.ZERO)
     elif _numeric_constant(p) is not None and _numeric_constant(p) >= 0:
         reason = Trivial(Case.NONNEGATIVE)
-    out = Condition(
-        cond.name,
-        cond.kind,
-        p,
-        tuple(keep_g),
-        tuple(keep_h),
-        cond.indeterminates,
-        cond.ideal if ideal else type(cond.ideal)(),
-        tuple(keep_l),
-        tuple(keep_hl),
-        cond.equation,
-        cond.auxiliary,
-    )
+    out = Condition(cond.name, cond.kind, p, tuple(keep_g), tuple(keep_h),
+                    cond.indeterminates, cond.ideal if ideal else type(cond.ideal)(),
+                    tuple(keep_l), tuple(keep_hl), cond.equation, cond.auxiliary)
     return out, tuple(eliminated), reason
 
 
@@ -320,11 +283,8 @@ def _indeterminates_in(cond: Condition, polys) -> list:
 def _basis(variables, degree, ideal, drop_constant):
     if degree < 0 or not variables:
         return (Monomial(),) if degree >= 0 and not drop_constant else ()
-    mons = [
-        m
-        for m in MonomialBasis(Variables(variables), degree)
-        if (not ideal or ideal.is_standard(m))
-    ]
+    mons = [m for m in MonomialBasis(Variables(variables), degree)
+            if (not ideal or ideal.is_standard(m))]
     if drop_constant:
         mons = [m for m in mons if m.total_degree() > 0]
     return tuple(sorted(mons, key=lambda m: (m.total_degree(), str(m))))
@@ -340,12 +300,8 @@ def _identity_degree(pre: Condition, cert: Putinar, opts: CompileOptions) -> int
     """The identity's even total degree: the smallest that covers p, g and h (or the
     certificate's, when larger), raised by the options' bumps; with inequalities at least
     `min_degree`."""
-    deg = max(
-        [pre.p.TotalDegree()]
-        + [g.TotalDegree() for g in pre.inequalities]
-        + [h.TotalDegree() for h in pre.equalities]
-        + [0]
-    )
+    deg = max([pre.p.TotalDegree()] + [g.TotalDegree() for g in pre.inequalities]
+              + [h.TotalDegree() for h in pre.equalities] + [0])
     if cert.degree is not None:
         deg = max(deg, cert.degree)
     deg = deg + (deg % 2) + opts.degree_bump + dict(opts.kind_bump).get(pre.kind, 0)
@@ -361,11 +317,8 @@ def _forced_at_rest(pre: Condition, opts: CompileOptions) -> tuple[bool, list]:
     g0 = [_value_at_rest(g) for g in pre.inequalities]
     h0 = [_value_at_rest(h) for h in pre.equalities]
     at_rest = opts.drop_forced and _value_at_rest(pre.p) == 0.0
-    at_rest = (
-        at_rest
-        and all(v is not None and v >= 0 for v in g0)
-        and all(v is not None and v == 0 for v in h0)
-    )
+    at_rest = at_rest and all(v is not None and v >= 0 for v in g0) and all(
+        v is not None and v == 0 for v in h0)
     return at_rest, g0
 
 
@@ -373,7 +326,6 @@ def _forced_at_rest(pre: Condition, opts: CompileOptions) -> tuple[bool, list]:
 class _Term:
     """One planned term of a certificate identity: an SOS multiplier ("sos"), a free one
     ("free"), a fixed one ("fixed") or the mirror image of the SOS term `partner` ("tied")."""
-
     kind: str
     label: str
     g: Polynomial
@@ -389,14 +341,9 @@ def _mono_grade(m: Monomial, weights: dict) -> float:
 
 def _grade(p: Polynomial, weights: dict) -> float:
     """Largest weighted degree of p's monomials with a nonzero coefficient."""
-    return max(
-        (
-            _mono_grade(m, weights)
-            for m, c in p.monomial_to_coefficient_map().items()
-            if not _is_zero(c)
-        ),
-        default=-np.inf,
-    )
+    return max((_mono_grade(m, weights)
+                for m, c in p.monomial_to_coefficient_map().items() if not _is_zero(c)),
+               default=-np.inf)
 
 
 def _prune_by_gradings(p: Polynomial, plan: list, graded_vars) -> None:
@@ -432,17 +379,17 @@ def _prune_by_gradings(p: Polynomial, plan: list, graded_vars) -> None:
             at_top = [i for i, r in enumerate(reach) if r == top]
             if not at_top or _grade(p, weights) >= top:
                 continue
-            positive = all(
-                plan[i].kind == "sos" and _top_is_positive_constant(plan[i].g, weights)
-                for i in at_top
-            )
+            positive = all(plan[i].kind == "sos" and _top_is_positive_constant(plan[i].g,
+                                                                                weights)
+                           for i in at_top)
             if len(at_top) == 1 or positive:
                 for i in at_top:
                     t = plan[i]
                     if t.kind not in ("sos", "free"):
                         continue
                     half = (top - _grade(t.g, weights)) / (1 if t.kind == "free" else 2)
-                    keep = tuple(m for m in t.basis if _mono_grade(m, weights) < half)
+                    keep = tuple(m for m in t.basis
+                                 if _mono_grade(m, weights) < half)
                     if len(keep) < len(t.basis):
                         t.basis, changed = keep, True
 
@@ -457,16 +404,8 @@ def _cap_by_gradings(p: Polynomial, plan: list, groups) -> None:
     for ids in groups:
         weights = {i: 1 for i in ids}
         # a product's degree is the sum of its factors' (no expansion needed)
-        d = int(
-            max(
-                [_grade(p, weights), 0]
-                + [
-                    _grade(t.fixed, weights) + _grade(t.g, weights)
-                    for t in plan
-                    if t.kind == "fixed"
-                ]
-            )
-        )
+        d = int(max([_grade(p, weights), 0] + [_grade(t.fixed, weights) + _grade(t.g, weights)
+                                                 for t in plan if t.kind == "fixed"]))
         top = d + d % 2
         for t in plan:
             if t.kind not in ("sos", "free") or not t.basis:
@@ -478,17 +417,10 @@ def _cap_by_gradings(p: Polynomial, plan: list, groups) -> None:
 
 def _top_is_positive_constant(g: Polynomial, weights: dict) -> bool:
     """g's top ω-part is a positive number (g = 1 for σ₀): such terms cannot cancel."""
-    top = [
-        (m, c)
-        for m, c in g.monomial_to_coefficient_map().items()
-        if not _is_zero(c) and _mono_grade(m, weights) == _grade(g, weights)
-    ]
-    return (
-        len(top) == 1
-        and top[0][0].total_degree() == 0
-        and is_constant(top[0][1])
-        and top[0][1].Evaluate() > 0
-    )
+    top = [(m, c) for m, c in g.monomial_to_coefficient_map().items() if not _is_zero(c)
+           and _mono_grade(m, weights) == _grade(g, weights)]
+    return (len(top) == 1 and top[0][0].total_degree() == 0 and is_constant(top[0][1])
+            and top[0][1].Evaluate() > 0)
 
 
 class CompiledProgram:
@@ -517,29 +449,19 @@ class CompiledProgram:
             prog.AddBoundingBoxConstraint(0.0, options.center, self._margin)
         pres = [presolve(cond, options) for cond in problem.conditions]
         mirror = problem.mirror if options.symmetry else None
-        roles = (
-            orbits(
-                [pre if pre is not None and not trivial else None for pre, _, trivial in pres],
-                mirror,
-            )
-            if mirror
-            else [Orbit()] * len(pres)
-        )
+        roles = (orbits([pre if pre is not None and not trivial else None
+                         for pre, _, trivial in pres], mirror) if mirror
+                 else [Orbit()] * len(pres))
         self.mirror = mirror
         for cond, pre, role in zip(problem.conditions, pres, roles):
             if role.image_of is not None:
                 kept = problem.conditions[role.image_of].name
-                self.records.append(
-                    CertificateRecord(
-                        pre[0], cond, eliminated=pre[1], trivial=Trivial(Case.MIRROR, kept)
-                    )
-                )
+                self.records.append(CertificateRecord(
+                    pre[0], cond, eliminated=pre[1],
+                    trivial=Trivial(Case.MIRROR, kept)))
                 continue
-            self.records.append(
-                self._add_condition(
-                    cond, pre, problem.certificates.get(cond.name, Putinar()), role
-                )
-            )
+            self.records.append(self._add_condition(
+                cond, pre, problem.certificates.get(cond.name, Putinar()), role))
         for M in problem.psd:
             M = np.asarray(M, dtype=object)
             prog.AddPositiveSemidefiniteConstraint(M)
@@ -550,9 +472,8 @@ class CompiledProgram:
         cost = as_expression(problem.cost) if problem.cost is not None else None
         if options.regularize:
             trace = sum(Q[i, i] for Q in self._grams for i in range(Q.shape[0]))
-            cost = (
-                options.regularize * trace if cost is None else cost + options.regularize * trace
-            )
+            weighted = options.regularize * trace
+            cost = weighted if cost is None else cost + weighted
         if self._margin is not None:
             cost = -1.0 * self._margin if cost is None else cost - self._margin
         if cost is not None:
@@ -561,9 +482,8 @@ class CompiledProgram:
 
     @property
     def size(self) -> ProgramSize:
-        return ProgramSize(
-            tuple(sorted(self._blocks, reverse=True)), self.prog.num_vars(), self._eq_rows
-        )
+        return ProgramSize(tuple(sorted(self._blocks, reverse=True)), self.prog.num_vars(),
+                           self._eq_rows)
 
     def _new_sos_blocks(self, label, g, basis, split: bool) -> tuple[Polynomial, list]:
         """An SOS multiplier of g over `basis`, one Gram block per parity class when split."""
@@ -603,15 +523,13 @@ class CompiledProgram:
                 poly += Polynomial({basis[a] * basis[b]: 2 * Q[a, b]})
         return poly, Q
 
-    def _add_condition(
-        self, cond: Condition, presolved, cert: Putinar, role: Orbit
-    ) -> CertificateRecord:
+    def _add_condition(self, cond: Condition, presolved, cert: Putinar,
+                       role: Orbit) -> CertificateRecord:
         """One condition's certificate: plan every multiplier's basis, prune the bases, create
         the multipliers (Gram blocks, free coefficients) and match p's coefficients."""
         pre, eliminated, trivial = presolved
-        rec = CertificateRecord(
-            pre if pre is not None else cond, cond, eliminated=eliminated, trivial=trivial
-        )
+        rec = CertificateRecord(pre if pre is not None else cond, cond, eliminated=eliminated,
+                                trivial=trivial)
         if pre is None or trivial:
             return rec
         ideal = pre.ideal if (self.options.quotient and pre.ideal) else None
@@ -620,9 +538,8 @@ class CompiledProgram:
         plan = self._plan(pre, cert, role, variables, ideal)
         self._prune(cond.name, pre, plan, variables)
         identity = self._emit_terms(rec, plan, pre.p, reduce)
-        self._add_equalities(
-            [c for c in reduce(identity).monomial_to_coefficient_map().values() if not _is_zero(c)]
-        )
+        self._add_equalities([c for c in reduce(identity).monomial_to_coefficient_map().values()
+                              if not _is_zero(c)])
         return rec
 
     def _plan(self, pre: Condition, cert: Putinar, role: Orbit, variables, ideal) -> list:
@@ -632,15 +549,8 @@ class CompiledProgram:
         deg = _identity_degree(pre, cert, self.options)
         at_rest, g0 = _forced_at_rest(pre, self.options)
         basis = partial(_basis, variables, ideal=ideal)
-        plan = [
-            _Term(
-                "sos",
-                "σ₀",
-                Polynomial(1.0),
-                basis(deg // 2, drop_constant=at_rest),
-                split=role.invariant,
-            )
-        ]
+        plan = [_Term("sos", "σ₀", Polynomial(1.0), basis(deg // 2, drop_constant=at_rest),
+                      split=role.invariant)]
         for k, (g, lab) in enumerate(zip(pre.inequalities, pre.labels)):
             fixed = cert.fixed_multiplier(lab)
             partner = role.ineq_perm[k] if role.invariant else k
@@ -650,22 +560,15 @@ class CompiledProgram:
                 plan.append(_Term("fixed", lab, g, fixed=fixed))
             else:
                 half = (deg - g.TotalDegree()) // 2
-                plan.append(
-                    _Term(
-                        "sos",
-                        lab,
-                        g,
-                        basis(half, drop_constant=at_rest and g0[k] > 0),
-                        split=role.fixes_inequality(k),
-                    )
-                )
+                plan.append(_Term("sos", lab, g,
+                                  basis(half, drop_constant=at_rest and g0[k] > 0),
+                                  split=role.fixes_inequality(k)))
         for l, (h, lab) in enumerate(zip(pre.equalities, pre.eq_labels)):
             plan.append(self._equality_term(l, h, lab, cert, role, basis, deg))
         return plan
 
-    def _equality_term(
-        self, l: int, h: Polynomial, lab: str, cert: Putinar, role: Orbit, basis_of, deg: int
-    ) -> _Term:
+    def _equality_term(self, l: int, h: Polynomial, lab: str, cert: Putinar, role: Orbit,
+                       basis_of, deg: int) -> _Term:
         """h's multiplier: fixed by the certificate, else free over the monomials of degree
         ≤ deg − deg h (`basis_of`), keeping only those of the parity the mirror requires
         (h∘T = ±h)."""
@@ -685,44 +588,43 @@ class CompiledProgram:
         _cap_by_gradings(pre.p, plan, opts.graded)
         if opts.newton:
             angle_ids = {v.get_id() for pair in pre.ideal.pairs for v in pair}
-            _prune_by_gradings(pre.p, plan, [v for v in variables if v.get_id() not in angle_ids])
+            _prune_by_gradings(pre.p, plan, [v for v in variables
+                                             if v.get_id() not in angle_ids])
         if opts.face:
             for t in plan:
                 if t.kind == "sos":
-                    t.basis = tuple(m for m in t.basis if (name, t.label, str(m)) not in opts.face)
+                    t.basis = tuple(m for m in t.basis
+                                    if (name, t.label, str(m)) not in opts.face)
 
-    def _emit_terms(self, rec: CertificateRecord, plan: list, p: Polynomial, reduce) -> Polynomial:
+    def _emit_terms(self, rec: CertificateRecord, plan: list, p: Polynomial,
+                    reduce) -> Polynomial:
         """Create the multipliers of `plan` into `rec` (σ₀'s Gram blocks last); returns
         p − Σ multiplier·constraint, each product reduced modulo the ideal as it is taken."""
         identity = p
-        sigmas = {}  # plan index → (σ, label) of the SOS terms created
+        sigmas = {}                   # plan index → (σ, label) of the SOS terms created
         for t_index, term in enumerate(plan[1:], start=1):
             product = self._emit_term(rec, term, t_index, sigmas, reduce)
             if product is not None:
                 identity = identity - product
         if plan[0].basis:
-            sigma0, mults = self._new_sos_blocks(
-                "σ₀", Polynomial(1.0), plan[0].basis, plan[0].split
-            )
-            rec.sigma0 = mults[0]  # further parity blocks of σ₀ join the multipliers
+            sigma0, mults = self._new_sos_blocks("σ₀", Polynomial(1.0), plan[0].basis,
+                                                 plan[0].split)
+            rec.sigma0 = mults[0]        # further parity blocks of σ₀ join the multipliers
             rec.multipliers += mults[1:]
             identity = identity - reduce(sigma0)
         return identity
 
-    def _emit_term(
-        self, rec: CertificateRecord, term: _Term, t_index: int, sigmas: dict, reduce
-    ) -> Polynomial | None:
+    def _emit_term(self, rec: CertificateRecord, term: _Term, t_index: int, sigmas: dict,
+                   reduce) -> Polynomial | None:
         """One planned term's multiplier, recorded in `rec`: returns its product with its
         constraint, or None when the term is empty (no basis left, or its partner's)."""
         if term.kind == "tied" and term.partner in sigmas:
             # g_k = g_j∘T: σ_k = σ_j∘T is SOS whenever σ_j is (no new Gram block)
             sigma_j, lab_j = sigmas[term.partner]
             fixed = self.mirror.apply(sigma_j)
-            rec.multipliers.append(
-                Multiplier(
-                    term.label, term.g, fixed=fixed, part=f"mirror image of the {lab_j} multiplier"
-                )
-            )
+            rec.multipliers.append(Multiplier(
+                term.label, term.g, fixed=fixed,
+                part=f"mirror image of the {lab_j} multiplier"))
             return reduce(fixed * term.g)
         if term.kind == "fixed":
             rec.multipliers.append(Multiplier(term.label, term.g, fixed=term.fixed))
@@ -730,7 +632,8 @@ class CompiledProgram:
         if term.kind == "free" and term.basis:
             coeffs = self.prog.NewContinuousVariables(len(term.basis), "tau")
             tau = Polynomial({m: as_expression(c) for m, c in zip(term.basis, coeffs)})
-            rec.multipliers.append(Multiplier(term.label, term.g, term.basis, coeffs, free=True))
+            rec.multipliers.append(Multiplier(term.label, term.g, term.basis, coeffs,
+                                              free=True))
             return reduce(tau * term.g)
         if term.kind == "sos" and term.basis:
             sigma, mults = self._new_sos_blocks(term.label, term.g, term.basis, term.split)
@@ -742,14 +645,12 @@ class CompiledProgram:
     def _add_equalities(self, rows: list) -> None:
         """rows = 0 (affine Expressions in the decision variables), when there are any."""
         if rows:
-            self.prog.AddLinearEqualityConstraint(
-                np.array(rows, dtype=object), np.zeros(len(rows))
-            )
+            self.prog.AddLinearEqualityConstraint(np.array(rows, dtype=object),
+                                                  np.zeros(len(rows)))
             self._eq_rows += len(rows)
 
-    def solve(
-        self, solver: str = "clarabel", options: dict | None = None, isolate: bool | None = None
-    ) -> "Solution":
+    def solve(self, solver: str = "clarabel", options: dict | None = None,
+              isolate: bool | None = None) -> "Solution":
         status, raw, x, cost, seconds = run_solver(self.prog, solver, options, isolate)
         return Solution(self, status, raw, solver.lower(), self.build_seconds, seconds, x, cost)
 
@@ -758,7 +659,6 @@ class CompiledProgram:
 class Solution:
     """A solver's answer to a CompiledProgram: status, timings and values. Immutable;
     nothing is written back into the program or the model."""
-
     program: CompiledProgram
     status: Status
     raw_status: str
@@ -774,7 +674,8 @@ class Solution:
 
     def env(self) -> dict:
         if not self.has_values:
-            raise ValueError(f"no solution values (status {self.status.value}: {self.raw_status})")
+            raise ValueError(f"no solution values (status {self.status.value}: "
+                             f"{self.raw_status})")
         cache = self.__dict__.get("_env")
         if cache is None:
             cache = dict(zip(self.program.prog.decision_variables(), self.x))
@@ -792,33 +693,26 @@ class Solution:
     def polynomial(self, p: Polynomial) -> Polynomial:
         """p with every decision variable replaced by its value (numeric coefficients)."""
         env = self.env()
-        return Polynomial(
-            {m: as_expression(c.Evaluate(env)) for m, c in p.monomial_to_coefficient_map().items()}
-        )
+        return Polynomial({m: as_expression(c.Evaluate(env))
+                           for m, c in p.monomial_to_coefficient_map().items()})
 
     def projected(self) -> np.ndarray:
         """The solution moved onto the coefficient-matching equalities (computed once)."""
         cache = self.__dict__.get("_projected")
         if cache is None:
             from .check import project
-
             cache = project(self.program.prog, self.x)
             object.__setattr__(self, "_projected", cache)
         return cache
 
     @property
     def stats(self) -> dict:
-        return {
-            "solver": self.solver,
-            "status": self.status.value,
-            "raw": self.raw_status,
-            "build_seconds": self.build_seconds,
-            "solve_seconds": self.solve_seconds,
-            **self.program.size.as_dict(),
-        }
+        return {"solver": self.solver, "status": self.status.value, "raw": self.raw_status,
+                "build_seconds": self.build_seconds, "solve_seconds": self.solve_seconds,
+                **self.program.size.as_dict()}
 
 
-FACE_TOL = 1e-7  # a Gram diagonal ≤ FACE_TOL·max(1, max diagonal) lies on the face's kernel
+FACE_TOL = 1e-7     # a Gram diagonal ≤ FACE_TOL·max(1, max diagonal) lies on the face's kernel
 
 
 def face_of(solution) -> frozenset:
@@ -843,5 +737,6 @@ def face_of(solution) -> frozenset:
     return frozenset(out)
 
 
-def compile_problem(problem: SOSProblem, options: CompileOptions | None = None) -> CompiledProgram:
+def compile_problem(problem: SOSProblem, options: CompileOptions | None = None
+                    ) -> CompiledProgram:
     return CompiledProgram(problem, options or CompileOptions())

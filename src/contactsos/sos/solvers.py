@@ -21,11 +21,7 @@ import traceback
 
 import numpy as np
 from pydrake.solvers import (
-    ClarabelSolver,
-    CsdpSolver,
-    MosekSolver,
-    ScsSolver,
-    SolverOptions,
+    ClarabelSolver, CsdpSolver, MosekSolver, ScsSolver, SolverOptions,
 )
 
 from ..errors import SolverError
@@ -36,12 +32,12 @@ __all__ = ["Status", "SOLVERS", "available_solvers", "check_options", "run_solve
 
 class Status(enum.Enum):
     SOLVED = "solved"
-    INACCURATE = "inaccurate"  # solver's "almost solved" / "solved inaccurate"
-    INFEASIBLE = "infeasible"  # primal infeasible: no certificate of this form
+    INACCURATE = "inaccurate"            # solver's "almost solved" / "solved inaccurate"
+    INFEASIBLE = "infeasible"            # primal infeasible: no certificate of this form
     DUAL_INFEASIBLE = "dual infeasible"
     NUMERICAL_ERROR = "numerical error"  # common near the feasibility boundary
     ITERATION_LIMIT = "iteration limit"
-    CRASHED = "crashed"  # the solver process died
+    CRASHED = "crashed"                  # the solver process died
     INTERRUPTED = "interrupted"
     UNKNOWN = "unknown"
 
@@ -50,13 +46,8 @@ class Status(enum.Enum):
         return self is Status.SOLVED
 
 
-SOLVERS = {
-    "clarabel": ClarabelSolver,
-    "clarabel-drake": ClarabelSolver,
-    "csdp": CsdpSolver,
-    "scs": ScsSolver,
-    "mosek": MosekSolver,
-}
+SOLVERS = {"clarabel": ClarabelSolver, "clarabel-drake": ClarabelSolver, "csdp": CsdpSolver,
+           "scs": ScsSolver, "mosek": MosekSolver}
 
 
 def available_solvers() -> list[str]:
@@ -70,35 +61,29 @@ def _direct(name: str) -> bool:
 def _solver(name: str):
     key = str(name).lower()
     if key not in SOLVERS:
-        raise SolverError(
-            f"unknown solver {name!r}; available here: {available_solvers()} "
-            f"(known: {list(SOLVERS)})"
-        )
+        raise SolverError(f"unknown solver {name!r}; available here: {available_solvers()} "
+                          f"(known: {list(SOLVERS)})")
     s = SOLVERS[key]()
     if not (s.available() and s.enabled()):
         why = "needs a licence (MOSEKLM_LICENSE_FILE)" if key == "mosek" else "not built"
-        raise SolverError(
-            f"solver {name!r} is not usable here ({why}); available: {available_solvers()}"
-        )
+        raise SolverError(f"solver {name!r} is not usable here ({why}); available: "
+                          f"{available_solvers()}")
     return s
 
 
 def clarabel_settings() -> list[str]:
     """The names the `clarabel` package's DefaultSettings takes (its solver options)."""
     import clarabel
-
     settings = clarabel.DefaultSettings()
-    return sorted(
-        k for k in dir(settings) if not k.startswith("_") and not callable(getattr(settings, k))
-    )
+    return sorted(k for k in dir(settings)
+                  if not k.startswith("_") and not callable(getattr(settings, k)))
 
 
 def _unknown(name: str, key, known: list[str]) -> SolverError:
     close = difflib.get_close_matches(str(key), known, n=3)
     hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
-    return SolverError(
-        f"unknown option {key!r} for solver {name!r}{hint} Known options: {', '.join(known)}"
-    )
+    return SolverError(f"unknown option {key!r} for solver {name!r}{hint} Known options: "
+                       f"{', '.join(known)}")
 
 
 def check_options(name: str, options) -> None:
@@ -109,15 +94,13 @@ def check_options(name: str, options) -> None:
     if options is None:
         return
     if not isinstance(options, dict):
-        raise SolverError(
-            f"solver_options must be a dict {{name: value}}, got {type(options).__name__}"
-        )
+        raise SolverError(f"solver_options must be a dict {{name: value}}, got "
+                          f"{type(options).__name__}")
     for key in options:
         if not isinstance(key, str):
             raise SolverError(f"solver option names are strings; got {key!r}")
     if _direct(name):
         import clarabel
-
         known = clarabel_settings()
         settings = clarabel.DefaultSettings()
         for key, val in options.items():
@@ -134,26 +117,20 @@ def check_options(name: str, options) -> None:
         try:
             opts.SetOption(solver.solver_id(), key, val)
         except (TypeError, ValueError) as exc:
-            raise SolverError(
-                f"solver option {key}={val!r} for {name!r}: values are numbers or strings ({exc})"
-            ) from None
+            raise SolverError(f"solver option {key}={val!r} for {name!r}: values are "
+                              f"numbers or strings ({exc})") from None
 
 
-UNRECOGNIZED = "were not recognized"  # Drake's message for unknown option names
+UNRECOGNIZED = "were not recognized"      # Drake's message for unknown option names
 
 
-CLARABEL = {
-    "Solved": Status.SOLVED,
-    "AlmostSolved": Status.INACCURATE,
-    "PrimalInfeasible": Status.INFEASIBLE,
-    "AlmostPrimalInfeasible": Status.INFEASIBLE,
-    "DualInfeasible": Status.DUAL_INFEASIBLE,
-    "AlmostDualInfeasible": Status.DUAL_INFEASIBLE,
-    "MaxIterations": Status.ITERATION_LIMIT,
-    "MaxTime": Status.ITERATION_LIMIT,
-    "NumericalError": Status.NUMERICAL_ERROR,
-    "InsufficientProgress": Status.NUMERICAL_ERROR,
-}
+CLARABEL = {"Solved": Status.SOLVED, "AlmostSolved": Status.INACCURATE,
+            "PrimalInfeasible": Status.INFEASIBLE, "AlmostPrimalInfeasible": Status.INFEASIBLE,
+            "DualInfeasible": Status.DUAL_INFEASIBLE,
+            "AlmostDualInfeasible": Status.DUAL_INFEASIBLE,
+            "MaxIterations": Status.ITERATION_LIMIT, "MaxTime": Status.ITERATION_LIMIT,
+            "NumericalError": Status.NUMERICAL_ERROR,
+            "InsufficientProgress": Status.NUMERICAL_ERROR}
 
 
 def _status(name: str, result) -> tuple[Status, str]:
@@ -163,29 +140,15 @@ def _status(name: str, result) -> tuple[Status, str]:
         return CLARABEL.get(raw, Status.UNKNOWN), raw
     if name == "scs":
         code = int(details.scs_status)
-        table = {
-            1: Status.SOLVED,
-            2: Status.INACCURATE,
-            -2: Status.INFEASIBLE,
-            -1: Status.DUAL_INFEASIBLE,
-            -6: Status.INFEASIBLE,
-            -7: Status.DUAL_INFEASIBLE,
-            -3: Status.UNKNOWN,
-            -4: Status.NUMERICAL_ERROR,
-            -5: Status.INTERRUPTED,
-            0: Status.UNKNOWN,
-            3: Status.ITERATION_LIMIT,
-        }
+        table = {1: Status.SOLVED, 2: Status.INACCURATE, -2: Status.INFEASIBLE,
+                 -1: Status.DUAL_INFEASIBLE, -6: Status.INFEASIBLE, -7: Status.DUAL_INFEASIBLE,
+                 -3: Status.UNKNOWN, -4: Status.NUMERICAL_ERROR, -5: Status.INTERRUPTED,
+                 0: Status.UNKNOWN, 3: Status.ITERATION_LIMIT}
         return table.get(code, Status.UNKNOWN), f"scs_status {code}"
     if name == "csdp":
         code = int(details.return_code)
-        table = {
-            0: Status.SOLVED,
-            1: Status.INFEASIBLE,
-            2: Status.DUAL_INFEASIBLE,
-            3: Status.INACCURATE,
-            4: Status.ITERATION_LIMIT,
-        }
+        table = {0: Status.SOLVED, 1: Status.INFEASIBLE, 2: Status.DUAL_INFEASIBLE,
+                 3: Status.INACCURATE, 4: Status.ITERATION_LIMIT}
         return table.get(code, Status.NUMERICAL_ERROR), f"csdp return code {code}"
     if name == "mosek":
         raw = str(result.get_solution_result())
@@ -209,14 +172,13 @@ def _solve_here(prog, name, options):
         result = solver.Solve(prog, None, opts)
     except RuntimeError as exc:
         if UNRECOGNIZED in str(exc):
-            raise SolverError(
-                f"{exc} (solver {name!r}: check the spelling of "
-                "solver_options' names against the solver's settings)"
-            ) from None
+            raise SolverError(f"{exc} (solver {name!r}: check the spelling of "
+                              "solver_options' names against the solver's settings)") from None
         raise
     seconds = time.perf_counter() - t
     status, raw = _status(name, result)
-    x = result.GetSolution(prog.decision_variables()) if status not in (Status.CRASHED,) else None
+    x = result.GetSolution(prog.decision_variables()) if status not in (
+        Status.CRASHED,) else None
     cost = result.get_optimal_cost()
     return status, raw, np.asarray(x, dtype=float), float(cost), seconds
 
@@ -224,7 +186,7 @@ def _solve_here(prog, name, options):
 def _child(conn, prog, name, options):
     try:
         conn.send(("ok", _solve_here(prog, name, options)))
-    except SolverError as exc:  # bad input (an option): the parent raises it again
+    except SolverError as exc:    # bad input (an option): the parent raises it again
         conn.send(("solver-error", str(exc)))
     except BaseException as exc:  # the parent reports it; nothing may escape a fork
         conn.send(("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}"))
@@ -236,9 +198,8 @@ def _child(conn, prog, name, options):
 ISOLATED_BY_DEFAULT = {"csdp", "clarabel", "clarabel-drake", "scs", "mosek"}
 
 
-def run_solver(
-    prog, name: str = "clarabel", options: dict | None = None, isolate: bool | None = None
-):
+def run_solver(prog, name: str = "clarabel", options: dict | None = None,
+               isolate: bool | None = None):
     """Solve `prog`; returns (Status, raw status, solution vector, cost, seconds).
 
     isolate: run in a forked child so that a solver abort (CSDP's exit, a segfault on a
@@ -262,15 +223,10 @@ def run_solver(
         kind, payload = parent.recv()
     except EOFError:
         proc.join()
-        return (
-            Status.CRASHED,
-            f"solver process died (exit code {proc.exitcode})",
-            None,
-            float("nan"),
-            time.perf_counter() - t,
-        )
-    except KeyboardInterrupt:  # Ctrl-C: stop the solver too, then let the caller keep
-        proc.terminate()  # what it has computed so far
+        return (Status.CRASHED, f"solver process died (exit code {proc.exitcode})", None,
+                float("nan"), time.perf_counter() - t)
+    except KeyboardInterrupt:     # Ctrl-C: stop the solver too, then let the caller keep
+        proc.terminate()          # what it has computed so far
         proc.join()
         raise
     proc.join()

@@ -30,7 +30,6 @@ __all__ = ["Mirror", "Orbit", "orbits"]
 @dataclass(frozen=True)
 class Mirror:
     """T: x_j → −x_j for the variable ids in `flip`."""
-
     flip: frozenset
 
     @classmethod
@@ -44,12 +43,8 @@ class Mirror:
 
     def apply(self, p: Polynomial) -> Polynomial:
         """p∘T."""
-        return Polynomial(
-            {
-                m: (c if self.sign(m) > 0 else -c)
-                for m, c in p.monomial_to_coefficient_map().items()
-            }
-        )
+        return Polynomial({m: (c if self.sign(m) > 0 else -c)
+                           for m, c in p.monomial_to_coefficient_map().items()})
 
     def invariant(self, p: Polynomial) -> bool:
         return equal(self.apply(p), p)
@@ -75,10 +70,9 @@ def _match(images, targets, signed=False) -> tuple | None:
     `signed` (equalities, where h = 0 and −h = 0 are one set)."""
     used, perm, signs = set(), [], []
     for img in images:
-        for sign in (1, -1) if signed else (1,):
-            hit = next(
-                (j for j, t in enumerate(targets) if j not in used and equal(sign * img, t)), None
-            )
+        for sign in ((1, -1) if signed else (1,)):
+            hit = next((j for j, t in enumerate(targets)
+                        if j not in used and equal(sign * img, t)), None)
             if hit is not None:
                 break
         if hit is None:
@@ -96,7 +90,6 @@ class Orbit:
     image_of:  index of the kept condition it is the T-image of (it is then not compiled);
     ineq_perm: for a self-mapped condition, g_k∘T ≡ g_{perm[k]} (None otherwise);
     eq_perm, eq_signs: the same for the equalities, h_l∘T ≡ eq_signs[l]·h_{eq_perm[l]}."""
-
     image_of: int | None = None
     ineq_perm: tuple | None = None
     eq_perm: tuple | None = None
@@ -118,11 +111,9 @@ class Orbit:
 
 
 def _same_shape(a, b) -> bool:
-    return (
-        len(a.inequalities) == len(b.inequalities)
-        and len(a.equalities) == len(b.equalities)
-        and {v.get_id() for v in a.indeterminates} == {v.get_id() for v in b.indeterminates}
-    )
+    return (len(a.inequalities) == len(b.inequalities)
+            and len(a.equalities) == len(b.equalities)
+            and {v.get_id() for v in a.indeterminates} == {v.get_id() for v in b.indeterminates})
 
 
 def orbits(conditions, mirror: Mirror) -> list[Orbit]:
@@ -145,17 +136,11 @@ def orbits(conditions, mirror: Mirror) -> list[Orbit]:
         if not role.invariant:
             for j in range(i):
                 other = conditions[j]
-                if (
-                    other is None
-                    or out[j].image_of is not None
-                    or not _same_shape(cond, other)
-                    or not equal(p, other.p)
-                ):
+                if (other is None or out[j].image_of is not None
+                        or not _same_shape(cond, other) or not equal(p, other.p)):
                     continue
-                if (
-                    _match(gs, other.inequalities) is not None
-                    and _match(hs, other.equalities, signed=True) is not None
-                ):
+                if _match(gs, other.inequalities) is not None and \
+                        _match(hs, other.equalities, signed=True) is not None:
                     role = Orbit(image_of=j)
                     break
         out.append(role)
