@@ -12,6 +12,7 @@ from contactsos.analysis.regional import region_program, region_setup
 from contactsos.examples import bean_bag, rimless_wheel
 from contactsos.sos import CompileOptions, compile_problem
 from contactsos.sos.symmetry import Mirror, orbits
+from contactsos.sos.trivial import Case
 
 
 def _program(system, degree=2, symmetry=True, **opts):
@@ -23,7 +24,7 @@ def _program(system, degree=2, symmetry=True, **opts):
 
 
 def _images(program):
-    return [r.name for r in program.records if r.trivial.startswith("the mirror image")]
+    return [r.name for r in program.records if r.trivial and r.trivial.case is Case.MIRROR]
 
 
 def test_mirror_acts_on_monomials_and_polynomials():
@@ -51,7 +52,7 @@ def test_wheel_feet_are_proved_once_with_smaller_blocks():
 def test_bean_bag_slip_directions_are_mirror_images():
     r = cs.verify_global(bean_bag(), "energy")
     assert r.verified
-    images = [x for x in r.solution.program.records if x.trivial.startswith("the mirror")]
+    images = [x for x in r.solution.program.records if x.trivial and x.trivial.case is Case.MIRROR]
     assert len(images) == 1 and images[0].name.startswith("impact at ground, slip")
     # the dropped condition is still sampled by the independent check
     assert images[0].name in {row["condition"] for row in r.report() if "samples" in row}
