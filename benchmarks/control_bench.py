@@ -75,11 +75,11 @@ def robot(iterations: int, taylor: bool, degree: int, structure: str):
     print("| step | PSD blocks | largest | variables | build s | solve s | status |")
     print("|---|---|---|---|---|---|---|")
     for h in r.history:
-        if "build_seconds" in h:
+        if getattr(h, "build_seconds", None) is not None:
             print(
-                f"| {h['step']} {h['iteration'] or ''} | {h['psd_blocks']} | "
-                f"{h['largest_block']} | {h['variables']} | {h['build_seconds']:.1f} | "
-                f"{h['solve_seconds']:.1f} | {h['status']} |"
+                f"| {h.step} {h.iteration or ''} | {h.psd_blocks} | "
+                f"{h.largest_block} | {h.variables} | {h.build_seconds:.1f} | "
+                f"{h.solve_seconds:.1f} | {h.status} |"
             )
     st = r.stats
     if "psd_blocks" in st:  # a final program ran (INITIALIZE succeeded)

@@ -49,9 +49,9 @@ def designed(pendulum):
 
 def _traces(result):
     return [
-        h["trace_GI"]
+        h.trace_GI
         for h in result.history
-        if h["step"] in ("initialize", "iteration") and "trace_GI" in h
+        if h.step in ("initialize", "iteration") and getattr(h, "trace_GI", None) is not None
     ]
 
 
@@ -62,7 +62,7 @@ def test_design_is_verified_by_a_final_program_with_free_multipliers(designed, p
     # no fixed multiplier; V is searched afresh with u, G_I, G_O fixed (only its coefficients)
     assert problem.certificates == {} and problem.decision_variables
     assert all(v.get_name().startswith("V") for v in problem.decision_variables)
-    assert r.verdict.verified and r.history[-1]["step"] == "final"
+    assert r.verdict.verified and r.history[-1].step == "final"
     # the certificate is for the closed loop: (35) names u
     assert any(c.equation == "(35)" for c in problem.conditions)
     assert len(r.controller) == 1 and isinstance(r.controller[0], Polynomial)
@@ -158,7 +158,7 @@ def test_destabilising_initial_controller_is_not_verified(pendulum):
     push = [-1 * e for e in pd_controller(pendulum)]
     r = cs.design_controller(pendulum, initial=push, max_iters=2, **FAST)
     assert not r.verified and "INITIALIZE" in r.reason
-    assert [h["step"] for h in r.history] == ["initialize"] * 4
+    assert [h.step for h in r.history] == ["initialize"] * 4
 
 
 def test_checkpoint_resume_continues_where_it_stopped(tmp_path, pendulum, designed):
@@ -172,7 +172,7 @@ def test_checkpoint_resume_continues_where_it_stopped(tmp_path, pendulum, design
     )
     assert second.verified and second.stats["resumed"] and lines[0].startswith("resumed")
     assert not any(ln.startswith("initialize") for ln in lines)
-    assert [h["step"] for h in second.history].count("initialize") == 1
+    assert [h.step for h in second.history].count("initialize") == 1
     assert second.stats["iterations"] == 2 and json.loads(path.read_text())["iteration"] == 2
     # the resumed run reproduces the uninterrupted one
     assert _traces(second) == pytest.approx(_traces(designed[0])[:3], rel=1e-4)

@@ -33,8 +33,8 @@ def test_quadratic_region_verified_with_bracket(wheel_quadratic):
     assert r.verified and r.rho > 0.4
     lo, hi = r.bracket
     assert lo == r.rho and hi > lo
-    failed = [h for h in r.history if not h["verified"]]
-    assert failed and min(h["rho"] for h in failed) == pytest.approx(hi)
+    failed = [h for h in r.history if not h.verified]
+    assert failed and min(h.rho for h in failed) == pytest.approx(hi)
 
 
 def test_quadratic_region_is_the_energy_level_below_single_support(wheel_quadratic):
@@ -128,7 +128,7 @@ def test_unstable_single_support_not_verified():
     )
     r = cs.verify_region(upright, degree=2, max_iters=3)
     assert not r.verified
-    assert r.history and not any(h["verified"] for h in r.history)
+    assert r.history and not any(h.verified for h in r.history)
 
 
 @pytest.fixture(scope="module")
@@ -142,10 +142,10 @@ def test_alternation_cost_history_is_monotone_and_improves(wheel_alternation):
     steps = [
         h
         for h in r.history
-        if not h["step"].startswith("final") and "trace_GI" in h and h.get("accepted", True)
+        if not h.step.startswith("final") and h.trace_GI is not None and h.accepted is not False
     ]
-    traces = [h["trace_GI"] for h in steps]
-    assert steps[0]["step"] == "initialize" and len(steps) >= 3
+    traces = [h.trace_GI for h in steps]
+    assert steps[0].step == "initialize" and len(steps) >= 3
     assert all(b <= a * (1 + 1e-6) for a, b in zip(traces, traces[1:]))
     # the certificate is the best iterate whose final program verified (the last, or one
     # before it when the last ends "almost solved")
@@ -177,7 +177,7 @@ def test_alternation_improves_on_a_given_result(wheel_quadratic):
     w, start = wheel_quadratic
     r = cs.verify_region(w, 2, method="alternation", initial=start, max_iters=1)
     assert r.verified, r.reason
-    assert r.history[0]["step"] == "G 1"
+    assert r.history[0].step == "G 1"
     assert r.stats["trace_GI"] <= region_metrics(start, n=1000)["trace_GI"] * (1 + 1e-6)
     with pytest.raises(cs.ModelError, match="verified region result"):
         cs.verify_region(
@@ -202,7 +202,7 @@ def test_alternation_never_ends_worse_than_its_initial(wheel_quadratic, monkeypa
     assert r.verified and "the initial certificate" in r.reason, r.reason
     assert r.V is start.V and r.g_I is start.g_I and r.solution is start.solution
     assert r.stats["trace_GI"] == pytest.approx(region_metrics(start, n=1000)["trace_GI"])
-    assert any(str(h["step"]).startswith("G ") for h in r.history)
+    assert any(str(h.step).startswith("G ") for h in r.history)
     # the same start read from its certificate file has no solved program: certified anew
     path = start.save(str(tmp_path / "start.json"))
     from_file = certificate_result(w, load_certificate(path, w))
@@ -220,7 +220,7 @@ def test_alternation_rescales_its_best_iterate_when_none_certifies(monkeypatch):
     r = cs.verify_region(rimless_wheel(), degree=2, method="alternation", max_iters=1)
     assert r.verified and "bisection on its G_I" in r.reason
     assert 0 < r.rho <= 1 and r.bracket[0] == r.rho
-    best = [h for h in r.history if h.get("accepted")][-1]["trace_GI"]
+    best = [h for h in r.history if getattr(h, "accepted", None)][-1].trace_GI
     assert r.stats["trace_GI"] == pytest.approx(best / r.rho)
 
 

@@ -72,7 +72,7 @@ def test_unsafe_set_meeting_G_I_is_not_verified(bag):
         max_iters=1,
         rho_max=1.2 * bag.parameters["m"] * bag.parameters["g"],
     )
-    assert not r.verified and r.history[0]["status"] in ("infeasible", "numerical error")
+    assert not r.verified and r.history[0].status in ("infeasible", "numerical error")
 
 
 def test_unsafe_set_is_proved_on_G_O(bag, tmp_path):
@@ -380,7 +380,7 @@ def test_glider_nose_set_meeting_G_I_is_infeasible(glider):
         glider, sets, degree=3, quadratic_in_v=True, max_iters=1, rho_max=1.2 * 0.179
     )
     assert r.stats["first_contact"]["nose"] == pytest.approx(0.179, abs=0.002)
-    assert not r.verified and r.history[0]["status"] in ("infeasible", "numerical error")
+    assert not r.verified and r.history[0].status in ("infeasible", "numerical error")
 
 
 @pytest.fixture(scope="module")

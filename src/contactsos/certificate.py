@@ -275,7 +275,7 @@ def result_to_dict(result, validation=None) -> dict:
         "rho": result.rho,
         "bracket": result.bracket,
         "stats": result.stats,
-        "history": list(result.history),
+        "history": [h.as_dict() for h in result.history],
         "report": result.report(),
         "program": (_program_to_dict(solution) if solution is not None and solution.has_values
                     and claim is not None else None),

@@ -37,6 +37,7 @@ from ..defaults import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, guard_size,
                      multiplier_polynomials, numeric, solve_certified)
 from .regional import bisect_region, outer_conditions, region_claim, region_setup
+from .history import FinalStep, SolveStep
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
 
@@ -101,9 +102,8 @@ class _Alternation:
         sol, verdict, stats = solve_certified(problem, self.solver, self.options,
                                               self.solver_options, self.n_samples,
                                               self.widths, iterate=True)
-        entry = {"step": step, "status": sol.status.value, "checked": verdict.verified,
-                 "solve_seconds": stats["solve_seconds_total"],
-                 "largest_block": stats["largest_block"]}
+        entry = SolveStep(step, sol.status.value, verdict.verified,
+                          stats["solve_seconds_total"], stats["largest_block"])
         self.history.append(entry)
         return sol, verdict, entry
 
@@ -127,7 +127,7 @@ class _Alternation:
                              "quadratic form in the analysis state")
         G_I0 = G_I0 / rho0
         cost = float(weighted_trace(G_I0, self.weights))
-        entry["trace_GI"] = cost
+        entry.trace_GI = cost
         return Iterate(numeric(sol, self.V), G_I0, self.G_O0, cost, "initialize", cost,
                        sol, verdict)
 
@@ -162,10 +162,10 @@ class _Alternation:
         searched = self.search_outer and self.last_v_sol is not None
         after_g, entry = self.g_step(it, best, searched)
         if after_g is None:
-            return Step((), f"G-step {it} not accepted ({entry.get('why')})")
+            return Step((), f"G-step {it} not accepted ({entry.why})")
         after_v, entry = self.v_step(it, after_g)
         if after_v is None:
-            return Step((after_g,), f"V-step {it} not accepted ({entry.get('why')})")
+            return Step((after_g,), f"V-step {it} not accepted ({entry.why})")
         self.last_v_sol = after_v.solution
         return Step((after_g, after_v), may_stop=searched or not self.search_outer)
 
@@ -212,7 +212,7 @@ class _Alternation:
         if not accept(verdict, sol, GI, self.weights, best.cost, entry, self.say,
                       f"iteration {it} {kind}"):
             return None, entry
-        return best.moved(G_I=matrix_value(GI, sol), cost=entry["trace_GI"], solution=sol,
+        return best.moved(G_I=matrix_value(GI, sol), cost=entry.trace_GI, solution=sol,
                           verdict=verdict, step=step, **found(sol)), entry
 
     def final(self, trail, stop, status) -> Result:
@@ -235,17 +235,16 @@ class _Alternation:
         self.say(f"final certificate of {it.step} (Trace G_I = {it.cost:.5g}): "
                  f"{'verified' if verdict.verified else 'not verified'} "
                  f"({sol.status.value}, {stats['solve_seconds_total']:.2f} s)")
-        self.history.append({"step": f"final ({it.step})", "status": sol.status.value,
-                             "verified": verdict.verified,
-                             "solve_seconds": stats["solve_seconds_total"],
-                             "trace_GI": it.cost, "attempts": stats["attempts"]})
+        self.history.append(FinalStep(f"final ({it.step})", sol.status.value,
+                                      verdict.verified, stats["solve_seconds_total"], it.cost,
+                                      stats["attempts"]))
         return sol, verdict, stats
 
     def certified(self, it: Iterate, sol, verdict, stats, stop, status) -> Result:
         """The Result of iterate `it`'s final program."""
         history = self.history
         stats = dict(stats, total_seconds=time.perf_counter() - self.t_start,
-                     iterations=sum(1 for h in history if str(h["step"]).startswith("V ")),
+                     iterations=sum(1 for h in history if str(h.step).startswith("V ")),
                      trace_GI=it.cost, volume_proxy=-it.cost, stopped=stop,
                      certified_iterate=it.step, G_I=it.G_I.tolist(),
                      G_O=it.G_O.tolist(), eps=self.eps, friction=self.friction)

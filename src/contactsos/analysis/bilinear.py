@@ -172,38 +172,38 @@ def initialize(system, V, v_dec, shape, g_O, rho0, solve_one, say, eps, friction
                controller=None):
     """INITIALIZE (Algorithm 1): u, G_O and G_I = {shape ≤ ρ₀} fixed, (33) with V ≤ 1 on
     A ∩ G_I and no cost; ρ₀ halved up to three times while infeasible. solve_one(problem)
-    → (solution, verdict, history entry). Returns those of the last attempt and its ρ₀."""
+    → (solution, verdict, `SolveStep`). Returns those of the last attempt and its ρ₀."""
     for attempt in range(4):
         if attempt:
             rho0 *= 0.5
         conds = outer_conditions(system, V, g_O, eps, friction, controller=controller)
         conds.append(inner_condition(system, V, (1.0 / rho0) * shape))
         sol, verdict, entry = solve_one(SOSProblem(conds, v_dec, mirror=mirror, V=V))
-        entry["rho0"] = rho0
+        entry.rho0 = rho0
         say(f"initialize: G_I = {{inner ≤ {rho0:.4g}}}: "
             f"{'feasible' if verdict.verified else 'failed'} "
-            f"({sol.status.value}, {entry['solve_seconds']:.2f} s)")
+            f"({sol.status.value}, {entry.solve_seconds:.2f} s)")
         if verdict.verified:
             break
     return sol, verdict, entry, rho0
 
 
 def accept(verdict, sol, GI, weights, best_cost, entry, say, label) -> bool:
-    """A half-step counts when SOLVED, checked, and Trace G_I did not grow; the history
-    entry records the trace and why not. label: "iteration k X" for the progress line."""
+    """A half-step counts when SOLVED, checked, and Trace G_I did not grow; its `SolveStep`
+    records the trace and why not. label: "iteration k X" for the progress line."""
     if verdict.verified:
-        entry["trace_GI"] = float(weighted_trace(matrix_value(GI, sol), weights))
-        if entry["trace_GI"] > best_cost * (1 + 1e-6) + 1e-9:
-            entry["why"] = (f"Trace G_I rose from {best_cost:.6g} to "
-                            f"{entry['trace_GI']:.6g}: solver tolerance")
+        entry.trace_GI = float(weighted_trace(matrix_value(GI, sol), weights))
+        if entry.trace_GI > best_cost * (1 + 1e-6) + 1e-9:
+            entry.why = (f"Trace G_I rose from {best_cost:.6g} to {entry.trace_GI:.6g}: "
+                         "solver tolerance")
     else:
-        entry["why"] = verdict.reason
-    entry["accepted"] = "why" not in entry
+        entry.why = verdict.reason
+    entry.accepted = entry.why is None
     say(f"{label}-step: "
-        + (f"Trace G_I = {entry['trace_GI']:.6g}" if entry["accepted"] else
-           f"not accepted: {entry['why']}")
-        + f" ({sol.status.value}, {entry['solve_seconds']:.2f} s)")
-    return entry["accepted"]
+        + (f"Trace G_I = {entry.trace_GI:.6g}" if entry.accepted else
+           f"not accepted: {entry.why}")
+        + f" ({sol.status.value}, {entry.solve_seconds:.2f} s)")
+    return entry.accepted
 
 
 def outer_multiplier_table(solution) -> dict:

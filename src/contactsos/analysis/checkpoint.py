@@ -11,6 +11,7 @@ from ..certificate import digest, polynomial_from_json, polynomial_to_json, writ
 from ..errors import CertificateError
 from ..model import ContactSystem
 from .bilinear import Iterate
+from .history import from_dict as record_from_dict
 
 __all__ = ["CHECKPOINT_SCHEMA", "save_checkpoint", "load_checkpoint"]
 
@@ -30,7 +31,7 @@ def save_checkpoint(path, system: ContactSystem, settings: dict, state: Iterate,
             "controller": [polynomial_to_json(P) for P in state.u],
             "G_I": state.G_I.tolist(), "G_O": state.G_O.tolist(),
             "outer_multipliers": state.outer,
-            "history": list(history)}
+            "history": [h.as_dict() for h in history]}
     body["sha256"] = digest(body)
     write_atomic(path, json.dumps(body, ensure_ascii=False))
 
@@ -65,7 +66,7 @@ def _same_design(path, data: dict, system: ContactSystem, settings: dict) -> Non
 
 
 def load_checkpoint(path, system: ContactSystem, settings: dict) -> tuple[Iterate, list]:
-    """(the iterate, the history) saved by `design_controller(..., checkpoint=path)`;
+    """(the iterate, the history records) saved by `design_controller(..., checkpoint=path)`;
     CertificateError for a corrupted or edited file, another schema, another model, or
     other design settings."""
     data = _read(path)
@@ -77,4 +78,4 @@ def load_checkpoint(path, system: ContactSystem, settings: dict) -> tuple[Iterat
                     data["initial_cost"],
                     u=tuple(polynomial_from_json(t, x) for t in data["controller"]),
                     outer=data["outer_multipliers"], iteration=data["iteration"])
-    return state, list(data["history"])
+    return state, [record_from_dict(h) for h in data["history"]]

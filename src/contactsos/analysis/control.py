@@ -61,6 +61,7 @@ from .controllers import (STRUCTURES, control_mirror, controller_candidate,
                           controller_function, controller_polynomials, in_basis,
                           input_parities, structure_filters)
 from .regional import outer_conditions, region_setup
+from .history import DesignIteration, FinalStep, SolveStep
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
 
@@ -227,11 +228,10 @@ class _Design:
         sol, verdict, stats = solve_certified(problem, self.solver, self.options,
                                               self.solver_options, self.samples,
                                               self.widths, iterate=True)
-        self.history.append({
-            "iteration": it, "step": step, "status": sol.status.value,
-            "checked": verdict.verified, "solve_seconds": stats["solve_seconds_total"],
-            "build_seconds": stats["build_seconds"], "largest_block": stats["largest_block"],
-            "psd_blocks": len(stats["psd_blocks"]), "variables": stats["decision_variables"]})
+        self.history.append(SolveStep(
+            step, sol.status.value, verdict.verified, stats["solve_seconds_total"],
+            stats["largest_block"], iteration=it, build_seconds=stats["build_seconds"],
+            psd_blocks=len(stats["psd_blocks"]), variables=stats["decision_variables"]))
         return sol, verdict, self.history[-1]
 
     def run(self, eps, max_iters, checkpoint, init_scale, final_kw) -> Result:
@@ -249,12 +249,12 @@ class _Design:
             best, self.iteration, best.iteration + 1, max_iters, eps, self.say,
             tol_name="eps", done=lambda it, state, gain: self.done(it, state, gain, checkpoint))
         self.say(f"control design stopped: {stop}")
-        iterations = [h for h in self.history if h["step"] == "iteration"]
+        iterations = [h for h in self.history if isinstance(h, DesignIteration)]
         stats = {"iterations": len(iterations), "resumed": resumed, "stopped": stop,
                  "iterate_structure": self.structure,      # the final V is general
                  "termination_eps": eps, "initial_trace_GI": best.initial_cost,
-                 "gammas": [h["gamma"] for h in iterations],
-                 "iteration_seconds": [h["seconds"] for h in iterations]}
+                 "gammas": [h.gamma for h in iterations],
+                 "iteration_seconds": [h.seconds for h in iterations]}
         final = self.final(trail, stats, stop, final_kw)
         return dataclasses.replace(
             final, status=Status.INTERRUPTED if interrupted else final.status,
@@ -290,7 +290,7 @@ class _Design:
                 f"even for a small G_I ({verdict.reason})", verdict, sol)
         G_I = quadratic_matrix(system, shape) / rho0
         cost = float(weighted_trace(G_I, self.weights))
-        entry["trace_GI"] = cost
+        entry.trace_GI = cost
         best = Iterate(numeric(sol, self.V), G_I, self.G_O0, cost, "initialize", cost,
                        u=self.u0, outer=outer_multiplier_table(sol))
         if checkpoint is not None:
@@ -302,14 +302,14 @@ class _Design:
         solves its feasibility form at once (any γ, u, G_O; the history names the step
         "A (feasibility)"): max γ then sits on a degenerate face, and B rescales V anyway."""
         self.t_iteration = time.perf_counter()
-        settled = any(abs(h["gamma"] - 1) < GAMMA_SETTLED for h in self.history
-                      if h["step"] == "iteration")
+        settled = any(abs(h.gamma - 1) < GAMMA_SETTLED for h in self.history
+                      if isinstance(h, DesignIteration))
         after_a, why = self.a_step(it, best, settled)
         if after_a is None:
             return Step((), f"ITERATIONA {it} not accepted ({why})")
         after_b, entry = self.b_step(it, after_a)
         if after_b is None:
-            return Step((after_a,), f"ITERATIONB {it} not accepted ({entry.get('why')})")
+            return Step((after_a,), f"ITERATIONB {it} not accepted ({entry.why})")
         return Step((after_a, after_b))
 
     def a_step(self, it, best: Iterate, settled: bool):
@@ -334,10 +334,10 @@ class _Design:
                                              "A (feasibility)", it)
         gam = (float(matrix_value(np.array([gamma], dtype=object), sol)[0])
                if verdict.verified else 0.0)
-        entry["gamma"] = self.gamma = gam
+        entry.gamma = self.gamma = gam
         self.say(f"iteration {it} A-step: " + (f"γ = {gam:.6g}" if verdict.verified else
                                                 f"not accepted: {verdict.reason}")
-                 + f" ({sol.status.value}, {entry['solve_seconds']:.2f} s)")
+                 + f" ({sol.status.value}, {entry.solve_seconds:.2f} s)")
         if not verdict.verified or gam <= 0:
             return None, verdict.reason if not verdict.verified else f"γ = {gam}"
         return best.moved(V=Vb * gam, u=tuple(numeric(sol, P) for P in self.U),
@@ -363,14 +363,13 @@ class _Design:
                       f"iteration {it} B"):
             return None, entry
         return after_a.moved(V=numeric(sol, self.V), G_I=matrix_value(GI, sol),
-                             cost=entry["trace_GI"], outer=outer_multiplier_table(sol),
+                             cost=entry.trace_GI, outer=outer_multiplier_table(sol),
                              step=f"B {it}", solution=sol, verdict=verdict), entry
 
     def done(self, it, best: Iterate, gain, checkpoint) -> None:
         """Record a completed iteration, write the checkpoint, report progress."""
         seconds = time.perf_counter() - self.t_iteration
-        self.history.append({"iteration": it, "step": "iteration", "gamma": self.gamma,
-                             "trace_GI": best.cost, "gain": gain, "seconds": seconds})
+        self.history.append(DesignIteration(it, self.gamma, best.cost, gain, seconds))
         if checkpoint is not None:
             save_checkpoint(checkpoint, self.system, self.settings, best.moved(iteration=it),
                             self.history)
@@ -398,9 +397,7 @@ class _Design:
         self.say(f"final certificate of {state.step}: "
                  f"{'verified' if final.verified else 'not verified'} "
                  f"({final.status.value}, {final.stats['solve_seconds_total']:.2f} s)")
-        self.history.append({"step": "final", "iterate": state.step,
-                             "status": final.status.value, "verified": final.verified,
-                             "trace_GI": state.cost,
-                             "solve_seconds": final.stats["solve_seconds_total"],
-                             "attempts": final.stats.get("attempts", [])})
+        self.history.append(FinalStep("final", final.status.value, final.verified,
+                                      final.stats["solve_seconds_total"], state.cost,
+                                      final.stats.get("attempts", []), iterate=state.step))
         return final

@@ -21,6 +21,7 @@ from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
 from ..defaults import N_SAMPLES, REGION_MAX_ITERS
 from .common import candidate, claim_problem, numeric_claim, problem_mirror, solve_certified
+from .history import BisectionTrial
 from .result import Result
 from .shapes import containment_limit, frame_scale, sampling_widths, shape_polynomial
 
@@ -115,7 +116,7 @@ class Bisection:
     def result(self, kind, system, shape, g_O, **extra) -> Result:
         lo, hi = self.lo, self.hi
         if self.best is None:
-            last = self.history[-1]["reason"] if self.history else ""
+            last = self.history[-1].reason if self.history else ""
             reason = "not verified: no trial ρ was verified" + (f" (last: {last})" if last
                                                                  else "")
             status = self.status if self.history else Status.INTERRUPTED
@@ -146,9 +147,9 @@ def bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, width
             solution, verdict, stats = solve_certified(problem_at(rho), solver, options,
                                                        solver_options, n_samples, widths)
             ok = verdict.verified
-            history.append({"step": it, "rho": rho, "status": solution.status.value,
-                            "verified": ok, "solve_seconds": stats["solve_seconds_total"],
-                            "reason": "" if ok else verdict.reason})
+            history.append(BisectionTrial(it, rho, solution.status.value, ok,
+                                          stats["solve_seconds_total"],
+                                          "" if ok else verdict.reason))
             say(f"bisection {it + 1}/{max_iters}: rho = {rho:.5g} "
                 f"{'verified' if ok else 'not verified'} ({solution.status.value}, "
                 f"{stats['solve_seconds_total']:.2f} s)")

@@ -29,7 +29,8 @@ class Result:
     V:         the Lyapunov function, a numeric Polynomial in `system.poly.x`.
     rho, bracket: bisection's verified ρ and [ρ_ok, ρ_fail].
     g_I, g_O:  the inner / outer shapes as Polynomials in x ({g ≤ 1} are G_I, G_O).
-    history:   per-iteration records of an alternation or bisection.
+    history:   typed records of every solve (`history`: bisection trials, alternation
+               and design steps, final certificates, design iterations).
     stats:     SDP sizes, build and solve seconds, solver and its raw status.
     claim:     what the certificate asserts, with every setting that defines it
                (`conditions.Claim`: V, g_O, g_I, the inner form, controller, eps, friction,
