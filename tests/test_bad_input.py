@@ -122,8 +122,8 @@ def test_v_of_another_instance_is_refused_by_identity():
     assert "zd" in str(info.value)  # names the foreign variables
 
 
-def test_shape_in_foreign_variables_is_refused():
-    bag = bean_bag()
+def test_shape_in_foreign_variables_is_refused(bean_bag_system):
+    bag = bean_bag_system
     stray = Variable("w")
     with pytest.raises(cs.ModelError, match=r"\['w'\].*identity"):
         bag.poly.convert(bag.q[1] ** 2 + stray**2, "shape")
@@ -177,9 +177,9 @@ def test_a_variable_cannot_appear_twice_in_q():
 
 
 # ---------------------------------------------------------------- 6. solver options
-def test_unknown_solver_option_is_a_solver_error_naming_it():
+def test_unknown_solver_option_is_a_solver_error_naming_it(bean_bag_system):
     with pytest.raises(cs.SolverError, match="'max_itr'.*max_iter"):
-        cs.verify_global(bean_bag(), "energy", solver_options={"max_itr": 5})
+        cs.verify_global(bean_bag_system, "energy", solver_options={"max_itr": 5})
 
 
 @pytest.mark.parametrize("solver", ["clarabel", "clarabel-drake", "scs"])
@@ -194,9 +194,9 @@ def test_unknown_option_surfaces_from_the_forked_solver(solver):
         run_solver(prog, solver, {"bogus": 1}, isolate=True)
 
 
-def test_solver_option_of_the_wrong_type_is_a_solver_error():
+def test_solver_option_of_the_wrong_type_is_a_solver_error(bean_bag_system):
     with pytest.raises(cs.SolverError, match="max_iter"):
-        cs.verify_global(bean_bag(), "energy", solver_options={"max_iter": "many"})
+        cs.verify_global(bean_bag_system, "energy", solver_options={"max_iter": "many"})
 
 
 # ---------------------------------------------------------------- 7. no traceback, ever
@@ -417,8 +417,8 @@ def test_interrupted_result_is_saved_then_130(tmp_path, monkeypatch, capsys):
     assert load(tmp_path / "bean_bag_global.new.json")["status"] == "interrupted"
 
 
-def test_result_to_dict_feeds_weaker(tmp_path):
-    r = cs.verify_global(bean_bag(), "energy")
+def test_result_to_dict_feeds_weaker(tmp_path, bean_bag_energy):
+    r = bean_bag_energy
     new = result_to_dict(r)
     assert weaker(new, new) is None
     assert weaker(dict(new, verified=False), new) is not None

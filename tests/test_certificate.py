@@ -15,12 +15,11 @@ from contactsos.trust import check_file
 
 
 @pytest.fixture(scope="module")
-def saved(tmp_path_factory):
-    bag = bean_bag()
-    r = cs.verify_global(bag, "energy")
+def saved(tmp_path_factory, bean_bag_system, bean_bag_energy):
+    """(system, its energy certificate, the certificate's file in this module's directory)."""
     path = tmp_path_factory.mktemp("cert") / "bag.json"
-    r.save(path)
-    return bag, r, path
+    bean_bag_energy.save(path)
+    return bean_bag_system, bean_bag_energy, path
 
 
 def _rewrite(path, data):

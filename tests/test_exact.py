@@ -7,18 +7,16 @@ import numpy as np
 import pytest
 from pydrake.symbolic import Polynomial
 
-import contactsos as cs
-from contactsos.examples import bean_bag
 from contactsos.sos.check import Block, check_identity, identities, untie
 from contactsos.sos.exact import exact_certificate, exact_identities, ldl_pivots
 from contactsos.sos.symmetry import Mirror
 
 
 @pytest.fixture(scope="module")
-def energy():
-    r = cs.verify_global(bean_bag(), "energy")
-    assert r.verified
-    return r
+def verified_energy(bean_bag_energy):
+    """The shared bean-bag energy certificate, which these tests need verified."""
+    assert bean_bag_energy.verified
+    return bean_bag_energy
 
 
 def test_ldl_decides_psd_exactly():
@@ -62,10 +60,10 @@ def _times(a: dict, p: Polynomial) -> dict:
     return out
 
 
-def test_bean_bag_energy_is_proved_in_exact_arithmetic(energy):
-    rep = exact_certificate(energy)
+def test_bean_bag_energy_is_proved_in_exact_arithmetic(verified_energy):
+    rep = exact_certificate(verified_energy)
     assert rep.passed and not rep.failed()
-    idents, _ = identities(energy.solution)
+    idents, _ = identities(verified_energy.solution)
     for ident in idents:
         rec = rep.record(ident.name)
         if ident.trivial:
@@ -82,9 +80,9 @@ def test_bean_bag_energy_is_proved_in_exact_arithmetic(energy):
         assert all(c == 0 for c in total.values()), ident.name
 
 
-def test_false_condition_has_no_exact_certificate(energy):
+def test_false_condition_has_no_exact_certificate(verified_energy):
     """p − 1/20 at the impact is negative at the rest: rounding must fail, and say where."""
-    idents, env = identities(energy.solution)
+    idents, env = identities(verified_energy.solution)
     k = next(i for i, ident in enumerate(idents) if ident.name.startswith("impact"))
     bad = dataclasses.replace(
         idents[k],
@@ -98,17 +96,17 @@ def test_false_condition_has_no_exact_certificate(energy):
     assert not rep.record(bad.name).passed and rep.record(bad.name).note
 
 
-def test_exact_needs_values(energy):
-    empty = dataclasses.replace(energy.solution, x=None)
+def test_exact_needs_values(verified_energy):
+    empty = dataclasses.replace(verified_energy.solution, x=None)
     with pytest.raises(ValueError, match="needs a solved program"):
         exact_certificate(empty)
 
 
-def test_a_fixed_multiplier_is_proved_only_through_its_own_gram_matrix(energy):
+def test_a_fixed_multiplier_is_proved_only_through_its_own_gram_matrix(verified_energy):
     """Half of an impact multiplier held as a fixed polynomial (as `sos.program` holds a
     multiplier tied to a mirror image): not proved while fixed, proved once `untie` gives it
     a Gram matrix (here under the reflection that flips nothing)."""
-    idents, _ = identities(energy.solution)
+    idents, _ = identities(verified_energy.solution)
     ident = next(i for i in idents if i.name.startswith("impact") and not i.trivial)
     b = ident.blocks[0]
     half = dataclasses.replace(b, value=np.round(b.value / 2, 12))  # no 1e-31 dust

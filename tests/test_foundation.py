@@ -9,24 +9,19 @@ from pydrake.symbolic import Polynomial, Variable, cos, sqrt
 import contactsos as cs
 from contactsos.analysis.certify import certify
 from contactsos.conditions import Condition, lyapunov_conditions
-from contactsos.examples import bean_bag, rimless_wheel
+from contactsos.examples import rimless_wheel
 from contactsos.sos import SOSProblem, Status, compile_problem
 from contactsos.sos.check import check_solution
 
 
-@pytest.fixture(scope="module")
-def bag():
-    return bean_bag()
-
-
-def test_bean_bag_energy_verifies(bag):
-    r = cs.verify_global(bag, "energy")
+def test_bean_bag_energy_verifies(bean_bag_energy):
+    r = bean_bag_energy
     assert r.verified and r.status is Status.SOLVED
     assert all(row["sos_passed"] and row.get("sample_passed", True) for row in r.report())
 
 
-def test_bean_bag_quartic_search_verifies(bag):
-    r = cs.verify_global(bag, degree=4)
+def test_bean_bag_quartic_search_verifies(bean_bag_system):
+    r = cs.verify_global(bean_bag_system, degree=4)
     assert r.verified
     assert r.V.TotalDegree() <= 4
     # V vanishes at the rest and is positive away from it on A
@@ -35,7 +30,8 @@ def test_bean_bag_quartic_search_verifies(bag):
 
 
 @pytest.mark.parametrize("which", ["double potential", "kinetic only"])
-def test_wrong_V_is_rejected_and_named(bag, which):
+def test_wrong_V_is_rejected_and_named(bean_bag_system, which):
+    bag = bean_bag_system
     (y, z), (yd, zd) = bag.q, bag.v
     m, g = bag.parameters["m"], bag.parameters["g"]
     V = 0.5 * m * (yd**2 + zd**2) + (2 * m * g * z if which == "double potential" else 0)
@@ -46,8 +42,9 @@ def test_wrong_V_is_rejected_and_named(bag, which):
         assert "V positive" in r.failing
 
 
-def test_bean_bag_conditions_match_paper(bag):
+def test_bean_bag_conditions_match_paper(bean_bag_system):
     """(36): −∇Vᵀ[v; v̇] = −mgż + mgż = 0; (37) at λ_T = ∓μ: −ż ± μ ẏ."""
+    bag = bean_bag_system
     pm = bag.poly
     conds = {c.name: c for c in lyapunov_conditions(bag, pm.energy)}
     assert all(
@@ -69,8 +66,8 @@ def test_bean_bag_conditions_match_paper(bag):
     assert len(lit) == 1 and len(lit[0].indeterminates) == 4 and len(lit[0].equalities) == 2
 
 
-def test_literal_friction_form_also_verifies(bag):
-    r = cs.verify_global(bag, "energy", friction="indeterminate")
+def test_literal_friction_form_also_verifies(bean_bag_system):
+    r = cs.verify_global(bean_bag_system, "energy", friction="indeterminate")
     assert r.verified
 
 
@@ -99,7 +96,7 @@ def test_equilibrium_checks():
         cs.ContactSystem(C=[0, 9.81], contacts=ground, equilibrium={y: 0, z: -0.1}, **base)
 
 
-def test_bad_inputs_raise_typed_errors():
+def test_bad_inputs_raise_typed_errors(bean_bag_system):
     y, z, yd, zd = (Variable(n) for n in ("y", "z", "yd", "zd"))
     with pytest.raises(cs.ModelError, match="μ"):
         cs.Contact(phi=z, tangent=y, mu=-0.1)
@@ -117,7 +114,7 @@ def test_bad_inputs_raise_typed_errors():
             ignore=[y],
         ).poly
     with pytest.raises(cs.SolverError, match="available"):
-        cs.verify_global(bean_bag(), "energy", solver="gurobi-magic")
+        cs.verify_global(bean_bag_system, "energy", solver="gurobi-magic")
 
 
 def _sos_problem(p, xs):
@@ -134,14 +131,14 @@ def test_motzkin_negative_control():
     assert certify(sol2, n_samples=1000).verified
 
 
-def test_perturbed_certificate_fails_check(bag):
+def test_perturbed_certificate_fails_check(bean_bag_system, bean_bag_energy):
     """A Gram entry pushed negative fails without projection; a perturbed coefficient of the
     certified polynomial fails even after projection (the identity is recomputed)."""
     import dataclasses
 
     from contactsos.sos.check import check_record
 
-    r = cs.verify_global(bag, "energy")
+    bag, r = bean_bag_system, bean_bag_energy
     sol = r.solution
     assert check_solution(sol).passed
     bad_x = sol.x.copy()
@@ -161,8 +158,8 @@ def test_perturbed_certificate_fails_check(bag):
     assert not check_record(wrong, env).passed
 
 
-def test_solver_success_is_read_from_its_status(bag):
-    r = cs.verify_global(bag, "energy")
+def test_solver_success_is_read_from_its_status(bean_bag_energy):
+    r = bean_bag_energy
     sol = r.solution
     import dataclasses
 
@@ -172,15 +169,16 @@ def test_solver_success_is_read_from_its_status(bag):
 
 
 @pytest.mark.parametrize("solver", ["csdp", "scs"])
-def test_other_solvers_do_not_crash(bag, solver):
-    r = cs.verify_global(bag, "energy", solver=solver)
+def test_other_solvers_do_not_crash(bean_bag_system, solver):
+    r = cs.verify_global(bean_bag_system, "energy", solver=solver)
     assert r.status in set(Status)  # a status, never a crashed caller
     if r.verified:
         assert r.status is Status.SOLVED
 
 
-def test_drake_clarabel_agrees_with_the_package_backend(bag):
+def test_drake_clarabel_agrees_with_the_package_backend(bean_bag_system):
     """`sos.conic` hands Clarabel the standard form Drake builds: same verdict, same V."""
+    bag = bean_bag_system
     a = cs.verify_global(bag, degree=4)
     b = cs.verify_global(bag, degree=4, solver="clarabel-drake")
     assert a.verified and b.verified
@@ -216,11 +214,10 @@ def test_rimless_wheel_model():
     assert not cs.verify_global(w, "energy").verified  # energy is not positive on all of A
 
 
-def test_multiplier_degree_override_raises_the_identity_degree():
+def test_multiplier_degree_override_raises_the_identity_degree(bean_bag_system, bean_bag_energy):
     from contactsos.sos import Putinar
 
-    bag = bean_bag()
-    auto = cs.verify_global(bag, "energy")
+    bag, auto = bean_bag_system, bean_bag_energy
     bumped = cs.verify_global(
         bag, "energy", certificates={"impact at ground, slip +": Putinar(degree=6)}
     )

@@ -30,6 +30,11 @@ def _energy(w, Q, V):
 
 def test_quadratic_region_verified_with_bracket(wheel_quadratic):
     w, r = wheel_quadratic
+    # A floor well below the expected ρ ≈ 3/4: the inner shape's axes are energy-matched
+    # (E* = m g (l − h) at each axis end), so on {inner ≤ ρ} ∩ A the energy above the rest is
+    # at most E*·max_u (u + ρ − u²) = E*(ρ + 1/4), u = z̃/(l − h), and {inner ≤ ρ} stays below
+    # single support up to ρ = 3/4 (the full bisection: 0.747, docs/results.md; these six
+    # steps from the containment limit 1.13 end at 0.743).
     assert r.verified and r.rho > 0.4
     lo, hi = r.bracket
     assert lo == r.rho and hi > lo

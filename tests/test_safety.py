@@ -10,7 +10,7 @@ from contactsos.analysis.common import candidate
 from contactsos.analysis.safety import proved_polynomials, unsafe_polynomials
 from contactsos.cli import main
 from contactsos.conditions import lifted_variables, lyapunov_conditions
-from contactsos.examples import bean_bag, perching_glider
+from contactsos.examples import perching_glider
 from contactsos.examples.perching_glider import (
     figure5_slices,
     foot_force,
@@ -26,11 +26,6 @@ from contactsos.simcheck import escape_bound
 from contactsos.simulation import compile_function, simulate
 
 
-@pytest.fixture(scope="module")
-def bag():
-    return bean_bag()
-
-
 def _energy(bag):
     m, g = bag.parameters["m"], bag.parameters["g"]
     y, z = bag.q
@@ -39,20 +34,23 @@ def _energy(bag):
 
 
 @pytest.fixture(scope="module")
-def safe(bag):
+def safe(bean_bag_system):
+    bag = bean_bag_system
     E, z = _energy(bag)
     return cs.verify_safety(bag, {"high": [z - 1.0]}, inner=E, degree=2, max_iters=8)
 
 
-def test_energy_degree_V_recovers_the_energy_bound(bag, safe):
+def test_energy_degree_V_recovers_the_energy_bound(bean_bag_system, safe):
     """{E < ρ} reaches z = 1 first at ρ = m g · 1: the search gets within a few percent."""
+    bag = bean_bag_system
     bound = bag.parameters["m"] * bag.parameters["g"]
     assert safe.verified, safe.reason
     assert safe.stats["first_contact"]["high"] == pytest.approx(bound, rel=1e-6)
     assert 0.95 * bound <= safe.rho <= bound
 
 
-def test_no_state_below_level_one_is_unsafe(bag, safe):
+def test_no_state_below_level_one_is_unsafe(bean_bag_system, safe):
+    bag = bean_bag_system
     pm = bag.poly
     rng = np.random.default_rng(0)
     X = np.column_stack([rng.uniform(0, 2, 200_000), rng.uniform(-5, 5, (200_000, 2))])
@@ -61,8 +59,9 @@ def test_no_state_below_level_one_is_unsafe(bag, safe):
     assert inside.sum() > 1000 and not np.any(inside & (z >= 1.0))
 
 
-def test_unsafe_set_meeting_G_I_is_not_verified(bag):
+def test_unsafe_set_meeting_G_I_is_not_verified(bean_bag_system):
     """Past the first-contact bound G_I(ρ) meets X_u: V ≤ 1 and V ≥ 1 there — infeasible."""
+    bag = bean_bag_system
     E, z = _energy(bag)
     r = cs.verify_safety(
         bag,
@@ -75,10 +74,11 @@ def test_unsafe_set_meeting_G_I_is_not_verified(bag):
     assert not r.verified and r.history[0].status in ("infeasible", "numerical error")
 
 
-def test_unsafe_set_is_proved_on_G_O(bag, tmp_path):
+def test_unsafe_set_is_proved_on_G_O(bean_bag_system, tmp_path):
     """With a G_O, V ≥ 1 is proved on A ∩ G_O ∩ X_u only (V ≥ 1 on ∂G_O keeps C inside
     G_O): the energy bound m g is still reached with G_O = {E ≤ 2 m g}, and no sampled state
     of G_O with V < 1 is unsafe."""
+    bag = bean_bag_system
     E, z = _energy(bag)
     mg = bag.parameters["m"] * bag.parameters["g"]
     r = cs.verify_safety(
@@ -99,7 +99,8 @@ def test_unsafe_set_is_proved_on_G_O(bag, tmp_path):
     assert report.verified, report.summary()
 
 
-def test_rational_unsafe_set_is_cleared_exactly(bag):
+def test_rational_unsafe_set_is_cleared_exactly(bean_bag_system):
+    bag = bean_bag_system
     E, z = _energy(bag)
     zd = bag.v[1]
     r = cs.verify_safety(
@@ -115,9 +116,10 @@ def test_rational_unsafe_set_is_cleared_exactly(bag):
         cs.verify_safety(bag, {"high": [(z - 1.0) / zd]}, inner=E, degree=2, max_iters=1)
 
 
-def test_unsafe_set_outgrowing_V_is_weighted(bag):
+def test_unsafe_set_outgrowing_V_is_weighted(bean_bag_system):
     """{ż⁴ ≥ 16} grows like ‖v‖⁴ and a quadratic V like ‖v‖²: proved as
     (1 + ‖y‖²)(V − 1) ≥ 0 (without the weight no certificate exists)."""
+    bag = bean_bag_system
     E, z = _energy(bag)
     zd = bag.v[1]
     bound = 0.5 * bag.parameters["m"] * 4.0  # |ż| = 2 at the rest height
@@ -253,6 +255,8 @@ def test_glider_foot_force_set_is_proved_by_its_cover(glider):
     assert sorted(n for n, _ in r.claim.unsafe) == sorted(
         ["nose"] + [f"foot force [{k}/16]" for k in range(16)]
     )
+    # 0.246: where G_I(ρ) first meets the foot-force set (`first_contact`: sampled starts
+    # and SLSQP; docs/benchmarks.md, "Perching glider, safety (34)"); the trial is 20 % past it
     bad = cs.verify_safety(
         glider,
         {"foot force": foot_overload_cover(glider, pieces=8)},
@@ -335,6 +339,8 @@ def test_glider_energy_degree_V_recovers_the_foot_force_energy_bound(glider, gli
     sampled state with V < 1 is in either set (the force evaluated directly, N/D)."""
     st = glider_both.stats
     assert glider_both.verified, glider_both.reason
+    # 0.0756 J: the least energy above the rest on the foot-force set, against the nose
+    # set's 0.142 J (docs/benchmarks.md, "Perching glider, safety (34)"; docs/results.md)
     assert st["energy_levels"]["foot force"] == pytest.approx(0.0756, abs=0.001)
     assert 0.95 * st["energy_rho"] <= glider_both.rho <= 1.05 * st["energy_rho"]
     Q, V = _glider_states(glider, 200_000, 8, spread=(1.0, 3.0))
@@ -362,6 +368,8 @@ def test_glider_general_quartic_with_an_energy_G_O_beats_the_energy(glider):
         max_iters=1,
     )
     assert r.verified, r.reason
+    # 0.041: the measured bracket [0.041, 0.042]; 0.0404: the largest ρ with G_I(ρ) ∩ A
+    # inside {E < 0.0756 J} (docs/benchmarks.md, "Perching glider, safety (34)")
     assert r.rho > r.stats["energy_rho"] == pytest.approx(0.0404, abs=0.0005)
     Q, V = _glider_states(glider, 400_000, 9, spread=(0.8, 4.0))
     X, pm = glider.poly.states(Q, V), glider.poly
@@ -376,6 +384,8 @@ def test_glider_general_quartic_with_an_energy_G_O_beats_the_energy(glider):
 def test_glider_nose_set_meeting_G_I_is_infeasible(glider):
     """Past the nose's first-contact bound G_I(ρ) ∩ A meets the nose set: not verified."""
     sets = {"nose": unsafe_sets(glider)["nose"]}
+    # 0.179: where G_I(ρ) first meets the nose set (`first_contact`; docs/benchmarks.md,
+    # "Perching glider, safety (34)"); the trial is 20 % past it
     r = cs.verify_safety(
         glider, sets, degree=3, quadratic_in_v=True, max_iters=1, rho_max=1.2 * 0.179
     )

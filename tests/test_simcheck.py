@@ -11,7 +11,7 @@ import pytest
 matplotlib.use("Agg")
 
 import contactsos as cs
-from contactsos.analysis.result import Result
+from contactsos import Result
 from contactsos.certificate import digest, load, save
 from contactsos.cli import main
 from contactsos.examples import bean_bag, rimless_wheel
@@ -30,19 +30,13 @@ G = 9.81
 
 
 @pytest.fixture(scope="module")
-def bag():
-    system = bean_bag()
-    return system, cs.verify_global(system, "energy")
-
-
-@pytest.fixture(scope="module")
-def wrong_bag():
-    """½ m‖v‖² + 2 m g z is not a Lyapunov function: it grows while the bag rises."""
-    system = bean_bag()
-    (yd, zd), z = system.v, system.q[1]
-    result = cs.verify_global(system, 0.5 * (yd**2 + zd**2) + 2 * G * z)
+def bean_bag_wrong_V(bean_bag_system):
+    """The bean bag's result for ½ m‖v‖² + 2 m g z, which is not a Lyapunov function: it
+    grows while the bag rises."""
+    (yd, zd), z = bean_bag_system.v, bean_bag_system.q[1]
+    result = cs.verify_global(bean_bag_system, 0.5 * (yd**2 + zd**2) + 2 * G * z)
     assert not result.verified and result.V is not None
-    return system, result
+    return result
 
 
 def wheel_energy_result(scale):
@@ -66,8 +60,8 @@ def wheel_energy_result(scale):
 
 
 # -------------------------------------------------------------------------- slices
-def test_slice_states_follow_plot_slice_grid(bag):
-    system, result = bag
+def test_slice_states_follow_plot_slice_grid(bean_bag_system, bean_bag_energy):
+    system, result = bean_bag_system, bean_bag_energy
     z, zd = system.q[1], system.v[1]
     axes = [(z, (-0.1, 0.4)), (zd, (-2.0, 2.0))]
     fixed = {system.v[0]: 0.3}
@@ -85,8 +79,10 @@ def test_slice_states_follow_plot_slice_grid(bag):
         slice_states(system, [(z, (0, 1)), (z, (0, 1))])
 
 
-def test_empirical_region_bean_bag_converges_everywhere_admissible(bag):
-    system, result = bag
+def test_empirical_region_bean_bag_converges_everywhere_admissible(
+    bean_bag_system, bean_bag_energy
+):
+    system, result = bean_bag_system, bean_bag_energy
     z, zd = system.q[1], system.v[1]
     lines = []
     region = empirical_region(
@@ -115,8 +111,8 @@ def test_empirical_region_rimless_wheel_fast_spin_falls_over():
 
 
 # ---------------------------------------------------------------------- validation
-def test_true_energy_certificate_passes(bag):
-    system, result = bag
+def test_true_energy_certificate_passes(bean_bag_system, bean_bag_energy):
+    system, result = bean_bag_system, bean_bag_energy
     report = validate_by_simulation(system, result, n=300, T=1.0)
     assert report.passed and report.simulated == 300 and not report.escapes
     assert 0.95 < report.worst_V <= 1.0 + 1e-12  # started near the level, never rose
@@ -125,8 +121,8 @@ def test_true_energy_certificate_passes(bag):
     assert smaller.passed and 0.15 < smaller.worst_V <= 0.2
 
 
-def test_wrong_lyapunov_function_is_flagged(wrong_bag):
-    system, result = wrong_bag
+def test_wrong_lyapunov_function_is_flagged(bean_bag_system, bean_bag_wrong_V):
+    system, result = bean_bag_system, bean_bag_wrong_V
     report = validate_by_simulation(system, result, n=300, T=1.0)
     assert not report.passed and len(report.escapes) > 10 and report.worst_V > 1.2
     assert all(e.reason.startswith(("V > 1", "V rose")) for e in report.escapes)
@@ -148,8 +144,8 @@ def test_inner_set_bigger_than_the_true_region_is_flagged():
     assert report.worst_V <= 1.0 + 1e-9  # energy never rises: V alone passes
 
 
-def test_certificate_file_gives_the_same_report(bag, tmp_path):
-    system, result = bag
+def test_certificate_file_gives_the_same_report(bean_bag_system, bean_bag_energy, tmp_path):
+    system, result = bean_bag_system, bean_bag_energy
     path = tmp_path / "bag.json"
     save(result, path)
     from_file = validate_by_simulation(system, load(path), n=200, T=1.0, seed=3)
@@ -166,17 +162,17 @@ def test_certificate_file_gives_the_same_report(bag, tmp_path):
         validate_by_simulation(system, broken, n=10)
 
 
-def test_parallel_matches_sequential(wrong_bag):
-    system, result = wrong_bag
+def test_parallel_matches_sequential(bean_bag_system, bean_bag_wrong_V):
+    system, result = bean_bag_system, bean_bag_wrong_V
     one = validate_by_simulation(system, result, n=120, T=0.8, workers=1, batch=30)
     two = validate_by_simulation(system, result, n=120, T=0.8, workers=2, batch=30)
     assert one.worst_V == two.worst_V and one.escapes == two.escapes
 
 
-def test_unsafe_sets(bag):
+def test_unsafe_sets(bean_bag_system, bean_bag_energy):
     """V = energy keeps the bag below 1/(m g) ≈ 0.102 m: {z ≥ 0.2} is never entered,
     {z ≥ 0.05} is."""
-    system, result = bag
+    system, result = bean_bag_system, bean_bag_energy
     safety = Result("safety", system, True, Status.SOLVED, "hand-made", result.V)
     with pytest.raises(cs.ContactSOSError, match="unsafe"):
         validate_by_simulation(system, safety, n=10)
@@ -190,8 +186,8 @@ def test_unsafe_sets(bag):
     assert by_callable.escapes == report.escapes
 
 
-def test_interrupt_returns_what_was_computed(wrong_bag):
-    system, result = wrong_bag
+def test_interrupt_returns_what_was_computed(bean_bag_system, bean_bag_wrong_V):
+    system, result = bean_bag_system, bean_bag_wrong_V
     for workers in (1, 2):
         calls = []
 
@@ -206,8 +202,8 @@ def test_interrupt_returns_what_was_computed(wrong_bag):
         assert report.interrupted and not report.passed and report.simulated == 50
 
 
-def test_bad_input(bag):
-    system, result = bag
+def test_bad_input(bean_bag_system, bean_bag_energy):
+    system, result = bean_bag_system, bean_bag_energy
     with pytest.raises(cs.ContactSOSError):
         validate_by_simulation(system, result, n=0)
     with pytest.raises(cs.ContactSOSError):
@@ -228,7 +224,7 @@ def test_bad_input(bag):
 
 
 # ----------------------------------------------------------------------------- CLI
-def test_cli_simulate_and_validate_sim(bag, wrong_bag, tmp_path, capsys):
+def test_cli_simulate_and_validate_sim(bean_bag_energy, bean_bag_wrong_V, tmp_path, capsys):
     assert (
         main(["simulate", "bean-bag", "--x0", "z=0.5,yd=1", "--T", "1", "--out", str(tmp_path)])
         == 0
@@ -240,8 +236,8 @@ def test_cli_simulate_and_validate_sim(bag, wrong_bag, tmp_path, capsys):
     )
     assert main(["simulate", "bean-bag", "--x0", "w=1", "--out", str(tmp_path)]) == 2
     assert main(["simulate", "bean-bag", "--x0", "0,1", "--out", str(tmp_path)]) == 2
-    good = save(bag[1], tmp_path / "good.json")
-    wrong = save(wrong_bag[1], tmp_path / "wrong.json")
+    good = save(bean_bag_energy, tmp_path / "good.json")
+    wrong = save(bean_bag_wrong_V, tmp_path / "wrong.json")
     capsys.readouterr()
     assert (
         main(

@@ -9,7 +9,6 @@ from pydrake.symbolic import abs as sym_abs
 from pydrake.symbolic import max as sym_max
 from pydrake.symbolic import min as sym_min
 
-import contactsos as cs
 from contactsos import Contact, ContactSystem, from_lagrangian
 from contactsos.errors import ModelError
 from contactsos.examples import bean_bag, rimless_wheel
@@ -504,12 +503,12 @@ def v_along_routh_paths(system, V, states):
     return out
 
 
-def test_condition_19_along_routh_paths():
+def test_condition_19_along_routh_paths(bean_bag_system, bean_bag_energy):
     """Condition (19) in action: along Routh's path from any pre-impact state, a certified V
     (the bean bag's energy, verified by program (30)) never increases; V = (ẏ + ż)², which
     is no certificate, does."""
-    bag = bean_bag()
-    assert cs.verify_global(bag, "energy").verified
+    bag = bean_bag_system
+    assert bean_bag_energy.verified
     rng = np.random.default_rng(4)
     states = [([0.0, 0.0], [rng.normal(), -abs(rng.normal())]) for _ in range(40)]
     for values in v_along_routh_paths(bag, bag.energy, states):

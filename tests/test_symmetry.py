@@ -9,7 +9,7 @@ from pydrake.symbolic import Polynomial, Variable
 import contactsos as cs
 from contactsos.analysis.common import candidate, problem_mirror
 from contactsos.analysis.regional import region_program, region_setup
-from contactsos.examples import bean_bag, rimless_wheel
+from contactsos.examples import rimless_wheel
 from contactsos.sos import CompileOptions, compile_problem
 from contactsos.sos.symmetry import Mirror, orbits
 from contactsos.sos.trivial import Case
@@ -49,8 +49,8 @@ def test_wheel_feet_are_proved_once_with_smaller_blocks():
     assert any(p.startswith("mirror image") for p in parts)  # σ_left tied to σ_right
 
 
-def test_bean_bag_slip_directions_are_mirror_images():
-    r = cs.verify_global(bean_bag(), "energy")
+def test_bean_bag_slip_directions_are_mirror_images(bean_bag_energy):
+    r = bean_bag_energy
     assert r.verified
     images = [x for x in r.solution.program.records if x.trivial and x.trivial.case is Case.MIRROR]
     assert len(images) == 1 and images[0].name.startswith("impact at ground, slip")
@@ -108,10 +108,10 @@ def test_mirror_must_fix_the_rest():
         )
 
 
-def test_newton_pruning_shrinks_the_program_and_keeps_the_answer():
+def test_newton_pruning_shrinks_the_program_and_keeps_the_answer(bean_bag_system):
     """Pruning along gradings only drops monomials that cannot occur: the quartic search
     verifies with and without it, with fewer variables with it."""
-    bag = bean_bag()
+    bag = bean_bag_system
     full = cs.verify_global(bag, degree=4, options=CompileOptions(newton=False))
     pruned = cs.verify_global(bag, degree=4)
     assert full.verified and pruned.verified

@@ -22,13 +22,12 @@ from contactsos.trust import check_file, validate
 
 
 @pytest.fixture(scope="module")
-def bag_file(tmp_path_factory):
-    bag = bean_bag()
-    r = cs.verify_global(bag, "energy")
-    assert r.verified
+def bag_file(tmp_path_factory, bean_bag_system, bean_bag_energy):
+    """(system, its energy certificate, the certificate's file in this module's directory)."""
+    assert bean_bag_energy.verified
     path = tmp_path_factory.mktemp("trust") / "bag.json"
-    r.save(path)
-    return bag, r, path
+    bean_bag_energy.save(path)
+    return bean_bag_system, bean_bag_energy, path
 
 
 @pytest.fixture(scope="module")
@@ -174,10 +173,10 @@ def test_a_forged_margin_or_settings_are_refused_or_not_verified(bag_file):
 
 
 # ---------------------------------------------------------------- scale
-def test_a_scaled_false_V_is_not_verified():
+def test_a_scaled_false_V_is_not_verified(bean_bag_system):
     """V = 10⁻⁹·(E + 0.1·m g z ż) rises in flight: tolerances relative to V's scale reject
     it, as they reject E + 0.1·m g z ż; the energy scaled by 10⁻⁹ is still verified."""
-    bag = bean_bag()
+    bag = bean_bag_system
     (y, z), (yd, zd) = bag.q, bag.v
     E, mg = bag.energy, bag.parameters["m"] * bag.parameters["g"]
     for s in (1.0, 1e-9):
@@ -220,8 +219,8 @@ def test_a_scaled_wrong_V_in_a_file_is_neither_verified_nor_proved(bag_file):
         check_file(forged, n_samples=100)
 
 
-def test_positivity_margin_is_refused_at_or_below_zero():
-    bag = bean_bag()
+def test_positivity_margin_is_refused_at_or_below_zero(bean_bag_system):
+    bag = bean_bag_system
     (y, z), (yd, zd) = bag.q, bag.v
     for eps in (0.0, -1.0, float("nan"), 1e-9, True):
         with pytest.raises(cs.ModelError, match="eps"):
@@ -239,10 +238,10 @@ def test_a_vanishing_margin_in_a_file_is_not_verified(bag_file):
         check_file(_forged(path, data), n_samples=100)
 
 
-def test_validate_sim_is_relative_to_V():
+def test_validate_sim_is_relative_to_V(bean_bag_system):
     """A 10⁻⁹-scaled false V (it rises in flight) fails validation by simulation, as the
     unscaled one does."""
-    bag = bean_bag()
+    bag = bean_bag_system
     (y, z), (yd, zd) = bag.q, bag.v
     E, mg = bag.energy, bag.parameters["m"] * bag.parameters["g"]
     for s in (1.0, 1e-9):
@@ -346,8 +345,8 @@ _VALUES = st.one_of(
 
 
 @pytest.fixture(scope="module")
-def quartic_file(tmp_path_factory):
-    bag = bean_bag()
+def quartic_file(tmp_path_factory, bean_bag_system):
+    bag = bean_bag_system
     r = cs.verify_global(bag, degree=4)
     assert r.verified
     path = tmp_path_factory.mktemp("trust") / "quartic.json"
@@ -439,8 +438,8 @@ def test_fuzzed_api_arguments_give_results_or_typed_errors(
     assert isinstance(r, cs.Result)
 
 
-def test_a_saved_zero_V_is_refused_by_check(tmp_path):
-    bag = bean_bag()
+def test_a_saved_zero_V_is_refused_by_check(bean_bag_system, tmp_path):
+    bag = bean_bag_system
     r = cs.verify_global(bag, 0 * bag.v[1])
     assert not r.verified
     path = r.save(tmp_path / "zero.json")

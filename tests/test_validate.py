@@ -7,21 +7,15 @@ import pytest
 
 import contactsos as cs
 from contactsos.defaults import N_SAMPLES
-from contactsos.examples import bean_bag
 from contactsos.sos.check import check_identity, identities
 from contactsos.trust import validate
 
 
-@pytest.fixture(scope="module")
-def energy():
-    return cs.verify_global(bean_bag(), "energy")
-
-
-def test_bean_bag_validates_condition_by_condition(energy):
-    v = validate(energy)
+def test_bean_bag_validates_condition_by_condition(bean_bag_energy):
+    v = validate(bean_bag_energy)
     assert v.verified and v.proved, v.reason
     rows = {r["name"]: r for r in v.report()}
-    assert set(rows) == {r["condition"] for r in energy.report()}
+    assert set(rows) == {r["condition"] for r in bean_bag_energy.report()}
     for c in v.conditions:
         assert c.passed and c.proved
         assert c.samples >= N_SAMPLES and c.worst_sample >= -1e-9
@@ -50,14 +44,14 @@ def test_lofberg_criterion_accepts_a_margin_and_rejects_a_residual():
         assert c.strict is strict and c.bound == pytest.approx(2 * shift, rel=1e-6)
 
 
-def test_solver_success_with_a_non_psd_gram_is_not_verified(energy):
+def test_solver_success_with_a_non_psd_gram_is_not_verified(bean_bag_energy):
     """Perturb the solution values: the solver still says SOLVED, validation says no."""
-    sol = energy.solution
+    sol = bean_bag_energy.solution
     rec = next(r for r in sol.program.records if r.name == "V positive")
     x = sol.x.copy()
     for k in range(rec.sigma0.gram.shape[0]):
         x[sol.program.prog.FindDecisionVariableIndex(rec.sigma0.gram[k, k])] -= 2.0
-    bad = dataclasses.replace(energy, solution=dataclasses.replace(sol, x=x))
+    bad = dataclasses.replace(bean_bag_energy, solution=dataclasses.replace(sol, x=x))
     assert bad.solution.status is cs.Status.SOLVED
     v = validate(bad, n_samples=2000, exact=False)
     assert not v.verified
@@ -66,10 +60,10 @@ def test_solver_success_with_a_non_psd_gram_is_not_verified(energy):
     assert "V positive" in v.reason
 
 
-def test_perturbed_certificate_coefficient_fails(energy):
+def test_perturbed_certificate_coefficient_fails(bean_bag_energy):
     """One coefficient of a certified polynomial changed: the recomputed identity no longer
     closes, at the tolerance and at Löfberg's test."""
-    idents, env = identities(energy.solution)
+    idents, env = identities(bean_bag_energy.solution)
     ident = next(i for i in idents if i.name == "V positive")
     term = next(iter(ident.condition.p.monomial_to_coefficient_map()))
     from pydrake.symbolic import Polynomial
@@ -84,9 +78,8 @@ def test_perturbed_certificate_coefficient_fails(energy):
     assert not c.passed and not c.strict and "residual" in c.note
 
 
-def test_unsolved_result_is_not_verified():
-    bag = bean_bag()
-    (y, z), (yd, zd) = bag.q, bag.v
-    r = cs.verify_global(bag, 0.5 * (yd**2 + zd**2) + 2 * 9.81 * z)
+def test_unsolved_result_is_not_verified(bean_bag_system):
+    (y, z), (yd, zd) = bean_bag_system.q, bean_bag_system.v
+    r = cs.verify_global(bean_bag_system, 0.5 * (yd**2 + zd**2) + 2 * 9.81 * z)
     v = validate(r, n_samples=1000, exact=False)
     assert not v.verified and v.reason.startswith("not verified")
