@@ -61,7 +61,7 @@ def robot(iterations: int, taylor: bool, degree: int, structure: str):
     r = design_controller(
         system,
         V_degree=degree,
-        initial=pd_controller(system),
+        controller=pd_controller(system),
         max_iters=iterations,
         options=CompileOptions(eliminate=not taylor),
         structure=structure,

@@ -42,7 +42,7 @@ def pendulum():
 def designed(pendulum):
     lines = []
     result = cs.design_controller(
-        pendulum, initial=pd_controller(pendulum), max_iters=3, progress=lines.append, **FAST
+        pendulum, controller=pd_controller(pendulum), max_iters=3, progress=lines.append, **FAST
     )
     return result, lines
 
@@ -150,13 +150,13 @@ def test_input_removed_is_not_verified(pendulum):
         shapes=p.shapes,
         name="wall_pendulum_no_input",
     )
-    r = cs.design_controller(no_input, initial=pd_controller(p), max_iters=2, **FAST)
+    r = cs.design_controller(no_input, controller=pd_controller(p), max_iters=2, **FAST)
     assert not r.verified and r.V is None and "INITIALIZE" in r.reason
 
 
 def test_destabilising_initial_controller_is_not_verified(pendulum):
     push = [-1 * e for e in pd_controller(pendulum)]
-    r = cs.design_controller(pendulum, initial=push, max_iters=2, **FAST)
+    r = cs.design_controller(pendulum, controller=push, max_iters=2, **FAST)
     assert not r.verified and "INITIALIZE" in r.reason
     assert [h.step for h in r.history] == ["initialize"] * 4
 
@@ -164,11 +164,11 @@ def test_destabilising_initial_controller_is_not_verified(pendulum):
 def test_checkpoint_resume_continues_where_it_stopped(tmp_path, pendulum, designed):
     path = tmp_path / "design.json"
     pd = pd_controller(pendulum)
-    first = cs.design_controller(pendulum, initial=pd, max_iters=1, checkpoint=path, **FAST)
+    first = cs.design_controller(pendulum, controller=pd, max_iters=1, checkpoint=path, **FAST)
     assert first.verified and json.loads(path.read_text())["iteration"] == 1
     lines = []
     second = cs.design_controller(
-        pendulum, initial=pd, max_iters=2, checkpoint=path, progress=lines.append, **FAST
+        pendulum, controller=pd, max_iters=2, checkpoint=path, progress=lines.append, **FAST
     )
     assert second.verified and second.stats["resumed"] and lines[0].startswith("resumed")
     assert not any(ln.startswith("initialize") for ln in lines)
@@ -181,11 +181,11 @@ def test_checkpoint_resume_continues_where_it_stopped(tmp_path, pendulum, design
 def test_checkpoint_of_other_settings_or_model_or_corrupted_is_refused(tmp_path, pendulum):
     path = tmp_path / "design.json"
     pd = pd_controller(pendulum)
-    cs.design_controller(pendulum, initial=pd, max_iters=0, checkpoint=path, **FAST)
+    cs.design_controller(pendulum, controller=pd, max_iters=0, checkpoint=path, **FAST)
     with pytest.raises(cs.CertificateError, match="other design settings.*u_degree"):
-        cs.design_controller(pendulum, u_degree=2, initial=pd, checkpoint=path)
+        cs.design_controller(pendulum, u_degree=2, controller=pd, checkpoint=path)
     with pytest.raises(cs.CertificateError, match="other design settings.*structure"):
-        cs.design_controller(pendulum, initial=pd, checkpoint=path, structure="mechanical")
+        cs.design_controller(pendulum, controller=pd, checkpoint=path, structure="mechanical")
     # a checkpoint from before `structure` existed resumes as the general structure
     old = json.loads(path.read_text())
     del old["settings"]["structure"]
@@ -194,7 +194,7 @@ def test_checkpoint_of_other_settings_or_model_or_corrupted_is_refused(tmp_path,
     assert load_checkpoint(path, pendulum, {**old["settings"], "structure": "general"})
     other = wall_pendulum(mu=0.5)
     with pytest.raises(cs.CertificateError, match="not 'wall_pendulum'|hash"):
-        cs.design_controller(other, initial=pd_controller(other), checkpoint=path)
+        cs.design_controller(other, controller=pd_controller(other), checkpoint=path)
     data = json.loads(path.read_text())
     data["cost"] *= 0.5
     path.write_text(json.dumps(data))
@@ -202,7 +202,7 @@ def test_checkpoint_of_other_settings_or_model_or_corrupted_is_refused(tmp_path,
         load_checkpoint(path, pendulum, data["settings"])
     path.write_text(path.read_text()[:100])
     with pytest.raises(cs.CertificateError, match="corrupted"):
-        cs.design_controller(pendulum, initial=pd, checkpoint=path)
+        cs.design_controller(pendulum, controller=pd, checkpoint=path)
 
 
 def test_interrupt_certifies_the_best_iterate(pendulum):
@@ -211,7 +211,7 @@ def test_interrupt_certifies_the_best_iterate(pendulum):
             raise KeyboardInterrupt
 
     r = cs.design_controller(
-        pendulum, initial=pd_controller(pendulum), max_iters=5, progress=progress, **FAST
+        pendulum, controller=pd_controller(pendulum), max_iters=5, progress=progress, **FAST
     )
     assert r.status is Status.INTERRUPTED and r.verified, r.reason
     assert r.stats["iterations"] == 1 and r.stats["stopped"] == "interrupted"
@@ -220,11 +220,11 @@ def test_interrupt_certifies_the_best_iterate(pendulum):
 def test_controller_errors(pendulum):
     thd = pendulum.v[0]
     with pytest.raises(cs.ModelError, match="at the rest"):
-        cs.design_controller(pendulum, initial=[-thd - 1.0])
+        cs.design_controller(pendulum, controller=[-thd - 1.0])
     with pytest.raises(cs.ModelError, match="2 entries"):
-        cs.design_controller(pendulum, initial=[-thd, -thd])
+        cs.design_controller(pendulum, controller=[-thd, -thd])
     with pytest.raises(cs.ModelError, match="raise u_degree"):
-        cs.design_controller(pendulum, u_degree=1, initial=[-(thd**3)])
+        cs.design_controller(pendulum, u_degree=1, controller=[-(thd**3)])
     with pytest.raises(cs.ModelError, match="no inputs"):
         cs.design_controller(bean_bag())
     with pytest.raises(ValueError, match="eps"):
@@ -233,7 +233,7 @@ def test_controller_errors(pendulum):
         cs.design_controller(pendulum, structure="energy")
     with pytest.raises(cs.ModelError, match="structure='general'"):
         cs.design_controller(
-            pendulum, initial=[-(thd**2) * sin(pendulum.q[0]) - thd], structure="mechanical"
+            pendulum, controller=[-(thd**2) * sin(pendulum.q[0]) - thd], structure="mechanical"
         )
 
 
@@ -248,7 +248,7 @@ def test_mechanical_structure_designs_with_velocity_degree_one_bases(designed, p
     the general program's has 2. The design is verified (its final V general) and grows
     G_I; the mechanical certificate of its controller is verified too."""
     r = cs.design_controller(
-        pendulum, initial=pd_controller(pendulum), max_iters=2, structure="mechanical", **FAST
+        pendulum, controller=pd_controller(pendulum), max_iters=2, structure="mechanical", **FAST
     )
     assert r.verified and r.stats["iterate_structure"] == "mechanical", r.reason
     assert all(
@@ -344,7 +344,9 @@ def test_robot_mechanical_design_is_verified_and_holds_in_simulation():
     the PD loop, the final certificate with a general V; the closed loop from the certified
     inner set stays in Ω₁ in simulation (≈ 15 min)."""
     robot = balancing_robot()
-    r = cs.design_controller(robot, initial=robot_pd(robot), max_iters=2, structure="mechanical")
+    r = cs.design_controller(
+        robot, controller=robot_pd(robot), max_iters=2, structure="mechanical"
+    )
     assert r.verified and r.status is Status.SOLVED, r.reason
     traces = _traces(r)
     assert traces[-1] < 0.6 * traces[0]

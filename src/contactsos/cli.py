@@ -294,7 +294,7 @@ def cmd_design(args):
                               f"examples with inputs: {sorted(INITIAL_CONTROLLERS)}")
     initial = INITIAL_CONTROLLERS.get(args.example, lambda s: None)(system)
     result = design_controller(system, u_degree=args.u_degree, V_degree=args.V_degree,
-                               initial=initial, eps=args.eps, max_iters=args.max_iters,
+                               controller=initial, tol=args.tol, max_iters=args.max_iters,
                                solver=args.solver, checkpoint=args.checkpoint,
                                n_samples=args.samples, iterate_samples=max(1, args.samples // 10),
                                structure=args.structure, options=_options(args),
@@ -520,7 +520,7 @@ def build_parser() -> argparse.ArgumentParser:
     _example_arguments(ds, "an example with inputs (wall-pendulum, balancing-robot)")
     ds.add_argument("--u-degree", type=positive_int, default=3)
     ds.add_argument("--V-degree", type=positive_int, default=4)
-    ds.add_argument("--eps", type=nonnegative_float, default=0.01,
+    ds.add_argument("--tol", type=nonnegative_float, default=0.01,
                     help="stop when Trace G_I falls by less than this fraction")
     ds.add_argument("--max-iters", type=positive_int, default=50)
     ds.add_argument("--structure", default="general", choices=sorted(STRUCTURES),

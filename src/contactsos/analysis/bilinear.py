@@ -65,7 +65,7 @@ class Step:
 
 
 def alternate(best: Iterate, iteration: Callable, first: int, max_iters: int, tol: float,
-              say, tol_name: str = "tol", done: Callable | None = None):
+              say, done: Callable | None = None):
     """Run iteration(it, best) → Step for it = first..max_iters until a Step says stop, the
     relative gain in cost of an iteration is below tol (when the Step may stop), or the
     range ends; done(it, best, gain) after every completed iteration. Ctrl-C ends the run
@@ -84,7 +84,7 @@ def alternate(best: Iterate, iteration: Callable, first: int, max_iters: int, to
             if done is not None:
                 done(it, best, gain)
             if gain < tol and step.may_stop:
-                return trail, f"relative improvement {gain:.3g} < {tol_name} = {tol}", False
+                return trail, f"relative improvement {gain:.3g} < tol = {tol}", False
         return trail, f"max_iters = {max_iters} reached", False
     except KeyboardInterrupt:
         say("interrupted: certifying the best iterate so far")

@@ -141,10 +141,10 @@ def _shifted(cond, gamma, V, ideal):
 
 
 def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 4, *,
-                      inner=None, outer=None, initial=None, eps: float = 0.01,
+                      inner=None, outer=None, controller=None, tol: float = 0.01,
                       max_iters: int = 50, solver: str = "clarabel", progress=None,
                       checkpoint=None, init_scale: float = 0.25,
-                      positivity_eps: float = 1e-3, friction: str = "edges",
+                      eps: float = 1e-3, friction: str = "edges",
                       options: CompileOptions | None = None, solver_options: dict | None = None,
                       n_samples: int = N_SAMPLES, iterate_samples: int = N_SAMPLES // 10,
                       structure: str = "general") -> Result:
@@ -153,9 +153,11 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
 
     inner, outer: shapes of G_I (scaled to {inner ≤ init_scale·ρ_max}, ρ_max the largest
         inside G_O) and G_O (default: the system's); quadratic forms in the analysis state.
-    initial: the initial, locally stabilising controller (expressions in q, v or
+    controller: the initial, locally stabilising controller (expressions in q, v or
         Polynomials in x; None: u = 0), fixed in INITIALIZE.
-    eps: Algorithm 1's termination ε on the relative decrease of Trace G_I per iteration.
+    tol: Algorithm 1's termination ε, on the relative decrease of Trace G_I per iteration
+        (as `verify_region`'s tol).
+    eps: the positivity margin of V, as in every analysis.
     checkpoint: a JSON file written after every iteration; when it exists, the design
         resumes from it (same model and settings, else CertificateError).
     n_samples, iterate_samples: sampled points per condition behind the reported
@@ -174,17 +176,17 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
     g_I, g_O; `history` holds every step, `stats["iterations"]` the iterations run."""
     check_arguments(u_degree=u_degree, V_degree=V_degree, n_samples=n_samples,
                     iterate_samples=iterate_samples)
-    check_arguments(eps=positivity_eps)
+    check_arguments(eps=eps)
     guard_size(system, V_degree, options)
-    if not (eps >= 0 and 0 < init_scale <= 1 and max_iters >= 0):
-        raise ModelError("need eps ≥ 0, 0 < init_scale ≤ 1 and max_iters ≥ 0")
-    design = _Design(system, u_degree, V_degree, inner, outer, initial, positivity_eps,
+    if not (tol >= 0 and 0 < init_scale <= 1 and max_iters >= 0):
+        raise ModelError("need tol ≥ 0, 0 < init_scale ≤ 1 and max_iters ≥ 0")
+    design = _Design(system, u_degree, V_degree, inner, outer, controller, eps,
                      friction, options, structure, solver, solver_options, iterate_samples,
                      progress)
-    final_kw = dict(V_degree=V_degree, solver=solver, eps=positivity_eps, friction=friction,
+    final_kw = dict(V_degree=V_degree, solver=solver, eps=eps, friction=friction,
                     options=design.final_options, solver_options=solver_options,
                     n_samples=n_samples)
-    return design.run(eps, max_iters, checkpoint, init_scale, final_kw)
+    return design.run(tol, max_iters, checkpoint, init_scale, final_kw)
 
 
 class _Design:
@@ -234,7 +236,7 @@ class _Design:
             psd_blocks=len(stats["psd_blocks"]), variables=stats["decision_variables"]))
         return sol, verdict, self.history[-1]
 
-    def run(self, eps, max_iters, checkpoint, init_scale, final_kw) -> Result:
+    def run(self, tol, max_iters, checkpoint, init_scale, final_kw) -> Result:
         """INITIALIZE (or resume), the iterations, then the final certificate."""
         resumed = checkpoint is not None and os.path.exists(checkpoint)
         try:
@@ -246,13 +248,13 @@ class _Design:
         if isinstance(best, Result):
             return best
         trail, stop, interrupted = alternate(
-            best, self.iteration, best.iteration + 1, max_iters, eps, self.say,
-            tol_name="eps", done=lambda it, state, gain: self.done(it, state, gain, checkpoint))
+            best, self.iteration, best.iteration + 1, max_iters, tol, self.say,
+            done=lambda it, state, gain: self.done(it, state, gain, checkpoint))
         self.say(f"control design stopped: {stop}")
         iterations = [h for h in self.history if isinstance(h, DesignIteration)]
         stats = {"iterations": len(iterations), "resumed": resumed, "stopped": stop,
                  "iterate_structure": self.structure,      # the final V is general
-                 "termination_eps": eps, "initial_trace_GI": best.initial_cost,
+                 "termination_tol": tol, "initial_trace_GI": best.initial_cost,
                  "gammas": [h.gamma for h in iterations],
                  "iteration_seconds": [h.seconds for h in iterations]}
         final = self.final(trail, stats, stop, final_kw)
