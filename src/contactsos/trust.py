@@ -53,7 +53,7 @@ from .errors import CertificateError, ModelError
 from .defaults import N_SAMPLES
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
-from .sos.check import Identity, check_identity, untie
+from .sos.check import Identity, check_identity, plain_fields, untie
 from .sos.exact import SHARED_BOX, ExactReport, exact_identities, verify_exact
 from .sos.program import presolve
 from .sos.trivial import Case, is_empty_set
@@ -90,8 +90,7 @@ class ConditionValidation:
         return self.lofberg or bool(self.exact)
 
     def as_dict(self) -> dict:
-        return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
-                for k, v in self.__dict__.items()}
+        return plain_fields(self)
 
 
 @dataclass(frozen=True)

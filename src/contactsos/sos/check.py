@@ -55,8 +55,8 @@ from .trivial import Trivial
 from .symmetry import equal
 
 __all__ = ["ConditionCheck", "ProgramCheck", "Block", "Identity", "identity", "identities",
-           "mirrored", "check_identity", "check_record", "check_solution", "project",
-           "scale_floor",
+           "mirrored", "plain_fields", "check_identity", "check_record", "check_solution",
+           "project", "scale_floor",
            "numeric_polynomial", "gram_polynomial", "decision_values", "least_norm_correction",
            "problem_psd_min"]
 
@@ -64,6 +64,12 @@ PSD_TOL = 1e-7
 RES_TOL = 1e-7
 UNIT_ROUNDOFF = np.finfo(float).eps / 2
 ROUNDING = 8                 # residual coefficients ≤ ROUNDING·u·Σ|terms| are rounding noise
+
+
+def plain_fields(record) -> dict:
+    """A dataclass record's fields for JSON, numpy floats as Python floats."""
+    return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
+            for k, v in record.__dict__.items()}
 
 
 @dataclass(frozen=True)
@@ -79,8 +85,7 @@ class ConditionCheck:
     scale: float = 0.0          # the identity's scale s, to which the tolerances are relative
 
     def as_dict(self) -> dict:
-        return {k: (float(v) if isinstance(v, (float, np.floating)) else v)
-                for k, v in self.__dict__.items()}
+        return plain_fields(self)
 
 
 @dataclass(frozen=True)
