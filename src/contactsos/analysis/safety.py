@@ -39,7 +39,7 @@ from ..conditions import UNSAFE_PREFIX, Claim, lifted_variables, unsafe_conditio
 from ..errors import ModelError
 from ..model import ContactSystem, Cover
 from ..poly import as_expression, compile_polynomial, evaluate
-from ..sos import CompileOptions
+from ..sos import CompileOptions, SOSProblem
 from ..defaults import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
                      problem_mirror)
@@ -47,8 +47,8 @@ from .regional import bisect_rho, default_shapes, scaled_options, scaled_widths
 from .result import Result
 from .shapes import lifted_scale, sampling_widths, shape_polynomial
 
-__all__ = ["verify_safety", "unsafe_polynomials", "proved_polynomials", "first_contact",
-           "unsafe_conditions"]
+__all__ = ["verify_safety", "safety_program", "unsafe_polynomials", "proved_polynomials",
+           "first_contact", "unsafe_conditions"]
 
 
 def _numerator(system: ContactSystem, item, what: str):
@@ -226,16 +226,25 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     V, decision = candidate(system, degree, mirror=mirror,
                             keep=(lambda dv, d: dv in (0, 2)) if quadratic_in_v else None)
     unsafe = tuple((name, tuple(us)) for name, us in proved.items())
-    found = bisect_rho(lambda rho: claim_problem(system, Claim(
-        "safety", V, g_O=g_O, g_I=(1.0 / rho) * shape, inner="sublevel", friction=friction,
-        lift=bool(lift), unsafe=unsafe), decision, mirror=mirror), hi, solver, options,
-        solver_options, n_samples, widths, max_iters, tol, progress)
+    found = bisect_rho(lambda rho: safety_program(
+        system, V, decision, shape, rho, unsafe, g_O=g_O, friction=friction, lift=lift,
+        mirror=mirror), hi, solver, options, solver_options, n_samples, widths, max_iters, tol,
+        progress)
     margins = _sampled_margins(found.best[1], sets) if found.best else {}
     return found.result("safety", system, shape, g_O, first_contact=bounds,
                         tightest=tightest, unsafe_margins=margins,
                         binding=min(margins, key=margins.get) if margins else None,
                         friction=friction, lift=lift, quadratic_in_v=quadratic_in_v,
                         **_energy_bounds(system, shape, sets))
+
+
+def safety_program(system: ContactSystem, V, decision, shape, rho, unsafe, *, g_O=None,
+                   friction: str = "edges", lift: bool = False, mirror=None) -> SOSProblem:
+    """Program (34) at a fixed inner scale: the SOSProblem for trial ρ. unsafe: ((name,
+    (u_k, ...)), ...), the proved sets (`proved_polynomials`) as Polynomials in x."""
+    claim = Claim("safety", V, g_O=g_O, g_I=(1.0 / rho) * shape, inner="sublevel",
+                  friction=friction, lift=bool(lift), unsafe=tuple(unsafe))
+    return claim_problem(system, claim, decision, mirror=mirror)
 
 
 def _safety_shapes(system: ContactSystem, inner, outer):
