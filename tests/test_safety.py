@@ -305,22 +305,30 @@ def test_escape_bound_interrupted_keeps_its_rounds(glider):
     assert r.interrupted and len(r.rounds) == 1 and "interrupted" in r.summary()
 
 
+SAFETY_ARGS = [
+    "verify-safety",
+    "perching-glider",
+    "--unsafe",
+    "nose",
+    "--max-iters",
+    "1",
+    "--rho-max",
+    "0.02",
+]
+
+
+@pytest.mark.slow
 def test_cli_verify_safety_with_an_energy_G_O(capsys):
-    args = [
-        "verify-safety",
-        "perching-glider",
-        "--unsafe",
-        "nose",
-        "--max-iters",
-        "1",
-        "--rho-max",
-        "0.02",
-    ]
-    assert main(args + ["--outer-energy", "0.1"]) == 0
+    """≈ 2 min: one glider trial on G_O = {E ≤ 0.1 J}; G_O itself is covered fast on the
+    bean bag (`test_unsafe_set_is_proved_on_G_O`)."""
+    assert main(SAFETY_ARGS + ["--outer-energy", "0.1"]) == 0
     assert "verified" in capsys.readouterr().out
-    assert main(args + ["--outer-energy", "-1"]) == 2
+
+
+def test_cli_verify_safety_refuses_bad_outer_energy_and_rho_max(capsys):
+    assert main(SAFETY_ARGS + ["--outer-energy", "-1"]) == 2
     assert "--outer-energy -1" in capsys.readouterr().err
-    assert main(args[:-1] + ["-0.5"]) == 2
+    assert main(SAFETY_ARGS[:-1] + ["-0.5"]) == 2
     assert "rho_max = -0.5" in capsys.readouterr().err
 
 
