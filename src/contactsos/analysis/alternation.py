@@ -186,7 +186,7 @@ class _Alternation:
                  if GO_vars else {})
         problem = SOSProblem(conds, GO_vars + GI_vars, certs, GO_blocks + GI_blocks,
                              mirror=still(self.mirror, Vn), V=Vn)
-        return self._step(problem, GI, best, f"G {it}", lambda sol: dict(
+        return self._step(problem, GI, best, "G", it, lambda sol: dict(
             G_O=matrix_value(GO, sol) if GO_vars else GO))
 
     def v_step(self, it, best: Iterate):
@@ -201,14 +201,15 @@ class _Alternation:
         certs = {CONTAINMENT: Putinar(fixed=((OMEGA, sigma_omega),))}
         problem = SOSProblem(conds, self.v_dec + GI_vars, certs, GI_blocks,
                              mirror=still(self.mirror, g_O), V=self.V)
-        return self._step(problem, GI, best, f"V {it}",
+        return self._step(problem, GI, best, "V", it,
                           lambda sol: dict(V=numeric(sol, self.V)))
 
-    def _step(self, problem, GI, best: Iterate, step: str, found):
-        """Improve Trace G_I in `problem`; (the accepted iterate or None, history entry)."""
+    def _step(self, problem, GI, best: Iterate, kind: str, it: int, found):
+        """The `kind` ("G" or "V") half-step of iteration `it`: improve Trace G_I in
+        `problem`; (the accepted iterate or None, its history record)."""
+        step = f"{kind} {it}"
         sol, verdict, entry = improve_trace(self.solve, problem, GI, self.weights, best.cost,
                                             step)
-        kind, it = step.split()
         if not accept(verdict, sol, GI, self.weights, best.cost, entry, self.say,
                       f"iteration {it} {kind}"):
             return None, entry
