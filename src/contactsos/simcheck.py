@@ -29,10 +29,9 @@ import numpy as np
 from pydrake.symbolic import Expression, Variable
 
 from .analysis.control import controller_function
-from .analysis.regional import default_shapes
 from .analysis.result import Result
 from .analysis.safety import unsafe_polynomials
-from .analysis.shapes import shape_polynomial
+from .analysis.shapes import default_shapes, shape_polynomial
 from .certificate import Certificate, check_model, from_dict
 from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
@@ -650,7 +649,7 @@ def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: in
         raise ContactSOSError(f"need integers n, rounds ≥ 1 and a finite ρ > 0; got n = {n!r}, "
                               f"rounds = {rounds!r}, ρ = {rho!r}")
     g = compile_polynomial(shape_polynomial(           # g_I, the inner shape
-        system, default_shapes(system)[0] if inner is None else inner, "inner"), system.poly.x)
+        system, default_shapes(system).inner if inner is None else inner, "inner"), system.poly.x)
     summarize = _entries(system, unsafe_polynomials(system, unsafe))
     kwargs = dict(T=T, dt=dt, chatter_window=None, rest_tol=REST_TOL)
     rng, say = np.random.default_rng(seed), _say(progress)

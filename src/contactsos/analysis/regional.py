@@ -14,8 +14,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 
-from pydrake.symbolic import Polynomial
-
 from ..conditions import Claim, boundary_condition, lyapunov_conditions
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status
@@ -23,9 +21,10 @@ from ..defaults import N_SAMPLES, REGION_MAX_ITERS
 from .common import candidate, claim_problem, numeric_claim, problem_mirror, solve_certified
 from .history import BisectionTrial
 from .result import Result
-from .shapes import containment_limit, frame_scale, sampling_widths, shape_polynomial
+from .shapes import (containment_limit, default_shapes, frame_scale, sampling_widths,
+                     shape_polynomial)
 
-__all__ = ["outer_conditions", "region_claim", "region_program", "default_shapes",
+__all__ = ["outer_conditions", "region_claim", "region_program", "shapes_note",
            "scaled_options", "scaled_widths", "region_setup", "bisect_region", "bisect_rho",
            "Bisection"]
 
@@ -51,12 +50,12 @@ def region_program(system, V, decision, g_O, shape, rho, eps=1e-3, friction="edg
                          decision, mirror=mirror)
 
 
-def default_shapes(system: ContactSystem):
-    """The example's documented shapes when it has them, else the unit ball in x."""
-    shapes = system.shapes or {}
-    pm = system.poly
-    unit = sum((Polynomial(x * x) for x in pm.x), Polynomial())
-    return shapes.get("inner", unit), shapes.get("outer", unit)
+def shapes_note(system: ContactSystem, inner, outer) -> str:
+    """Which shapes an analysis uses (results' stats["shapes"], the CLI's line)."""
+    if inner is not None and outer is not None:
+        return "shapes given by the caller"
+    note = default_shapes(system).note
+    return note if inner is None and outer is None else f"{note} (one given by the caller)"
 
 
 def scaled_options(system, options, shape) -> CompileOptions:
@@ -77,9 +76,12 @@ def scaled_widths(options, widths) -> dict:
 def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | None):
     """Shapes as Polynomials in x, the scaled compile options (G_O ≈ unit ball), the
     sampling half-widths in the scaled frame, and the mirror (None when not applicable)."""
-    d_inner, d_outer = default_shapes(system)
-    shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
-    g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")
+    if inner is None or outer is None:
+        found = default_shapes(system)
+        inner = found.inner if inner is None else inner
+        outer = found.outer if outer is None else outer
+    shape = shape_polynomial(system, inner, "inner")
+    g_O = shape_polynomial(system, outer, "outer")
     widths = sampling_widths(system, g_O)
     options = scaled_options(system, options, g_O)
     mirror = problem_mirror(system, options, shape, g_O)
@@ -93,6 +95,7 @@ def bisect_region(system: ContactSystem, degree: int, *, inner=None, outer=None,
                   n_samples: int = N_SAMPLES, progress=None) -> Result:
     """Program (33) with fixed shapes, ρ bisected on (0, ρ_max] for the largest verified
     {inner ≤ ρ} ∩ A (ρ_max: the largest ρ with {inner ≤ ρ} ⊆ G_O unless given)."""
+    note = shapes_note(system, inner, outer)
     shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options)
     hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
     V, decision = candidate(system, degree, mirror=mirror)
@@ -100,7 +103,8 @@ def bisect_region(system: ContactSystem, degree: int, *, inner=None, outer=None,
                                                   friction, mirror),
                        hi, solver, options, solver_options, n_samples, widths, max_iters, tol,
                        progress)
-    return found.result("region", system, shape, g_O, eps=eps, friction=friction)
+    return found.result("region", system, shape, g_O, eps=eps, friction=friction,
+                        shapes=note)
 
 
 @dataclass(frozen=True)

@@ -43,9 +43,9 @@ from ..sos import CompileOptions, SOSProblem
 from ..defaults import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
                      problem_mirror)
-from .regional import bisect_rho, default_shapes, scaled_options, scaled_widths
+from .regional import bisect_rho, scaled_options, scaled_widths
 from .result import Result
-from .shapes import lifted_scale, sampling_widths, shape_polynomial
+from .shapes import default_shapes, lifted_scale, sampling_widths, shape_polynomial
 
 __all__ = ["verify_safety", "safety_program", "unsafe_polynomials", "proved_polynomials",
            "first_contact", "unsafe_conditions"]
@@ -249,11 +249,14 @@ def safety_program(system: ContactSystem, V, decision, shape, rho, unsafe, *, g_
 
 def _safety_shapes(system: ContactSystem, inner, outer):
     """The inner shape and G_O (None: ℝⁿ, unless the system declares an outer shape)."""
-    d_inner, d_outer = default_shapes(system)
-    shape = shape_polynomial(system, d_inner if inner is None else inner, "inner")
+    if inner is None:
+        inner = default_shapes(system).inner
+    shape = shape_polynomial(system, inner, "inner")
     g_O = None
-    if outer is not None or "outer" in (system.shapes or {}):
-        g_O = shape_polynomial(system, d_outer if outer is None else outer, "outer")
+    if outer is None and "outer" in (system.shapes or {}):
+        outer = system.shapes["outer"]
+    if outer is not None:
+        g_O = shape_polynomial(system, outer, "outer")
     return shape, g_O
 
 

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import warnings
+import weakref
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.symbolic import Polynomial
 
 from ..errors import ModelError
+from ..landscape import Landscape, derive
 from ..model import ContactSystem
 from ..poly import quadratic_form_matrix
 from ..sampling import box_widths
@@ -13,7 +18,54 @@ from ..poly import evaluate
 from .common import fixed_polynomial, power_of_two
 
 __all__ = ["shape_polynomial", "quadratic_matrix", "diagonal_shape", "sampling_widths",
-           "containment_limit", "frame_scale", "lifted_scale"]
+           "containment_limit", "frame_scale", "lifted_scale", "Shapes", "default_shapes"]
+
+
+@dataclass(frozen=True)
+class Shapes:
+    """The shapes an analysis uses when the caller gives none: `inner` (G_I up to ρ) and
+    `outer` (G_O) as Polynomials in x, `source` ("declared" by the system, "derived" from
+    its energy by `landscape.derive`, or "unit ball" when neither is possible) and a
+    one-line `note` saying which (results carry it in their stats, the CLI prints it)."""
+    inner: Polynomial
+    outer: Polynomial
+    source: str
+    note: str
+
+
+_DERIVED: "weakref.WeakKeyDictionary[ContactSystem, Shapes]" = weakref.WeakKeyDictionary()
+
+
+def default_shapes(system: ContactSystem) -> Shapes:
+    """The system's declared shapes; else energy-matched ones derived from its potential
+    (`landscape.derive`: half-axes where the energy reaches the critical level E*, G_O
+    through the pass); else the unit ball in x, with a warning that says why."""
+    declared = system.shapes or {}
+    if "inner" in declared and "outer" in declared:
+        return Shapes(declared["inner"], declared["outer"], "declared",
+                      "shapes declared by the system")
+    if system not in _DERIVED:
+        _DERIVED[system] = _derived_or_unit(system)
+    found = _DERIVED[system]
+    return Shapes(declared.get("inner", found.inner), declared.get("outer", found.outer),
+                  found.source if not declared else "declared and " + found.source,
+                  found.note)
+
+
+def _derived_or_unit(system: ContactSystem) -> Shapes:
+    recipe = derive(system)
+    if recipe is not None:
+        return Shapes(diagonal_shape(system, recipe.inner), diagonal_shape(system, recipe.outer),
+                      "derived", recipe.describe())
+    why = ("its energy is unknown and C(q, 0) is not a gradient" if not
+           Landscape(system).conservative else
+           "no other equilibrium or escape is reachable from the rest (no critical level "
+           "E*)")
+    note = (f"shapes: the unit ball in x, since {why}; pass inner= and outer= (or declare "
+            "shapes= on the system) for a region of your own")
+    warnings.warn(f"{system.name}: {note}", stacklevel=3)
+    unit = sum((Polynomial(x * x) for x in system.poly.x), Polynomial())
+    return Shapes(unit, unit, "unit ball", note)
 
 
 def shape_polynomial(system: ContactSystem, shape, what: str) -> Polynomial:
