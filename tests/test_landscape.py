@@ -58,13 +58,45 @@ def test_shapes_are_declared_derived_or_the_unit_ball_with_a_warning():
     assert critical_level(swirled_mass(curl=0.0)) is None  # a gradient, but no pass
 
 
-def test_a_box_with_no_shapes_verifies_within_5_percent_of_hand_tuned_shapes():
+@pytest.fixture(scope="module")
+def box_region():
+    """The box's regional certificate with no shapes given (derived ones), quadratic V."""
+    return cs.verify_region(planar_box(), 2, tol=0.02)
+
+
+def test_a_box_with_no_shapes_verifies_within_5_percent_of_hand_tuned_shapes(box_region):
     """The hand-tuned ρ of this box (energy-matched shapes written as the rimless wheel's
     are) is 0.747 (issue 20); the derived shapes must reach 95 % of it by default."""
-    box = planar_box()
-    r = cs.verify_region(box, 2, tol=0.02)
+    r = box_region
     assert r.verified and r.rho >= 0.95 * 0.747
     assert r.stats["shapes"].startswith("shapes derived from the energy: E* = 0.594")
+
+
+def _on_a_corner(theta, w=0.4, h=0.6):
+    """The box's configuration tilted by θ onto its lower corner (touching, not sunk)."""
+    r, beta = math.hypot(w, h) / 2, math.atan2(w, h)
+    return np.array([0.0, r * math.cos(beta - abs(theta)), theta])
+
+
+def test_certified_is_the_component_at_the_rest_and_inner_contains_its_ellipsoid(box_region):
+    r = box_region
+    tilted, past = _on_a_corner(0.3), _on_a_corner(0.8)  # tipping angle 0.588 rad
+    assert r.value(tilted) < 1 and r.value(past) < 1  # both in Ω₁ ...
+    assert r.certified(tilted) is True  # ... only one in C
+    assert r.certified(past) is False
+    assert r.inner_contains(tilted) is False  # G_I is smaller than C
+    assert r.inner_contains(box_region.system.q0) is True
+    Q = np.array([_on_a_corner(t) for t in (0.0, 0.1, 0.3, 0.8, -0.8)])
+    assert r.certified(Q).tolist() == [True, True, True, False, False]
+    fast = r.certified(_on_a_corner(0.0), [0.0, 0.0, 20.0])  # far above E*
+    assert fast is False
+
+
+def test_a_result_that_is_not_verified_certifies_nothing(box_region):
+    import dataclasses
+
+    unverified = dataclasses.replace(box_region, verified=False)
+    assert unverified.certified(box_region.system.q0) is False
 
 
 @pytest.mark.slow

@@ -83,16 +83,11 @@ class Result:
 
     # ---------------------------------------------------------------- states
     def _x(self, q, v=None) -> np.ndarray:
-        pm = self.system.poly
-        if isinstance(q, dict) or np.ndim(q) == 1:
-            qa, va = self.system.as_state(q, v)
-            return pm.state(qa, va)[None, :]
-        Q = np.atleast_2d(np.asarray(q, dtype=float))
-        Vv = np.zeros_like(Q) if v is None else np.atleast_2d(np.asarray(v, dtype=float))
-        return pm.states(Q, Vv)
+        return self.system.poly.states(*self._coordinates(q, v))
 
     def _scalar(self, vals, q):
-        return float(vals[0]) if (isinstance(q, dict) or np.ndim(q) == 1) else vals
+        """One state's value as a Python float or bool, many states' as an array."""
+        return vals[0].item() if (isinstance(q, dict) or np.ndim(q) == 1) else vals
 
     def value(self, q, v=None):
         """V at system coordinates (dicts keyed by Variables, or arrays over all of q, v;
@@ -109,9 +104,11 @@ class Result:
         return self._scalar(ok, q)
 
     def inner_contains(self, q, v=None):
-        """Membership of the certified inner set G_I ∩ G_O ∩ A ∩ Ω₁: it lies in the verified
-        component C of Ω₁ ∩ A (Theorem 2) when G_I ∩ G_O ∩ A is connected — so for
-        ellipsoids G_I, G_O and gaps φ_i linear in x, as for the examples' flat ground."""
+        """Membership (bool) of the inner set G_I ∩ G_O ∩ A ∩ Ω₁, the paper's volume proxy
+        (§IV-B): an ellipsoid the certificate is proved to contain. It lies in C (see
+        `certified`) when G_I ∩ G_O ∩ A is connected — so for ellipsoids G_I, G_O and gaps
+        φ_i linear in x, as on flat ground. Smaller than C: a state outside G_I may well be
+        certified."""
         if self.g_I is None:
             raise ValueError("this result has no inner set g_I (a global result certifies "
                              "every sublevel set of V on A instead)")
@@ -124,6 +121,30 @@ class Result:
         for phi in self.system.poly.phi:
             ok &= evaluate(phi, x, X) >= 0
         return self._scalar(ok, q)
+
+    def certified(self, q, v=None):
+        """Membership (bool) of what the theorem certifies: for a regional, safety or
+        control result the connected component C of Ω₁ ∩ A ∩ G_O containing the rest
+        (Theorems 2, 4; `analysis.component`: True when a path to the rest inside it was
+        found); for a global result every admissible state (each sublevel set of V on A
+        is invariant). Not verified: False everywhere. `inner_contains` is its inner
+        ellipsoid G_I; `value(q, v) < 1` alone also admits states of other components
+        (past a tipping point)."""
+        if not self.verified or self.V is None:
+            return self._scalar(np.zeros(self._x(q, v).shape[0], dtype=bool), q)
+        if self.kind == "global":
+            return self.admissible(q, v)
+        from .component import component
+        Q, Vel = self._coordinates(q, v)
+        return self._scalar(component(self).contains(Q, Vel), q)
+
+    def _coordinates(self, q, v=None):
+        """(Q, V) as 2-D arrays over the system's q and v."""
+        if isinstance(q, dict) or np.ndim(q) == 1:
+            qa, va = self.system.as_state(q, v)
+            return qa[None, :], va[None, :]
+        Q = np.atleast_2d(np.asarray(q, dtype=float))
+        return Q, (np.zeros_like(Q) if v is None else np.atleast_2d(np.asarray(v, float)))
 
     # ------------------------------------------------------------ certificate
     def multipliers(self, condition: str) -> dict:
