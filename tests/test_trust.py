@@ -168,7 +168,10 @@ def test_a_forged_margin_or_settings_are_refused_or_not_verified(bag_file):
     with pytest.raises(cs.CertificateError, match="parameters"):
         check_file(_forged(path, forged), n_samples=100)
     forged["system"] = dict(data["system"], name="robot")
-    with pytest.raises(cs.CertificateError, match="not a built-in example"):
+    with pytest.raises(cs.CertificateError, match="does not describe the model it embeds"):
+        check_file(_forged(path, forged), n_samples=100)
+    del forged["model"]
+    with pytest.raises(cs.CertificateError, match="embeds no model and names no built-in"):
         check_file(_forged(path, forged), n_samples=100)
 
 

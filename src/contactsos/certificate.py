@@ -28,10 +28,13 @@ import tempfile
 from fractions import Fraction
 
 import numpy as np
-from pydrake.symbolic import Expression, Monomial, Polynomial
+from pydrake.symbolic import Polynomial
 
 from .conditions import Claim
+from .embedded import model_digest, model_from_json, model_to_json
 from .errors import CertificateError, ContactSOSError
+from .jsonpoly import (finite, monomial_from_json, monomial_to_json, polynomial_from_json,
+                       polynomial_to_json, term_list)
 from .sos.check import Block, identities, numeric_polynomial
 from .sos.program import CompileOptions
 
@@ -45,76 +48,11 @@ _REQUIRED = ("kind", "system", "claim", "status", "verified", "program", "sha256
 SCALE_RANGE = (2.0 ** -20, 2.0 ** 20)   # a recorded state scale d is a power of two here:
                                         # an exact change of variables, far from the under-
                                         # and overflow that could zero a term
-MAX_DEGREE = 32                         # of a recorded monomial (per variable and in all)
-
-
-# ------------------------------------------------------------------ polynomials
-def polynomial_to_json(p: Polynomial | None):
-    if p is None:
-        return None
-    terms = []
-    for mono, coeff in p.monomial_to_coefficient_map().items():
-        terms.append([_monomial_to_json(mono), float(coeff.Evaluate())])
-    terms.sort(key=lambda t: (sum(t[0].values()), sorted(t[0].items())))
-    return terms
-
-
-def _monomial_to_json(mono: Monomial) -> dict:
-    return {v.get_name(): int(k) for v, k in mono.get_powers().items()}
-
-
-def _monomial_from_json(powers, by_name: dict, what: str = "a monomial") -> Monomial:
-    if not isinstance(powers, dict):
-        raise CertificateError(f"{what}: a monomial must be a mapping variable → power, got "
-                               f"{powers!r}")
-    out = {}
-    for name, k in powers.items():
-        if name not in by_name:
-            raise CertificateError(f"{what} names a variable {name!r} that the system's "
-                                   f"state {sorted(by_name)} does not have")
-        if not (isinstance(k, int) and not isinstance(k, bool) and 0 <= k <= MAX_DEGREE):
-            raise CertificateError(f"{what}: the power of {name!r} must be an integer in "
-                                   f"[0, {MAX_DEGREE}], got {str(k)[:20]!r}")
-        if k:
-            out[by_name[name]] = k
-    if sum(out.values()) > MAX_DEGREE:
-        raise CertificateError(f"{what}: a monomial of degree {sum(out.values())} > "
-                               f"{MAX_DEGREE}")
-    return Monomial(out) if out else Monomial()
-
-
-def finite(value, what: str) -> float:
-    """A JSON number that is finite as a float (CertificateError otherwise)."""
-    try:
-        ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
-              and math.isfinite(float(value)))
-    except OverflowError:
-        ok = False
-    if not ok:
-        raise CertificateError(f"{what} must be a finite number, got {str(value)[:40]!r}")
-    return float(value)
-
-
-def _terms(terms, what: str) -> list:
-    if not isinstance(terms, list) or not all(isinstance(t, list) and len(t) == 2
-                                              for t in terms):
-        raise CertificateError(f"{what} must be a list of [monomial, coefficient] pairs")
-    return terms
-
-
-def polynomial_from_json(terms, variables, what: str = "a polynomial") -> Polynomial:
-    """Strict: every monomial over `variables` (by name), every coefficient finite."""
-    by_name = {v.get_name(): v for v in variables}
-    out = Polynomial()
-    for powers, coeff in _terms(terms, what):
-        mono = _monomial_from_json(powers, by_name, what)
-        out += Polynomial({mono: Expression(finite(coeff, f"a coefficient of {what}"))})
-    return out
 
 
 def rational_to_json(terms) -> list:
     """((Monomial, Fraction), ...) → [[monomial, "p/q"], ...]."""
-    return [[_monomial_to_json(m), _fraction_text(c)] for m, c in terms]
+    return [[monomial_to_json(m), _fraction_text(c)] for m, c in terms]
 
 
 _RATIONAL = re.compile(r"-?[0-9]{1,4096}(/[0-9]{1,4096})?")
@@ -141,15 +79,15 @@ def _fraction_text(c: Fraction) -> str:
 
 def rational_from_json(terms, variables, what: str = "an exact polynomial") -> tuple:
     by_name = {v.get_name(): v for v in variables}
-    return tuple((_monomial_from_json(powers, by_name, what), _fraction(coeff, what))
-                 for powers, coeff in _terms(terms, what))
+    return tuple((monomial_from_json(powers, by_name, what), _fraction(coeff, what))
+                 for powers, coeff in term_list(terms, what))
 
 
 def exact_to_json(V_exact, report) -> dict:
     """A passed exact certificate (`sos.exact.ExactReport` with its rational blocks) and the
     exact V it is for (None: the certificate's float V, exactly)."""
     blocks = lambda r: [{"label": b.label, "kind": b.kind,
-                         "basis": [_monomial_to_json(m) for m in b.basis],
+                         "basis": [monomial_to_json(m) for m in b.basis],
                          "value": ([[_fraction_text(v) for v in row] for row in b.value]
                                    if b.kind == "sos" else [_fraction_text(v) for v in b.value])}
                         for b in r.blocks]
@@ -241,7 +179,7 @@ def _program_to_dict(solution) -> dict:
             entry["p"] = polynomial_to_json(numeric_polynomial(ident.condition.p, env))
             entry["blocks"] = [{
                 "label": b.label, "kind": b.kind,
-                "basis": [_monomial_to_json(m) for m in b.basis],
+                "basis": [monomial_to_json(m) for m in b.basis],
                 "value": (polynomial_to_json(b.value) if b.kind == "fixed"
                           else np.asarray(b.value, dtype=float).tolist())}
                 for b in ident.blocks]
@@ -264,6 +202,7 @@ def result_to_dict(result, validation=None) -> dict:
         "system": {"name": sys.name, "parameters": sys.parameters,
                    "fingerprint": sys.fingerprint,
                    "state": [x.get_name() for x in sys.poly.x]},
+        "model": model_to_json(sys),
         "verified": result.verified,
         "status": result.status.value,
         "reason": result.reason,
@@ -402,15 +341,39 @@ class Certificate(dict):
     path = "the certificate"
 
     def system(self):
-        """The built-in example the file names, with its recorded parameters (CertificateError
-        for an unknown system, malformed parameters or another model)."""
+        """The model the file certifies (`resolve_model`)."""
+        return self.resolve_model()[0]
+
+    def resolve_model(self):
+        """(system, where it came from): the built-in example the file names, rebuilt with
+        its recorded parameters, when that is the model; else the model embedded in the
+        file (`embedded.model_from_json`). CertificateError when neither is available."""
+        example = self._example()
+        name = self["system"].get("name")
+        if example is not None:
+            return example, f"the built-in example {name!r} with the recorded parameters"
+        if self.get("model") is None:
+            raise CertificateError(f"{self.path} embeds no model and names no built-in "
+                                   f"example ({self['system'].get('name')!r}); load it with "
+                                   "load(path, system) or pass --model")
+        params = self["system"].get("parameters")
+        if not isinstance(params, dict) or not self._embeds(name, params):
+            raise CertificateError(f"{self.path}: its system section (name {name!r}, "
+                                   "parameters) does not describe the model it embeds: the "
+                                   "file was edited")
+        system = model_from_json(self["model"])
+        check_model(self, system, self.path)
+        return system, (f"the model embedded in the file ({name!r}, polynomial form sha256 "
+                        f"{model_digest(self['model'])[:12]})")
+
+    def _example(self):
+        """The built-in example the file names with its parameters, if it is the model."""
         from .examples import EXAMPLES
         info = self["system"]
         name, params = info.get("name"), info.get("parameters")
         makers = {fn().name: fn for fn in EXAMPLES.values()}
         if name not in makers:
-            raise CertificateError(f"the certificate is for {name!r}, which is not a built-in "
-                                   "example; load it with load(path, system) from Python")
+            return None
         if not isinstance(params, dict):
             raise CertificateError(f"{self.path}: the system's parameters must be a mapping "
                                    f"name → number, got {params!r}")
@@ -423,8 +386,20 @@ class Certificate(dict):
         except ContactSOSError as exc:
             raise CertificateError(f"{self.path}: its parameters build no valid model: "
                                    f"{exc}") from None
+        if system.fingerprint != info.get("fingerprint") and self._embeds(name, params):
+            return None                # a model of one's own under an example's name
         check_model(self, system, self.path)
         return system
+
+    def _embeds(self, name, params) -> bool:
+        """The file embeds a model that its system section describes (same name and
+        parameters): a section edited apart from the model is not one of them."""
+        model = self.get("model")
+        if not isinstance(model, dict) or model.get("name") != name:
+            return False
+        numbers = {k: v for k, v in params.items()
+                   if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        return model.get("parameters") == {k: float(v) for k, v in numbers.items()}
 
     def claim(self, system) -> Claim:
         """The claim, over `system`'s analysis state (strictly parsed and validated)."""
@@ -474,7 +449,7 @@ class Certificate(dict):
                     and isinstance(b.get("label"), str) and isinstance(b.get("basis"), list)
                     and isinstance(b.get("value"), list)):
                 raise CertificateError(f"{what}: a malformed block {b!r:.80}")
-            basis = tuple(_monomial_from_json(m, by_name, what) for m in b["basis"])
+            basis = tuple(monomial_from_json(m, by_name, what) for m in b["basis"])
             n = len(basis)
             if b["kind"] == "sos":
                 rows = b["value"]
@@ -553,7 +528,7 @@ class Certificate(dict):
         for b in blocks:
             try:
                 kind, label = b["kind"], b["label"]
-                basis = tuple(_monomial_from_json(m, by_name) for m in b["basis"])
+                basis = tuple(monomial_from_json(m, by_name) for m in b["basis"])
                 if kind == "sos" and label == "σ₀":
                     g = Polynomial(1.0)
                 else:
@@ -578,7 +553,12 @@ class Certificate(dict):
 
 
 def check_model(data: dict, system, path):
-    if data["system"].get("fingerprint") != system.fingerprint:
+    """Refuse a file for another model: its recorded fingerprint, or its embedded model's
+    polynomial form, must be `system`'s."""
+    if data["system"].get("fingerprint") == system.fingerprint:
+        return
+    model = data.get("model")
+    if not isinstance(model, dict) or model_digest(model) != model_digest(model_to_json(system)):
         raise CertificateError(
             f"{path} certifies model {data['system'].get('name')!r} (hash "
             f"{data['system'].get('fingerprint')}), not {system.name!r} (hash "

@@ -154,24 +154,84 @@ def _examples():
     return EXAMPLES
 
 
-def _system(name, params=()):
-    """The example `name` built with `params`, strings "NAME=VALUE" (--param)."""
-    ex = _examples()
-    if name not in ex:
-        raise ContactSOSError(f"unknown example {name!r}; choose one of {sorted(ex)} "
-                              "(`contactsos list`)")
-    known = list(inspect.signature(ex[name]).parameters)
+def _system(args):
+    """The model of a command: the example named, or `--model SPEC`'s factory, built with
+    --param NAME=VALUE overrides (`_factory`)."""
+    factory, label = _factory(args)
+    known = list(inspect.signature(factory).parameters)
     kwargs = {}
-    for item in params or ():
+    for item in args.param or ():
         key, sep, value = item.partition("=")
         if not sep or key not in known:
             raise ContactSOSError(f"--param {item!r}: give NAME=VALUE with NAME one of "
-                                  f"{name}'s parameters {known}")
+                                  f"{label}'s parameters {known}")
         try:
             kwargs[key] = float(value)
         except ValueError:
             raise ContactSOSError(f"--param {item!r}: {value!r} is not a number") from None
-    return ex[name](**kwargs)
+    from .model import ContactSystem
+    system = factory(**kwargs)
+    if not isinstance(system, ContactSystem):
+        raise ContactSOSError(f"{label} returned {type(system).__name__}, not a ContactSystem")
+    return system
+
+
+def _factory(args):
+    """(factory, label) for the example `args.example` or `args.model`."""
+    model, example = getattr(args, "model", None), getattr(args, "example", None)
+    if model and example:
+        raise ContactSOSError(f"give an example name or --model, not both ({example!r} "
+                              f"and --model {model!r})")
+    if model:
+        return load_factory(model), model
+    if not example:
+        raise ContactSOSError("name an example (`contactsos list`) or give --model "
+                              "FILE.py:factory or package.module:factory")
+    ex = _examples()
+    if example not in ex:
+        raise ContactSOSError(f"unknown example {example!r}; choose one of {sorted(ex)} "
+                              "(`contactsos list`), or give --model FILE.py:factory")
+    return ex[example], example
+
+
+def load_factory(spec: str):
+    """The callable named by "FILE.py:factory" or "package.module:factory" (a model
+    factory of one's own; its keyword arguments are --param's names)."""
+    import importlib
+    import importlib.util
+    where, sep, name = spec.rpartition(":")
+    if not sep or not where or not name.isidentifier():
+        raise ContactSOSError(f"--model {spec!r}: give FILE.py:factory or "
+                              "package.module:factory (the function that builds the system)")
+    if where.endswith(".py"):
+        if not os.path.isfile(where):
+            raise ContactSOSError(f"--model {spec!r}: no file {where}")
+        mod_spec = importlib.util.spec_from_file_location(
+            f"contactsos_model_{abs(hash(os.path.abspath(where)))}", where)
+        module = importlib.util.module_from_spec(mod_spec)
+        sys.path.insert(0, os.path.dirname(os.path.abspath(where)))
+        try:
+            mod_spec.loader.exec_module(module)
+        except Exception as exc:
+            raise ContactSOSError(f"--model {spec!r}: {where} fails on import: "
+                                  f"{type(exc).__name__}: {exc}") from None
+        finally:
+            sys.path.pop(0)
+    else:
+        try:
+            module = importlib.import_module(where)
+        except ImportError as exc:
+            raise ContactSOSError(f"--model {spec!r}: cannot import {where} ({exc})") from None
+    factory = getattr(module, name, None)
+    if not callable(factory):
+        raise ContactSOSError(f"--model {spec!r}: {where} has no function {name!r}")
+    return factory
+
+
+def _example_name(args):
+    """The built-in example a command runs on (None for --model): its tables (unsafe sets,
+    initial controllers, slices) apply only then."""
+    return None if getattr(args, "model", None) else args.example
 
 
 def _print_result(result, out_dir, stem):
@@ -242,7 +302,7 @@ def cmd_list(args):
 
 def cmd_verify_global(args):
     from .analysis import verify_global
-    system = _system(args.example, args.param)
+    system = _system(args)
     V = None if args.V is None else args.V
     if V is not None and V != "energy":
         raise ContactSOSError("--V takes 'energy' on the command line; use the Python API "
@@ -255,12 +315,14 @@ def cmd_verify_global(args):
 
 def cmd_verify(args):
     from .analysis import verify_region
-    system = _system(args.example, args.param)
+    system = _system(args)
     result = verify_region(system, degree=args.degree, method=args.method, solver=args.solver,
                            max_iters=args.max_iters, options=_options(args), progress=print)
+    if "shapes" in result.stats:
+        print(f"  {result.stats['shapes']}")
     saved = _print_result(result, args.out, system.name)
     if args.out and result.V is not None and not _interrupted(result):
-        _save_figure(args.example, result,
+        _save_figure(_example_name(args), result,
                      _figure_path(saved, args.out, system.name + "_slice.png"))
     return _exit_code(result, saved)
 
@@ -288,11 +350,11 @@ def _save_figure(example, result, path, controller=None):
 def cmd_design(args):
     from .analysis import design_controller
     from .examples import INITIAL_CONTROLLERS
-    system = _system(args.example, args.param)
+    system = _system(args)
     if not system.u:
-        raise ContactSOSError(f"{args.example!r} has no inputs (B) to design a controller for; "
+        raise ContactSOSError(f"{system.name!r} has no inputs (B) to design a controller for; "
                               f"examples with inputs: {sorted(INITIAL_CONTROLLERS)}")
-    initial = INITIAL_CONTROLLERS.get(args.example, lambda s: None)(system)
+    initial = INITIAL_CONTROLLERS.get(_example_name(args), lambda s: None)(system)
     result = design_controller(system, u_degree=args.u_degree, V_degree=args.V_degree,
                                controller=initial, tol=args.tol, max_iters=args.max_iters,
                                solver=args.solver, checkpoint=args.checkpoint,
@@ -302,7 +364,7 @@ def cmd_design(args):
     saved = _print_result(result, args.out, f"{system.name}_controller")
     if args.out and result.V is not None and not _interrupted(result):
         from .analysis.control import controller_function
-        _save_figure(args.example, result,
+        _save_figure(_example_name(args), result,
                      _figure_path(saved, args.out, system.name + "_controller_slice.png"),
                      controller_function(system, result.controller))
     return _exit_code(result, saved)
@@ -320,7 +382,8 @@ def _print_report(report, json_path):
 def cmd_check(args):
     from .trust import check_file
     validation = check_file(args.file, n_samples=args.samples,
-                            exact={"auto": None, "yes": True, "no": False}[args.exact])
+                            exact={"auto": None, "yes": True, "no": False}[args.exact],
+                            system=_system(args) if args.model else None)
     _print_report(validation, args.json)
     if args.record_exact:
         _record_exact(args.file, validation)
@@ -356,16 +419,13 @@ def cmd_demo(args):
 def cmd_verify_safety(args):
     from .analysis import verify_safety
     from .examples import UNSAFE_SETS
-    system = _system(args.example, args.param)
-    if args.example not in UNSAFE_SETS:
-        raise ContactSOSError(f"{args.example!r} has no unsafe sets; examples with them: "
-                              f"{sorted(UNSAFE_SETS)}")
-    sets = UNSAFE_SETS[args.example](system)
+    system = _system(args)
+    sets = _unsafe_sets(args, system, UNSAFE_SETS)
     if args.unsafe:
         wanted = [n.strip() for n in args.unsafe.split(",")]
         missing = [n for n in wanted if n not in sets]
         if missing:
-            raise ContactSOSError(f"unknown unsafe sets {missing}; {args.example} has "
+            raise ContactSOSError(f"unknown unsafe sets {missing}; {system.name} has "
                                   f"{sorted(sets)}")
         sets = {n: sets[n] for n in wanted}
     outer = None
@@ -391,13 +451,30 @@ def cmd_verify_safety(args):
         from .simcheck import escape_bound
         bound = escape_bound(system, sets, st["first_contact"][st["tightest"]], progress=print)
         print(bound.summary())
-    if args.out and result.V is not None and args.example == "perching-glider":
+    if args.out and result.V is not None and _example_name(args) == "perching-glider":
         from .examples.perching_glider import figure5_slices
         from .plot import save_safety_slices
         path = _figure_path(saved, args.out, f"{system.name}_safety_fig5.png")
         save_safety_slices(result, path, figure5_slices(system), sets, st.get("energy_level"))
         print(f"  wrote {path}")
     return _exit_code(result, saved)
+
+
+def _unsafe_sets(args, system, tables):
+    """{name: items} of the example's unsafe sets, or of `unsafe_sets(system)` in the
+    module of --model's factory."""
+    name = _example_name(args)
+    if name is not None:
+        if name not in tables:
+            raise ContactSOSError(f"{name!r} has no unsafe sets; examples with them: "
+                                  f"{sorted(tables)}, or --model with unsafe_sets(system)")
+        return tables[name](system)
+    factory = load_factory(args.model)
+    maker = getattr(sys.modules.get(factory.__module__), "unsafe_sets", None)
+    if not callable(maker):
+        raise ContactSOSError(f"--model {args.model!r}: define unsafe_sets(system) → {{name: "
+                              "[u ≥ 0, ...]}} beside the factory for verify-safety")
+    return maker(system)
 
 
 def _initial_state(system, text):
@@ -439,14 +516,23 @@ def cmd_simulate(args):
     from .certificate import load
     from .simcheck import certificate_result, plot_trajectory
     from .simulation import StopReason, compile_function, simulate
-    system = _system(args.example, args.param)
+    cert = load(args.certificate) if args.certificate else None
+    if cert is not None and not args.example and not args.model:
+        system = cert.system()                 # the model the certificate embeds
+    else:
+        system = _system(args)
     q0, v0 = _initial_state(system, args.x0)
+    gaps = system.gaps(q0)
+    if gaps.size and gaps.min() < -1e-9:
+        lowest = system.contact_names[int(gaps.argmin())]
+        raise ContactSOSError(f"--x0 penetrates: φ({lowest}) = {gaps.min():.3g} < 0; raise "
+                              f"the body (the rest is q = {system.q0.round(6).tolist()})")
     traj = simulate(system, q0, v0, args.T, dt=args.dt, progress=_progress_bar("simulate"))
     series = {}
     if system.energy is not None:
         energy = compile_function(system, system.energy)
         series["energy above the rest"] = energy(traj.q, traj.v) - energy(system.q0)
-    if args.certificate:
+    if cert is not None:
         result = certificate_result(system, load(args.certificate, system))
         series["V (certificate)"] = result.value(traj.q, traj.v)
     print(f"{system.name}: {traj.status.value} — {traj.message}; final q = "
@@ -462,7 +548,8 @@ def cmd_validate_sim(args):
     from .certificate import load
     from .simcheck import validate_by_simulation
     data = load(args.file)
-    system = data.system()
+    system = _system(args) if args.model else data.system()
+    data = load(args.file, system)
     report = validate_by_simulation(
         system, data, n=args.n, T=args.T, seed=args.seed, workers=args.workers, dt=args.dt,
         tol=args.tol, level=args.level,
@@ -476,15 +563,23 @@ def cmd_validate_sim(args):
 
 
 def _example_arguments(parser, help=None, analysis=True):
-    """The example's name and its --param overrides (`_system`); for an analysis, the size
-    guard --max-block."""
-    parser.add_argument("example", help=help)
-    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                        help="an example parameter, e.g. mu=0.1 (repeatable)")
+    """The example's name or --model, their --param overrides (`_system`); for an
+    analysis, the size guard --max-block."""
+    parser.add_argument("example", nargs="?", default=None,
+                        help=help or "a built-in example (`contactsos list`)")
+    _model_arguments(parser)
     if analysis:
         parser.add_argument("--max-block", type=positive_int, default=None, metavar="N",
                             help="refuse a program whose predicted largest Gram block is wider "
                                  "(default 150; sizes are printed when it is refused)")
+
+
+def _model_arguments(parser, required_note=""):
+    parser.add_argument("--model", default=None, metavar="FILE.py:factory",
+                        help="a model of one's own: FILE.py:factory or package.module:factory, "
+                             "a function returning a ContactSystem" + required_note)
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="a parameter of the example or factory, e.g. mu=0.1 (repeatable)")
 
 
 def _options(args):
@@ -540,6 +635,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--exact", default="auto", choices=["auto", "yes", "no"],
                    help="exact rational certificate: where Löfberg's test fails (auto)")
     c.add_argument("--json", default=None, help="also write the report as JSON here")
+    _model_arguments(c, " (default: the example the file names, else the model it embeds)")
     c.add_argument("--record-exact", action="store_true",
                    help="write the exact certificate found (rational Gram matrices, and the "
                         "exact V when the proof moved V) into the file")
@@ -584,7 +680,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "2n numbers (q, then v)")
     s.add_argument("--T", type=positive_float, default=3.0, help="horizon in seconds")
     s.add_argument("--dt", type=positive_float, default=1e-3)
-    s.add_argument("--certificate", default=None, help="a certificate file: also plot V")
+    s.add_argument("--certificate", default=None,
+                   help="a certificate file: also plot V (and, with no example or --model, "
+                        "simulate the model it embeds)")
     s.add_argument("--out", default="out", help="folder for the trajectory PNG")
     s.set_defaults(fn=cmd_simulate)
     vs = sub.add_parser("validate-sim", help="check a certificate file by simulation")
@@ -599,6 +697,7 @@ def build_parser() -> argparse.ArgumentParser:
     vs.add_argument("--seed", type=nonnegative_int, default=0)
     vs.add_argument("--workers", type=positive_int, default=2)
     vs.add_argument("--json", default=None, help="also write the report as JSON")
+    _model_arguments(vs, " (default: the example the file names, else the model it embeds)")
     vs.set_defaults(fn=cmd_validate_sim)
     return p
 

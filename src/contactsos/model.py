@@ -400,7 +400,8 @@ class ContactSystem:
         return env
 
     def _eval(self, arr, env):
-        return np.vectorize(lambda e: as_expression(e).Evaluate(env), otypes=[float])(arr)
+        with np.errstate(invalid="ignore"):   # object arrays of Expressions: no float flags
+            return np.vectorize(lambda e: as_expression(e).Evaluate(env), otypes=[float])(arr)
 
     def gaps(self, q) -> np.ndarray:
         """φ_i(q) for every contact."""

@@ -104,6 +104,7 @@ def _summary_lines(path, cert, system, validation) -> list[str]:
             f"- file: `{os.fspath(path)}` (schema {cert['schema']}, model hash "
             f"`{system.fingerprint}`), parameters "
             + ", ".join(f"{k} = {v:.6g}" for k, v in system.parameters.items()),
+            f"- model: {validation.model}",
             f"- re-checked from the file alone: **{_level(validation)}** — "
             f"{validation.reason} ({validation.seconds:.1f} s)",
             f"- the file's own word (not trusted): "

@@ -108,6 +108,7 @@ class Validation:
     rho: float | None = None
     V_exact: tuple | None = None
     claim: object = None
+    model: str = ""            # which model was checked (a file's: example or embedded)
 
     def failed(self) -> list:
         return [c for c in self.conditions if not c.passed]
@@ -118,6 +119,7 @@ class Validation:
     def as_dict(self) -> dict:
         return {"verified": self.verified, "proved": self.proved, "reason": self.reason,
                 "seconds": self.seconds, "source": self.source, "rho": self.rho,
+                "model": self.model,
                 "conditions": self.report(),
                 "exact": self.exact.as_dict() if self.exact is not None else None}
 
@@ -126,6 +128,8 @@ class Validation:
         level = ("VERIFIED AND PROVED" if self.proved else "VERIFIED, NOT PROVED"
                  if self.verified else "NOT VERIFIED")
         lines = [f"{self.source}: {level} — {self.reason} ({self.seconds:.2f} s)"]
+        if self.model:
+            lines.append(f"  model: {self.model}")
         if self.rho is not None:
             lines.append(f"  ρ = {self.rho:.6g} (re-derived: g_I = shape/ρ)")
         lines.append(f"  {'condition':34s} {'margin':>10s} {'N₀ε+δ':>9s} {'residual':>9s} "
@@ -173,7 +177,12 @@ def check_file(path, n_samples: int = N_SAMPLES, exact: bool | None = None,
     """Re-validate a certificate file without a solver (module docstring); `system`: the
     model, when it is not a built-in example the file names."""
     cert = load(path, system)
-    return check_certificate(cert, system or cert.system(), n_samples, exact, str(path))
+    if system is None:
+        system, where = cert.resolve_model()
+    else:
+        where = f"{system.name!r} as given (its polynomial form is the file's)"
+    found = check_certificate(cert, system, n_samples, exact, str(path))
+    return dataclasses.replace(found, model=where)
 
 
 def check_certificate(cert, system, n_samples: int = N_SAMPLES, exact: bool | None = None,

@@ -36,7 +36,8 @@ from .bilinear import (FINAL_TRIES, Iterate, Step, accept, alternate, certify_la
 from ..defaults import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, guard_size,
                      multiplier_polynomials, numeric, solve_certified)
-from .regional import bisect_region, outer_conditions, region_claim, region_setup
+from .regional import (bisect_region, outer_conditions, region_claim, region_setup,
+                       shapes_note)
 from .history import FinalStep, SolveStep
 from .result import Result
 from .shapes import containment_limit, quadratic_matrix
@@ -82,6 +83,7 @@ class _Alternation:
                  solver_options, n_samples, progress):
         self.shape, self.g_O0, self.options, self.widths, mirror = region_setup(
             system, inner, outer, options)
+        self.shapes_note = shapes_note(system, inner, outer)
         self.system, self.solver, self.eps, self.friction = system, solver, eps, friction
         self.solver_options, self.n_samples, self.mirror = solver_options, n_samples, mirror
         self.x = list(system.poly.x)
@@ -248,7 +250,8 @@ class _Alternation:
                      iterations=sum(1 for h in history if str(h.step).startswith("V ")),
                      trace_GI=it.cost, volume_proxy=-it.cost, stopped=stop,
                      certified_iterate=it.step, G_I=it.G_I.tolist(),
-                     G_O=it.G_O.tolist(), eps=self.eps, friction=self.friction)
+                     G_O=it.G_O.tolist(), eps=self.eps, friction=self.friction,
+                     shapes=self.shapes_note)
         reason = (f"verified: alternation ({stop}); Trace G_I = {it.cost:.5g} from "
                   f"{it.initial_cost:.5g} (iterate {it.step})" if verdict.verified
                   else f"{verdict.reason} (alternation: {stop})")

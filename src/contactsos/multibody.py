@@ -1,0 +1,294 @@
+"""Models from URDF/SDFormat through Drake's MultibodyPlant (`from_multibody`).
+
+The plant is converted to Drake's symbolic scalar type and evaluated at symbolic q, v: the
+mass matrix H(q), C = the bias term (Coriolis) − the generalised gravity forces, B from the
+actuators, the energy ½vᵀHv + U(q); each contact point's world position gives its gap
+φ = n·p − d against a half-space (the ground by default) and its tangential coordinates
+(J_f their Jacobian). Revolute joints and a planar joint's rotation are the declared angles
+(their sin/cos become s, w exactly); a translation nothing depends on (the wheel's x) is
+ignored as cyclic; a model that only moves in the x–z plane gets planar contacts.
+
+Supported joints: prismatic, revolute, continuous, planar, weld. A floating base is a chain
+of prismatic and revolute joints (massless links between them), as `examples/models/`
+write it: Drake's quaternion floating joint and ball joints have v ≠ q̇, which the
+contact conditions (§II) do not take."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from pydrake.symbolic import Expression, Variable
+
+from .errors import ModelError
+from .model import Contact, ContactSystem
+from .poly import as_expression
+
+__all__ = ["from_multibody", "GROUND"]
+
+GROUND = {"ground": ((0.0, 0.0, 1.0), 0.0)}     # half-space n·p ≥ d: the floor z ≥ 0
+SUPPORTED = {"prismatic", "revolute", "planar", "weld"}
+
+
+def _plant(source, model_name=None):
+    """A finalised MultibodyPlant<double> from a plant, a file path or an XML string."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    if isinstance(source, MultibodyPlant):
+        if not source.is_finalized():
+            raise ModelError("from_multibody: finalise the plant first (plant.Finalize())")
+        return source
+    plant = MultibodyPlant(0.0)
+    parser = Parser(plant)
+    text = os.fspath(source) if isinstance(source, os.PathLike) else source
+    if not isinstance(text, str):
+        raise ModelError(f"from_multibody: give a URDF/SDFormat file, its text, or a "
+                         f"MultibodyPlant; got {type(source).__name__}")
+    try:
+        if text.lstrip().startswith("<"):
+            kind = "sdf" if "<sdf" in text else "urdf"
+            parser.AddModelsFromString(text, kind)
+        else:
+            if not os.path.isfile(text):
+                raise ModelError(f"from_multibody: no file {text}")
+            parser.AddModels(text)
+    except ModelError:
+        raise
+    except Exception as exc:        # Drake's parser raises RuntimeError with its diagnosis
+        raise ModelError(f"from_multibody: the model does not parse: {_first_line(exc)} — "
+                         "fix the URDF/SDFormat (Drake's parser names the element)") from None
+    plant.Finalize()
+    return plant
+
+
+def _first_line(exc) -> str:
+    return " ".join(str(exc).split())[:300]
+
+
+def _coordinates(plant):
+    """(q names, angle names, joint of each coordinate): one coordinate per dof, named after
+    its joint (a planar joint's three: <joint>_x, <joint>_y, <joint>)."""
+    names, angles = [""] * plant.num_positions(), []
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        kind = joint.type_name()
+        if joint.num_positions() == 0:
+            continue
+        if kind not in SUPPORTED:
+            raise ModelError(
+                f"from_multibody: joint {joint.name()!r} is {kind}: its velocities are not the "
+                "derivatives of its positions, so it has no polynomial model here. Write a "
+                "floating base as prismatic and revolute joints (massless links between "
+                "them); supported: prismatic, revolute, continuous, planar, weld")
+        start = joint.position_start()
+        if joint.num_positions() != joint.num_velocities():
+            raise ModelError(f"from_multibody: joint {joint.name()!r} has "
+                             f"{joint.num_positions()} positions and {joint.num_velocities()} "
+                             "velocities; only joints with v = q̇ are supported")
+        if kind == "planar":
+            names[start:start + 3] = [f"{joint.name()}_x", f"{joint.name()}_y", joint.name()]
+            angles.append(joint.name())
+        else:
+            names[start] = joint.name()
+            if kind == "revolute":
+                angles.append(joint.name())
+    if plant.num_positions() != plant.num_velocities():
+        raise ModelError("from_multibody: the plant has a joint with v ≠ q̇ (a quaternion "
+                         "floating base?); write it as prismatic and revolute joints")
+    return names, angles
+
+
+def _check_forces(plant) -> None:
+    """Gravity is the only force element the model takes (ModelError naming another)."""
+    from pydrake.multibody.tree import ForceElementIndex
+    for k in range(plant.num_force_elements()):
+        element = plant.get_force_element(ForceElementIndex(k))
+        if type(element).__name__ != "UniformGravityFieldElement":
+            raise ModelError(f"from_multibody: the force element {type(element).__name__} "
+                             "has no polynomial model here; remove it and write the force "
+                             "into C by hand (ContactSystem)")
+    for index in plant.GetJointIndices():
+        joint = plant.get_joint(index)
+        damping = np.atleast_1d(joint.default_damping_vector()) if joint.num_velocities() else []
+        if np.any(np.asarray(damping) != 0):
+            raise ModelError(f"from_multibody: joint {joint.name()!r} has damping "
+                             f"{list(damping)}; set it to 0 (damping is not modelled here)")
+
+
+def _points(plant, contacts) -> list:
+    """[(name, body, point in the body frame)] from {name: (body name, (x, y, z))}."""
+    if not isinstance(contacts, dict) or not contacts:
+        raise ModelError("from_multibody: contacts= maps each contact's name to (body name, "
+                         "(x, y, z) in the body frame), e.g. {'toe': ('foot', (0, 0, -0.1))}")
+    out = []
+    for name, spec in contacts.items():
+        try:
+            body_name, point = spec
+            point = np.asarray(point, dtype=float).reshape(3)
+        except (TypeError, ValueError):
+            raise ModelError(f"from_multibody: contact {name!r} must be (body name, (x, y, z)); "
+                             f"got {spec!r}") from None
+        if not plant.HasBodyNamed(body_name):
+            raise ModelError(f"from_multibody: contact {name!r} is on body {body_name!r}, "
+                             f"which the model does not have; its bodies: "
+                             f"{_body_names(plant)}")
+        out.append((name, plant.GetBodyByName(body_name), point))
+    return out
+
+
+def _body_names(plant) -> list:
+    from pydrake.multibody.tree import BodyIndex
+    return sorted({plant.get_body(BodyIndex(i)).name() for i in range(plant.num_bodies())})
+
+
+def _tangents(normal) -> np.ndarray:
+    """Two unit vectors spanning the plane orthogonal to `normal` (x and y for the floor)."""
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    seed = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    t1 = seed - n * (seed @ n)
+    t1 /= np.linalg.norm(t1)
+    return np.array([t1, np.cross(n, t1)])
+
+
+def from_multibody(source, contacts, *, mu=0.0, planes=None, rest=None, mirror=(),
+                   ignore=None, name=None, parameters=None, shapes=None) -> ContactSystem:
+    """A ContactSystem from a URDF/SDFormat file or text, or a finalised MultibodyPlant.
+
+    contacts: {name: (body name, (x, y, z) in the body frame)} — the points that touch.
+    mu:       Coulomb friction, one number or {contact name: μ}.
+    planes:   {name: ((n_x, n_y, n_z), d)}: half-spaces n·p ≥ d each contact point must stay
+              in (default `GROUND`, the floor z ≥ 0); a contact per (point, plane), named
+              "<point>" for one plane and "<point>@<plane>" for several.
+    rest:     {coordinate name: value} (others 0); a coordinate named in none of them along
+              gravity is lowered until the lowest contact touches.
+    mirror:   coordinate names that flip under a reflection mapping the model to itself.
+    ignore:   cyclic coordinates to drop (default: the translations nothing depends on).
+    Coordinates are named after their joints, velocities <name>d, inputs after the
+    actuators."""
+    plant = _plant(source)
+    names, angle_names = _coordinates(plant)
+    _check_forces(plant)
+    points = _points(plant, contacts)
+    sym = plant.ToSymbolic()
+    ctx = sym.CreateDefaultContext()
+    q = [Variable(n) for n in names]
+    v = [Variable(f"{n}d") for n in names]
+    sym.SetPositions(ctx, np.array(q, dtype=object))
+    sym.SetVelocities(ctx, np.array(v, dtype=object))
+    H = sym.CalcMassMatrix(ctx)
+    with np.errstate(invalid="ignore"):   # object arrays of Expressions: no float flags
+        C = sym.CalcBiasTerm(ctx) - sym.CalcGravityGeneralizedForces(ctx)
+        kinetic = 0.5 * (np.array(v) @ H @ np.array(v))
+    energy = kinetic + sym.CalcPotentialEnergy(ctx)
+    world = sym.world_frame()
+    positions = {pname: sym.CalcPointsPositions(ctx, sym.get_body(body.index()).body_frame(),
+                                                point.reshape(3, 1), world)[:, 0]
+                 for pname, body, point in points}
+    planar = _is_planar(positions)
+    cs = _contacts(positions, planes or GROUND, mu, planar)
+    by_name = dict(zip(names, q))
+    angles = [by_name[n] for n in angle_names]
+    B, u = _actuation(plant)
+    return ContactSystem(
+        q, v, H, C, cs, B=B, u=u, angles=angles,
+        ignore=_ignored(q, angles, H, C, cs, ignore, by_name),
+        equilibrium=_rest(q, positions, cs, rest, by_name),
+        energy=energy, name=name or _model_name(plant), parameters=parameters,
+        shapes=shapes, mirror=[_named(by_name, n, "mirror") for n in mirror])
+
+
+def _model_name(plant) -> str:
+    """The last model instance added (the robot; 0 and 1 are Drake's world and default)."""
+    from pydrake.multibody.tree import ModelInstanceIndex
+    return plant.GetModelInstanceName(ModelInstanceIndex(plant.num_model_instances() - 1))
+
+
+def _named(by_name, n, what):
+    if n not in by_name:
+        raise ModelError(f"from_multibody: {what} names {n!r}; the coordinates are "
+                         f"{list(by_name)}")
+    return by_name[n]
+
+
+def _is_planar(positions) -> bool:
+    """Every contact point keeps its y: the model moves in the x–z plane."""
+    return all(as_expression(p[1]).GetVariables().size() == 0 for p in positions.values())
+
+
+def _contacts(positions, planes, mu, planar) -> list:
+    """A Contact per (point, half-space): φ = n·p − d, tangents t·p (planar: the one in the
+    x–z plane)."""
+    out = []
+    for plane, (normal, offset) in planes.items():
+        n = np.asarray(normal, dtype=float)
+        n = n / np.linalg.norm(n)
+        T = _tangents(n)
+        if planar:
+            T = T[[int(np.argmax(np.abs(T[:, 1]) < 0.5))]]
+            if abs(T[0, 1]) > 1e-12:
+                raise ModelError(f"from_multibody: plane {plane!r} is not perpendicular to "
+                                 "the x–z plane the model moves in")
+        for pname, p in positions.items():
+            cname = pname if len(planes) == 1 else f"{pname}@{plane}"
+            friction = mu.get(pname, 0.0) if isinstance(mu, dict) else mu
+            out.append(Contact(phi=_dot(n, p) - float(offset),
+                               tangent=_dot(T[0], p) if planar else [_dot(t, p) for t in T],
+                               mu=friction, name=cname))
+    return out
+
+
+def _dot(a, p) -> Expression:
+    total = Expression(0.0)
+    for ai, pi in zip(a, p):
+        if ai != 0.0:
+            total += float(ai) * pi
+    return total
+
+
+def _actuation(plant):
+    """(B, u): the actuation matrix and an input per actuator (None, None without)."""
+    if plant.num_actuators() == 0:
+        return None, None
+    B = plant.MakeActuationMatrix()
+    u = [Variable(plant.get_joint_actuator(a).name()) for a in plant.GetJointActuatorIndices()]
+    return B.tolist(), u
+
+
+def _ignored(q, angles, H, C, contacts, ignore, by_name) -> list:
+    """The given cyclic coordinates, or the translations no H, C, φ or J_f entry depends on."""
+    if ignore is not None:
+        return [_named(by_name, n, "ignore") for n in ignore]
+    angle_ids = {a.get_id() for a in angles}
+    return [x for x in q if x.get_id() not in angle_ids and not _enters(x, H, C, contacts)]
+
+
+def _enters(x, H, C, contacts) -> bool:
+    """x appears in H, C, a gap, or a tangent's Jacobian (a tangent may be x + … itself)."""
+    for e in list(np.ravel(H)) + list(C) + [c.phi for c in contacts]:
+        if x in as_expression(e).GetVariables():
+            return True
+    for c in contacts:
+        for t in np.atleast_1d(np.asarray(c.tangent, dtype=object)):
+            t = as_expression(t)
+            if any(x in t.Differentiate(y).GetVariables() for y in t.GetVariables()):
+                return True
+    return False
+
+
+def _rest(q, positions, contacts, rest, by_name) -> dict:
+    """The rest: `rest` (others 0), with the coordinate along gravity that no one set
+    shifted so that the lowest contact touches."""
+    values = {x: 0.0 for x in q}
+    for n, val in (rest or {}).items():
+        values[_named(by_name, n, "rest")] = float(val)
+    env = {x: val for x, val in values.items()}
+    gaps = np.array([as_expression(c.phi).Evaluate(env) for c in contacts])
+    for x in q:
+        if (rest and x.get_name() in rest) or not contacts:
+            continue
+        slopes = [as_expression(c.phi).Differentiate(x) for c in contacts]
+        if all(s.GetVariables().size() == 0 and s.Evaluate() == 1.0 for s in slopes):
+            values[x] -= float(gaps.min())      # the height: every gap is x + …
+            break
+    return values

@@ -1,0 +1,130 @@
+"""Models from URDF/SDFormat (`from_multibody`, issue 20): the shipped files of the rimless
+wheel and the stool give the hand-written examples' polynomial models term by term, a box
+file gives the box a user writes by hand, and bad files, bodies and joints are refused with
+the element named."""
+
+import math
+import os
+
+import numpy as np
+import pytest
+from own_robots import planar_box as hand_box
+
+from contactsos import ModelError
+from contactsos.embedded import model_to_json
+from contactsos.examples import box_3d, planar_box, rimless_wheel, stool
+from contactsos.examples.boxes import MODELS
+from contactsos.multibody import from_multibody
+
+WHEEL_FEET = {
+    "foot_right": ("wheel", (0.3828125, 0, -0.923828125)),
+    "foot_left": ("wheel", (-0.3828125, 0, -0.923828125)),
+}
+
+
+def _terms(model):
+    """{path: {monomial: coefficient}} of every polynomial in a model's JSON form."""
+    out = {}
+
+    def walk(d, path):
+        if (
+            isinstance(d, list)
+            and d
+            and all(isinstance(t, list) and len(t) == 2 and isinstance(t[0], dict) for t in d)
+        ):
+            out[path] = {tuple(sorted(m.items())): c for m, c in d}
+        elif isinstance(d, list):
+            for i, x in enumerate(d):
+                walk(x, f"{path}[{i}]")
+        elif isinstance(d, dict):
+            for k, x in d.items():
+                walk(x, f"{path}.{k}")
+
+    walk(model, "")
+    return out
+
+
+def _largest_difference(a, b) -> float:
+    ta, tb = _terms(model_to_json(a)), _terms(model_to_json(b))
+    assert set(ta) == set(tb)
+    return max(
+        (abs(ta[k].get(m, 0.0) - tb[k].get(m, 0.0)) for k in ta for m in set(ta[k]) | set(tb[k])),
+        default=0.0,
+    )
+
+
+def test_the_wheel_file_is_the_rimless_wheel_example():
+    w = from_multibody(
+        os.path.join(MODELS, "rimless_wheel.urdf"), WHEEL_FEET, mu=1.0, mirror=["x", "theta"]
+    )
+    ex = rimless_wheel()
+    assert _largest_difference(w, ex) == 0.0
+    assert [x.get_name() for x in w.poly.x] == [x.get_name() for x in ex.poly.x]
+    assert np.allclose(w.q0, ex.q0, atol=0) and w.mirror and w.ignore[0].get_name() == "x"
+
+
+def test_the_stool_file_is_the_stool_example():
+    r, h = 0.2, 0.36
+    half = r * math.sqrt(3.0) / 2
+    feet = {
+        f"foot{i}": ("seat", (bx, by, -h))
+        for i, (bx, by) in enumerate(((r, 0.0), (-r / 2, half), (-r / 2, -half)))
+    }
+    s = from_multibody(os.path.join(MODELS, "stool.urdf"), feet, mu=0.5, mirror=["y", "phi"])
+    assert _largest_difference(s, stool()) <= 1e-9
+
+
+def test_the_box_file_is_the_box_written_by_hand():
+    assert _largest_difference(planar_box(), hand_box()) <= 1e-9
+
+
+def test_the_3d_box_has_twelve_states_and_four_3d_corners():
+    b = box_3d()
+    assert b.n == 6 and len(b.poly.x) == 13 and [c.dim for c in b.contacts] == [2] * 4
+    assert {x.get_name() for x in b.ignore} == {"x", "y"}
+    assert b.q0[2] == pytest.approx(0.1)  # lowered onto its corners
+
+
+def test_a_plant_or_a_string_is_taken_as_well_as_a_file():
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    path = os.path.join(MODELS, "rimless_wheel.urdf")
+    with open(path) as fh:
+        text = fh.read()
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModels(path)
+    plant.Finalize()
+    ref = from_multibody(path, WHEEL_FEET, mu=1.0)
+    for source in (text, plant):
+        assert _largest_difference(from_multibody(source, WHEEL_FEET, mu=1.0), ref) == 0.0
+
+
+BALL = """<robot name="r"><link name="a"><inertial><mass value="1"/><inertia ixx="1" ixy="0"
+ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link><joint name="j" type="floating"><parent
+link="world"/><child link="a"/></joint></robot>"""
+
+
+@pytest.mark.parametrize(
+    "source, contacts, message",
+    [
+        ("<robot name='r'><link name='a'></robot>", {"p": ("a", (0, 0, 0))}, "does not parse"),
+        ("no_such_file.urdf", {"p": ("a", (0, 0, 0))}, "no file"),
+        (BALL, {"p": ("a", (0, 0, 0))}, "floating base as prismatic and revolute"),
+        (os.path.join(MODELS, "planar_box.urdf"), {"p": ("lid", (0, 0, 0))}, "body 'lid'"),
+        (os.path.join(MODELS, "planar_box.urdf"), {"p": ("box", (0, 0))}, "(x, y, z)"),
+        (os.path.join(MODELS, "planar_box.urdf"), {}, "contacts="),
+    ],
+)
+def test_bad_models_are_refused_with_the_element_named(source, contacts, message):
+    with pytest.raises(ModelError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        from_multibody(source, contacts)
+
+
+def test_an_unknown_coordinate_in_mirror_or_rest_is_named():
+    corners = {"c": ("box", (0.2, 0.0, -0.3))}
+    path = os.path.join(MODELS, "planar_box.urdf")
+    with pytest.raises(ModelError, match="'psi'"):
+        from_multibody(path, corners, mirror=["psi"])
+    with pytest.raises(ModelError, match="'height'"):
+        from_multibody(path, corners, rest={"height": 0.3})
