@@ -35,6 +35,8 @@ DIMENSIONS = {
     "wall-pendulum": (3, 2),
     "bean-bag-3d": (4, 4),
     "stool": (10, 8),
+    "planar-box": (6, 5),
+    "box-3d": (13, 10),
 }
 
 

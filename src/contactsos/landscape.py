@@ -22,13 +22,14 @@ import numpy as np
 from scipy.optimize import brentq, minimize, minimize_scalar, root
 
 from .model import ContactSystem
-from .poly import evaluate
+from .poly import compile_polynomial
 
 __all__ = ["Landscape", "Critical", "landscape", "critical_level", "axis_reach"]
 
 GRID_NODES = 250_000     # nodes of the configuration grid (per dimension: its d-th root)
 DROP = 0.25              # a pass is crossed when the flood falls by this share of its level
 RANGE_DOUBLINGS = 4      # translations' box doubled at most this often looking for E*
+CREST = 0.05             # a profile that falls this share of E* below its top has crested
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,7 @@ class Landscape:
     def __init__(self, system: ContactSystem):
         pm = system.poly
         self.system, self.pm = system, pm
+        self._cache: dict = {}
         self.dims = tuple(c.index for c in pm.coords if c.kind != "ignored")
         self.angle = tuple(c.kind == "angle" for c in pm.coords if c.kind != "ignored")
         self._zero_v = np.zeros(system.n)
@@ -69,7 +71,14 @@ class Landscape:
 
     def _eval(self, polys, Q) -> np.ndarray:
         X = self._x(Q)
-        return np.column_stack([evaluate(p, self.pm.x, X) for p in polys])
+        return np.column_stack([self._compiled(p)(X) for p in polys])
+
+    def _compiled(self, p):
+        """p compiled once (`poly.compile_polynomial`; the model's polynomials persist)."""
+        f = self._cache.get(id(p))
+        if f is None:
+            f = self._cache[id(p)] = compile_polynomial(p, self.pm.x)
+        return f
 
     def gradient(self, Q) -> np.ndarray:
         """C(q, 0): ∇U in the system's coordinates."""
@@ -90,7 +99,7 @@ class Landscape:
         """U(q) − U(q₀)."""
         Q = np.atleast_2d(np.asarray(Q, dtype=float))
         if self.pm.energy is not None:
-            return evaluate(self.pm.energy, self.pm.x, self._x(Q))
+            return self._compiled(self.pm.energy)(self._x(Q))
         D = Q - self.system.q0
         t, w = self._gauss
         total = np.zeros(len(Q))
@@ -132,7 +141,8 @@ def landscape(system: ContactSystem) -> Landscape:
 @dataclass(frozen=True)
 class _Grid:
     axes: tuple          # per analysed coordinate: offsets from q₀
-    periodic: tuple
+    periodic: tuple      # an angle over the whole circle
+    escape: tuple        # a translation: leaving through its edge is leaving
     Q: np.ndarray        # every node, in the system's coordinates
     U: np.ndarray        # potential (inf where inadmissible)
 
@@ -149,16 +159,18 @@ def _length_scale(land: Landscape) -> float:
     return big if big > 1e-9 else 1.0
 
 
-def _grid(land: Landscape, half: float) -> _Grid:
+def _grid(land: Landscape, halves) -> _Grid:
+    """Nodes over q₀ + [−h_j, h_j] per analysed coordinate (h_j None: an angle's whole
+    circle), GRID_NODES in all."""
     d = len(land.dims)
     per = max(9, int(round(GRID_NODES ** (1.0 / d))))
     axes = []
-    for ang in land.angle:
-        if ang:
+    for h in halves:
+        if h is None:
             n = per + per % 2                          # even: 0 is a node
             axes.append(np.linspace(-math.pi, math.pi, n, endpoint=False))
         else:
-            axes.append(np.linspace(-half, half, per + 1 - per % 2))
+            axes.append(np.linspace(-h, h, per + 1 - per % 2))
     mesh = np.meshgrid(*axes, indexing="ij")
     Q = np.tile(land.system.q0, (mesh[0].size, 1))
     for k, j in enumerate(land.dims):
@@ -167,7 +179,8 @@ def _grid(land: Landscape, half: float) -> _Grid:
     gaps = land.gaps(Q)
     admissible = np.all(gaps >= -1e-12, axis=1) if gaps.shape[1] else np.ones(len(Q), bool)
     U = np.where(admissible, U, np.inf)
-    return _Grid(tuple(axes), land.angle, Q, U)
+    return _Grid(tuple(axes), tuple(h is None for h in halves),
+                 tuple(not ang for ang in land.angle), Q, U)
 
 
 def _flood(grid: _Grid):
@@ -191,8 +204,8 @@ def _flood(grid: _Grid):
         if p > level:
             level, level_node = p, node
         idx = np.unravel_index(node, shape)
-        edge = any(not per and (i == 0 or i == n - 1)
-                   for i, n, per in zip(idx, shape, grid.periodic))
+        edge = any(out and (i == 0 or i == n - 1)
+                   for i, n, out in zip(idx, shape, grid.escape))
         if level > 0 and U[node] < level - DROP * level:
             return level, level_node, "escape" if edge else "equilibrium"
         for k, n in enumerate(shape):
@@ -238,38 +251,69 @@ def _balance(land: Landscape, q, closed) -> np.ndarray | None:
 
 def critical_level(system: ContactSystem) -> Critical | None:
     """E* of the rest (module docstring), or None: no pass in the largest box searched
-    (a body that only rises, like the bean bag), or a potential that cannot be built."""
+    (a body that only rises, like the bean bag), or a potential that cannot be built. The
+    flood runs first over the whole circle of each angle and translations in a box scaled
+    by the contact geometry (doubled while nothing is found), then again zoomed on the
+    pass it found (`_zoom`), so that thin admissible wedges are resolved."""
     land = Landscape(system)
     if not land.conservative or not land.dims:
         return None
     half = 2.0 * _length_scale(land)
     for _ in range(RANGE_DOUBLINGS + 1):
-        grid = _grid(land, half)
+        halves = [None if ang else half for ang in land.angle]
+        grid = _grid(land, halves)
         found = _flood(grid)
         if found is not None:
-            return _refine(land, grid, *found)
+            fine = _grid(land, _zoom(land, grid, found, halves))
+            again = _flood(fine)
+            return _refine(land, fine, *again) if again is not None else \
+                _refine(land, grid, *found)
         if all(land.angle):
             return None
         half *= 2.0
     return None
 
 
+def _zoom(land: Landscape, grid: _Grid, found, halves) -> list:
+    """Per-coordinate half-widths around the rest that hold the pass 2.5 times over (at
+    least three coarse steps; a translation also 3·level/|∂U/∂q_j| when gravity acts along
+    it), never wider than the coarse grid."""
+    level, node, _ = found
+    offset = grid.Q[node] - land.system.q0
+    slope = np.abs(land.gradient(land.system.q0[None])[0])
+    out = []
+    for k, (j, h) in enumerate(zip(land.dims, halves)):
+        step = grid.axes[k][1] - grid.axes[k][0]
+        want = max(2.5 * abs(offset[j]), 3 * step)
+        if h is None:
+            out.append(None if want >= math.pi else want)
+        else:
+            if slope[j] > 0:
+                want = max(want, 3 * level / slope[j])
+            out.append(min(h, want))
+    return out
+
+
 def _refine(land: Landscape, grid: _Grid, level, node, kind) -> Critical:
+    """The pass refined to a balance point (`_balance`) on the k contacts nearest to
+    touching at the grid's pass node, for each k: the admissible one whose energy is
+    closest to the grid's level (within DROP of it), else the grid's own pass."""
     q = grid.Q[node].copy()
-    steps = [a[1] - a[0] for a in grid.axes]
-    lever = max(1.0, _length_scale(land))
-    gaps = land.gaps(q[None])[0]
-    closed = tuple(int(i) for i in np.flatnonzero(gaps <= 2 * max(steps) * lever))
     names = land.system.contact_names
-    balanced = _balance(land, q, closed)
-    if balanced is not None:
+    order = [int(i) for i in np.argsort(land.gaps(q[None])[0])]
+    found = []
+    for k in range(len(order) + 1):
+        closed = tuple(sorted(order[:k]))
+        balanced = _balance(land, q, closed)
+        if balanced is None or not np.all(land.gaps(balanced[None])[0] >= -1e-9):
+            continue
         E = float(land.potential(balanced[None])[0])
-        feasible = np.all(land.gaps(balanced[None])[0] >= -1e-9)
-        if feasible and 0 < E and abs(E - level) <= DROP * level:
-            return Critical(E, tuple(balanced), kind, tuple(names[i] for i in closed),
-                            float(level))
-    return Critical(float(level), tuple(q), kind, tuple(names[i] for i in closed),
-                    float(level))
+        if 0 < E and abs(E - level) <= DROP * level:
+            found.append((abs(E - level), E, tuple(balanced), closed))
+    if not found:
+        return Critical(float(level), tuple(q), kind, (), float(level))
+    _, E, at, closed = min(found)
+    return Critical(E, at, kind, tuple(names[i] for i in closed), float(level))
 
 
 # ------------------------------------------------------------ reach per coordinate
@@ -332,8 +376,10 @@ def _reach_side(land: Landscape, j: int, end: float, E_star: float, sign: float)
             return ts[-1] if ts[-1] > 0 else end
         if U >= E_star:
             return float(brentq(lambda s: profile(s) - E_star, ts[-1], t, xtol=1e-7 * end))
-        if U < Us[-1]:                     # past a crest below E*
-            crest = minimize_scalar(lambda s: -profile(s), bounds=(ts[max(0, len(ts) - 2)], t),
+        if max(Us) > CREST * E_star and U < max(Us) - CREST * E_star:    # past a crest
+            # below E* (a real rise and fall, not the optimiser's noise)
+            top = int(np.argmax(Us))
+            crest = minimize_scalar(lambda s: -profile(s), bounds=(ts[max(0, top - 1)], t),
                                     method="bounded", options={"xatol": 1e-7 * end})
             return float(crest.x)
         ts.append(t)
@@ -347,6 +393,7 @@ OUTER_K = np.linspace(1.0, 0.6, 9)          # position half-axes: k₀·k, k₀ 
 OUTER_C = np.linspace(1.06, 1.6, 28)        # velocity half-axes: c × the kinetic reach,
                                             # ≥ 6 % beyond it (strict in every velocity)
 LEVEL_TIE = 2e-3                            # levels this close count as equal
+REFINES = 6                                 # SLSQP-refined G_O candidates at most
 
 
 @dataclass(frozen=True)
@@ -385,41 +432,60 @@ def _inner_axes(land: Landscape, crit: Critical, reach: dict) -> dict:
     return out
 
 
-def _boundary_level(land: Landscape, grid: _Grid, axes_pos, a_vel, E_star,
-                    starts: int = 8) -> float:
-    """The lowest energy on ∂G_O ∩ A relative to E*: min over admissible q with
-    g_pos(q) ≤ 1 of U(q) + (1 − g_pos(q))·(the least kinetic energy on the velocity shell
-    that is left), by SLSQP from the grid's lowest nodes (the grid alone misses the thin
-    admissible wedges where a body balances)."""
-    dims, n = list(land.dims), land.system.n
-    D = np.diag(a_vel)
-    npos = len(axes_pos)
+class _Shell:
+    """The lowest energy on ∂G_O ∩ A for G_O's half-axes (b_pos over the positions, c·a_vel
+    over the velocities), relative to E*: the min over admissible q with g_pos(q) ≤ 1 of
+    U(q) + (1 − g_pos(q))·c²·κ(q), κ(q) = λ_min(½ D H(q) D), D = diag(a_vel) — the least
+    kinetic energy on the velocity shell that is left. `grid_level` scans the grid's
+    nodes (precomputed once); `level` refines the lowest by SLSQP, since the grid misses the
+    thin admissible wedges where a body balances."""
 
-    def F(Q):
-        g = np.sum((land._x(Q)[:, :npos] / axes_pos) ** 2, axis=1)
+    def __init__(self, land: Landscape, grid: _Grid, a_vel, E_star):
+        n, self.land, self.E_star = land.system.n, land, E_star
+        self.D = np.diag(a_vel)
+        self.npos = len(land.pm.positions)
+        live = np.flatnonzero(np.isfinite(grid.U))
+        self.Q, self.U = grid.Q[live], grid.U[live]
+        self.X = land._x(self.Q)[:, :self.npos]
+        H = land._eval(land.pm.H.ravel(), self.Q).reshape(-1, n, n)
+        self.kappa = 0.5 * np.linalg.eigvalsh(self.D @ H @ self.D)[:, 0]
+
+    def grid_level(self, b_pos, c) -> float:
+        g = np.sum((self.X / b_pos) ** 2, axis=1)
+        ok = g <= 1.0
+        if not ok.any():
+            return -math.inf
+        return float(np.min(self.U[ok] + (1 - g[ok]) * c * c * self.kappa[ok])) / self.E_star
+
+    def _F(self, Q, b_pos, c):
+        land, n = self.land, self.land.system.n
+        g = np.sum((land._x(Q)[:, :self.npos] / b_pos) ** 2, axis=1)
         H = land._eval(land.pm.H.ravel(), Q).reshape(-1, n, n)
-        return land.potential(Q) + (1 - g) * 0.5 * np.linalg.eigvalsh(D @ H @ D)[:, 0], g
+        kappa = 0.5 * np.linalg.eigvalsh(self.D @ H @ self.D)[:, 0]
+        return land.potential(Q) + (1 - g) * c * c * kappa, g
 
-    live = np.flatnonzero(np.isfinite(grid.U))
-    vals, g = F(grid.Q[live])
-    ok = g <= 1.0
-    if not ok.any():
-        return -math.inf
-    order = live[ok][np.argsort(vals[ok])]
-    best = float(np.min(vals[ok]))
-    full = lambda z: _with(land.system.q0, dims, z)
-    cons = [{"type": "ineq", "fun": lambda z: F(full(z))[1] * -1 + 1}]
-    if land.pm.phi:
-        cons.append({"type": "ineq", "fun": lambda z: land.gaps(full(z))[0]})
-    for node in order[:: max(1, len(order) // starts)][:starts]:
-        res = minimize(lambda z: F(full(z))[0][0], grid.Q[node][dims], method="SLSQP",
-                       constraints=cons, options={"maxiter": 100, "ftol": 1e-12})
-        q = full(res.x)
-        feasible = F(q)[1][0] <= 1 + 1e-9 and (
-            not land.pm.phi or np.all(land.gaps(q)[0] >= -1e-9))
-        if feasible:
-            best = min(best, float(F(q)[0][0]))
-    return best / E_star
+    def level(self, b_pos, c, starts: int = 8) -> float:
+        land, dims = self.land, list(self.land.dims)
+        g = np.sum((self.X / b_pos) ** 2, axis=1)
+        ok = np.flatnonzero(g <= 1.0)
+        if not ok.size:
+            return -math.inf
+        vals = self.U[ok] + (1 - g[ok]) * c * c * self.kappa[ok]
+        order = ok[np.argsort(vals)]
+        best = float(vals.min())
+        full = lambda z: _with(land.system.q0, dims, z)
+        cons = [{"type": "ineq", "fun": lambda z: 1 - self._F(full(z), b_pos, c)[1]}]
+        if land.pm.phi:
+            cons.append({"type": "ineq", "fun": lambda z: land.gaps(full(z))[0]})
+        for node in order[:: max(1, len(order) // starts)][:starts]:
+            res = minimize(lambda z: self._F(full(z), b_pos, c)[0][0], self.Q[node][dims],
+                           method="SLSQP", constraints=cons,
+                           options={"maxiter": 100, "ftol": 1e-12})
+            q = full(res.x)
+            F, gq = self._F(q, b_pos, c)
+            if gq[0] <= 1 + 1e-9 and (not land.pm.phi or np.all(land.gaps(q)[0] >= -1e-9)):
+                best = min(best, float(F[0]))
+        return best / self.E_star
 
 
 def _with(q0, dims, z) -> np.ndarray:
@@ -445,19 +511,23 @@ def derive(system: ContactSystem) -> Recipe | None:
     a_vel = np.array([inner[v.get_name()] for v in system.v])
     x_pass = land._x(np.array(crit.q)[None])[0, :len(pos_names)]
     k0 = max(1.0, float(np.sqrt(np.sum((x_pass / a_pos) ** 2))))
-    widest = max([k0 * reach[j] for j, ang in zip(land.dims, land.angle) if not ang],
-                 default=0.0)
-    grid = _grid(land, max(half, 1.25 * widest))
-    best = (-math.inf, 1.0, 1.0)
-    for k in OUTER_K:
-        for c in OUTER_C:
-            level = _boundary_level(land, grid, k0 * k * a_pos, c * a_vel, crit.E_star)
-            if level > best[0] + LEVEL_TIE:
-                best = (level, k, c)
-            if level >= 1 - LEVEL_TIE:
-                break
-        if best[0] >= 1 - LEVEL_TIE:
+    halves = [None if ang else max(1.25 * k0 * reach[j], 1e-6)
+              for j, ang in zip(land.dims, land.angle)]
+    shell = _Shell(land, _grid(land, halves), a_vel, crit.E_star)
+    scan = ((k, c) for k in OUTER_K for c in OUTER_C        # the largest G_O first
+            if shell.grid_level(k0 * k * a_pos, c) >= 1 - LEVEL_TIE)
+    best, tried = (-math.inf, 1.0, 1.0), 0
+    for k, c in scan:
+        level = shell.level(k0 * k * a_pos, c)
+        tried += 1
+        if level > best[0] + LEVEL_TIE:
+            best = (level, k, c)
+        if level >= 1 - LEVEL_TIE or tried == REFINES:
             break
+    if not tried:                          # nothing stays at E*: the highest the grid sees
+        k, c = max(((k, c) for k in OUTER_K for c in OUTER_C),
+                   key=lambda kc: shell.grid_level(k0 * kc[0] * a_pos, kc[1]))
+        best = (shell.level(k0 * k * a_pos, c), k, c)
     level, k, c = best
     outer = dict(zip(pos_names, k0 * k * a_pos))
     outer.update({v.get_name(): c * a for v, a in zip(system.v, a_vel)})

@@ -33,6 +33,7 @@ class Shapes:
     note: str
 
 
+POOR_LEVEL = 0.9    # a derived G_O whose boundary falls below this × E* is warned about
 _DERIVED: "weakref.WeakKeyDictionary[ContactSystem, Shapes]" = weakref.WeakKeyDictionary()
 
 
@@ -55,6 +56,10 @@ def default_shapes(system: ContactSystem) -> Shapes:
 def _derived_or_unit(system: ContactSystem) -> Shapes:
     recipe = derive(system)
     if recipe is not None:
+        if recipe.level < POOR_LEVEL:
+            warnings.warn(f"{system.name}: {recipe.describe()} — the derived G_O's boundary "
+                          f"dips below {POOR_LEVEL} E*, so regions stay small; declare "
+                          "shapes= (or pass inner=, outer=) for this model", stacklevel=3)
         return Shapes(diagonal_shape(system, recipe.inner), diagonal_shape(system, recipe.outer),
                       "derived", recipe.describe())
     why = ("its energy is unknown and C(q, 0) is not a gradient" if not

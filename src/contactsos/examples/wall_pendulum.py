@@ -37,7 +37,9 @@ def wall_pendulum(m: float = 1.0, l: float = 1.0, lean: float = 0.1, mu: float =
     Shapes: Q = ½ I θ̇² + ½ k_cl δ²(θ̃), δ²(a) = 2(1 − cos a) ≈ a², the closed loop's energy
     to second order about the rest, k_cl = kp − m g (l/2) cos(lean) its stiffness (gravity's
     curvature there is negative). "outer" = {Q ≤ Q_O} with the level Q_O reached at
-    |θ̃| = outer_angle (1 rad) at rest; "inner" = {Q ≤ Q_O/4}, a small initial G_I."""
+    |θ̃| = outer_angle (1 rad) at rest; "inner" = {Q ≤ Q_O/4}, a small initial G_I. They
+    are not `landscape.derive`'s recipe, which reads the open-loop energy (u = 0): the
+    design certifies the closed loop, whose energy is this Q."""
     kp = m * g * l if kp is None else float(kp)
     k_cl = kp - m * g * l / 2 * math.cos(lean)
     if k_cl <= 0:
