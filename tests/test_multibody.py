@@ -128,3 +128,48 @@ def test_an_unknown_coordinate_in_mirror_or_rest_is_named():
         from_multibody(path, corners, mirror=["psi"])
     with pytest.raises(ModelError, match="'height'"):
         from_multibody(path, corners, rest={"height": 0.3})
+
+
+COLLISION_BOX = """<?xml version="1.0"?>
+<robot name="cbox">
+  <link name="carriage_x"/>
+  <link name="carriage_z"/>
+  <link name="box">
+    <inertial><mass value="1.0"/><inertia ixx="0.043333333333333335" ixy="0" ixz="0"
+      iyy="0.043333333333333335" iyz="0" izz="0.043333333333333335"/></inertial>
+    <collision><geometry>GEOMETRY</geometry>
+      <drake:proximity_properties xmlns:drake="http://drake.mit.edu">
+        <drake:mu_static value="0.7"/><drake:mu_dynamic value="0.7"/>
+      </drake:proximity_properties></collision>
+  </link>
+  <joint name="x" type="prismatic"><parent link="world"/><child link="carriage_x"/>
+    <axis xyz="1 0 0"/><limit lower="-1e9" upper="1e9" effort="0" velocity="1e9"/></joint>
+  <joint name="z" type="prismatic"><parent link="carriage_x"/><child link="carriage_z"/>
+    <axis xyz="0 0 1"/><limit lower="-1e9" upper="1e9" effort="0" velocity="1e9"/></joint>
+  <joint name="theta" type="continuous"><parent link="carriage_z"/><child link="box"/>
+    <axis xyz="0 -1 0"/></joint>
+</robot>"""
+
+
+def test_collision_boxes_give_their_corners_and_the_file_s_friction():
+    box = from_multibody(
+        COLLISION_BOX.replace("GEOMETRY", '<box size="0.4 0.1 0.6"/>'), "collision"
+    )
+    assert len(box.contacts) == 4  # 8 corners, 4 distinct in the x–z plane
+    assert [c.mu for c in box.contacts] == [0.7] * 4
+    assert box.q0[1] == pytest.approx(0.3)
+    gaps = sorted(box.gaps(box.q0))
+    assert gaps[:2] == pytest.approx([0.0, 0.0]) and gaps[2:] == pytest.approx([0.6, 0.6])
+    assert [
+        c.mu
+        for c in from_multibody(
+            COLLISION_BOX.replace("GEOMETRY", '<box size="0.4 0.1 0.6"/>'), "collision", mu=0.2
+        ).contacts
+    ] == [0.2] * 4
+
+
+def test_a_collision_shape_without_corners_is_refused():
+    with pytest.raises(ModelError, match="Cylinder"):
+        from_multibody(
+            COLLISION_BOX.replace("GEOMETRY", '<cylinder radius="0.1" length="0.6"/>'), "collision"
+        )

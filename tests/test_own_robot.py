@@ -56,7 +56,7 @@ def box_file(tmp_path_factory):
     into a folder of its own (where the author's code is not)."""
     out = tmp_path_factory.mktemp("author")
     model = os.path.join(HERE, "own_robots.py") + ":planar_box"
-    assert cli.main(["verify", "--model", model, "--max-iters", "4", "--out", str(out)]) == 0
+    assert cli.main(["verify", "--model", model, "--max-iters", "2", "--out", str(out)]) == 0
     reviewer = tmp_path_factory.mktemp("reviewer")
     return str(shutil.copy(out / "box.json", reviewer / "box.json"))
 
@@ -143,3 +143,20 @@ def test_a_bad_model_spec_exits_2_with_the_fix(spec, message, capsys, monkeypatc
     assert cli.main(["verify", "--model", spec]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_validate_sim_runs_the_embedded_model(box_file):
+    folder = os.path.dirname(box_file)
+    run = _contactsos(
+        "validate-sim", "box.json", "--n", "16", "--T", "0.5", "--workers", "1", cwd=folder
+    )
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "Traceback" not in run.stderr
+
+
+def test_a_system_section_edited_apart_from_its_model_is_refused(box_file, tmp_path):
+    def heavier(data):
+        data["system"]["parameters"] = {"m": 2.0}
+
+    run = _contactsos("check", _forged(box_file, tmp_path, heavier), cwd=str(tmp_path))
+    assert run.returncode == 2 and "does not describe the model it embeds" in run.stderr

@@ -26,9 +26,10 @@ from .poly import compile_polynomial
 
 __all__ = ["Landscape", "Critical", "landscape", "critical_level", "axis_reach"]
 
-GRID_NODES = 250_000     # nodes of the configuration grid (per dimension: its d-th root)
+GRID_NODES = 250_000     # nodes of the configuration grid (per dimension: its d-th root,
+PER_AXIS = 500           # at most this many)
 DROP = 0.25              # a pass is crossed when the flood falls by this share of its level
-RANGE_DOUBLINGS = 4      # translations' box doubled at most this often looking for E*
+RANGE_DOUBLINGS = 3      # translations' box doubled at most this often looking for E*
 CREST = 0.05             # a profile that falls this share of E* below its top has crested
 
 
@@ -64,6 +65,23 @@ class Landscape:
         nodes, weights = np.polynomial.legendre.leggauss(10)
         self._gauss = ((nodes + 1) / 2, weights / 2)
         self.conservative = pm.energy is not None or self._curl_free()
+        self.flat = self._flat() if self.conservative else ()
+
+    def _flat(self, samples: int = 16) -> tuple:
+        """The analysed coordinates that change neither U nor any gap (a box's yaw on flat
+        ground): the grid holds them at the rest, as the energy cannot tell them apart."""
+        rng = np.random.default_rng(1)
+        Q = np.tile(self.system.q0, (samples, 1))
+        Q[:, list(self.dims)] += rng.uniform(-1.0, 1.0, (samples, len(self.dims)))
+        base = np.column_stack([self.potential(Q), self.gaps(Q)])
+        out = []
+        for j in self.dims:
+            moved = Q.copy()
+            moved[:, j] += rng.uniform(-1.0, 1.0, samples)
+            other = np.column_stack([self.potential(moved), self.gaps(moved)])
+            if np.allclose(base, other, rtol=1e-9, atol=1e-12):
+                out.append(j)
+        return tuple(out)
 
     def _x(self, Q):
         Q = np.atleast_2d(Q)
@@ -162,11 +180,13 @@ def _length_scale(land: Landscape) -> float:
 def _grid(land: Landscape, halves) -> _Grid:
     """Nodes over q₀ + [−h_j, h_j] per analysed coordinate (h_j None: an angle's whole
     circle), GRID_NODES in all."""
-    d = len(land.dims)
-    per = max(9, int(round(GRID_NODES ** (1.0 / d))))
+    d = max(1, len(land.dims) - len(land.flat))
+    per = min(PER_AXIS, max(9, int(round(GRID_NODES ** (1.0 / d)))))
     axes = []
-    for h in halves:
-        if h is None:
+    for j, h in zip(land.dims, halves):
+        if j in land.flat:
+            axes.append(np.zeros(1))
+        elif h is None:
             n = per + per % 2                          # even: 0 is a node
             axes.append(np.linspace(-math.pi, math.pi, n, endpoint=False))
         else:
@@ -180,7 +200,8 @@ def _grid(land: Landscape, halves) -> _Grid:
     admissible = np.all(gaps >= -1e-12, axis=1) if gaps.shape[1] else np.ones(len(Q), bool)
     U = np.where(admissible, U, np.inf)
     return _Grid(tuple(axes), tuple(h is None for h in halves),
-                 tuple(not ang for ang in land.angle), Q, U)
+                 tuple(not ang and j not in land.flat for j, ang in zip(land.dims, land.angle)),
+                 Q, U)
 
 
 def _flood(grid: _Grid):
@@ -223,8 +244,9 @@ def _flood(grid: _Grid):
 
 def _balance(land: Landscape, q, closed) -> np.ndarray | None:
     """The configuration near q where ∇U = Σ λ_i ∇φ_i with φ_i = 0 on the closed
-    contacts (a constrained critical point: the pass itself), or None."""
-    dims = list(land.dims)
+    contacts (a constrained critical point: the pass itself), or None. Flat coordinates
+    stay at q's (they move nothing)."""
+    dims = [j for j in land.dims if j not in land.flat]
     k = len(closed)
 
     def residual(z):
@@ -283,6 +305,9 @@ def _zoom(land: Landscape, grid: _Grid, found, halves) -> list:
     slope = np.abs(land.gradient(land.system.q0[None])[0])
     out = []
     for k, (j, h) in enumerate(zip(land.dims, halves)):
+        if len(grid.axes[k]) == 1:           # a flat coordinate, held at the rest
+            out.append(h)
+            continue
         step = grid.axes[k][1] - grid.axes[k][0]
         want = max(2.5 * abs(offset[j]), 3 * step)
         if h is None:
@@ -496,8 +521,10 @@ def _with(q0, dims, z) -> np.ndarray:
 
 def derive(system: ContactSystem) -> Recipe | None:
     """The energy-matched shapes of `system` (class docstring), or None when it has no
-    critical level (`critical_level`). G_O's position ellipsoid passes through the pass
-    (k₀); its velocity half-axes are the smallest multiple c of the kinetic reach whose
+    critical level (`critical_level`). G_O's position ellipsoid has the inner half-axes, or
+    the pass's coordinate where that is farther (a basin that ends sooner on one side than
+    on the other, as a stool's over a foot and over an edge), scaled by k₀ to pass through
+    the pass; its velocity half-axes are the smallest multiple c of the kinetic reach whose
     boundary stays at E* (to LEVEL_TIE), else the (k, c) whose boundary is highest."""
     crit = critical_level(system)
     if crit is None:
@@ -510,9 +537,12 @@ def derive(system: ContactSystem) -> Recipe | None:
     a_pos = np.array([inner[n] for n in pos_names])
     a_vel = np.array([inner[v.get_name()] for v in system.v])
     x_pass = land._x(np.array(crit.q)[None])[0, :len(pos_names)]
+    a_pos = np.maximum(a_pos, np.abs(x_pass))      # an asymmetric basin: cover the pass
     k0 = max(1.0, float(np.sqrt(np.sum((x_pass / a_pos) ** 2))))
-    halves = [None if ang else max(1.25 * k0 * reach[j], 1e-6)
-              for j, ang in zip(land.dims, land.angle)]
+    by_name = dict(zip(pos_names, a_pos))
+    halves = [None if c.kind == "angle" else max(1.25 * k0 * by_name[c.vars[0].get_name()],
+                                                   1e-6)
+              for c in land.pm.coords if c.kind != "ignored"]
     shell = _Shell(land, _grid(land, halves), a_vel, crit.E_star)
     scan = ((k, c) for k in OUTER_K for c in OUTER_C        # the largest G_O first
             if shell.grid_level(k0 * k * a_pos, c) >= 1 - LEVEL_TIE)

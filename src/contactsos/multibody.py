@@ -30,15 +30,17 @@ GROUND = {"ground": ((0.0, 0.0, 1.0), 0.0)}     # half-space n·p ≥ d: the flo
 SUPPORTED = {"prismatic", "revolute", "planar", "weld"}
 
 
-def _plant(source, model_name=None):
-    """A finalised MultibodyPlant<double> from a plant, a file path or an XML string."""
+def _plant(source):
+    """(plant, its SceneGraph or None): a finalised MultibodyPlant<double> from a plant, a
+    file path or an XML string (parsed with a SceneGraph, for its collision geometry)."""
     from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+    from pydrake.systems.framework import DiagramBuilder
     if isinstance(source, MultibodyPlant):
         if not source.is_finalized():
             raise ModelError("from_multibody: finalise the plant first (plant.Finalize())")
-        return source
-    plant = MultibodyPlant(0.0)
+        return source, None
+    plant, scene_graph = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
     parser = Parser(plant)
     text = os.fspath(source) if isinstance(source, os.PathLike) else source
     if not isinstance(text, str):
@@ -46,8 +48,7 @@ def _plant(source, model_name=None):
                          f"MultibodyPlant; got {type(source).__name__}")
     try:
         if text.lstrip().startswith("<"):
-            kind = "sdf" if "<sdf" in text else "urdf"
-            parser.AddModelsFromString(text, kind)
+            parser.AddModelsFromString(text, "sdf" if "<sdf" in text else "urdf")
         else:
             if not os.path.isfile(text):
                 raise ModelError(f"from_multibody: no file {text}")
@@ -58,7 +59,7 @@ def _plant(source, model_name=None):
         raise ModelError(f"from_multibody: the model does not parse: {_first_line(exc)} — "
                          "fix the URDF/SDFormat (Drake's parser names the element)") from None
     plant.Finalize()
-    return plant
+    return plant, scene_graph
 
 
 def _first_line(exc) -> str:
@@ -116,10 +117,12 @@ def _check_forces(plant) -> None:
 
 
 def _points(plant, contacts) -> list:
-    """[(name, body, point in the body frame)] from {name: (body name, (x, y, z))}."""
+    """[(name, body, point in the body frame, μ or None)] from {name: (body name, (x, y,
+    z))}."""
     if not isinstance(contacts, dict) or not contacts:
         raise ModelError("from_multibody: contacts= maps each contact's name to (body name, "
-                         "(x, y, z) in the body frame), e.g. {'toe': ('foot', (0, 0, -0.1))}")
+                         "(x, y, z) in the body frame), e.g. {'toe': ('foot', (0, 0, -0.1))}, "
+                         "or is 'collision' (the corners of the collision boxes)")
     out = []
     for name, spec in contacts.items():
         try:
@@ -132,8 +135,49 @@ def _points(plant, contacts) -> list:
             raise ModelError(f"from_multibody: contact {name!r} is on body {body_name!r}, "
                              f"which the model does not have; its bodies: "
                              f"{_body_names(plant)}")
-        out.append((name, plant.GetBodyByName(body_name), point))
+        out.append((name, plant.GetBodyByName(body_name), point, None))
     return out
+
+
+def _collision_points(plant, scene_graph) -> list:
+    """The corners of every collision box (a sphere of radius 0 is a point), in its body's
+    frame, with the geometry's Coulomb friction when the file gives one."""
+    from pydrake.geometry import Box, Sphere
+    from pydrake.multibody.tree import BodyIndex
+    if scene_graph is None:
+        raise ModelError("from_multibody: contacts='collision' needs the model's file or "
+                         "text (a plant passed alone carries no SceneGraph here)")
+    inspector = scene_graph.model_inspector()
+    out = []
+    for i in range(plant.num_bodies()):
+        body = plant.get_body(BodyIndex(i))
+        for k, gid in enumerate(plant.GetCollisionGeometriesForBody(body)):
+            shape, X_BG = inspector.GetShape(gid), inspector.GetPoseInFrame(gid)
+            if isinstance(shape, Box):
+                half = np.array([shape.width(), shape.depth(), shape.height()]) / 2
+                local = [half * (2 * np.array(s) - 1) for s in np.ndindex(2, 2, 2)]
+            elif isinstance(shape, Sphere) and shape.radius() == 0:
+                local = [np.zeros(3)]
+            else:
+                raise ModelError(
+                    f"from_multibody: collision geometry {inspector.GetName(gid)!r} of body "
+                    f"{body.name()!r} is a {type(shape).__name__}; collision contacts are the "
+                    "corners of boxes (or spheres of radius 0): give contacts= points instead")
+            mu = _friction(inspector, gid)
+            for c, p in enumerate(local):
+                out.append((f"{body.name()}_{k}_{c}" if len(local) > 1 else
+                            f"{body.name()}_{k}", body, X_BG.multiply(p), mu))
+    if not out:
+        raise ModelError("from_multibody: contacts='collision' but the model has no "
+                         "collision geometry; add <collision> boxes or give contacts= points")
+    return out
+
+
+def _friction(inspector, gid) -> float | None:
+    props = inspector.GetProximityProperties(gid)
+    if props is None or not props.HasProperty("material", "coulomb_friction"):
+        return None
+    return float(props.GetProperty("material", "coulomb_friction").static_friction())
 
 
 def _body_names(plant) -> list:
@@ -151,12 +195,15 @@ def _tangents(normal) -> np.ndarray:
     return np.array([t1, np.cross(n, t1)])
 
 
-def from_multibody(source, contacts, *, mu=0.0, planes=None, rest=None, mirror=(),
+def from_multibody(source, contacts, *, mu=None, planes=None, rest=None, mirror=(),
                    ignore=None, name=None, parameters=None, shapes=None) -> ContactSystem:
     """A ContactSystem from a URDF/SDFormat file or text, or a finalised MultibodyPlant.
 
-    contacts: {name: (body name, (x, y, z) in the body frame)} — the points that touch.
-    mu:       Coulomb friction, one number or {contact name: μ}.
+    contacts: {name: (body name, (x, y, z) in the body frame)} — the points that touch —
+              or "collision": the corners of the model's collision boxes (spheres of
+              radius 0 as points), named <body>_<geometry>_<corner>.
+    mu:       Coulomb friction, one number or {contact name: μ}; default the collision
+              geometry's coulomb_friction where the file gives one, else 0.
     planes:   {name: ((n_x, n_y, n_z), d)}: half-spaces n·p ≥ d each contact point must stay
               in (default `GROUND`, the floor z ≥ 0); a contact per (point, plane), named
               "<point>" for one plane and "<point>@<plane>" for several.
@@ -166,10 +213,11 @@ def from_multibody(source, contacts, *, mu=0.0, planes=None, rest=None, mirror=(
     ignore:   cyclic coordinates to drop (default: the translations nothing depends on).
     Coordinates are named after their joints, velocities <name>d, inputs after the
     actuators."""
-    plant = _plant(source)
+    plant, scene_graph = _plant(source)
     names, angle_names = _coordinates(plant)
     _check_forces(plant)
-    points = _points(plant, contacts)
+    points = (_collision_points(plant, scene_graph) if contacts == "collision"
+              else _points(plant, contacts))
     sym = plant.ToSymbolic()
     ctx = sym.CreateDefaultContext()
     q = [Variable(n) for n in names]
@@ -184,9 +232,14 @@ def from_multibody(source, contacts, *, mu=0.0, planes=None, rest=None, mirror=(
     world = sym.world_frame()
     positions = {pname: sym.CalcPointsPositions(ctx, sym.get_body(body.index()).body_frame(),
                                                 point.reshape(3, 1), world)[:, 0]
-                 for pname, body, point in points}
+                 for pname, body, point, _ in points}
     planar = _is_planar(positions)
-    cs = _contacts(positions, planes or GROUND, mu, planar)
+    if planar:
+        positions = _distinct(positions)
+    frictions = {pname: (mu.get(pname, 0.0) if isinstance(mu, dict) else
+                         mu if mu is not None else file_mu if file_mu is not None else 0.0)
+                 for pname, _, _, file_mu in points}
+    cs = _contacts(positions, planes or GROUND, frictions, planar)
     by_name = dict(zip(names, q))
     angles = [by_name[n] for n in angle_names]
     B, u = _actuation(plant)
@@ -216,7 +269,19 @@ def _is_planar(positions) -> bool:
     return all(as_expression(p[1]).GetVariables().size() == 0 for p in positions.values())
 
 
-def _contacts(positions, planes, mu, planar) -> list:
+def _distinct(positions) -> dict:
+    """A planar model's points with distinct x–z motion (a box's front and back corners
+    move alike): the first of each."""
+    out, seen = {}, []
+    for name, p in positions.items():
+        key = (str(p[0]), str(p[2]))
+        if key not in seen:
+            seen.append(key)
+            out[name] = p
+    return out
+
+
+def _contacts(positions, planes, frictions, planar) -> list:
     """A Contact per (point, half-space): φ = n·p − d, tangents t·p (planar: the one in the
     x–z plane)."""
     out = []
@@ -231,7 +296,7 @@ def _contacts(positions, planes, mu, planar) -> list:
                                  "the x–z plane the model moves in")
         for pname, p in positions.items():
             cname = pname if len(planes) == 1 else f"{pname}@{plane}"
-            friction = mu.get(pname, 0.0) if isinstance(mu, dict) else mu
+            friction = frictions[pname]
             out.append(Contact(phi=_dot(n, p) - float(offset),
                                tangent=_dot(T[0], p) if planar else [_dot(t, p) for t in T],
                                mu=friction, name=cname))

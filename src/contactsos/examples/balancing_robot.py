@@ -61,9 +61,8 @@ def balancing_robot(m_base: float = 1.0, I_base: float = 0.1, l: float = 1.0,
     neglected as in the paper: certificates then hold for the expanded model and are to be
     checked against the exact one by simulation.
 
-    Shapes ("inner", "outer"): Q ≤ E*/4 and Q ≤ E*, Q ≈ the closed-loop energy (`_shapes`),
-    not `landscape.derive`'s recipe, which reads the open-loop energy (u = 0) of a rest that
-    is unstable without control."""
+    Shapes ("inner", "outer"): Q ≤ E*/4 and Q ≤ E*, Q ≈ the closed-loop energy (`_shapes`;
+    `landscape.derive` would read the open loop's, whose rest is unstable)."""
     M = m_base + m_torso
     eps = m_torso * l_torso / M
     kp, k_joint = _gains(kp, m_torso, g, l_torso)

@@ -41,11 +41,8 @@ def rimless_wheel(m: float = 1.0, l: float = 1.0, I: float = 0.1, alpha: float =
     flight, no loss in a pivoting impact), and only then is its exact certificate
     (`sos.exact`) consistent (docs/exact_rimless_wheel.md).
 
-    The shapes below are the recipe `landscape.derive` follows for any model without
-    shapes (E* the single-support pass, inner half-axes where the energy reaches E* per
-    coordinate, G_O's positions through the pass): the derived inner shape is this one, its
-    G_O's velocity margins 6 % against 6.4 % and 8.7 % here. They stay written out because
-    the exact certificate of docs/exact_rimless_wheel.md was made on them."""
+    The shapes below are `landscape.derive`'s recipe (its inner shape is this one; its G_O's
+    velocity margins 6 %, not 6.4 % and 8.7 %), written out for the exact certificate."""
     h, r = (round(l * f(alpha) * GRID) / GRID for f in (math.cos, math.sin))
     if h == 0 or r == 0:
         raise ModelError(f"rimless_wheel: the feet sit on the 2⁻¹⁰ m grid, and l = {l!r}, "

@@ -46,9 +46,10 @@ def stool(m: float = 2.0, h: float = 0.36, r: float = 0.2, I_h: float = 0.04,
     the energy on A near the rest: gravity is linear in z̃ and tilting at fixed height lowers a
     foot into the ground, so the energy has no curvature there; z̃² and the tilt get the
     edge-tipping rise z* and angle t* as half-axes. `landscape.derive` finds the same E*
-    (the edge pass, 0.2674 J) but its per-axis recipe does not fit a body that tips about
-    an edge oblique to its pitch and roll axes (its G_O boundary falls to ⅓ E*), so these
-    shapes, built on the edge's own rise and angle, are declared."""
+    (the edge pass, 0.2674 J) and a G_O through it whose boundary stays at 0.998 E*, but
+    per-coordinate half-axes (the pitch reaches E* over foot 0 at 0.073 rad, before the
+    edge); these shapes stay declared because the stool's ρ (docs/results.md) was measured
+    on them."""
     x, y, z, th, ph = (Variable(n) for n in ("x", "y", "z", "theta", "phi"))
     xd, yd, zd, thd, phd = (Variable(n) for n in ("xd", "yd", "zd", "thetad", "phid"))
     st, ct, sp, cp = sin(th), cos(th), sin(ph), cos(ph)
