@@ -30,6 +30,7 @@ test-slow: install
 bench: install
 	$(BIN)/python benchmarks/sdp_sizes.py --quartic
 	$(BIN)/python benchmarks/simulate_bench.py
+	$(BIN)/python benchmarks/sweep_bench.py
 
 clean:
 	rm -rf out .pytest_cache

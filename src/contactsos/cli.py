@@ -1,5 +1,5 @@
 """Command line: `contactsos list | verify-global | verify | design | verify-safety | check |
-report | demo | simulate | validate-sim`.
+report | demo | simulate | sweep | validate-sim`.
 
 Exit status: 0 verified, 1 not verified, 2 bad input (one line on stderr, never a traceback;
 an unexpected exception is reported as an internal error, also with 2 — never 1, which
@@ -178,54 +178,21 @@ def _system(args):
 
 def _factory(args):
     """(factory, label) for the example `args.example` or `args.model`."""
+    from .factories import resolve_factory
     model, example = getattr(args, "model", None), getattr(args, "example", None)
     if model and example:
         raise ContactSOSError(f"give an example name or --model, not both ({example!r} "
                               f"and --model {model!r})")
     if model:
-        return load_factory(model), model
+        if ":" not in model:
+            raise ContactSOSError(f"--model {model!r}: give FILE.py:factory or "
+                                  "package.module:factory (the function that builds the "
+                                  "system)")
+        return resolve_factory(model)
     if not example:
         raise ContactSOSError("name an example (`contactsos list`) or give --model "
                               "FILE.py:factory or package.module:factory")
-    ex = _examples()
-    if example not in ex:
-        raise ContactSOSError(f"unknown example {example!r}; choose one of {sorted(ex)} "
-                              "(`contactsos list`), or give --model FILE.py:factory")
-    return ex[example], example
-
-
-def load_factory(spec: str):
-    """The callable named by "FILE.py:factory" or "package.module:factory" (a model
-    factory of one's own; its keyword arguments are --param's names)."""
-    import importlib
-    import importlib.util
-    where, sep, name = spec.rpartition(":")
-    if not sep or not where or not name.isidentifier():
-        raise ContactSOSError(f"--model {spec!r}: give FILE.py:factory or "
-                              "package.module:factory (the function that builds the system)")
-    if where.endswith(".py"):
-        if not os.path.isfile(where):
-            raise ContactSOSError(f"--model {spec!r}: no file {where}")
-        mod_spec = importlib.util.spec_from_file_location(
-            f"contactsos_model_{abs(hash(os.path.abspath(where)))}", where)
-        module = importlib.util.module_from_spec(mod_spec)
-        sys.path.insert(0, os.path.dirname(os.path.abspath(where)))
-        try:
-            mod_spec.loader.exec_module(module)
-        except Exception as exc:
-            raise ContactSOSError(f"--model {spec!r}: {where} fails on import: "
-                                  f"{type(exc).__name__}: {exc}") from None
-        finally:
-            sys.path.pop(0)
-    else:
-        try:
-            module = importlib.import_module(where)
-        except ImportError as exc:
-            raise ContactSOSError(f"--model {spec!r}: cannot import {where} ({exc})") from None
-    factory = getattr(module, name, None)
-    if not callable(factory):
-        raise ContactSOSError(f"--model {spec!r}: {where} has no function {name!r}")
-    return factory
+    return resolve_factory(example)
 
 
 def _example_name(args):
@@ -469,12 +436,46 @@ def _unsafe_sets(args, system, tables):
             raise ContactSOSError(f"{name!r} has no unsafe sets; examples with them: "
                                   f"{sorted(tables)}, or --model with unsafe_sets(system)")
         return tables[name](system)
+    from .factories import load_factory
     factory = load_factory(args.model)
     maker = getattr(sys.modules.get(factory.__module__), "unsafe_sets", None)
     if not callable(maker):
         raise ContactSOSError(f"--model {args.model!r}: define unsafe_sets(system) → {{name: "
                               "[u ≥ 0, ...]}} beside the factory for verify-safety")
     return maker(system)
+
+
+def cmd_sweep(args):
+    from .sweep import parse_range, sweep
+    model = args.model or args.example
+    if args.model and args.example:
+        raise ContactSOSError(f"give an example name or --model, not both ({args.example!r} "
+                              f"and --model {args.model!r})")
+    if not model:
+        raise ContactSOSError("name an example (`contactsos list`) or give --model "
+                              "FILE.py:factory")
+    grid = {}
+    for item in args.param:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ContactSOSError(f"--param {item!r}: give NAME=a:b:n, NAME=a,b,c or "
+                                  "NAME=VALUE")
+        grid[key] = parse_range(value)
+    if args.degree:
+        grid["degree"] = sorted(set(args.degree))
+    if not grid:
+        raise ContactSOSError("sweep needs at least one --param NAME=a:b:n or --degree")
+    fixed = {"max_iters": args.max_iters} if args.max_iters else {}
+    result = sweep(model, grid, args.analysis, out=args.out, scheduler=args.scheduler,
+                   workers=args.workers, progress=print, **fixed)
+    print(result.summary())
+    if result.figure:
+        print(f"  wrote {result.figure}")
+    if result.interrupted:
+        _say("contactsos: interrupted (Ctrl-C); the finished points are saved")
+        return EXIT_INTERRUPTED
+    return 0 if result.rows and all(r.get("verified") for r in result.rows) else \
+        EXIT_NOT_VERIFIED
 
 
 def _initial_state(system, text):
@@ -685,6 +686,26 @@ def build_parser() -> argparse.ArgumentParser:
                         "simulate the model it embeds)")
     s.add_argument("--out", default="out", help="folder for the trajectory PNG")
     s.set_defaults(fn=cmd_simulate)
+    sw = sub.add_parser("sweep", help="one analysis over a grid of parameters, on Dask")
+    sw.add_argument("example", nargs="?", default=None,
+                    help="a built-in example (`contactsos list`)")
+    sw.add_argument("--model", default=None, metavar="FILE.py:factory",
+                    help="a model of one's own: FILE.py:factory or package.module:factory")
+    sw.add_argument("--param", action="append", default=[], metavar="NAME=a:b:n",
+                    help="a swept parameter: a:b:n (n values), a,b,c or one value "
+                         "(repeatable; an analysis keyword such as max_iters too)")
+    sw.add_argument("--degree", type=positive_int, action="append", default=[],
+                    help="a degree of V to sweep (repeatable)")
+    sw.add_argument("--analysis", default="verify", choices=["verify", "verify-global",
+                                                              "design"])
+    sw.add_argument("--max-iters", type=positive_int, default=None,
+                    help="the analysis's max_iters at every point")
+    sw.add_argument("--workers", type=positive_int, default=None,
+                    help="local Dask workers (default: one per core)")
+    sw.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786")
+    sw.add_argument("--out", required=True, help="folder for the certificates, CSV, figure")
+    sw.set_defaults(fn=cmd_sweep)
     vs = sub.add_parser("validate-sim", help="check a certificate file by simulation")
     vs.add_argument("file")
     vs.add_argument("--n", type=positive_int, default=1000, help="trajectories")

@@ -1,0 +1,133 @@
+"""Parameter sweeps on a 2-worker Dask LocalCluster (issue 21): every point a task that
+writes its certificate, a failing point reported without stopping the others, a second
+run keeping every file that passes the check, bad grids refused before any work."""
+
+import csv
+import os
+
+import pytest
+
+from contactsos import ModelError, check_file
+from contactsos.sweep import grid_points, parse_range, sweep
+
+
+@pytest.fixture(scope="module")
+def client():
+    import dask
+    from distributed import Client, LocalCluster
+
+    with (
+        dask.config.set({"distributed.worker.daemon": False}),
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
+        ) as cluster,
+        Client(cluster) as c,
+    ):
+        yield c
+
+
+def test_ranges_and_grids():
+    assert parse_range("0.1:0.3:3") == pytest.approx([0.1, 0.2, 0.3])
+    assert parse_range("1,2") == [1.0, 2.0] and parse_range("4") == [4.0]
+    for bad in ("1:2:0", "a", "", "1:2"):
+        with pytest.raises(ModelError):
+            parse_range(bad)
+    assert grid_points({"mu": [1, 2], "degree": [2, 4]})[1] == {"mu": 1, "degree": 4}
+    with pytest.raises(ModelError, match="non-empty"):
+        grid_points({"mu": []})
+
+
+def test_a_bean_bag_sweep_with_a_failing_point_then_resumed(client, tmp_path):
+    grid = {"mu": [0.2, 0.8, -1.0]}
+    first = sweep(
+        "bean-bag", grid, "verify-global", out=str(tmp_path), client=client, n_samples=2000
+    )
+    by_mu = {r["mu"]: r for r in first.rows}
+    assert by_mu[0.2]["verified"] and by_mu[0.8]["verified"]
+    assert "ModelError" in by_mu[-1.0]["error"] and not by_mu[-1.0]["verified"]
+    for mu in (0.2, 0.8):
+        assert check_file(by_mu[mu]["file"], n_samples=500).verified
+    again = sweep(
+        "bean-bag", grid, "verify-global", out=str(tmp_path), client=client, n_samples=2000
+    )
+    kept = {r["mu"]: r["reused"] for r in again.rows}
+    assert kept == {0.2: True, 0.8: True, -1.0: False}
+    with open(again.table, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["verified"] for r in rows] == ["True", "True", "False"]
+
+
+def test_a_wheel_sweep_over_friction_writes_a_figure(client, tmp_path):
+    out = sweep(
+        "rimless-wheel",
+        {"mu": [0.1, 1.0]},
+        "verify",
+        out=str(tmp_path),
+        client=client,
+        max_iters=1,
+        rho_max=0.5,
+        n_samples=2000,
+    )
+    assert [r["verified"] for r in out.rows] == [True, True]
+    assert [r["rho"] for r in out.rows] == [0.5, 0.5]
+    assert out.figure and os.path.exists(out.figure)
+
+
+def test_bad_sweeps_fail_before_any_work(tmp_path):
+    with pytest.raises(ModelError, match="unknown parameter"):
+        sweep("bean-bag", {"nope": [1.0]}, out=str(tmp_path))
+    with pytest.raises(ModelError, match="analysis"):
+        sweep("bean-bag", {"mu": [1.0]}, "verify-safety", out=str(tmp_path))
+    assert not os.listdir(tmp_path)
+
+
+def test_an_unreachable_scheduler_is_an_error_within_seconds(tmp_path):
+    from contactsos import ContactSOSError
+
+    with pytest.raises(ContactSOSError, match="no Dask scheduler answered"):
+        sweep(
+            "bean-bag",
+            {"mu": [0.5]},
+            "verify-global",
+            out=str(tmp_path),
+            scheduler="tcp://127.0.0.1:9",
+        )
+
+
+def test_the_cli_sweeps_with_ranges_and_exit_codes(tmp_path, capsys):
+    from contactsos import cli
+
+    out = str(tmp_path / "s")
+    args = [
+        "sweep",
+        "bean-bag",
+        "--param",
+        "mu=0.2:0.5:2",
+        "--analysis",
+        "verify-global",
+        "--workers",
+        "1",
+        "--out",
+        out,
+    ]
+    assert cli.main(args) == 0
+    assert "2 points, 2 verified" in capsys.readouterr().out
+    assert (
+        cli.main(
+            [
+                "sweep",
+                "bean-bag",
+                "--param",
+                "mu=-1",
+                "--analysis",
+                "verify-global",
+                "--workers",
+                "1",
+                "--out",
+                out,
+            ]
+        )
+        == 1
+    )  # the point failed
+    assert cli.main(["sweep", "bean-bag", "--out", out]) == 2  # nothing to sweep
+    assert "at least one --param" in capsys.readouterr().err
