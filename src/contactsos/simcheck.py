@@ -649,7 +649,8 @@ def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: in
         raise ContactSOSError(f"need integers n, rounds ≥ 1 and a finite ρ > 0; got n = {n!r}, "
                               f"rounds = {rounds!r}, ρ = {rho!r}")
     g = compile_polynomial(shape_polynomial(           # g_I, the inner shape
-        system, default_shapes(system).inner if inner is None else inner, "inner"), system.poly.x)
+        system, default_shapes(system, ("inner",)).inner if inner is None else inner,
+        "inner"), system.poly.x)
     summarize = _entries(system, unsafe_polynomials(system, unsafe))
     kwargs = dict(T=T, dt=dt, chatter_window=None, rest_tol=REST_TOL)
     rng, say = np.random.default_rng(seed), _say(progress)

@@ -54,8 +54,12 @@ def shapes_note(system: ContactSystem, inner, outer) -> str:
     """Which shapes an analysis uses (results' stats["shapes"], the CLI's line)."""
     if inner is not None and outer is not None:
         return "shapes given by the caller"
-    note = default_shapes(system).note
+    note = default_shapes(system, _missing(inner, outer)).note
     return note if inner is None and outer is None else f"{note} (one given by the caller)"
+
+
+def _missing(inner, outer) -> tuple:
+    return tuple(key for key, given in (("inner", inner), ("outer", outer)) if given is None)
 
 
 def scaled_options(system, options, shape) -> CompileOptions:
@@ -77,7 +81,7 @@ def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | 
     """Shapes as Polynomials in x, the scaled compile options (G_O ≈ unit ball), the
     sampling half-widths in the scaled frame, and the mirror (None when not applicable)."""
     if inner is None or outer is None:
-        found = default_shapes(system)
+        found = default_shapes(system, _missing(inner, outer))
         inner = found.inner if inner is None else inner
         outer = found.outer if outer is None else outer
     shape = shape_polynomial(system, inner, "inner")

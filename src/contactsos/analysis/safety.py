@@ -250,7 +250,7 @@ def safety_program(system: ContactSystem, V, decision, shape, rho, unsafe, *, g_
 def _safety_shapes(system: ContactSystem, inner, outer):
     """The inner shape and G_O (None: ℝⁿ, unless the system declares an outer shape)."""
     if inner is None:
-        inner = default_shapes(system).inner
+        inner = default_shapes(system, need=("inner",)).inner
     shape = shape_polynomial(system, inner, "inner")
     g_O = None
     if outer is None and "outer" in (system.shapes or {}):

@@ -37,13 +37,14 @@ POOR_LEVEL = 0.9    # a derived G_O whose boundary falls below this × E* is war
 _DERIVED: "weakref.WeakKeyDictionary[ContactSystem, Shapes]" = weakref.WeakKeyDictionary()
 
 
-def default_shapes(system: ContactSystem) -> Shapes:
+def default_shapes(system: ContactSystem, need=("inner", "outer")) -> Shapes:
     """The system's declared shapes; else energy-matched ones derived from its potential
     (`landscape.derive`: half-axes where the energy reaches the critical level E*, G_O
-    through the pass); else the unit ball in x, with a warning that says why."""
+    through the pass); else the unit ball in x, with a warning that says why. Nothing is
+    derived when the shapes in `need` are declared (the other is then None if missing)."""
     declared = system.shapes or {}
-    if "inner" in declared and "outer" in declared:
-        return Shapes(declared["inner"], declared["outer"], "declared",
+    if all(key in declared for key in need):
+        return Shapes(declared.get("inner"), declared.get("outer"), "declared",
                       "shapes declared by the system")
     if system not in _DERIVED:
         _DERIVED[system] = _derived_or_unit(system)
