@@ -19,6 +19,7 @@ half-overwritten."""
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -368,10 +369,9 @@ class Certificate(dict):
 
     def _example(self):
         """The built-in example the file names with its parameters, if it is the model."""
-        from .examples import EXAMPLES
         info = self["system"]
         name, params = info.get("name"), info.get("parameters")
-        makers = {fn().name: fn for fn in EXAMPLES.values()}
+        makers = _example_makers()
         if name not in makers:
             return None
         if not isinstance(params, dict):
@@ -550,6 +550,13 @@ class Certificate(dict):
                     f"{exc}); the file is not one this version wrote") from None
             out.append(Block(label, g, kind, basis, value))
         return tuple(out)
+
+
+@functools.cache
+def _example_makers() -> dict:
+    """{system name: factory} of the built-in examples (each built once per process)."""
+    from .examples import EXAMPLES
+    return {fn().name: fn for fn in EXAMPLES.values()}
 
 
 def check_model(data: dict, system, path):
