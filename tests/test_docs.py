@@ -44,7 +44,7 @@ def test_your_own_robot_walk_through_runs(tmp_path, monkeypatch):
     assert (tmp_path / "report" / "my_box_report.md").exists()
 
 
-@pytest.mark.slow       # the walk-through above runs the same calls on the same box
+@pytest.mark.slow  # the walk-through above runs the same calls on the same box
 def test_the_readme_example_runs(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (block,) = [
