@@ -98,27 +98,14 @@ def test_the_cli_sweeps_with_ranges_and_exit_codes(tmp_path, capsys):
     from contactsos import cli
 
     out = str(tmp_path / "s")
-    args = [
-        "sweep",
-        "bean-bag",
-        "--param",
-        "mu=0.2:0.5:2",
-        "--analysis",
-        "verify-global",
-        "--workers",
-        "1",
-        "--out",
-        out,
-    ]
-    assert cli.main(args) == 0
-    assert "2 points, 2 verified" in capsys.readouterr().out
-    assert (
-        cli.main(
+
+    def run(mu):
+        return cli.main(
             [
                 "sweep",
                 "bean-bag",
                 "--param",
-                "mu=-1",
+                f"mu={mu}",
                 "--analysis",
                 "verify-global",
                 "--workers",
@@ -127,7 +114,9 @@ def test_the_cli_sweeps_with_ranges_and_exit_codes(tmp_path, capsys):
                 out,
             ]
         )
-        == 1
-    )  # the point failed
+
+    assert run("0.2:0.5:2") == 0
+    assert "2 points, 2 verified" in capsys.readouterr().out
+    assert run("-1") == 1  # the point failed
     assert cli.main(["sweep", "bean-bag", "--out", out]) == 2  # nothing to sweep
     assert "at least one --param" in capsys.readouterr().err

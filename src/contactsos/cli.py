@@ -447,13 +447,8 @@ def _unsafe_sets(args, system, tables):
 
 def cmd_sweep(args):
     from .sweep import parse_range, sweep
-    model = args.model or args.example
-    if args.model and args.example:
-        raise ContactSOSError(f"give an example name or --model, not both ({args.example!r} "
-                              f"and --model {args.model!r})")
-    if not model:
-        raise ContactSOSError("name an example (`contactsos list`) or give --model "
-                              "FILE.py:factory")
+    _factory(args)                        # one model named, and it exists
+    model = args.model or args.example    # the workers resolve it again by name
     grid = {}
     for item in args.param:
         key, sep, value = item.partition("=")

@@ -24,7 +24,7 @@ from scipy.optimize import brentq, minimize, minimize_scalar, root
 from .model import ContactSystem
 from .poly import compile_polynomial
 
-__all__ = ["Landscape", "Critical", "landscape", "critical_level", "axis_reach"]
+__all__ = ["Landscape", "Critical", "critical_level", "axis_reach", "derive"]
 
 GRID_NODES = 250_000     # nodes of the configuration grid (per dimension: its d-th root,
 PER_AXIS = 500           # at most this many)
@@ -151,8 +151,9 @@ def _segment(land: Landscape, a, b) -> float:
     return float(np.sum(w * (land.gradient(pts) @ (b - a))))
 
 
-def landscape(system: ContactSystem) -> Landscape:
-    return Landscape(system)
+def _land(model) -> Landscape:
+    """A system's Landscape, built once by the caller that holds one (`derive`)."""
+    return model if isinstance(model, Landscape) else Landscape(model)
 
 
 # ---------------------------------------------------------------------- the grid
@@ -271,13 +272,13 @@ def _balance(land: Landscape, q, closed) -> np.ndarray | None:
     return out
 
 
-def critical_level(system: ContactSystem) -> Critical | None:
+def critical_level(system: ContactSystem | Landscape) -> Critical | None:
     """E* of the rest (module docstring), or None: no pass in the largest box searched
     (a body that only rises, like the bean bag), or a potential that cannot be built. The
     flood runs first over the whole circle of each angle and translations in a box scaled
     by the contact geometry (doubled while nothing is found), then again zoomed on the
     pass it found (`_zoom`), so that thin admissible wedges are resolved."""
-    land = Landscape(system)
+    land = _land(system)
     if not land.conservative or not land.dims:
         return None
     half = 2.0 * _length_scale(land)
@@ -369,13 +370,13 @@ def _lowest(land: Landscape, q_start, j, value):
     return float(land.potential(q)[0]), q[0]
 
 
-def axis_reach(system: ContactSystem, E_star: float, limit: float) -> dict:
+def axis_reach(system: ContactSystem | Landscape, E_star: float, limit: float) -> dict:
     """{q index: t}: for each analysed coordinate, the smallest offset t from the rest (on
     either side that is admissible) at which the lowest energy with q_j = q₀_j ± t reaches
     E* — the half-axis of an energy-matched shape. Translations are searched up to `limit`,
     angles up to π; a coordinate that never reaches E* gets the search's end, one whose
     admissible range ends first gets that end."""
-    land = Landscape(system)
+    land = _land(system)
     return {j: _reach(land, j, math.pi if ang else limit, E_star)
             for j, ang in zip(land.dims, land.angle)}
 
@@ -526,12 +527,11 @@ def derive(system: ContactSystem) -> Recipe | None:
     on the other, as a stool's over a foot and over an edge), scaled by k₀ to pass through
     the pass; its velocity half-axes are the smallest multiple c of the kinetic reach whose
     boundary stays at E* (to LEVEL_TIE), else the (k, c) whose boundary is highest."""
-    crit = critical_level(system)
+    land = Landscape(system)
+    crit = critical_level(land)
     if crit is None:
         return None
-    land = Landscape(system)
-    half = 2.0 * _length_scale(land)
-    reach = axis_reach(system, crit.E_star, 4 * half)
+    reach = axis_reach(land, crit.E_star, 8 * _length_scale(land))
     inner = _inner_axes(land, crit, reach)
     pos_names = [x.get_name() for x in land.pm.positions]
     a_pos = np.array([inner[n] for n in pos_names])
