@@ -29,16 +29,6 @@ from contactsos.sos import Status
 G = 9.81
 
 
-@pytest.fixture(scope="module")
-def bean_bag_wrong_V(bean_bag_system):
-    """The bean bag's result for ½ m‖v‖² + 2 m g z, which is not a Lyapunov function: it
-    grows while the bag rises."""
-    (yd, zd), z = bean_bag_system.v, bean_bag_system.q[1]
-    result = cs.verify_global(bean_bag_system, 0.5 * (yd**2 + zd**2) + 2 * G * z)
-    assert not result.verified and result.V is not None
-    return result
-
-
 def wheel_energy_result(scale):
     """A regional 'certificate' for the rimless wheel: V = E / (scale·E*), the example's
     G_I scaled by `scale` and its G_O. scale < 1 lies within the true region; scale = 3 puts

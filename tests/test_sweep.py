@@ -7,23 +7,13 @@ import os
 
 import pytest
 
-from contactsos import ModelError, check_file
+from contactsos import ContactSOSError, ModelError, check_file
 from contactsos.sweep import grid_points, parse_range, sweep
 
 
 @pytest.fixture(scope="module")
-def client():
-    import dask
-    from distributed import Client, LocalCluster
-
-    with (
-        dask.config.set({"distributed.worker.daemon": False}),
-        LocalCluster(
-            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
-        ) as cluster,
-        Client(cluster) as c,
-    ):
-        yield c
+def client(dask_client):
+    return dask_client
 
 
 def test_ranges_and_grids():
@@ -77,13 +67,13 @@ def test_bad_sweeps_fail_before_any_work(tmp_path):
     with pytest.raises(ModelError, match="unknown parameter"):
         sweep("bean-bag", {"nope": [1.0]}, out=str(tmp_path))
     with pytest.raises(ModelError, match="analysis"):
+        sweep("bean-bag", {"mu": [1.0]}, "verify-nothing", out=str(tmp_path))
+    with pytest.raises(ContactSOSError, match="no unsafe sets"):
         sweep("bean-bag", {"mu": [1.0]}, "verify-safety", out=str(tmp_path))
     assert not os.listdir(tmp_path)
 
 
 def test_an_unreachable_scheduler_is_an_error_within_seconds(tmp_path):
-    from contactsos import ContactSOSError
-
     with pytest.raises(ContactSOSError, match="no Dask scheduler answered"):
         sweep(
             "bean-bag",
@@ -120,3 +110,58 @@ def test_the_cli_sweeps_with_ranges_and_exit_codes(tmp_path, capsys):
     assert run("-1") == 1  # the point failed
     assert cli.main(["sweep", "bean-bag", "--out", out]) == 2  # nothing to sweep
     assert "at least one --param" in capsys.readouterr().err
+
+
+def test_ctrl_c_keeps_every_finished_point(client, tmp_path):
+    grid = {"mu": [0.2, 0.4, 0.6, 0.8]}
+
+    def stop_after_the_first(line):
+        if line.startswith("sweep 1/"):
+            raise KeyboardInterrupt
+
+    first = sweep(
+        "bean-bag",
+        grid,
+        "verify-global",
+        out=str(tmp_path),
+        client=client,
+        progress=stop_after_the_first,
+        n_samples=2000,
+    )
+    assert first.interrupted and 1 <= len(first.rows) < 4
+    assert all(r["verified"] and os.path.exists(r["file"]) for r in first.rows)
+    again = sweep(
+        "bean-bag", grid, "verify-global", out=str(tmp_path), client=client, n_samples=2000
+    )
+    assert not again.interrupted and [r["verified"] for r in again.rows] == [True] * 4
+    assert sum(r["reused"] for r in again.rows) >= len(first.rows)
+
+
+BAG_WITH_A_CEILING = """
+from contactsos.examples import bean_bag
+
+
+def bag(mu=0.5):
+    return bean_bag(mu=mu)
+
+
+def unsafe_sets(system):
+    return {"ceiling": [system.q[1] - 1.0]}
+"""
+
+
+def test_a_safety_sweep_reads_the_unsafe_sets_beside_the_factory(client, tmp_path):
+    (tmp_path / "bag.py").write_text(BAG_WITH_A_CEILING)
+    out = sweep(
+        f"{tmp_path}/bag.py:bag",
+        {"mu": [0.3]},
+        "verify-safety",
+        out=str(tmp_path / "out"),
+        client=client,
+        degree=2,
+        max_iters=2,
+        n_samples=2000,
+    )
+    (row,) = out.rows
+    assert row["verified"], row["error"]
+    assert check_file(row["file"], n_samples=500).verified

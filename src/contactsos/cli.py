@@ -283,8 +283,10 @@ def cmd_verify_global(args):
 def cmd_verify(args):
     from .analysis import verify_region
     system = _system(args)
-    result = verify_region(system, degree=args.degree, method=args.method, solver=args.solver,
-                           max_iters=args.max_iters, options=_options(args), progress=print)
+    with _dask(args) as client:
+        result = verify_region(system, degree=args.degree, method=args.method,
+                               solver=args.solver, max_iters=args.max_iters,
+                               options=_options(args), progress=print, client=client)
     if "shapes" in result.stats:
         print(f"  {result.stats['shapes']}")
     saved = _print_result(result, args.out, system.name)
@@ -292,6 +294,15 @@ def cmd_verify(args):
         _save_figure(_example_name(args), result,
                      _figure_path(saved, args.out, system.name + "_slice.png"))
     return _exit_code(result, saved)
+
+
+def _dask(args):
+    """The Dask client of --scheduler, or of a local cluster of --workers, or none."""
+    from contextlib import nullcontext
+    from .engine import engine
+    if args.scheduler or args.workers:
+        return engine(scheduler=args.scheduler, workers=args.workers)
+    return nullcontext(None)
 
 
 def _save_figure(example, result, path, controller=None):
@@ -385,9 +396,9 @@ def cmd_demo(args):
 
 def cmd_verify_safety(args):
     from .analysis import verify_safety
-    from .examples import UNSAFE_SETS
+    from .factories import unsafe_sets_of
     system = _system(args)
-    sets = _unsafe_sets(args, system, UNSAFE_SETS)
+    sets = unsafe_sets_of(args.model or args.example, system)
     if args.unsafe:
         wanted = [n.strip() for n in args.unsafe.split(",")]
         missing = [n for n in wanted if n not in sets]
@@ -425,24 +436,6 @@ def cmd_verify_safety(args):
         save_safety_slices(result, path, figure5_slices(system), sets, st.get("energy_level"))
         print(f"  wrote {path}")
     return _exit_code(result, saved)
-
-
-def _unsafe_sets(args, system, tables):
-    """{name: items} of the example's unsafe sets, or of `unsafe_sets(system)` in the
-    module of --model's factory."""
-    name = _example_name(args)
-    if name is not None:
-        if name not in tables:
-            raise ContactSOSError(f"{name!r} has no unsafe sets; examples with them: "
-                                  f"{sorted(tables)}, or --model with unsafe_sets(system)")
-        return tables[name](system)
-    from .factories import load_factory
-    factory = load_factory(args.model)
-    maker = getattr(sys.modules.get(factory.__module__), "unsafe_sets", None)
-    if not callable(maker):
-        raise ContactSOSError(f"--model {args.model!r}: define unsafe_sets(system) → {{name: "
-                              "[u ≥ 0, ...]}} beside the factory for verify-safety")
-    return maker(system)
 
 
 def cmd_sweep(args):
@@ -548,7 +541,7 @@ def cmd_validate_sim(args):
     data = load(args.file, system)
     report = validate_by_simulation(
         system, data, n=args.n, T=args.T, seed=args.seed, workers=args.workers, dt=args.dt,
-        tol=args.tol, level=args.level,
+        tol=args.tol, level=args.level, client=args.scheduler,
         progress=lambda line: print(line, file=sys.stderr, flush=True))
     _print_report(report, args.json)
     if report.interrupted:
@@ -605,6 +598,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--solver", default="clarabel", choices=sorted(SOLVERS))
     r.add_argument("--max-iters", type=positive_int, default=REGION_MAX_ITERS,
                    help="bisection steps or alternation iterations (verify_region's default)")
+    r.add_argument("--workers", type=positive_int, default=None,
+                   help="try this many ρ per bisection round on local Dask workers "
+                        "(default: one at a time, here)")
+    r.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="try ρ on the workers of an existing Dask scheduler")
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
     ds = sub.add_parser("design", help="Algorithm 1: a feedback law and its certificate")
@@ -691,8 +689,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "(repeatable; an analysis keyword such as max_iters too)")
     sw.add_argument("--degree", type=positive_int, action="append", default=[],
                     help="a degree of V to sweep (repeatable)")
-    sw.add_argument("--analysis", default="verify", choices=["verify", "verify-global",
-                                                              "design"])
+    sw.add_argument("--analysis", default="verify",
+                    choices=["verify", "verify-global", "verify-safety", "design"],
+                    help="verify-safety: the example's unsafe sets, or unsafe_sets(system) "
+                         "beside --model's factory")
     sw.add_argument("--max-iters", type=positive_int, default=None,
                     help="the analysis's max_iters at every point")
     sw.add_argument("--workers", type=positive_int, default=None,
@@ -711,7 +711,10 @@ def build_parser() -> argparse.ArgumentParser:
     vs.add_argument("--level", type=positive_float, default=None,
                     help="sublevel set {V ≤ level} for a global certificate (default 1)")
     vs.add_argument("--seed", type=nonnegative_int, default=0)
-    vs.add_argument("--workers", type=positive_int, default=2)
+    vs.add_argument("--workers", type=positive_int, default=2,
+                    help="forked processes simulating batches")
+    vs.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="simulate the batches on an existing Dask scheduler's workers")
     vs.add_argument("--json", default=None, help="also write the report as JSON")
     _model_arguments(vs, " (default: the example the file names, else the model it embeds)")
     vs.set_defaults(fn=cmd_validate_sim)

@@ -13,7 +13,7 @@ import sys
 
 from .errors import ContactSOSError
 
-__all__ = ["load_factory", "resolve_factory", "factory_parameters"]
+__all__ = ["load_factory", "resolve_factory", "factory_parameters", "unsafe_sets_of"]
 
 
 def load_factory(spec: str):
@@ -73,3 +73,22 @@ def resolve_factory(model):
 def factory_parameters(factory) -> list[str]:
     """The keyword arguments a factory takes (`--param`'s and a sweep's names)."""
     return list(inspect.signature(factory).parameters)
+
+
+def unsafe_sets_of(model, system) -> dict:
+    """{name: [u ≥ 0, ...]} for `verify_safety`: an example's own (`examples.UNSAFE_SETS`),
+    or `unsafe_sets(system)` defined beside a factory of one's own."""
+    from .examples import UNSAFE_SETS
+    factory, label = resolve_factory(model)
+    if isinstance(model, str) and ":" not in model:
+        if model not in UNSAFE_SETS:
+            raise ContactSOSError(f"{model!r} has no unsafe sets; examples with them: "
+                                  f"{sorted(UNSAFE_SETS)}, or a model of one's own with "
+                                  "unsafe_sets(system)")
+        return UNSAFE_SETS[model](system)
+    maker = getattr(factory, "__globals__", {}).get("unsafe_sets")      # beside it
+    if not callable(maker):
+        raise ContactSOSError(f"{label}: define unsafe_sets(system) → {{name: [u ≥ 0, ...]}} "
+                              "beside the factory for verify-safety")
+    return maker(system)
+

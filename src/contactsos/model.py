@@ -490,6 +490,26 @@ class PositionCoord:
     vars: tuple = ()     # (x̃,) or (s, w)
 
 
+@dataclass(frozen=True, eq=False)
+class StateMap:
+    """(q, v) rows → the analysis state x (translations shifted by q₀, sin and 1 − cos of
+    angles, ignored coordinates dropped, then v). Plain numbers only, so it pickles: the
+    simulation workers (`simcheck`) evaluate certificates with it."""
+    q0: np.ndarray
+    coords: tuple               # (index, kind) per configuration coordinate
+
+    def __call__(self, Q, V) -> np.ndarray:
+        Q, V = np.atleast_2d(Q), np.atleast_2d(V)
+        cols = []
+        for index, kind in self.coords:
+            d = Q[:, index] - self.q0[index]
+            if kind == "translation":
+                cols.append(d)
+            elif kind == "angle":
+                cols += [np.sin(d), 1 - np.cos(d)]
+        return np.column_stack(cols + [V])
+
+
 class PolynomialModel:
     """The polynomial form of a ContactSystem used by `conditions` (§III-E).
 
@@ -521,6 +541,8 @@ class PolynomialModel:
                 coords.append(PositionCoord(qi, i, "translation", (xt,)))
                 positions.append(xt)
         self.coords = tuple(coords)
+        self.state_map = StateMap(np.array(system.q0, dtype=float),
+                                  tuple((c.index, c.kind) for c in coords))
         self.positions = tuple(positions)
         self.velocities = system.v
         self.x = self.positions + self.velocities
@@ -670,28 +692,11 @@ class PolynomialModel:
     # ------------------------------------------------------------------ states
     def state(self, q, v) -> np.ndarray:
         """System coordinates (q, v) as arrays → the analysis state x."""
-        q = np.asarray(q, dtype=float)
-        v = np.asarray(v, dtype=float)
-        out = []
-        for c in self.coords:
-            d = q[c.index] - self.system.q0[c.index]
-            if c.kind == "translation":
-                out.append(d)
-            elif c.kind == "angle":
-                out += [np.sin(d), 1 - np.cos(d)]
-        return np.concatenate([np.array(out), v])
+        return self.state_map(np.asarray(q, dtype=float), np.asarray(v, dtype=float))[0]
 
     def states(self, Q, V) -> np.ndarray:
         """Vectorised `state` over rows of Q and V."""
-        Q, V = np.atleast_2d(Q), np.atleast_2d(V)
-        cols = []
-        for c in self.coords:
-            d = Q[:, c.index] - self.system.q0[c.index]
-            if c.kind == "translation":
-                cols.append(d)
-            elif c.kind == "angle":
-                cols += [np.sin(d), 1 - np.cos(d)]
-        return np.column_stack(cols + [V])
+        return self.state_map(Q, V)
 
     @property
     def index(self) -> dict:

@@ -11,7 +11,10 @@ means the same for V and 10⁻⁹·V — G_O is never left (regional results), n
 entered (safety results). It accepts a
 `Result` or the dict of a certificate file (`certificate.load`).
 
-Trajectories run in batches (`simulate_many`) on `workers` forked processes. A trajectory
+Trajectories run in batches (`simulate_many`) on `workers` forked processes, or, given a
+dask.distributed `client=`, as one Dask task per batch on its workers: the job they receive
+is the `CompiledModel` and the certificate's compiled polynomials (numbers and generated
+code, never the symbolic model), sent to each worker once. A trajectory
 whose velocity stays within `rest_tol` of zero over a step stops early (Status.AT_REST): it
 sits at a fixed point of the time-invariant step map, which the rest of the horizon would
 repeat. KeyboardInterrupt returns what was computed so far, marked `interrupted`.
@@ -20,6 +23,7 @@ repeat. KeyboardInterrupt returns what was computed so far, marked `interrupted`
 from __future__ import annotations
 
 import multiprocessing
+from contextlib import nullcontext
 import signal
 import time
 from dataclasses import dataclass
@@ -33,11 +37,12 @@ from .analysis.result import Result
 from .analysis.safety import unsafe_polynomials
 from .analysis.shapes import default_shapes, shape_polynomial
 from .certificate import Certificate, check_model, from_dict
+from .engine import completed, engine
 from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
 from .plot import coordinate_index, slice_states
 from .poly import compile_polynomial, evaluate
-from .simulation import StopReason, compile_function, simulate_many
+from .simulation import StopReason, compile_function, compiled, simulate_many
 from .sos import Status
 
 __all__ = ["CONVERGED", "NOT_CONVERGED", "FAILED", "INADMISSIBLE", "NOT_RUN", "LABELS",
@@ -57,51 +62,85 @@ CONVERGENCE_TOL = 1e-3
 
 
 # ------------------------------------------------------------------- batched runner
-_JOB = None     # (system, simulate_many keywords, summarize) read by forked workers
+_JOB = None     # (compiled model, simulate_many keywords, summarize) read by forked workers
 
 
-def _run_chunk(chunk):
+def run_chunk(job, chunk):
+    """One batch of a simulation job: (first row, summarize(trajectories)). Module-level,
+    so Dask workers import it; the job holds numbers and generated code only."""
+    model, kwargs, summarize = job
     start, Q, V = chunk
-    system, kwargs, summarize = _JOB
-    return start, summarize(simulate_many(system, Q, V, **kwargs))
+    return start, summarize(simulate_many(model, Q, V, **kwargs))
+
+
+def _run_forked(chunk):
+    return run_chunk(_JOB, chunk)
 
 
 def _ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C
 
 
-def _chunks(system, Q, V, kwargs, summarize, workers: int, batch: int):
-    """Simulate the rows of Q, V in batches of `batch` on `workers` forked processes;
-    yields (first row, summarize(trajectories)) per batch as batches finish."""
+def _chunks(system, Q, V, kwargs, summarize, workers: int, batch: int, client=None):
+    """Simulate the rows of Q, V in batches of `batch` — on the Dask `client`'s workers
+    when one is given, else on `workers` forked processes; yields (first row,
+    summarize(trajectories)) per batch as batches finish."""
     global _JOB
     if not (isinstance(workers, int) and workers >= 1 and isinstance(batch, int)
             and batch >= 1):
         raise ContactSOSError(f"workers and batch must be integers ≥ 1; got {workers!r}, "
                               f"{batch!r}")
-    size = min(batch, -(-len(Q) // workers))          # at least one batch per worker
+    width = workers if client is None else max(1, len(_workers_of(client)))
+    size = min(batch, -(-len(Q) // width))            # at least one batch per worker
     parts = [(s, Q[s:s + size], V[s:s + size]) for s in range(0, len(Q), size)]
     if not parts:
         return
-    simulate_many(system, Q[:1], V[:1], 0.0)      # compile the model once, before forking
-    _JOB = (system, kwargs, summarize)
+    job = (compiled(system), kwargs, summarize)
+    simulate_many(job[0], Q[:1], V[:1], 0.0)           # the start is valid, before any work
+    if client is not None:
+        yield from _on_dask(client, job, parts)
+        return
+    _JOB = job
     try:
         if workers == 1 or len(parts) <= 1:
             for part in parts:
-                yield _run_chunk(part)
+                yield _run_forked(part)
             return
         context = multiprocessing.get_context("fork")
         with context.Pool(min(workers, len(parts)), initializer=_ignore_sigint) as pool:
-            yield from pool.imap_unordered(_run_chunk, parts)
+            yield from pool.imap_unordered(_run_forked, parts)
     finally:
         _JOB = None
 
 
+def _workers_of(client) -> dict:
+    try:
+        return client.scheduler_info()["workers"]
+    except (AttributeError, KeyError, TypeError):
+        raise ContactSOSError(f"client must be a dask.distributed Client, got "
+                              f"{type(client).__name__}") from None
+
+
+def _on_dask(client, job, parts):
+    """The batches as Dask tasks: the job sent to every worker once, then one task per
+    batch; unfinished tasks are cancelled however the caller stops."""
+    try:
+        shared = client.scatter([job], broadcast=True)[0]
+    except Exception as exc:          # pickling: a controller or test built on symbols
+        raise ContactSOSError(
+            f"the simulation job cannot be sent to Dask workers ({type(exc).__name__}: "
+            f"{exc}); a controller or unsafe test must be plain Python/numpy (or give "
+            "expressions, which are compiled)") from None
+    yield from completed([client.submit(run_chunk, shared, part, pure=False)
+                          for part in parts])
+
+
 def _collect(system, Q, V, kwargs, summarize, workers: int, batch: int, rows: list,
-             on_batch: Callable | None = None) -> None:
+             on_batch: Callable | None = None, client=None) -> None:
     """rows[i] = summarize's entry for row i of Q, V, filled batch by batch as `_chunks`
     finishes them, with on_batch(rows filled) after each batch. The worker processes are
     stopped however it ends; a KeyboardInterrupt propagates, leaving finished batches in."""
-    runs = _chunks(system, Q, V, kwargs, summarize, workers, batch)
+    runs = _chunks(system, Q, V, kwargs, summarize, workers, batch, client)
     done = 0
     try:
         for first, chunk in runs:
@@ -127,10 +166,10 @@ def _admissible(system, Q, V):
     return ok
 
 
-def _converged(system, q, v, tol) -> bool:
-    """The analysis state (positions relative to the rest, ignored coordinates dropped,
-    velocities) is within tol of the origin: the trajectory reached the equilibrium set."""
-    return bool(np.abs(system.poly.states(q, v)).max() <= tol)
+def _converged(states, q, v, tol) -> bool:
+    """The analysis state (`states`: a `model.StateMap`) is within tol of the origin: the
+    trajectory reached the equilibrium set."""
+    return bool(np.abs(states(q, v)).max() <= tol)
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,11 +203,14 @@ class EmpiricalRegion:
 def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float = 5.0,
                      controller: Callable | None = None, *, dt: float = 1e-3,
                      tol: float = CONVERGENCE_TOL, rest_tol: float | None = REST_TOL,
-                     workers: int = 2, batch: int = 125, progress=None) -> EmpiricalRegion:
+                     workers: int = 2, batch: int = 125, progress=None,
+                     client=None) -> EmpiricalRegion:
     """Simulate from every admissible point of a slice (`slice_states`) for T seconds and
     label it CONVERGED when the final state is within `tol` of the equilibrium set (the
     rest, any value of ignored coordinates), NOT_CONVERGED, FAILED (the step solver
-    failed) or INADMISSIBLE (φ < 0: not simulated)."""
+    failed) or INADMISSIBLE (φ < 0: not simulated). client: a dask.distributed Client
+    (or scheduler address) to run the batches on its workers instead of `workers`
+    forked processes."""
     start = time.perf_counter()
     X1, X2, Q, V = slice_states(system, axes, fixed, grid)
     label = np.full(X1.size, INADMISSIBLE)
@@ -176,9 +218,11 @@ def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float 
     label[ok] = NOT_RUN
     say = _say(progress)
 
-    def summarize(trajs):
+    states = system.poly.state_map
+
+    def summarize(trajs):        # numbers only: it may run on a Dask worker
         return [FAILED if tr.status is StopReason.STEP_FAILED else
-                CONVERGED if _converged(system, tr.q[-1], tr.v[-1], tol) else NOT_CONVERGED
+                CONVERGED if _converged(states, tr.q[-1], tr.v[-1], tol) else NOT_CONVERGED
                 for tr in trajs]
 
     kwargs = dict(T=T, dt=dt, controller=controller, chatter_window=None, rest_tol=rest_tol)
@@ -189,7 +233,9 @@ def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float 
             f"{labels.count(CONVERGED)} converged ({time.perf_counter() - start:.1f} s)")
     interrupted = False
     try:
-        _collect(system, Q[ok], V[ok], kwargs, summarize, workers, batch, labels, report)
+        with engine(client) if client is not None else nullcontext() as dask_client:
+            _collect(system, Q[ok], V[ok], kwargs, summarize, workers, batch, labels, report,
+                     dask_client)
     except KeyboardInterrupt:
         interrupted = True
         say(f"interrupted after {ok.size - labels.count(None)}/{ok.size} states")
@@ -436,7 +482,8 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
                            dt: float = 1e-3, tol: float = 1e-3, level: float | None = None,
                            unsafe=None, controller: Callable | None = None, bounds=None,
                            rest_tol: float | None = REST_TOL, batch: int = 125,
-                           penetration: float = PENETRATION_TOL) -> SimulationReport:
+                           penetration: float = PENETRATION_TOL,
+                           client=None) -> SimulationReport:
     """Simulate n trajectories from random states in the certified set and check the
     certificate along them (module docstring).
 
@@ -452,7 +499,9 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
     Uniform initial states by rejection from a box (`bounds` fixes its sides).
     penetration: the stepper keeps φ_i + dt J_i v⁺ ≥ 0, linear in the step, so a foot on a
     rotating body sinks by O(dt² ω² r); raise it for such bodies rather than count that as
-    leaving A."""
+    leaving A.
+    client: a dask.distributed Client (or scheduler address): the batches run on its
+    workers (the job holds the compiled model and certificate, numbers and code only)."""
     start = time.perf_counter()
     result = certificate_result(system, certificate)
     controller = _closed_loop(system, result, unsafe, controller)
@@ -464,8 +513,9 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
     scale = max(lvl, float(np.max(np.abs(result.value(Q0, V0))))) if len(Q0) else lvl
     summarize = _promise_checks(system, result, tests, lvl, tol * scale, tol, penetration)
     kwargs = dict(T=T, dt=dt, controller=controller, chatter_window=None, rest_tol=rest_tol)
-    rows, interrupted = _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch,
-                                      _say(progress), start)
+    with engine(client) if client is not None else nullcontext() as dask_client:
+        rows, interrupted = _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch,
+                                          _say(progress), start, dask_client)
     return _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance,
                    time.perf_counter() - start, interrupted)
 
@@ -509,17 +559,20 @@ def _promise_checks(system, result, tests, lvl, slack, tol, penetration):
     """summarize(trajectories) -> per trajectory the row `_report` reads: (max V, time and
     reason of the first broken promise (None, None: none), converged, status, message, end
     time)."""
-    x = system.poly.x
+    pm = system.poly          # compiled here: summarize holds numbers, for Dask workers
+    states, V = pm.state_map, compile_polynomial(result.V, pm.x)
+    g_O = None if result.g_O is None else compile_polynomial(result.g_O, pm.x)
+    phis = [(compile_polynomial(phi, pm.x), name)
+            for phi, name in zip(pm.phi, system.contact_names)]
 
     def broken(tr, X, values):
         """(mask over the samples, reason) per promise of the certificate."""
         checks = [(values > lvl + slack, f"V > {lvl:g}(1 + {tol:g})"),
                   (values > values[0] + slack, f"V rose by more than {tol:g} of its scale")]
-        if result.g_O is not None:
-            checks.append((evaluate(result.g_O, x, X) > 1 + tol, "left G_O"))
-        for i, phi in enumerate(system.poly.phi):
-            checks.append((evaluate(phi, x, X) < -penetration,
-                           f"penetrated {system.contact_names[i]}"))
+        if g_O is not None:
+            checks.append((g_O(X) > 1 + tol, "left G_O"))
+        for phi, name in phis:
+            checks.append((phi(X) < -penetration, f"penetrated {name}"))
         for j, test in enumerate(tests):
             checks.append((np.asarray(test(tr.q, tr.v), dtype=bool).reshape(-1),
                            f"entered unsafe set {j}"))
@@ -528,18 +581,18 @@ def _promise_checks(system, result, tests, lvl, slack, tol, penetration):
     def summarize(trajs):
         out = []
         for tr in trajs:
-            X = system.poly.states(tr.q, tr.v)
-            values = evaluate(result.V, x, X)
+            X = states(tr.q, tr.v)
+            values = V(X)
             first = [(int(np.argmax(m)), why) for m, why in broken(tr, X, values) if m.any()]
             k, why = min(first) if first else (None, None)
             out.append((float(values.max()), None if k is None else float(tr.t[k]), why,
-                        _converged(system, tr.q[-1], tr.v[-1], CONVERGENCE_TOL),
+                        _converged(states, tr.q[-1], tr.v[-1], CONVERGENCE_TOL),
                         tr.status.value, tr.message, float(tr.t[-1])))
         return out
     return summarize
 
 
-def _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch, say, start):
+def _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch, say, start, client):
     """The summarized trajectories from the rows of Q0, V0 (None: not simulated) and
     whether a KeyboardInterrupt stopped them, with progress said after each batch."""
     rows: list = [None] * len(Q0)
@@ -550,7 +603,7 @@ def _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch, say, start)
             f"{sum(r[2] is not None for r in seen)} escapes, worst V "
             f"{max(r[0] for r in seen):.6g} ({time.perf_counter() - start:.1f} s)")
     try:
-        _collect(system, Q0, V0, kwargs, summarize, workers, batch, rows, report)
+        _collect(system, Q0, V0, kwargs, summarize, workers, batch, rows, report, client)
     except KeyboardInterrupt:
         done = sum(r is not None for r in rows)
         say(f"interrupted after {done}/{len(rows)} trajectories: reporting those")
@@ -617,12 +670,13 @@ def _entries(system, sets):
     """summarize(trajectories) -> per trajectory (time, set name) of its first sample in an
     unsafe set {u_k ≥ 0 for every k}, or None."""
     pm = system.poly
+    states = pm.state_map
     tests = {name: [compile_polynomial(u, pm.x) for u in us] for name, us in sets.items()}
 
     def summarize(trajs):
         out = []
         for tr in trajs:
-            X = pm.states(tr.q, tr.v)
+            X = states(tr.q, tr.v)
             hits = []
             for name, fs in tests.items():
                 inside = np.all([f(X) >= 0 for f in fs], axis=0)
@@ -635,14 +689,15 @@ def _entries(system, sets):
 
 def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: int = 2000,
                  rounds: int = 6, T: float = 3.0, dt: float = 1e-3, seed: int = 0,
-                 workers: int = 2, progress=None) -> EscapeBound:
+                 workers: int = 2, progress=None, client=None) -> EscapeBound:
     """An upper bound on the ρ that program (34) can verify, by simulation: sample n states
     uniformly in {inner < ρ} ∩ A, simulate them for T, and take the least inner(x₀) of a
     start that enters an unsafe set (its escape confirmed at dt/2); resample below it, for
     up to `rounds` rounds or until no sampled start escapes. `unsafe` as for
     `verify_safety` (a `Cover` is tested through its exact set); `inner` defaults to the
     system's "inner" shape. Beside the first-contact bound (G_I meets X_u) it brackets the
-    true optimum from above with states that do reach X_u (docs/benchmarks.md)."""
+    true optimum from above with states that do reach X_u (docs/benchmarks.md). client:
+    as for `validate_by_simulation`."""
     start = time.perf_counter()
     if not (isinstance(n, int) and n >= 1 and isinstance(rounds, int) and rounds >= 1
             and np.isfinite(rho) and rho > 0):
@@ -656,18 +711,19 @@ def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: in
     rng, say = np.random.default_rng(seed), _say(progress)
     best, done, interrupted = None, [], False
     try:
-        for _ in range(rounds):
-            Q0, V0 = _starts_below(system, g, rho, n, rng)
-            found = _escaping(system, Q0, V0, kwargs, summarize, workers)
-            done.append((rho, n, len(found)))
-            confirmed = _confirmed_escape(system, summarize, Q0, V0, found,
-                                          g(system.poly.states(Q0, V0)), T, dt)
-            say(f"escape-bound: G_I({rho:.4g}): {len(found)} of {n} escape"
-                + (f"; least confirmed g_I = {confirmed[0]:.4g}" if confirmed else "")
-                + f" ({time.perf_counter() - start:.0f} s)")
-            if confirmed is None:
-                break
-            best, rho = confirmed, confirmed[0]
+        with engine(client) if client is not None else nullcontext() as dask_client:
+            for _ in range(rounds):
+                Q0, V0 = _starts_below(system, g, rho, n, rng)
+                found = _escaping(system, Q0, V0, kwargs, summarize, workers, dask_client)
+                done.append((rho, n, len(found)))
+                confirmed = _confirmed_escape(system, summarize, Q0, V0, found,
+                                              g(system.poly.states(Q0, V0)), T, dt)
+                say(f"escape-bound: G_I({rho:.4g}): {len(found)} of {n} escape"
+                    + (f"; least confirmed g_I = {confirmed[0]:.4g}" if confirmed else "")
+                    + f" ({time.perf_counter() - start:.0f} s)")
+                if confirmed is None:
+                    break
+                best, rho = confirmed, confirmed[0]
     except KeyboardInterrupt:
         interrupted = True
         say("escape-bound: interrupted; reporting the rounds done")
@@ -687,10 +743,10 @@ def _starts_below(system, g, rho, n, rng):
     return Q0, V0
 
 
-def _escaping(system, Q0, V0, kwargs, summarize, workers) -> list[int]:
+def _escaping(system, Q0, V0, kwargs, summarize, workers, client) -> list[int]:
     """The rows of Q0, V0 whose simulated trajectory enters an unsafe set (`_entries`)."""
     hits: list = [None] * len(Q0)
-    _collect(system, Q0, V0, kwargs, summarize, workers, 125, hits)
+    _collect(system, Q0, V0, kwargs, summarize, workers, 125, hits, client=client)
     return [i for i, h in enumerate(hits) if h is not None]
 
 

@@ -54,7 +54,8 @@ from .model import ContactSystem
 from .poly import as_expression, is_constant
 
 __all__ = ["CONE_EDGES", "ALIGN_ITERATIONS", "StopReason", "Trajectory", "ImpactPath",
-           "simulate", "simulate_many", "routh_impact", "lemke", "compile_function"]
+           "simulate", "simulate_many", "compiled", "CompiledModel", "routh_impact", "lemke",
+           "compile_function"]
 
 CONE_EDGES = 8
 """Edges of the inscribed polyhedral friction cone of a 3D contact (Contact.dim == 2)."""
@@ -141,22 +142,24 @@ def compile_function(system: ContactSystem, exprs) -> Callable:
     same shape; q, v may be 2-D (one state per row: a leading axis in the result) and v
     defaults to zero."""
     arr = np.asarray(exprs, dtype=object)
-    f = _compile(system, arr.ravel(), "expression")
+    f, shape = _compile(system, arr.ravel(), "expression"), arr.shape   # no symbols kept
 
     def call(q, v=None):
         q = np.asarray(q, dtype=float)
         v = np.zeros_like(q) if v is None else np.asarray(v, dtype=float)
-        out = f(np.atleast_2d(q), np.atleast_2d(v)).T.reshape(-1, *arr.shape)
+        out = f(np.atleast_2d(q), np.atleast_2d(v)).T.reshape(-1, *shape)
         return out if q.ndim == 2 else out[0]
 
     return call
 
 
-class _Model:
+class CompiledModel:
     """A ContactSystem compiled once: H, C, B at states (q, v) and φ, J, J_f at q, as arrays
-    with a leading batch axis."""
+    with a leading batch axis. Generated numpy code and numbers only, so it pickles:
+    `simulate_many` runs it on Dask workers that never see the symbolic model."""
 
     def __init__(self, system: ContactSystem):
+        self.name, self.contact_names = system.name, tuple(system.contact_names)
         self.n, self.m, self.k = system.n, len(system.contacts), len(system.u)
         self.dims = [c.dim for c in system.contacts]
         self.mu = np.array([c.mu for c in system.contacts], dtype=float)
@@ -211,14 +214,18 @@ class _Model:
         return self.dynamics(Q, V)[0][0], phi[0], J[0], [x[0] for x in Jf]
 
 
-_MODELS: "weakref.WeakKeyDictionary[ContactSystem, _Model]" = weakref.WeakKeyDictionary()
+_MODELS: "weakref.WeakKeyDictionary[ContactSystem, CompiledModel]" = \
+    weakref.WeakKeyDictionary()
 
 
-def _model(system: ContactSystem) -> _Model:
+def compiled(system: ContactSystem | CompiledModel) -> CompiledModel:
+    """The system's CompiledModel, built once per system (a CompiledModel is its own)."""
+    if isinstance(system, CompiledModel):
+        return system
     if not isinstance(system, ContactSystem):
         raise ModelError(f"expected a ContactSystem, got {type(system).__name__}")
     if system not in _MODELS:
-        _MODELS[system] = _Model(system)
+        _MODELS[system] = CompiledModel(system)
     return _MODELS[system]
 
 
@@ -388,7 +395,7 @@ class _Stepper:
     compiled model. Remembers each trajectory's LCP support per closed-contact set as its
     next guess (a contact mode persists over most steps)."""
 
-    def __init__(self, model: _Model, dt: float, cone_edges: int, size: int):
+    def __init__(self, model: CompiledModel, dt: float, cone_edges: int, size: int):
         self.model, self.dt, self.cone_edges, self.size = model, dt, cone_edges, size
         self.support: dict[tuple, np.ndarray] = {}
 
@@ -514,7 +521,7 @@ def simulate(system: ContactSystem, q0, v0, T: float, dt: float = 1e-3,
                          rest_tol=rest_tol, progress=progress)[0]
 
 
-def simulate_many(system: ContactSystem, Q0, V0, T: float, dt: float = 1e-3,
+def simulate_many(system: ContactSystem | CompiledModel, Q0, V0, T: float, dt: float = 1e-3,
                   controller: Callable | None = None, stop_region: Callable | None = None, *,
                   cone_edges: int = CONE_EDGES, chatter_window: int | None = 100,
                   rest_tol: float | None = None, progress: Callable | None = None
@@ -522,12 +529,12 @@ def simulate_many(system: ContactSystem, Q0, V0, T: float, dt: float = 1e-3,
     """`simulate` for a batch: initial states are the rows of Q0, V0 (arrays over q, v),
     stepped together by the vectorised stepper; one Trajectory per row, each with its own
     status. `controller` and `stop_region` are called per trajectory. Memory grows as
-    rows × steps."""
-    model = _model(system)
+    rows × steps. `system` may be its `compiled` form (what a Dask worker receives)."""
+    model = compiled(system)
     Q0, V0 = _batch_states(model, Q0, V0)
     steps = _check_horizon(T, dt)
     if controller is not None and model.k == 0:
-        raise ModelError(f"{system.name} has no inputs u (B is n×0): a controller cannot act.")
+        raise ModelError(f"{model.name} has no inputs u (B is n×0): a controller cannot act.")
     if cone_edges < 3:
         raise ModelError(f"cone_edges = {cone_edges}: a polyhedral cone needs ≥ 3 edges.")
     if rest_tol is not None and not (np.isfinite(rest_tol) and rest_tol >= 0):
@@ -535,7 +542,7 @@ def simulate_many(system: ContactSystem, Q0, V0, T: float, dt: float = 1e-3,
     phi = model.contacts(Q0, V0)[0]
     if np.any(phi < -1e-9):
         r = int(np.flatnonzero((phi < -1e-9).any(axis=1))[0])
-        bad = ", ".join(f"φ({name}) = {p:.3g}" for name, p in zip(system.contact_names, phi[r])
+        bad = ", ".join(f"φ({name}) = {p:.3g}" for name, p in zip(model.contact_names, phi[r])
                         if p < -1e-9)
         where = f" (initial state {r})" if len(Q0) > 1 else ""
         raise ModelError(f"the initial configuration penetrates{where} ({bad}); start with "
@@ -551,7 +558,7 @@ def simulate_many(system: ContactSystem, Q0, V0, T: float, dt: float = 1e-3,
         run.check(k, np.flatnonzero(run.alive), stop_region, chatter_window, rest_tol)
         if progress is not None and (k % every == 0 or k == steps):
             progress(k, steps)
-    return run.trajectories(system.contact_names)
+    return run.trajectories(model.contact_names)
 
 
 def _batch_states(model, Q0, V0):
@@ -688,7 +695,7 @@ def routh_impact(system: ContactSystem, q, v_minus, contacts=None, weights=None,
     tol:      relative velocity tolerance for "zero" normal and slip velocities.
     Raises ModelError for bad input, and for an impact without consistent rates or that
     does not end within `max_segments` segments (Painlevé-like configurations)."""
-    model = _model(system)
+    model = compiled(system)
     qa, v = system.as_state(q, v_minus)
     if not (tol > 0 and substeps >= 1 and max_segments >= 1):
         raise ModelError(f"need tol > 0, substeps ≥ 1 and max_segments ≥ 1; got {tol}, "

@@ -9,10 +9,9 @@ file exists and passes the check is not recomputed (resume); Ctrl-C keeps every 
 point. The table (CSV, one row per point) and a figure (ρ, or Trace G_I, against the first
 swept parameter) are written beside the files.
 
-The engine is `dask.distributed`: by default a `LocalCluster` of one single-threaded
-worker per core (the solver runs in a child process of its worker, so workers are started
-non-daemonic); `client=` or a scheduler address uses an existing cluster. Workers start
-by spawning, so a script that calls `sweep` runs it under `if __name__ == "__main__":`.
+The engine is `dask.distributed` (`engine.engine`): by default a `LocalCluster` of one
+single-threaded worker per core; `client=` or a scheduler address uses an existing cluster.
+A script that calls `sweep` on a local cluster runs it under `if __name__ == "__main__":`.
 
     from contactsos.sweep import sweep
     if __name__ == "__main__":
@@ -20,7 +19,6 @@ by spawning, so a script that calls `sweep` runs it under `if __name__ == "__mai
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import itertools
 import math
@@ -29,15 +27,15 @@ import re
 import time
 from dataclasses import dataclass, field
 
+from .engine import completed, engine
 from .errors import ContactSOSError, ModelError
-from .factories import factory_parameters, resolve_factory
+from .factories import factory_parameters, resolve_factory, unsafe_sets_of
 
 __all__ = ["sweep", "Sweep", "grid_points", "parse_range", "ANALYSES"]
 
 ANALYSES = {"verify-global": "verify_global", "verify": "verify_region",
-            "design": "design_controller"}
+            "verify-safety": "verify_safety", "design": "design_controller"}
 RESUME_SAMPLES = 1000        # the check a reused file passes (per condition)
-CONNECT_SECONDS = 5          # a scheduler that does not answer by then is unreachable
 COLUMNS = ("verified", "rho", "trace_GI", "largest_block", "seconds", "file", "error")
 
 
@@ -105,7 +103,7 @@ def _split(point: dict, factory, analysis: str) -> tuple[dict, dict]:
     from . import analysis as an
     fn = getattr(an, ANALYSES[analysis])
     model_names = set(factory_parameters(factory))
-    analysis_names = set(inspect.signature(fn).parameters) - {"system"}
+    analysis_names = set(inspect.signature(fn).parameters) - {"system", "unsafe"}
     unknown = sorted(set(point) - model_names - analysis_names)
     if unknown:
         raise ModelError(f"sweep: unknown parameter {unknown}; the model takes "
@@ -114,14 +112,18 @@ def _split(point: dict, factory, analysis: str) -> tuple[dict, dict]:
             {k: v for k, v in point.items() if k not in model_names})
 
 
+def _setting(name, value) -> str:
+    return f"{name}={value:.6g}" if isinstance(value, float) else f"{name}={value}"
+
+
 def _stem(label: str, point: dict) -> str:
     name = re.sub(r"[^A-Za-z0-9_.-]+", "-", os.path.basename(label.split(":")[-1]))
-    parts = [f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in point.items()]
+    parts = [_setting(k, v) for k, v in point.items()]
     return "_".join([name] + [re.sub(r"[^A-Za-z0-9_.=+-]+", "-", p) for p in parts])
 
 
 def _label(row: dict, names) -> str:
-    return ", ".join(f"{k}={row[k]}" for k in names if k in row)
+    return ", ".join(_setting(k, row[k]) for k in names if k in row)
 
 
 # ------------------------------------------------------------------ one point
@@ -136,7 +138,10 @@ def run_point(model, point: dict, analysis: str, fixed: dict, path: str) -> dict
     try:
         factory, _ = resolve_factory(model)
         params, options = _split(point, factory, analysis)
-        result = getattr(an, ANALYSES[analysis])(factory(**params), **{**fixed, **options})
+        system = factory(**params)
+        given = (system, unsafe_sets_of(model, system)) if analysis == "verify-safety" \
+            else (system,)
+        result = getattr(an, ANALYSES[analysis])(*given, **{**fixed, **options})
         saved, _ = save_guarded(result, path)
         row.update(verified=bool(result.verified), rho=result.rho,
                    trace_GI=result.stats.get("trace_GI"),
@@ -166,37 +171,10 @@ def _reused(path: str, point: dict) -> dict | None:
                 error=None, reused=True)
 
 
-# ------------------------------------------------------------------ the engine
-@contextlib.contextmanager
-def _engine(client=None, scheduler=None, workers=None):
-    """A dask.distributed Client: the one given, one connected to `scheduler` (an error
-    within CONNECT_SECONDS when it does not answer), or a LocalCluster of `workers`
-    single-threaded non-daemonic workers (default: one per core)."""
-    import dask
-    from distributed import Client, LocalCluster
-    if client is not None:
-        yield client
-        return
-    if scheduler:
-        try:
-            remote = Client(scheduler, timeout=CONNECT_SECONDS)
-        except (OSError, TimeoutError) as exc:
-            raise ContactSOSError(f"--scheduler {scheduler}: no Dask scheduler answered "
-                                  f"within {CONNECT_SECONDS} s ({exc})") from None
-        with remote:
-            yield remote
-        return
-    n = workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.worker.daemon": False}), \
-            LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                         dashboard_address=":0") as cluster, Client(cluster) as local:
-        yield local
-
-
 def sweep(model, grid, analysis: str = "verify", *, out: str, client=None,
           scheduler: str | None = None, workers: int | None = None, progress=None,
           **fixed) -> Sweep:
-    """Run `analysis` ("verify-global", "verify", "design") at every point of `grid` on
+    """Run `analysis` (a key of ANALYSES) at every point of `grid` on
     Dask (module docstring). model: an example name, "FILE.py:factory" or a module-level
     function (workers import it anew). fixed: keyword arguments of the analysis at every
     point (a point's own values win)."""
@@ -206,6 +184,8 @@ def sweep(model, grid, analysis: str = "verify", *, out: str, client=None,
     points = grid_points(grid)
     for point in points:
         _split(point, factory, analysis)           # every name checked before any work
+    if analysis == "verify-safety":                # and the unsafe sets exist
+        unsafe_sets_of(model, factory(**_split(points[0], factory, analysis)[0]))
     os.makedirs(out, exist_ok=True)
     say = progress or (lambda *_: None)
     names = tuple(dict.fromkeys(k for p in points for k in p))
@@ -233,13 +213,11 @@ def sweep(model, grid, analysis: str = "verify", *, out: str, client=None,
 def _run(model, analysis, fixed, todo, rows, client, scheduler, workers, say,
          names) -> bool:
     """Submit every point, collect rows as they finish; True when Ctrl-C stopped it."""
-    from distributed import as_completed
-    with _engine(client, scheduler, workers) as engine:
-        futures = [engine.submit(run_point, model, point, analysis, fixed, path, pure=False)
-                   for point, path in todo]
+    with engine(client, scheduler, workers) as dask_client:
+        futures = [dask_client.submit(run_point, model, point, analysis, fixed, path,
+                                      pure=False) for point, path in todo]
         try:
-            for k, future in enumerate(as_completed(futures), 1):
-                row = future.result()
+            for k, row in enumerate(completed(futures), 1):
                 rows.append(row)
                 what = (f"error: {row['error']}" if row["error"] else
                         f"{'verified' if row['verified'] else 'not verified'}"
@@ -247,8 +225,6 @@ def _run(model, analysis, fixed, todo, rows, client, scheduler, workers, say,
                 say(f"sweep {k}/{len(todo)}: {_label(row, names)} {what} "
                     f"({row['seconds']:.1f} s)")
         except KeyboardInterrupt:
-            for future in futures:
-                future.cancel()
             say("sweep: interrupted; the finished points are kept")
             return True
     return False

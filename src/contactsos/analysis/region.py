@@ -4,6 +4,7 @@ that searches G_I and G_O too (`alternation.alternate_region`)."""
 
 from __future__ import annotations
 
+from ..engine import engine
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions
@@ -22,7 +23,7 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
                   rho_max: float | None = None, eps: float = 1e-3,
                   friction: str = "edges", initial: Result | None = None,
                   options: CompileOptions | None = None, solver_options: dict | None = None,
-                  n_samples: int = N_SAMPLES, progress=None) -> Result:
+                  n_samples: int = N_SAMPLES, progress=None, client=None) -> Result:
     """Largest verified inner set for a V of `degree` (program (33)).
 
     inner, outer: shapes (expressions in q, v with sin/cos allowed; Polynomials or matrices
@@ -33,16 +34,25 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
     `alternation.alternate_region`), starting from {inner ≤ ρ₀} small and G_O = outer,
     or from `initial`, a verified region result (a quadratic V's, to improve on it).
     What is certified is the connected component of Ω₁ ∩ A containing the rest
-    (Theorem 2); `Result.inner_contains` tests its inner approximation G_I ∩ G_O ∩ A."""
+    (Theorem 2); `Result.inner_contains` tests its inner approximation G_I ∩ G_O ∩ A.
+    client: a dask.distributed Client (or scheduler address): the bisection tries k values
+    of ρ per round on its k workers (`bisection.kary_bisect`)."""
     check_arguments(degree=degree, eps=eps, n_samples=n_samples, max_iters=max_iters, tol=tol)
     guard_size(system, degree, options)
     common = dict(inner=inner, outer=outer, solver=solver, max_iters=max_iters, tol=tol,
                   eps=eps, friction=friction, options=options, solver_options=solver_options,
                   n_samples=n_samples, progress=progress)
     if method == "alternation":
+        if client is not None:
+            raise ModelError("client= runs the bisection's trials in parallel; an "
+                             "alternation's steps depend on each other: use "
+                             "method='bisection' or leave client unset")
         return alternate_region(system, degree, initial=initial, **common)
     if method != "bisection":
         raise ModelError(f"method must be 'bisection' or 'alternation', got {method!r}")
     if initial is not None:
         raise ModelError("initial= starts an alternation; use method='alternation'")
-    return bisect_region(system, degree, rho_max=rho_max, **common)
+    if client is None:
+        return bisect_region(system, degree, rho_max=rho_max, **common)
+    with engine(client) as dask_client:
+        return bisect_region(system, degree, rho_max=rho_max, client=dask_client, **common)

@@ -11,22 +11,24 @@ program (34) (`safety.py`)."""
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, replace
+import functools
+from dataclasses import replace
 
 from ..conditions import Claim, boundary_condition, lyapunov_conditions
+from ..jsonpoly import polynomial_from_json, polynomial_to_json
 from ..model import ContactSystem
-from ..sos import CompileOptions, SOSProblem, Status
+from ..sos import CompileOptions, SOSProblem
 from ..defaults import N_SAMPLES, REGION_MAX_ITERS
-from .common import candidate, claim_problem, numeric_claim, problem_mirror, solve_certified
+from .bisection import bisect_rho, kary_bisect, portable_model, rebuilt, worker_options
+from .common import candidate, claim_problem, problem_mirror
 from .history import BisectionTrial
 from .result import Result
 from .shapes import (containment_limit, default_shapes, frame_scale, sampling_widths,
                      shape_polynomial)
 
 __all__ = ["outer_conditions", "region_claim", "region_program", "shapes_note",
-           "scaled_options", "scaled_widths", "region_setup", "bisect_region", "bisect_rho",
-           "Bisection"]
+           "scaled_options", "scaled_widths", "region_setup", "bisect_region",
+           "region_trial"]
 
 
 def outer_conditions(system, V, g_O, eps=1e-3, friction="edges", controller=None):
@@ -96,79 +98,41 @@ def bisect_region(system: ContactSystem, degree: int, *, inner=None, outer=None,
                   solver: str = "clarabel", max_iters: int = REGION_MAX_ITERS, tol: float = 0.01,
                   rho_max: float | None = None, eps: float = 1e-3, friction: str = "edges",
                   options: CompileOptions | None = None, solver_options: dict | None = None,
-                  n_samples: int = N_SAMPLES, progress=None) -> Result:
+                  n_samples: int = N_SAMPLES, progress=None, client=None) -> Result:
     """Program (33) with fixed shapes, ρ bisected on (0, ρ_max] for the largest verified
-    {inner ≤ ρ} ∩ A (ρ_max: the largest ρ with {inner ≤ ρ} ⊆ G_O unless given)."""
+    {inner ≤ ρ} ∩ A (ρ_max: the largest ρ with {inner ≤ ρ} ⊆ G_O unless given); with a
+    Dask `client`, k trials per round on its k workers (`bisection.kary_bisect`)."""
     note = shapes_note(system, inner, outer)
+    given = options
     shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options)
     hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
     V, decision = candidate(system, degree, mirror=mirror)
-    found = bisect_rho(lambda rho: region_program(system, V, decision, g_O, shape, rho, eps,
-                                                  friction, mirror),
-                       hi, solver, options, solver_options, n_samples, widths, max_iters, tol,
-                       progress)
+
+    def problem_at(rho):
+        return region_program(system, V, decision, g_O, shape, rho, eps, friction, mirror)
+    search = (problem_at, hi, solver, options, solver_options, n_samples, widths, max_iters,
+              tol, progress)
+    if client is None:
+        found = bisect_rho(*search)
+    else:
+        trial = functools.partial(
+            region_trial, portable_model(system, given), degree, polynomial_to_json(shape),
+            polynomial_to_json(g_O), dict(solver=solver, eps=eps, friction=friction,
+                                          options=given,
+                                          solver_options=worker_options(solver, solver_options),
+                                          n_samples=n_samples))
+        found = kary_bisect(client, trial, *search)
     return found.result("region", system, shape, g_O, eps=eps, friction=friction,
                         shapes=note)
 
 
-@dataclass(frozen=True)
-class Bisection:
-    """What `bisect_rho` found: the bracket [lo, hi], the best verified solve, history."""
-    lo: float
-    hi: float
-    best: tuple | None          # (solution, verdict, stats) at lo
-    history: tuple
-    status: Status
-    seconds: float
-
-    def result(self, kind, system, shape, g_O, **extra) -> Result:
-        lo, hi = self.lo, self.hi
-        if self.best is None:
-            last = self.history[-1].reason if self.history else ""
-            reason = "not verified: no trial ρ was verified" + (f" (last: {last})" if last
-                                                                 else "")
-            status = self.status if self.history else Status.INTERRUPTED
-            return Result(kind, system, False, status, reason, None,
-                          {"total_seconds": self.seconds, **extra}, None, None, None,
-                          (lo, hi), None, g_O, self.history)
-        solution, verdict, stats = self.best
-        stats = dict(stats, total_seconds=self.seconds, iterations=len(self.history), **extra)
-        status = solution.status if self.status is Status.UNKNOWN else self.status
-        claim = numeric_claim(solution)
-        assert claim is not None  # a verified solve has values and a claim
-        return Result(kind, system, True, status,
-                      f"verified for rho = {lo:.5g} (bracket [{lo:.5g}, {hi:.5g}])",
-                      claim.V, stats, verdict, solution, lo, (lo, hi), claim.g_I, g_O,
-                      self.history, claim=claim, shape=shape)
-
-
-def bisect_rho(problem_at, hi, solver, options, solver_options, n_samples, widths,
-               max_iters, tol, progress) -> Bisection:
-    """Bisect on ρ ∈ (0, hi]: problem_at(ρ) → SOSProblem. A ρ counts as verified only when
-    SOLVED and independently checked; Ctrl-C returns the bracket reached so far."""
-    say = progress or (lambda *_: None)
-    lo, best, history = 0.0, None, []
-    total = time.perf_counter()
-    rho, status = hi, Status.UNKNOWN
-    try:
-        for it in range(max_iters):
-            solution, verdict, stats = solve_certified(problem_at(rho), solver, options,
-                                                       solver_options, n_samples, widths)
-            ok = verdict.verified
-            history.append(BisectionTrial(it, rho, solution.status.value, ok,
-                                          stats["solve_seconds_total"],
-                                          "" if ok else verdict.reason))
-            say(f"bisection {it + 1}/{max_iters}: rho = {rho:.5g} "
-                f"{'verified' if ok else 'not verified'} ({solution.status.value}, "
-                f"{stats['solve_seconds_total']:.2f} s)")
-            if ok:
-                lo, best = rho, (solution, verdict, stats)
-            else:
-                hi = rho
-            if hi - lo <= tol * hi:
-                break   # also when the upper limit itself verified
-            rho = 0.5 * (lo + hi)
-    except KeyboardInterrupt:
-        status = Status.INTERRUPTED
-        say("interrupted: returning the largest rho verified so far")
-    return Bisection(lo, hi, best, tuple(history), status, time.perf_counter() - total)
+def region_trial(model: dict, degree: int, inner, outer, settings: dict,
+                 rho: float) -> BisectionTrial:
+    """One trial of a parallel bisection, on a worker: (33) at ρ on the rebuilt model,
+    shapes as JSON polynomials over its state."""
+    system = rebuilt(model)
+    x = system.poly.x
+    found = bisect_region(system, degree, inner=polynomial_from_json(inner, x, "inner"),
+                          outer=polynomial_from_json(outer, x, "outer"), rho_max=rho,
+                          max_iters=1, **settings)
+    return found.history[-1]

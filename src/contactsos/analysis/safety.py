@@ -43,7 +43,8 @@ from ..sos import CompileOptions, SOSProblem
 from ..defaults import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
                      problem_mirror)
-from .regional import bisect_rho, scaled_options, scaled_widths
+from .bisection import bisect_rho
+from .regional import scaled_options, scaled_widths
 from .result import Result
 from .shapes import default_shapes, lifted_scale, sampling_widths, shape_polynomial
 
