@@ -31,6 +31,7 @@ bench: install
 	$(BIN)/python benchmarks/sdp_sizes.py --quartic
 	$(BIN)/python benchmarks/simulate_bench.py
 	$(BIN)/python benchmarks/sweep_bench.py
+	$(BIN)/python benchmarks/dask_bench.py
 
 clean:
 	rm -rf out .pytest_cache

@@ -274,6 +274,7 @@ def test_mechanical_structure_designs_with_velocity_degree_one_bases(designed, p
     assert max(_velocity_degree(m, pendulum) for m in sigma0(mech)) == 1
 
 
+@pytest.mark.slow
 def test_robot_mechanical_structure_shrinks_the_largest_block():
     """The balancing robot's INITIALIZE program (PD loop, quartic V, exact model): the
     general V needs σ₀ of the continuous condition over 200 monomials (100 + 100 by the

@@ -23,6 +23,8 @@ def test_validation_on_dask_is_the_forked_one(bean_bag_system, bean_bag_wrong_V,
     on_dask = validate_by_simulation(system, wrong, n=120, T=0.8, batch=30, client=dask_client)
     assert not on_dask.passed and on_dask.escapes  # a wrong V is caught there too
     assert on_dask.worst_V == forked.worst_V and on_dask.escapes == forked.escapes
+    tuned = dask_client.run(lambda: __import__("contactsos.engine").engine._tuned)
+    assert any(tuned.values())  # the nanny's malloc settings undone where tasks ran
 
 
 def test_unsafe_tests_travel_and_symbols_do_not(bean_bag_system, bean_bag_energy, dask_client):
@@ -80,17 +82,16 @@ def box():
     return planar_box(m=1.3, w=0.5, h=0.5)
 
 
-def test_a_kary_bisection_on_a_users_box(box, dask_client, tmp_path):
+def test_a_kary_bisection_on_a_users_box(box, dask_client):
+    """Two rounds of two trials (ρ_max and ρ_max/2 first), then the best ρ re-solved here;
+    the file it writes is checked through the CLI test below."""
     result = cs.verify_region(box, 2, client=dask_client, max_iters=2, n_samples=2000)
     trials = result.history
     hi = trials[1].rho
-    assert [t.rho for t in trials[:2]] == pytest.approx([hi / 2, hi])  # ρ_max and below
+    assert [t.rho for t in trials[:2]] == pytest.approx([hi / 2, hi])
     assert len(trials) == 5 and trials[-1].rho == result.rho  # 2 rounds of 2, then here
     assert result.verified and result.bracket[0] == result.rho > 0
-    assert cs.validate(result).verified
-    path = tmp_path / "box.json"
-    cs.save(result, path)
-    assert cs.check_file(path, n_samples=500).verified
+    assert not any(t.verified for t in trials if t.rho > result.rho)  # lo: the largest
 
 
 def test_a_workers_word_is_not_the_verdict(box, dask_client):
@@ -141,3 +142,14 @@ def test_the_cli_runs_on_a_scheduler_and_fails_fast_without_one(
     assert "PASSED" in capsys.readouterr().out
     assert cli.main(["validate-sim", str(path), "--scheduler", "tcp://127.0.0.1:9"]) == 2
     assert "no Dask scheduler answered" in capsys.readouterr().err
+
+
+def test_the_cli_bisects_on_the_workers_of_a_scheduler(dask_client, tmp_path, capsys):
+    from contactsos import cli
+
+    args = ["verify", "--model", "own_robots:planar_box", "--max-iters", "1"]
+    address = dask_client.scheduler.address
+    assert cli.main(args + ["--scheduler", address, "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "parallel bisection 1/1: 2 trials on 2 workers" in out and "verified" in out
+    assert cs.check_file(tmp_path / "box.json", n_samples=500).verified

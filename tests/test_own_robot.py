@@ -76,7 +76,8 @@ def test_check_and_report_work_from_the_file_alone(box_file):
     run = _contactsos("report", "box.json", "--samples", "2000", "--out", "rep", cwd=folder)
     assert run.returncode == 0, run.stderr
     with open(os.path.join(folder, "rep", "box_report.md")) as fh:
-        assert "model embedded in the file" in fh.read()
+        text = fh.read()
+    assert "model embedded in the file" in text and "| C, the component of" in text
 
 
 def test_simulate_runs_the_embedded_model_and_refuses_a_start_that_penetrates(box_file):

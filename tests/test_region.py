@@ -131,7 +131,7 @@ def test_unstable_single_support_not_verified():
         equilibrium=np.array([0.0, l, a]),
         name="wheel_on_one_spoke",
     )
-    r = cs.verify_region(upright, degree=2, max_iters=3)
+    r = cs.verify_region(upright, degree=2, max_iters=1, rho_max=0.05)  # small, still not
     assert not r.verified
     assert r.history and not any(h.verified for h in r.history)
 

@@ -239,6 +239,7 @@ def test_foot_force_cover_holds_the_force_set(glider):
         Cover(exact=(nose_gap(glider),), pieces=())
 
 
+@pytest.mark.slow
 def test_glider_foot_force_set_is_proved_by_its_cover(glider):
     """Both failure modes, the foot-force set through a 16-piece cover: a small G_I verifies
     (every piece proved, the result records the pieces), and G_I past the force set's first

@@ -259,3 +259,18 @@ def test_rimless_wheel_certificate_passes_1000_trajectories():
     assert result.verified
     report = validate_by_simulation(wheel, result, n=1000, T=3.0)
     assert report.passed and report.simulated == 1000 and report.worst_V <= 1.0
+
+
+def test_metrics_of_the_certified_component_follow_the_level():
+    """V = E/(0.9 E*): C = {E ≤ 0.9 E*} at the rest's basin, so its largest energy is
+    0.9 E*; G_I lies inside it. An unverified result has no C."""
+    from dataclasses import replace
+
+    from contactsos.analysis.metrics import region_metrics
+
+    wheel, result = wheel_energy_result(0.9)
+    m = region_metrics(result, n=40_000)
+    assert 0.85 < m["max_energy_ratio_C"] <= 0.9 + 1e-9
+    assert m["max_energy_ratio"] <= m["max_energy_ratio_C"] + 1e-9
+    assert m["volume_C"] > 0.9 * m["volume"] and m["E_star"] == pytest.approx(0.747265, 1e-5)
+    assert "volume_C" not in region_metrics(replace(result, verified=False), n=1000)

@@ -26,6 +26,8 @@ def _region_row(label, r, E_star):
             f"{m['trace_GI']:.3g}" if "trace_GI" in m else "—",
             f"{m['volume']:.3g}" if "volume" in m else "—",
             f"{m['max_energy'] / E_star:.3f}" if "max_energy" in m else "—",
+            f"{m['volume_C']:.3g}" if "volume_C" in m else "—",
+            f"{m['max_energy_C'] / E_star:.3f}" if "max_energy_C" in m else "—",
             r.stats.get("largest_block"), r.stats.get("total_seconds", 0.0))
 
 
@@ -73,7 +75,8 @@ def _bean_bag_rows(out, progress) -> list[tuple]:
         progress(f"bean bag, {label}: {r.reason}")
         _save_proved(r, os.path.join(out, f"bean_bag_{label.split()[0]}.json"), progress)
         rows.append(("bean bag", f"global (30), {label}", r.verified, "—", "—", "—", "—",
-                     r.stats.get("largest_block"), r.stats.get("solve_seconds", 0.0)))
+                     "—", "—", r.stats.get("largest_block"),
+                     r.stats.get("solve_seconds", 0.0)))
     return rows
 
 
@@ -126,7 +129,7 @@ def _perching_glider(out, progress) -> tuple[tuple, str]:
         save_safety_slices(r, os.path.join(out, "perching_glider_safety_fig5.png"),
                            figure5_slices(glider), sets, r.stats.get("energy_level"))
     row = ("perching glider", "safety (34), nose and foot force, energy-degree V",
-           r.verified, f"{r.rho:.4g}" if r.rho else "—", "—", "—", "—",
+           r.verified, f"{r.rho:.4g}" if r.rho else "—", "—", "—", "—", "—", "—",
            r.stats.get("largest_block"), r.stats.get("total_seconds", 0.0))
     return row, _glider_note(glider, sets, r, progress)
 
@@ -155,15 +158,17 @@ def _write_summary(path, rows, seconds, glider_note) -> None:
     """The Markdown report: the table of `rows`, the legend of its columns and figures, and
     the glider's note."""
     lines = ["# contactsos demo", "",
-             "| system | program | verified | ρ | Trace G_I | sampled volume | "
-             "max E / E* | largest Gram block | seconds |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {a} | {b} | {'yes' if c else 'NO'} | {d} | {e} | {f} | {g} | {h} | "
-              f"{s:.2f} |" for a, b, c, d, e, f, g, h, s in rows]
+             "| system | program | verified | ρ | Trace G_I | G_I volume | G_I max E / E* | "
+             "C volume | C max E / E* | largest Gram block | seconds |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines += ["| " + " | ".join([a, b, "yes" if c else "NO", *map(str, rest)]) + f" | {s:.2f} |"
+              for a, b, c, *rest, s in rows]
     lines += ["", f"Total {seconds:.1f} s. E* = m g l (1 − cos α), the "
               "single-support equilibrium's energy above the rest. Trace G_I in the frame "
-              "where the default G_O is the unit ball (smaller = larger G_I); volume: "
-              "Monte Carlo volume of the certified inner set in (z, θ, ẋ, ż, θ̇). Figures: "
+              "where the default G_O is the unit ball (smaller = larger G_I); volumes: "
+              "Monte Carlo volumes in (z, θ, ẋ, ż, θ̇) of the inner set G_I ∩ G_O ∩ A ∩ Ω₁ "
+              "and of what Theorem 2 certifies, the component C of Ω₁ ∩ A ∩ G_O at the rest "
+              "(`Result.certified`). Figures: "
               "*_slice.png (velocities zero; blue = verified component of Ω₁ ∩ A, black = "
               "G_I, magenta = G_O).", "", glider_note]
     with open(path, "w") as fh:

@@ -11,13 +11,16 @@ its worker. Workers start by spawning, so a script that starts a local cluster r
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 
 from .errors import ContactSOSError
 
-__all__ = ["engine", "completed", "CONNECT_SECONDS"]
+__all__ = ["engine", "completed", "tune_worker", "CONNECT_SECONDS"]
 
 CONNECT_SECONDS = 5          # a scheduler that does not answer by then is unreachable
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3          # glibc's mallopt parameters
+_tuned = False
 
 
 @contextlib.contextmanager
@@ -56,3 +59,23 @@ def completed(futures):
     finally:
         for future in futures:
             future.cancel()
+
+
+def tune_worker() -> None:
+    """Called by every task at its start, once per process: a Dask nanny starts its workers
+    with MALLOC_TRIM_THRESHOLD_=65536, which also freezes glibc's mmap threshold at
+    128 KiB, so that every numpy array of the sampled checks is a fresh mmap whose pages
+    fault in — a program's trial took 10 s on a worker against 6 s in a plain process
+    (docs/benchmarks.md, 2026-12-18). Heap allocation up to 32 MiB, trimmed past
+    256 MiB, gives the plain process's speed back."""
+    global _tuned
+    if _tuned or "MALLOC_TRIM_THRESHOLD_" not in os.environ:
+        return
+    _tuned = True
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:              # not glibc: nothing to undo
+        return
+    libc.mallopt(M_MMAP_THRESHOLD, 32 << 20)
+    libc.mallopt(M_TRIM_THRESHOLD, 256 << 20)
+

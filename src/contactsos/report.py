@@ -8,6 +8,7 @@ validation margins."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 from .certificate import load
@@ -77,7 +78,7 @@ def write_report(path, out_dir, n_samples: int = N_SAMPLES) -> list[str]:
     stem = os.path.splitext(os.path.basename(os.fspath(path)))[0]
     figures = _write_slices(result, system, out_dir, stem)
     lines = (_summary_lines(path, cert, system, validation) + _validation_lines(validation)
-             + _slice_lines(figures))
+             + _set_lines(result, validation) + _slice_lines(figures))
     md = os.path.join(out_dir, f"{stem}_report.md")
     with open(md, "w", encoding="utf-8") as fh:
         fh.write("\n".join(lines) + "\n")
@@ -126,6 +127,30 @@ def _summary_lines(path, cert, system, validation) -> list[str]:
                if "solve_seconds_total" in st else "")
             + (f", whole analysis {_fmt(st['total_seconds'], '.1f')} s"
                if "total_seconds" in st else "")]
+
+
+def _set_lines(result, validation) -> list[str]:
+    """The sampled sizes of G_I and of what is certified, C (`analysis.metrics`), for a
+    re-checked certificate with an inner set."""
+    if not validation.verified or result.g_I is None:
+        return []
+    from .analysis.metrics import region_metrics
+    m = region_metrics(dataclasses.replace(result, verified=True))
+    rows = [("G_I ∩ G_O ∩ A ∩ Ω₁ (the inner ellipsoid)", "")]
+    if "volume_C" in m:
+        rows.append(("C, the component of Ω₁ ∩ A ∩ G_O at the rest (Theorem 2)", "_C"))
+    lines = ["", "## The certified set", "",
+             "| set | sampled volume | largest energy | largest energy / E* |",
+             "|---|---|---|---|"]
+    for label, tag in rows:
+        lines.append(f"| {label} | {_fmt(m.get('volume' + tag))} | "
+                     f"{_fmt(m.get('max_energy' + tag), '.4g')} | "
+                     f"{_fmt(m.get('max_energy_ratio' + tag), '.3f')} |")
+    lines += ["", f"{m['samples']:,} uniform samples per box; E* = "
+              f"{_fmt(m.get('E_star'), '.6g')} (`landscape.critical_level`); C by "
+              "`Result.certified` (a path to the rest inside Ω₁ ∩ A ∩ G_O, found at grid "
+              "resolution: a numerical statement)."]
+    return lines
 
 
 def _yes(b) -> str:

@@ -37,7 +37,7 @@ from .analysis.result import Result
 from .analysis.safety import unsafe_polynomials
 from .analysis.shapes import default_shapes, shape_polynomial
 from .certificate import Certificate, check_model, from_dict
-from .engine import completed, engine
+from .engine import completed, engine, tune_worker
 from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
 from .plot import coordinate_index, slice_states
@@ -68,6 +68,7 @@ _JOB = None     # (compiled model, simulate_many keywords, summarize) read by fo
 def run_chunk(job, chunk):
     """One batch of a simulation job: (first row, summarize(trajectories)). Module-level,
     so Dask workers import it; the job holds numbers and generated code only."""
+    tune_worker()
     model, kwargs, summarize = job
     start, Q, V = chunk
     return start, summarize(simulate_many(model, Q, V, **kwargs))

@@ -27,7 +27,7 @@ import re
 import time
 from dataclasses import dataclass, field
 
-from .engine import completed, engine
+from .engine import completed, engine, tune_worker
 from .errors import ContactSOSError, ModelError
 from .factories import factory_parameters, resolve_factory, unsafe_sets_of
 
@@ -132,6 +132,7 @@ def run_point(model, point: dict, analysis: str, fixed: dict, path: str) -> dict
     worker; an error is the row's, not the sweep's."""
     from . import analysis as an
     from .certificate import save_guarded
+    tune_worker()
     t0 = time.perf_counter()
     row = dict(point, verified=False, rho=None, trace_GI=None, largest_block=None,
                seconds=None, file=None, error=None, reused=False)

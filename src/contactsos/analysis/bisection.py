@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 
 from ..embedded import model_digest, model_from_json, model_to_json
-from ..engine import completed
+from ..engine import completed, tune_worker
 from ..errors import ModelError
 from ..sos import Status
 from .common import numeric_claim, solve_certified
@@ -98,7 +98,8 @@ _SYSTEMS: dict = {}          # model digest → the system rebuilt in this (work
 
 
 def rebuilt(model: dict):
-    """The system a recorded model describes, built once per process."""
+    """The system a recorded model describes, built once per (worker) process."""
+    tune_worker()
     key = model_digest(model)
     if key not in _SYSTEMS:
         _SYSTEMS[key] = model_from_json(model)
