@@ -61,7 +61,7 @@ def test_shapes_are_declared_derived_or_the_unit_ball_with_a_warning():
 @pytest.fixture(scope="module")
 def box_region():
     """The box's regional certificate with no shapes given (derived ones), quadratic V."""
-    return cs.verify_region(planar_box(), 2, max_iters=6)  # ρ: 1.12 ✗ … 0.737 ✓
+    return cs.verify_region(planar_box(), 2, max_iters=6, n_samples=5000)  # 1.12 ✗ … 0.737 ✓
 
 
 def test_a_box_with_no_shapes_verifies_within_5_percent_of_hand_tuned_shapes(box_region):

@@ -12,11 +12,13 @@ from contactsos.certificate import load as load_certificate
 from contactsos.examples import rimless_wheel
 from contactsos.simcheck import certificate_result
 
+FEW = 5000  # sampled points per condition: the identities are checked in full either way
+
 
 @pytest.fixture(scope="module")
 def wheel_quadratic():
     w = rimless_wheel()
-    return w, cs.verify_region(w, degree=2, max_iters=6)
+    return w, cs.verify_region(w, degree=2, max_iters=6, n_samples=FEW)
 
 
 def _energy(w, Q, V):
@@ -131,14 +133,16 @@ def test_unstable_single_support_not_verified():
         equilibrium=np.array([0.0, l, a]),
         name="wheel_on_one_spoke",
     )
-    r = cs.verify_region(upright, degree=2, max_iters=1, rho_max=0.05)  # small, still not
+    r = cs.verify_region(upright, degree=2, max_iters=1, rho_max=0.05, n_samples=FEW)
     assert not r.verified
     assert r.history and not any(h.verified for h in r.history)
 
 
 @pytest.fixture(scope="module")
 def wheel_alternation():
-    return cs.verify_region(rimless_wheel(), degree=2, method="alternation", max_iters=2)
+    return cs.verify_region(
+        rimless_wheel(), degree=2, method="alternation", max_iters=2, n_samples=FEW
+    )
 
 
 def test_alternation_cost_history_is_monotone_and_improves(wheel_alternation):
@@ -180,16 +184,20 @@ def test_alternation_improves_on_a_given_result(wheel_quadratic):
     from contactsos.analysis.metrics import region_metrics
 
     w, start = wheel_quadratic
-    r = cs.verify_region(w, 2, method="alternation", initial=start, max_iters=1)
+    r = cs.verify_region(w, 2, method="alternation", initial=start, max_iters=1, n_samples=FEW)
     assert r.verified, r.reason
     assert r.history[0].step == "G 1"
     assert r.stats["trace_GI"] <= region_metrics(start, n=1000)["trace_GI"] * (1 + 1e-6)
     with pytest.raises(cs.ModelError, match="verified region result"):
         cs.verify_region(
-            w, 2, method="alternation", initial=dataclasses.replace(start, verified=False)
+            w,
+            2,
+            method="alternation",
+            initial=dataclasses.replace(start, verified=False),
+            n_samples=FEW,
         )
     with pytest.raises(ValueError, match="method='alternation'"):
-        cs.verify_region(w, 2, initial=start)
+        cs.verify_region(w, 2, initial=start, n_samples=FEW)
 
 
 def test_alternation_never_ends_worse_than_its_initial(wheel_quadratic, monkeypatch, tmp_path):
@@ -203,7 +211,7 @@ def test_alternation_never_ends_worse_than_its_initial(wheel_quadratic, monkeypa
     w, start = wheel_quadratic
     monkeypatch.setattr(alternation, "FINAL_TRIES", 0)
     monkeypatch.setattr(alternation, "POLISH_STEPS", 0)
-    r = cs.verify_region(w, 2, method="alternation", initial=start, max_iters=1)
+    r = cs.verify_region(w, 2, method="alternation", initial=start, max_iters=1, n_samples=FEW)
     assert r.verified and "the initial certificate" in r.reason, r.reason
     assert r.V is start.V and r.g_I is start.g_I and r.solution is start.solution
     assert r.stats["trace_GI"] == pytest.approx(region_metrics(start, n=1000)["trace_GI"])
@@ -211,7 +219,7 @@ def test_alternation_never_ends_worse_than_its_initial(wheel_quadratic, monkeypa
     # the same start read from its certificate file has no solved program: certified anew
     path = start.save(str(tmp_path / "start.json"))
     from_file = certificate_result(w, load_certificate(path, w))
-    r = cs.verify_region(w, 2, method="alternation", initial=from_file, max_iters=1)
+    r = cs.verify_region(w, 2, method="alternation", initial=from_file, max_iters=1, n_samples=FEW)
     assert r.verified and r.stats["certified_iterate"] == "initial", r.reason
     assert r.solution is not None and r.solution.has_values
 
@@ -222,7 +230,9 @@ def test_alternation_rescales_its_best_iterate_when_none_certifies(monkeypatch):
     from contactsos.analysis import alternation
 
     monkeypatch.setattr(alternation, "FINAL_TRIES", 0)
-    r = cs.verify_region(rimless_wheel(), degree=2, method="alternation", max_iters=1)
+    r = cs.verify_region(
+        rimless_wheel(), degree=2, method="alternation", max_iters=1, n_samples=FEW
+    )
     assert r.verified and "bisection on its G_I" in r.reason
     assert 0 < r.rho <= 1 and r.bracket[0] == r.rho
     best = [h for h in r.history if getattr(h, "accepted", None)][-1].trace_GI
@@ -235,8 +245,10 @@ def test_quartic_beats_quadratic_from_its_certificate():
     strictly smaller Trace G_I (measured: 8.831 → 8.816, −0.17 %; the energy level below
     single support caps both, see docs/benchmarks.md)."""
     w = rimless_wheel()
-    r2 = cs.verify_region(w, 2, method="alternation", max_iters=6)
-    r4 = cs.verify_region(w, 4, method="alternation", initial=r2, max_iters=2, tol=1e-4)
+    r2 = cs.verify_region(w, 2, method="alternation", max_iters=6, n_samples=FEW)
+    r4 = cs.verify_region(
+        w, 4, method="alternation", initial=r2, max_iters=2, tol=1e-4, n_samples=FEW
+    )
     assert r2.verified and r4.verified, (r2.reason, r4.reason)
     assert r4.stats["trace_GI"] < r2.stats["trace_GI"] * (1 - 1e-3)
     quartic = [m for m in r4.V.monomial_to_coefficient_map() if m.total_degree() == 4]
@@ -253,6 +265,6 @@ def test_quartic_certifies_past_single_support_on_a_slippery_wheel():
     w = rimless_wheel(mu=0.1)
     p = w.parameters
     E_star = p["m"] * p["g"] * p["l"] * (1 - math.cos(p["alpha"]))
-    r = cs.verify_region(w, 4, rho_max=0.7875, max_iters=1)
+    r = cs.verify_region(w, 4, rho_max=0.7875, max_iters=1, n_samples=FEW)
     assert r.verified and r.rho == pytest.approx(0.7875), r.reason
     assert region_metrics(r, n=200_000)["max_energy"] > 1.01 * E_star
