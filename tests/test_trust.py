@@ -460,6 +460,8 @@ def test_an_oversized_program_is_refused_before_it_is_built(capsys):
         cs.verify_region(w, 4, options=CompileOptions(max_block=30))
     assert main(["verify", "rimless-wheel", "--degree", "10"]) == 2
     assert "--max-block" in capsys.readouterr().err
+    assert main(["verify-global", "bean-bag", "--degree", "4"]) == 0  # and said when it runs
+    assert "size: a V of degree 4 on bean_bag" in capsys.readouterr().out
 
 
 FORGED = Path(__file__).parent / "forged"

@@ -96,20 +96,23 @@ def predicted_block(system: ContactSystem, degree: int, lift: bool = False) -> i
 
 
 def guard_size(system: ContactSystem, degree: int, options: CompileOptions | None,
-               lift: bool = False) -> None:
-    """Refuse, before anything is built, a V whose predicted largest Gram block exceeds
-    options.max_block (solve time grows like the block's sixth power)."""
+               lift: bool = False, progress=None) -> None:
+    """Say the predicted size (to `progress`), and refuse, before anything is built, a V
+    whose predicted largest Gram block exceeds options.max_block (solve time grows like
+    the block's sixth power)."""
     limit = (options or CompileOptions()).max_block
     block = predicted_block(system, degree, lift)
+    coeffs = sum(1 for m in MonomialBasis(Variables(list(system.poly.x)), degree)
+                 if system.poly.ideal.is_standard(m)) - 1
+    size = (f"a V of degree {degree} on {system.name} ({len(system.poly.x)} state variables, "
+            f"≈ {coeffs} coefficients) predicts Gram blocks ≈ {block} wide")
+    if progress is not None:
+        progress(f"size: {size} (limit {limit})")
     if block > limit:
-        coeffs = sum(1 for m in MonomialBasis(Variables(list(system.poly.x)), degree)
-                     if system.poly.ideal.is_standard(m)) - 1
         raise ModelError(
-            f"a V of degree {degree} on {system.name} ({len(system.poly.x)} state variables, "
-            f"≈ {coeffs} coefficients) predicts Gram blocks ≈ {block} wide, past the limit "
-            f"{limit}: a solve would take hours to days (time grows like the block's sixth "
-            "power). Lower the degree, or raise CompileOptions(max_block=...) (CLI "
-            "--max-block) to try anyway.")
+            f"{size}, past the limit {limit}: a solve would take hours to days (time grows "
+            "like the block's sixth power). Lower the degree, or raise "
+            "CompileOptions(max_block=...) (CLI --max-block) to try anyway.")
 
 
 def candidate(system: ContactSystem, degree: int, name: str = "V",

@@ -177,7 +177,7 @@ def design_controller(system: ContactSystem, u_degree: int = 3, V_degree: int = 
     check_arguments(u_degree=u_degree, V_degree=V_degree, n_samples=n_samples,
                     iterate_samples=iterate_samples)
     check_arguments(eps=eps)
-    guard_size(system, V_degree, options)
+    guard_size(system, V_degree, options, progress=progress)
     if not (tol >= 0 and 0 < init_scale <= 1 and max_iters >= 0):
         raise ModelError("need tol ≥ 0, 0 < init_scale ≤ 1 and max_iters ≥ 0")
     design = _Design(system, u_degree, V_degree, inner, outer, controller, eps,

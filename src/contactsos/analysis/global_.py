@@ -61,7 +61,8 @@ def verify_global(system: ContactSystem, V=None, *, degree: int = 2,
     progress: called with one line per solve, as in the other analyses."""
     check_arguments(degree=degree, eps=eps, n_samples=n_samples)
     fixed = () if V is None else (fixed_polynomial(system, V),)
-    guard_size(system, fixed[0].TotalDegree() if fixed else degree, options)
+    guard_size(system, fixed[0].TotalDegree() if fixed else degree, options,
+               progress=progress)
     mirror = problem_mirror(system, options, *fixed)
     claim, decision, bounds = global_claim(system, V, degree=degree, eps=eps,
                                            friction=friction, mirror=mirror)

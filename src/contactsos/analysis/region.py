@@ -38,7 +38,7 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
     client: a dask.distributed Client (or scheduler address): the bisection tries k values
     of ρ per round on its k workers (`bisection.kary_bisect`)."""
     check_arguments(degree=degree, eps=eps, n_samples=n_samples, max_iters=max_iters, tol=tol)
-    guard_size(system, degree, options)
+    guard_size(system, degree, options, progress=progress)
     common = dict(inner=inner, outer=outer, solver=solver, max_iters=max_iters, tol=tol,
                   eps=eps, friction=friction, options=options, solver_options=solver_options,
                   n_samples=n_samples, progress=progress)

@@ -221,7 +221,7 @@ def verify_safety(system: ContactSystem, unsafe, *, inner=None, outer=None, degr
     if lift is None:
         lift = any(h.TotalDegree() > 0 for h in system.poly.H.ravel())
     options, widths = _safety_frame(system, shape, g_O, hi, options, lift)
-    guard_size(system, degree, options, lift)
+    guard_size(system, degree, options, lift, progress)
     mirror = problem_mirror(system, options, shape, g_O,
                             *[u for us in proved.values() for u in us])
     V, decision = candidate(system, degree, mirror=mirror,
