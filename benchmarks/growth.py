@@ -11,6 +11,7 @@ about time.
 
 import argparse
 import time
+import warnings
 
 from contactsos.analysis.common import candidate, predicted_block
 from contactsos.analysis.regional import region_program, region_setup
@@ -36,8 +37,9 @@ def row(name, degree, solve_below):
         solve = f"{solution.solve_seconds:.2f} ({solution.status.value})"
     return (
         f"| {name} | {system.n} | {len(system.poly.x)} | {len(system.contacts)} | "
-        f"{predicted_block(system, degree)} | {size.blocks[0] if size.blocks else 0} | "
-        f"{sum(b * b for b in size.blocks)} | {size.variables} | {build:.2f} | {solve} |"
+        f"{predicted_block(system, degree)} | {size.largest_block} | "
+        f"{sum(b * b for b in size.psd_blocks)} | {size.decision_variables} | {build:.2f} | "
+        f"{solve} |"
     )
 
 
@@ -46,6 +48,7 @@ def main():
     ap.add_argument("--degree", type=int, default=2)
     ap.add_argument("--solve-below", type=int, default=60)
     args = ap.parse_args()
+    warnings.simplefilter("ignore", UserWarning)  # derived-shape notes: sizes are the point
     print(f"program (33), V of degree {args.degree}, dense (no term or correlative sparsity)\n")
     print(
         "| example | q | x | contacts | predicted block | largest block | Σ n² | variables "
