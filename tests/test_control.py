@@ -170,7 +170,8 @@ def test_checkpoint_resume_continues_where_it_stopped(tmp_path, pendulum, design
     second = cs.design_controller(
         pendulum, controller=pd, max_iters=2, checkpoint=path, progress=lines.append, **FAST
     )
-    assert second.verified and second.stats["resumed"] and lines[0].startswith("resumed")
+    said = [ln for ln in lines if not ln.startswith("size:")]  # the size comes first
+    assert second.verified and second.stats["resumed"] and said[0].startswith("resumed")
     assert not any(ln.startswith("initialize") for ln in lines)
     assert [h.step for h in second.history].count("initialize") == 1
     assert second.stats["iterations"] == 2 and json.loads(path.read_text())["iteration"] == 2
