@@ -153,3 +153,39 @@ def test_the_cli_bisects_on_the_workers_of_a_scheduler(dask_client, tmp_path, ca
     out = capsys.readouterr().out
     assert "parallel bisection 1/1: 2 trials on 2 workers" in out and "verified" in out
     assert cs.check_file(tmp_path / "box.json", n_samples=500).verified
+
+
+def test_identical_calls_in_a_row_share_nothing(bean_bag_system, dask_client):
+    """Each call's job is scattered under a key of its own (a content key was released by
+    the previous call's cleanup under the next one's tasks)."""
+    bag = bean_bag_system
+    axes = [(bag.q[1], (0.0, 0.3)), (bag.v[1], (-1.0, 1.0))]
+    runs = [
+        empirical_region(bag, axes, grid=5, T=0.3, batch=5, client=dask_client).label
+        for _ in range(3)
+    ]
+    assert all(np.array_equal(runs[0], r) for r in runs[1:])
+
+
+def test_bad_clusters_fail_fast_with_the_fix_named(bean_bag_system, bean_bag_energy):
+    import socket
+    import threading
+
+    from contactsos.engine import engine
+
+    silent = socket.socket()
+    silent.bind(("127.0.0.1", 0))
+    silent.listen()
+    threading.Thread(target=silent.accept, daemon=True).start()  # accepts, never answers
+    address = f"tcp://127.0.0.1:{silent.getsockname()[1]}"
+    with pytest.raises(cs.ContactSOSError, match="no Dask scheduler answered"):
+        validate_by_simulation(bean_bag_system, bean_bag_energy, n=5, client=address)
+    silent.close()
+    for bad in (0, -1, 2.5):
+        with pytest.raises(cs.ContactSOSError, match="workers must be an integer"):
+            with engine(workers=bad):
+                pass
+    with pytest.raises(cs.ContactSOSError, match="scheduler address"):
+        validate_by_simulation(bean_bag_system, bean_bag_energy, n=5, client="")
+    with pytest.raises(cs.ContactSOSError, match="must be a dask.distributed Client"):
+        cs.verify_region(bean_bag_system, 2, client=5)

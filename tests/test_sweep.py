@@ -165,3 +165,21 @@ def test_a_safety_sweep_reads_the_unsafe_sets_beside_the_factory(client, tmp_pat
     (row,) = out.rows
     assert row["verified"], row["error"]
     assert check_file(row["file"], n_samples=500).verified
+
+
+def test_a_file_is_reused_only_for_its_own_model_and_analysis(client, tmp_path):
+    """Two factories of the same name in two folders, and a second analysis, into one
+    --out: nothing of one is taken for the other."""
+    for folder, m in (("a", 1.0), ("b", 5.0)):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "bag.py").write_text(
+            "from contactsos.examples import bean_bag\n\n\n"
+            f"def make(mu=0.5):\n    return bean_bag(m={m}, mu=mu)\n"
+        )
+    out = str(tmp_path / "out")
+    common = dict(out=out, client=client, n_samples=1000)
+    first = sweep(f"{tmp_path}/a/bag.py:make", {"mu": [0.5]}, "verify-global", **common)
+    other = sweep(f"{tmp_path}/b/bag.py:make", {"mu": [0.5]}, "verify-global", **common)
+    assert first.rows[0]["verified"] and not other.rows[0]["reused"]
+    regional = sweep(f"{tmp_path}/a/bag.py:make", {"mu": [0.5]}, "verify", **common, max_iters=1)
+    assert not regional.rows[0]["reused"] and regional.rows[0]["file"] != first.rows[0]["file"]

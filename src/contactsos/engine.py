@@ -13,10 +13,11 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import os
+import threading
 
 from .errors import ContactSOSError
 
-__all__ = ["engine", "completed", "tune_worker", "CONNECT_SECONDS"]
+__all__ = ["engine", "completed", "workers_of", "tune_worker", "CONNECT_SECONDS"]
 
 CONNECT_SECONDS = 5          # a scheduler that does not answer by then is unreachable
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3          # glibc's mallopt parameters
@@ -30,23 +31,62 @@ def engine(client=None, scheduler: str | None = None, workers: int | None = None
     from distributed import Client, LocalCluster
     if isinstance(client, str):
         client, scheduler = None, client
+    if scheduler is not None and not (isinstance(scheduler, str) and scheduler.strip()):
+        raise ContactSOSError(f"a scheduler address such as tcp://HOST:8786, got "
+                              f"{scheduler!r}")
     if client is not None:
         yield client
         return
     if scheduler:
-        try:
-            remote = Client(scheduler, timeout=CONNECT_SECONDS)
-        except (OSError, TimeoutError) as exc:
-            raise ContactSOSError(f"scheduler {scheduler}: no Dask scheduler answered "
-                                  f"within {CONNECT_SECONDS} s ({exc})") from None
-        with remote:
+        with _connected(Client, scheduler) as remote:
             yield remote
         return
+    if workers is not None and not (isinstance(workers, int) and workers >= 1):
+        raise ContactSOSError(f"workers must be an integer ≥ 1, got {workers!r}")
     n = workers or os.cpu_count() or 1
     with dask.config.set({"distributed.worker.daemon": False}), \
             LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                          dashboard_address=":0") as cluster, Client(cluster) as local:
         yield local
+
+
+def _connected(Client, address):
+    """A Client of the scheduler at `address`, or a ContactSOSError within about
+    CONNECT_SECONDS: the connection runs in a thread that is abandoned when the address
+    accepts but never answers (a port that is not a Dask scheduler)."""
+    box: dict = {}
+
+    def connect():
+        try:
+            box["client"] = Client(address, timeout=CONNECT_SECONDS)
+        except Exception as exc:      # reported below, with the address
+            box["error"] = exc
+    thread = threading.Thread(target=connect, daemon=True)
+    thread.start()
+    thread.join(CONNECT_SECONDS + 2)
+    if "client" not in box:
+        why = box.get("error")
+        detail = f"{type(why).__name__}: {why}" if why is not None else "no answer"
+        raise ContactSOSError(f"scheduler {address}: no Dask scheduler answered within "
+                              f"{CONNECT_SECONDS} s ({detail})")
+    return box["client"]
+
+
+def workers_of(client) -> int:
+    """How many workers the client's cluster has, waiting up to CONNECT_SECONDS for the
+    first; a ContactSOSError for something that is not a Client, or a cluster without any
+    (tasks would wait forever)."""
+    if not callable(getattr(client, "scheduler_info", None)):
+        raise ContactSOSError(f"client must be a dask.distributed Client or a scheduler "
+                              f"address, got {type(client).__name__}")
+    if not client.scheduler_info().get("workers"):
+        try:
+            client.wait_for_workers(1, timeout=CONNECT_SECONDS)
+        except (TimeoutError, OSError):
+            raise ContactSOSError(f"the Dask cluster has no workers (waited "
+                                  f"{CONNECT_SECONDS} s): start some, e.g. `dask worker "
+                                  "ADDRESS`") from None
+    return len(client.scheduler_info()["workers"])
 
 
 def completed(futures):
@@ -58,7 +98,8 @@ def completed(futures):
             yield future.result()
     finally:
         for future in futures:
-            future.cancel()
+            if not future.done():
+                future.cancel()
 
 
 def tune_worker() -> None:

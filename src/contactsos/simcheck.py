@@ -23,6 +23,7 @@ repeat. KeyboardInterrupt returns what was computed so far, marked `interrupted`
 from __future__ import annotations
 
 import multiprocessing
+import pickle
 from contextlib import nullcontext
 import signal
 import time
@@ -37,7 +38,7 @@ from .analysis.result import Result
 from .analysis.safety import unsafe_polynomials
 from .analysis.shapes import default_shapes, shape_polynomial
 from .certificate import Certificate, check_model, from_dict
-from .engine import completed, engine, tune_worker
+from .engine import completed, engine, tune_worker, workers_of
 from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
 from .plot import coordinate_index, slice_states
@@ -91,7 +92,7 @@ def _chunks(system, Q, V, kwargs, summarize, workers: int, batch: int, client=No
             and batch >= 1):
         raise ContactSOSError(f"workers and batch must be integers ≥ 1; got {workers!r}, "
                               f"{batch!r}")
-    width = workers if client is None else max(1, len(_workers_of(client)))
+    width = workers if client is None else workers_of(client)
     size = min(batch, -(-len(Q) // width))            # at least one batch per worker
     parts = [(s, Q[s:s + size], V[s:s + size]) for s in range(0, len(Q), size)]
     if not parts:
@@ -114,20 +115,12 @@ def _chunks(system, Q, V, kwargs, summarize, workers: int, batch: int, client=No
         _JOB = None
 
 
-def _workers_of(client) -> dict:
-    try:
-        return client.scheduler_info()["workers"]
-    except (AttributeError, KeyError, TypeError):
-        raise ContactSOSError(f"client must be a dask.distributed Client, got "
-                              f"{type(client).__name__}") from None
-
-
 def _on_dask(client, job, parts):
     """The batches as Dask tasks: the job sent to every worker once, then one task per
     batch; unfinished tasks are cancelled however the caller stops."""
-    try:
-        shared = client.scatter([job], broadcast=True)[0]
-    except Exception as exc:          # pickling: a controller or test built on symbols
+    try:            # hash=False: a key of its own, which no other call's release forgets
+        shared = client.scatter([job], broadcast=True, hash=False)[0]
+    except (TypeError, AttributeError, pickle.PicklingError) as exc:  # a symbol inside
         raise ContactSOSError(
             f"the simulation job cannot be sent to Dask workers ({type(exc).__name__}: "
             f"{exc}); a controller or unsafe test must be plain Python/numpy (or give "
@@ -716,15 +709,16 @@ def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: in
             for _ in range(rounds):
                 Q0, V0 = _starts_below(system, g, rho, n, rng)
                 found = _escaping(system, Q0, V0, kwargs, summarize, workers, dask_client)
-                done.append((rho, n, len(found)))
                 confirmed = _confirmed_escape(system, summarize, Q0, V0, found,
                                               g(system.poly.states(Q0, V0)), T, dt)
+                done.append((rho, n, len(found)))          # the round and its bound at once
+                best = confirmed or best
                 say(f"escape-bound: G_I({rho:.4g}): {len(found)} of {n} escape"
                     + (f"; least confirmed g_I = {confirmed[0]:.4g}" if confirmed else "")
                     + f" ({time.perf_counter() - start:.0f} s)")
                 if confirmed is None:
                     break
-                best, rho = confirmed, confirmed[0]
+                rho = confirmed[0]
     except KeyboardInterrupt:
         interrupted = True
         say("escape-bound: interrupted; reporting the rounds done")

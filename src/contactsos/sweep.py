@@ -27,7 +27,7 @@ import re
 import time
 from dataclasses import dataclass, field
 
-from .engine import completed, engine, tune_worker
+from .engine import completed, engine, tune_worker, workers_of
 from .errors import ContactSOSError, ModelError
 from .factories import factory_parameters, resolve_factory, unsafe_sets_of
 
@@ -35,6 +35,8 @@ __all__ = ["sweep", "Sweep", "grid_points", "parse_range", "ANALYSES"]
 
 ANALYSES = {"verify-global": "verify_global", "verify": "verify_region",
             "verify-safety": "verify_safety", "design": "design_controller"}
+KINDS = {"verify-global": "global", "verify": "region", "verify-safety": "safety",
+         "design": "control"}                   # the certificate kind each analysis writes
 RESUME_SAMPLES = 1000        # the check a reused file passes (per condition)
 COLUMNS = ("verified", "rho", "trace_GI", "largest_block", "seconds", "file", "error")
 
@@ -116,8 +118,9 @@ def _setting(name, value) -> str:
     return f"{name}={value:.6g}" if isinstance(value, float) else f"{name}={value}"
 
 
-def _stem(label: str, point: dict) -> str:
+def _stem(label: str, analysis: str, point: dict) -> str:
     name = re.sub(r"[^A-Za-z0-9_.-]+", "-", os.path.basename(label.split(":")[-1]))
+    name = f"{name}_{analysis}"
     parts = [_setting(k, v) for k, v in point.items()]
     return "_".join([name] + [re.sub(r"[^A-Za-z0-9_.=+-]+", "-", p) for p in parts])
 
@@ -153,15 +156,20 @@ def run_point(model, point: dict, analysis: str, fixed: dict, path: str) -> dict
     return row
 
 
-def _reused(path: str, point: dict) -> dict | None:
-    """The row of a file from an earlier run that passes the check, else None."""
+def _reused(path: str, point: dict, factory, analysis: str) -> dict | None:
+    """The row of a file from an earlier run, else None: kept only when it is a certificate
+    of this analysis's kind about this point's model (the factory's, rebuilt here) and
+    passes the check."""
     from .certificate import load
     from .trust import check_file
     if not os.path.exists(path):
         return None
     try:
-        validation = check_file(path, n_samples=RESUME_SAMPLES)
-        cert = load(path)
+        system = factory(**_split(point, factory, analysis)[0])
+        cert = load(path, system)
+        if cert["kind"] != KINDS[analysis]:
+            return None
+        validation = check_file(path, n_samples=RESUME_SAMPLES, system=system)
     except ContactSOSError:
         return None
     if not validation.verified:
@@ -190,10 +198,10 @@ def sweep(model, grid, analysis: str = "verify", *, out: str, client=None,
     os.makedirs(out, exist_ok=True)
     say = progress or (lambda *_: None)
     names = tuple(dict.fromkeys(k for p in points for k in p))
-    paths = [os.path.join(out, _stem(label, p) + ".json") for p in points]
+    paths = [os.path.join(out, _stem(label, analysis, p) + ".json") for p in points]
     rows, todo = [], []
     for point, path in zip(points, paths):
-        kept = _reused(path, point)
+        kept = _reused(path, point, factory, analysis)
         if kept is not None:
             rows.append(kept)
             say(f"sweep: {os.path.basename(path)} kept (its file passes the check)")
@@ -215,6 +223,7 @@ def _run(model, analysis, fixed, todo, rows, client, scheduler, workers, say,
          names) -> bool:
     """Submit every point, collect rows as they finish; True when Ctrl-C stopped it."""
     with engine(client, scheduler, workers) as dask_client:
+        workers_of(dask_client)                    # a cluster without workers would wait
         futures = [dask_client.submit(run_point, model, point, analysis, fixed, path,
                                       pure=False) for point, path in todo]
         try:

@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 
 from ..embedded import model_digest, model_from_json, model_to_json
-from ..engine import completed, tune_worker
+from ..engine import completed, tune_worker, workers_of
 from ..errors import ModelError
 from ..sos import Status
 from .common import numeric_claim, solve_certified
@@ -131,7 +131,7 @@ def _kary_search(client, trial, hi, max_iters, tol, say):
     """Rounds of k = (the client's workers) trials on (0, hi] until hi − lo ≤ tol·hi or
     max_iters rounds: (lo, hi, trials, status); lo = 0 when no trial verified; Ctrl-C
     ends it with the bracket reached (status INTERRUPTED)."""
-    k = max(1, len(client.scheduler_info()["workers"]))
+    k = workers_of(client)
     lo, trials, status = 0.0, [], Status.UNKNOWN
     start = time.perf_counter()
     try:
