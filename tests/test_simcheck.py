@@ -274,3 +274,27 @@ def test_metrics_of_the_certified_component_follow_the_level():
     assert m["max_energy_ratio"] <= m["max_energy_ratio_C"] + 1e-9
     assert m["volume_C"] > 0.9 * m["volume"] and m["E_star"] == pytest.approx(0.747265, 1e-5)
     assert "volume_C" not in region_metrics(replace(result, verified=False), n=1000)
+
+
+def test_escape_bound_interrupted_after_a_round_keeps_its_bound(bean_bag_system, bean_bag_energy):
+    from contactsos.simcheck import escape_bound
+
+    bag = bean_bag_system
+
+    def stop(line):
+        if "least confirmed" in line:
+            raise KeyboardInterrupt
+
+    r = escape_bound(
+        bag,
+        {"high": [bag.q[1] - 0.2]},
+        5.0,
+        inner=bean_bag_energy.V,
+        n=200,
+        rounds=3,
+        T=0.6,
+        workers=1,
+        progress=stop,
+    )
+    assert r.interrupted and len(r.rounds) == 1 and r.rounds[0][2] > 0
+    assert np.isfinite(r.rho) and r.rho < 5.0  # the round's confirmed bound is kept
