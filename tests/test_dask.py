@@ -185,7 +185,8 @@ def test_bad_clusters_fail_fast_with_the_fix_named(bean_bag_system, bean_bag_ene
         with pytest.raises(cs.ContactSOSError, match="workers must be an integer"):
             with engine(workers=bad):
                 pass
-    with pytest.raises(cs.ContactSOSError, match="scheduler address"):
-        validate_by_simulation(bean_bag_system, bean_bag_energy, n=5, client="")
+    for address in ("", "garbage", "inproc://x", "tcp://host"):
+        with pytest.raises(cs.ContactSOSError, match="scheduler address"):
+            validate_by_simulation(bean_bag_system, bean_bag_energy, n=5, client=address)
     with pytest.raises(cs.ContactSOSError, match="must be a dask.distributed Client"):
         cs.verify_region(bean_bag_system, 2, client=5)

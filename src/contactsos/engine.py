@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import os
+import re
 import threading
 
 from .errors import ContactSOSError
@@ -21,6 +22,7 @@ __all__ = ["engine", "completed", "workers_of", "tune_worker", "CONNECT_SECONDS"
 
 CONNECT_SECONDS = 5          # a scheduler that does not answer by then is unreachable
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3          # glibc's mallopt parameters
+ADDRESS = re.compile(r"((tcp|tls|ws|wss|ucx)://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}")
 _tuned = False
 
 
@@ -31,7 +33,8 @@ def engine(client=None, scheduler: str | None = None, workers: int | None = None
     from distributed import Client, LocalCluster
     if isinstance(client, str):
         client, scheduler = None, client
-    if scheduler is not None and not (isinstance(scheduler, str) and scheduler.strip()):
+    if scheduler is not None and not (isinstance(scheduler, str)
+                                      and ADDRESS.fullmatch(scheduler.strip())):
         raise ContactSOSError(f"a scheduler address such as tcp://HOST:8786, got "
                               f"{scheduler!r}")
     if client is not None:
