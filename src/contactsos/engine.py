@@ -1,6 +1,6 @@
 """The distributed engine: a `dask.distributed` Client for the work that splits into
 independent tasks — sweep points (`sweep`), chunks of simulated trajectories (`simcheck`)
-and the trial values of a parallel bisection (`analysis.kary`).
+and the trial values of a parallel bisection (`analysis.bisection`).
 
 `engine` yields the Client given, one connected to a scheduler address (an error within
 CONNECT_SECONDS when none answers, not a hang), or a LocalCluster of single-threaded
@@ -18,7 +18,7 @@ import threading
 
 from .errors import ContactSOSError
 
-__all__ = ["engine", "completed", "workers_of", "tune_worker", "CONNECT_SECONDS"]
+__all__ = ["engine", "optional", "completed", "workers_of", "tune_worker", "CONNECT_SECONDS"]
 
 CONNECT_SECONDS = 5          # a scheduler that does not answer by then is unreachable
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3          # glibc's mallopt parameters
@@ -51,6 +51,12 @@ def engine(client=None, scheduler: str | None = None, workers: int | None = None
             LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                          dashboard_address=":0") as cluster, Client(cluster) as local:
         yield local
+
+
+def optional(client):
+    """`engine(client)` when a client (or an address) is given, else a context that yields
+    None: for the calls that run here unless they are handed a cluster."""
+    return contextlib.nullcontext(None) if client is None else engine(client)
 
 
 def _connected(Client, address):

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import multiprocessing
 import pickle
-from contextlib import nullcontext
 import signal
 import time
 from dataclasses import dataclass
@@ -38,7 +37,7 @@ from .analysis.result import Result
 from .analysis.safety import unsafe_polynomials
 from .analysis.shapes import default_shapes, shape_polynomial
 from .certificate import Certificate, check_model, from_dict
-from .engine import completed, engine, tune_worker, workers_of
+from .engine import completed, optional, tune_worker, workers_of
 from .errors import CertificateError, ContactSOSError
 from .model import ContactSystem
 from .plot import coordinate_index, slice_states
@@ -227,7 +226,7 @@ def empirical_region(system: ContactSystem, axes, fixed=None, grid=21, T: float 
             f"{labels.count(CONVERGED)} converged ({time.perf_counter() - start:.1f} s)")
     interrupted = False
     try:
-        with engine(client) if client is not None else nullcontext() as dask_client:
+        with optional(client) as dask_client:
             _collect(system, Q[ok], V[ok], kwargs, summarize, workers, batch, labels, report,
                      dask_client)
     except KeyboardInterrupt:
@@ -507,7 +506,7 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
     scale = max(lvl, float(np.max(np.abs(result.value(Q0, V0))))) if len(Q0) else lvl
     summarize = _promise_checks(system, result, tests, lvl, tol * scale, tol, penetration)
     kwargs = dict(T=T, dt=dt, controller=controller, chatter_window=None, rest_tol=rest_tol)
-    with engine(client) if client is not None else nullcontext() as dask_client:
+    with optional(client) as dask_client:
         rows, interrupted = _checked_runs(system, Q0, V0, kwargs, summarize, workers, batch,
                                           _say(progress), start, dask_client)
     return _report(system, result, rows, Q0, V0, sampled, lvl, tol, T, dt, acceptance,
@@ -705,7 +704,7 @@ def escape_bound(system: ContactSystem, unsafe, rho: float, *, inner=None, n: in
     rng, say = np.random.default_rng(seed), _say(progress)
     best, done, interrupted = None, [], False
     try:
-        with engine(client) if client is not None else nullcontext() as dask_client:
+        with optional(client) as dask_client:
             for _ in range(rounds):
                 Q0, V0 = _starts_below(system, g, rho, n, rng)
                 found = _escaping(system, Q0, V0, kwargs, summarize, workers, dask_client)

@@ -4,7 +4,7 @@ that searches G_I and G_O too (`alternation.alternate_region`)."""
 
 from __future__ import annotations
 
-from ..engine import engine
+from ..engine import optional
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions
@@ -52,7 +52,5 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
         raise ModelError(f"method must be 'bisection' or 'alternation', got {method!r}")
     if initial is not None:
         raise ModelError("initial= starts an alternation; use method='alternation'")
-    if client is None:
-        return bisect_region(system, degree, rho_max=rho_max, **common)
-    with engine(client) as dask_client:
+    with optional(client) as dask_client:
         return bisect_region(system, degree, rho_max=rho_max, client=dask_client, **common)
