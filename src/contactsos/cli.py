@@ -553,7 +553,7 @@ def cmd_validate_sim(args):
 
 def _example_arguments(parser, help=None, analysis=True):
     """The example's name or --model, their --param overrides (`_system`); for an
-    analysis, the size guard --max-block."""
+    analysis, the size guard --max-block and --sparsity."""
     parser.add_argument("example", nargs="?", default=None,
                         help=help or "a built-in example (`contactsos list`)")
     _model_arguments(parser)
@@ -561,6 +561,11 @@ def _example_arguments(parser, help=None, analysis=True):
         parser.add_argument("--max-block", type=positive_int, default=None, metavar="N",
                             help="refuse a program whose predicted largest Gram block is wider "
                                  "(default 150; sizes are printed when it is refused)")
+        parser.add_argument("--sparsity", choices=("dense", "block", "chordal"),
+                            default="dense",
+                            help="term sparsity: Gram blocks per component (block) or clique "
+                                 "(chordal) of each multiplier's term-sparsity graph, a "
+                                 "restriction that may lose ρ (default dense)")
 
 
 def _model_arguments(parser, required_note=""):
@@ -572,9 +577,12 @@ def _model_arguments(parser, required_note=""):
 
 
 def _options(args):
-    """CompileOptions from --max-block (None: the defaults)."""
+    """CompileOptions from --max-block and --sparsity (None: the defaults)."""
     from .sos import CompileOptions
-    return None if args.max_block is None else CompileOptions(max_block=args.max_block)
+    given = {} if args.max_block is None else {"max_block": args.max_block}
+    if args.sparsity != "dense":
+        given["sparsity"] = args.sparsity
+    return CompileOptions(**given) if given else None
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -118,7 +118,7 @@ class CircleIdeal:
 
     @staticmethod
     @cache
-    def _power_coeffs(k: int):
+    def power_coefficients(k: int):
         """w^k ≡ a_k(s) + b_k(s)·w, as ((s-exponent, coeff), ...) for a_k and b_k."""
         a, b = {0: 1.0}, {}
         for _ in range(k):
@@ -141,7 +141,7 @@ class CircleIdeal:
                 if k <= 1:
                     continue
                 del powers[w.get_id()]
-                a, b = self._power_coeffs(k)
+                a, b = self.power_coefficients(k)
                 sid, wid = s.get_id(), w.get_id()
                 factor = ([({sid: (s, e)}, c) for e, c in a]
                           + [({sid: (s, e), wid: (w, 1)}, c) for e, c in b])

@@ -99,19 +99,24 @@ def guard_size(system: ContactSystem, degree: int, options: CompileOptions | Non
                lift: bool = False, progress=None) -> None:
     """Say the predicted size (to `progress`), and refuse, before anything is built, a V
     whose predicted largest Gram block exceeds options.max_block (solve time grows like
-    the block's sixth power)."""
-    limit = (options or CompileOptions()).max_block
+    the block's sixth power). With term sparsity the dense σ₀ block is no bound: the
+    compiled program's plan, made before any Gram matrix, is guarded instead
+    (`sos.program`)."""
+    options = options or CompileOptions()
+    limit = options.max_block
     block = predicted_block(system, degree, lift)
     coeffs = sum(1 for m in MonomialBasis(Variables(list(system.poly.x)), degree)
                  if system.poly.ideal.is_standard(m)) - 1
     size = (f"a V of degree {degree} on {system.name} ({len(system.poly.x)} state variables, "
             f"≈ {coeffs} coefficients) predicts Gram blocks ≈ {block} wide")
+    sparse = f", before {options.sparsity} term sparsity" if options.sparsity else ""
     if progress is not None:
-        progress(f"size: {size} (limit {limit})")
-    if block > limit:
+        progress(f"size: {size}{sparse} (limit {limit})")
+    if block > limit and not options.sparsity:
         raise ModelError(
             f"{size}, past the limit {limit}: a solve would take hours to days (time grows "
-            "like the block's sixth power). Lower the degree, or raise "
+            "like the block's sixth power). Lower the degree, try term sparsity "
+            "(CompileOptions(sparsity='chordal'), CLI --sparsity chordal), or raise "
             "CompileOptions(max_block=...) (CLI --max-block) to try anyway.")
 
 

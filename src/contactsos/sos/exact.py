@@ -177,7 +177,7 @@ class _Ring:
                     if k <= 1:
                         out.append((t, c))
                         continue
-                    a, b = CircleIdeal._power_coeffs(k)
+                    a, b = CircleIdeal.power_coefficients(k)
                     for w_exp, part in ((0, a), (1, b)):
                         for s_exp, coeff in part:
                             t2 = list(t)

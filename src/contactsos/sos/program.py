@@ -12,7 +12,9 @@ Structure exploited (each can be switched off for benchmarks, see `CompileOption
   constraints, σ₀(0) = 0 and σ_k(0) g_k(0) = 0, so constants leave those bases;
 - multiplier degrees no higher than the degree balance needs;
 - mirror symmetry (`symmetry.py`): a condition that is the exact mirror image of another is
-  proved once; self-mirrored conditions get parity-split Gram blocks.
+  proved once; self-mirrored conditions get parity-split Gram blocks;
+- term sparsity (`sparsity.py`, off by default): Gram blocks per clique of each multiplier's
+  term-sparsity graph, after the reductions above — a restriction.
 
 `compile_problem` returns a `CompiledProgram` whose `size` can be read before solving;
 `CompiledProgram.solve` returns an immutable `Solution`."""
@@ -28,9 +30,11 @@ from pydrake.solvers import MathematicalProgram
 from pydrake.symbolic import Monomial, MonomialBasis, Polynomial, Variables
 
 from ..conditions import Condition
+from ..errors import ModelError
 from ..poly import as_expression, is_constant, substitute
 from .check import decision_values
 from .solvers import Status, run_solver
+from .sparsity import term_cliques
 from .symmetry import Mirror, Orbit, orbits
 from .trivial import Case, Trivial
 
@@ -82,6 +86,9 @@ class CompileOptions:
                                   # t ∈ [0, center], every Gram Q − tI ⪰ 0 (a centred point)
     max_block: int = 150          # refuse, before building, a V whose predicted largest
                                   # Gram block is wider (`analysis.common.guard_size`)
+    sparsity: str = ""            # term sparsity (`sparsity.py`): "" dense, "block" (the
+                                  # graphs' components) or "chordal" (their cliques)
+    sparsity_steps: int = 1       # term-sparsity steps (0: to the fixed point)
 
 
 @dataclass
@@ -333,6 +340,7 @@ class _Term:
     split: bool = False
     fixed: Polynomial = None
     partner: int = -1
+    cliques: tuple = ()           # term sparsity: the basis's cliques (empty: one block)
 
 
 def _mono_grade(m: Monomial, weights: dict) -> float:
@@ -423,6 +431,36 @@ def _top_is_positive_constant(g: Polynomial, weights: dict) -> bool:
             and top[0][1].Evaluate() > 0)
 
 
+def _term_blocks(term: _Term, mirror) -> list[int]:
+    """The Gram block widths a planned SOS term will create."""
+    if term.kind != "sos" or not term.basis:
+        return []
+    return [len(b) for c in (term.cliques or [term.basis])
+            for b in (mirror.split(c) if term.split else [c])]
+
+
+def _planned_size(plans, psd, mirror) -> ProgramSize:
+    """The Gram blocks of every planned condition and the problem's own PSD matrices."""
+    blocks = [n for _, plan, _ in plans if plan is not None for t in plan
+              for n in _term_blocks(t, mirror)]
+    blocks += [np.asarray(M, dtype=object).shape[0] for M in psd]
+    return ProgramSize(tuple(sorted(blocks, reverse=True)), 0, 0)
+
+
+def _guard(planned: ProgramSize, options: CompileOptions) -> None:
+    """Refuse, before any Gram matrix is created, a plan wider than options.max_block."""
+    if planned.largest_block <= options.max_block:
+        return
+    how = f"reductions and {options.sparsity} term sparsity" if options.sparsity else (
+        "reductions")
+    raise ModelError(
+        f"the planned program has Gram blocks {planned.largest_block} wide (every "
+        f"condition's bases after the {how}), past the limit {options.max_block}: a solve "
+        "would take hours to days. Lower the degree, try term sparsity "
+        "(CompileOptions(sparsity='chordal'), CLI --sparsity chordal), or raise max_block "
+        "(CLI --max-block) to try anyway.")
+
+
 class CompiledProgram:
     """A MathematicalProgram with every certificate recorded; inspect `size` first."""
 
@@ -453,15 +491,12 @@ class CompiledProgram:
                          for pre, _, trivial in pres], mirror) if mirror
                  else [Orbit()] * len(pres))
         self.mirror = mirror
-        for cond, pre, role in zip(problem.conditions, pres, roles):
-            if role.image_of is not None:
-                kept = problem.conditions[role.image_of].name
-                self.records.append(CertificateRecord(
-                    pre[0], cond, eliminated=pre[1],
-                    trivial=Trivial(Case.MIRROR, kept)))
-                continue
-            self.records.append(self._add_condition(
-                cond, pre, problem.certificates.get(cond.name, Putinar()), role))
+        plans = [self._planned(cond, pre, problem, role)
+                 for cond, pre, role in zip(problem.conditions, pres, roles)]
+        self.planned = _planned_size(plans, problem.psd, mirror)
+        _guard(self.planned, options)
+        for rec, plan, reduce in plans:
+            self.records.append(self._emitted(rec, plan, reduce))
         for M in problem.psd:
             M = np.asarray(M, dtype=object)
             prog.AddPositiveSemidefiniteConstraint(M)
@@ -485,9 +520,12 @@ class CompiledProgram:
         return ProgramSize(tuple(sorted(self._blocks, reverse=True)), self.prog.num_vars(),
                            self._eq_rows)
 
-    def _new_sos_blocks(self, label, g, basis, split: bool) -> tuple[Polynomial, list]:
-        """An SOS multiplier of g over `basis`, one Gram block per parity class when split."""
-        blocks = self.mirror.split(basis) if split else [basis]
+    def _new_sos_blocks(self, label, g, basis, split: bool,
+                        cliques=()) -> tuple[Polynomial, list]:
+        """An SOS multiplier of g over `basis`: one Gram block per clique (the whole basis
+        without term sparsity), each split by parity when `split`."""
+        blocks = [b for c in (cliques or [basis])
+                  for b in (self.mirror.split(c) if split else [c])]
         total, mults = Polynomial(), []
         for b in blocks:
             sigma, Q = self._new_sos(b)
@@ -523,23 +561,32 @@ class CompiledProgram:
                 poly += Polynomial({basis[a] * basis[b]: 2 * Q[a, b]})
         return poly, Q
 
-    def _add_condition(self, cond: Condition, presolved, cert: Putinar,
-                       role: Orbit) -> CertificateRecord:
-        """One condition's certificate: plan every multiplier's basis, prune the bases, create
-        the multipliers (Gram blocks, free coefficients) and match p's coefficients."""
+    def _planned(self, cond: Condition, presolved, problem: SOSProblem, role: Orbit):
+        """One condition's record and its plan — every multiplier's basis, pruned and split
+        by term sparsity — before any decision variable exists; (record, None, None) for a
+        trivial condition or a mirror image."""
         pre, eliminated, trivial = presolved
+        if role.image_of is not None:
+            trivial = Trivial(Case.MIRROR, problem.conditions[role.image_of].name)
         rec = CertificateRecord(pre if pre is not None else cond, cond, eliminated=eliminated,
                                 trivial=trivial)
         if pre is None or trivial:
-            return rec
+            return rec, None, None
         ideal = pre.ideal if (self.options.quotient and pre.ideal) else None
-        reduce = ideal.reduce if ideal else (lambda p: p)
         variables = _indeterminates_in(pre, [pre.p, *pre.inequalities, *pre.equalities])
+        cert = problem.certificates.get(cond.name, Putinar())
         plan = self._plan(pre, cert, role, variables, ideal)
         self._prune(cond.name, pre, plan, variables)
-        identity = self._emit_terms(rec, plan, pre.p, reduce)
-        self._add_equalities([c for c in reduce(identity).monomial_to_coefficient_map().values()
-                              if not _is_zero(c)])
+        if self.options.sparsity:
+            self._sparsify(pre, plan, variables)
+        return rec, plan, (ideal.reduce if ideal else (lambda p: p))
+
+    def _emitted(self, rec: CertificateRecord, plan, reduce) -> CertificateRecord:
+        """The planned multipliers created into `rec`, p's coefficients matched."""
+        if plan is not None:
+            identity = self._emit_terms(rec, plan, rec.condition.p, reduce)
+            self._add_equalities([c for c in reduce(identity).monomial_to_coefficient_map()
+                                  .values() if not _is_zero(c)])
         return rec
 
     def _plan(self, pre: Condition, cert: Putinar, role: Orbit, variables, ideal) -> list:
@@ -596,6 +643,18 @@ class CompiledProgram:
                     t.basis = tuple(m for m in t.basis
                                     if (name, t.label, str(m)) not in opts.face)
 
+    def _sparsify(self, pre: Condition, plan: list, variables) -> None:
+        """Each SOS term's cliques of its term-sparsity graph (`sparsity.term_cliques`)."""
+        sos = [t for t in plan if t.kind == "sos" and t.basis]
+        given = [pre.p, *pre.inequalities, *pre.equalities] + [
+            t.fixed * t.g for t in plan if t.kind == "fixed"]
+        free = [(t.basis, t.g) for t in plan if t.kind == "free" and t.basis]
+        pairs = pre.ideal.pairs if self.options.quotient else ()
+        cliques = term_cliques(variables, pairs, given, [(t.basis, t.g) for t in sos], free,
+                               self.options.sparsity, self.options.sparsity_steps)
+        for t, c in zip(sos, cliques):
+            t.cliques = tuple(c)
+
     def _emit_terms(self, rec: CertificateRecord, plan: list, p: Polynomial,
                     reduce) -> Polynomial:
         """Create the multipliers of `plan` into `rec` (σ₀'s Gram blocks last); returns
@@ -608,7 +667,7 @@ class CompiledProgram:
                 identity = identity - product
         if plan[0].basis:
             sigma0, mults = self._new_sos_blocks("σ₀", Polynomial(1.0), plan[0].basis,
-                                                 plan[0].split)
+                                                 plan[0].split, plan[0].cliques)
             rec.sigma0 = mults[0]        # further parity blocks of σ₀ join the multipliers
             rec.multipliers += mults[1:]
             identity = identity - reduce(sigma0)
@@ -636,7 +695,8 @@ class CompiledProgram:
                                               free=True))
             return reduce(tau * term.g)
         if term.kind == "sos" and term.basis:
-            sigma, mults = self._new_sos_blocks(term.label, term.g, term.basis, term.split)
+            sigma, mults = self._new_sos_blocks(term.label, term.g, term.basis, term.split,
+                                                term.cliques)
             sigmas[t_index] = (sigma, term.label)
             rec.multipliers += mults
             return reduce(sigma * term.g)
@@ -709,6 +769,7 @@ class Solution:
     def stats(self) -> dict:
         return {"solver": self.solver, "status": self.status.value, "raw": self.raw_status,
                 "build_seconds": self.build_seconds, "solve_seconds": self.solve_seconds,
+                "sparsity": self.program.options.sparsity or "dense",
                 **self.program.size.as_dict()}
 
 
@@ -724,7 +785,7 @@ def face_of(solution) -> frozenset:
     program is one of the original. Used when a degenerate program (no strictly feasible
     point) ends "almost solved": on the face it may have an interior."""
     env = decision_values(solution, do_project=False)
-    out = set()
+    diagonal = {}                 # in several cliques: on the face if ≈ 0 in each
     for rec in solution.program.records:
         mults = rec.multipliers + ([rec.sigma0] if rec.sigma0 is not None else [])
         for m in mults:
@@ -733,8 +794,10 @@ def face_of(solution) -> frozenset:
             Q = np.vectorize(lambda v: env[v.get_id()], otypes=[float])(m.gram)
             d = np.diag(np.atleast_2d(Q))
             floor = FACE_TOL * max(1.0, float(np.max(d)))
-            out |= {(rec.name, m.label, str(b)) for b, q in zip(m.basis, d) if q <= floor}
-    return frozenset(out)
+            for b, q in zip(m.basis, d):
+                key = (rec.name, m.label, str(b))
+                diagonal[key] = diagonal.get(key, True) and q <= floor
+    return frozenset(key for key, zero in diagonal.items() if zero)
 
 
 def compile_problem(problem: SOSProblem, options: CompileOptions | None = None
