@@ -350,3 +350,20 @@ def test_a_small_inner_set_is_sampled_in_its_own_box():
         batches=1,
     )
     assert wrong.samples > 0 and not wrong.passed  # p < 0 near x = ±0.1 is caught
+
+
+def test_least_norm_correction_is_the_pseudo_inverse_on_rank_deficient_systems():
+    """The factorised correction (sparse LU of AAᵀ + δI, refined) equals the least-norm
+    solution A⁺r when rows repeat, and a badly scaled row still meets r."""
+    import numpy as np
+    import scipy.sparse as sp
+
+    from contactsos.sos.check import least_norm_correction
+
+    rng = np.random.default_rng(3)
+    B = sp.random(40, 120, density=0.05, random_state=4, format="csr")
+    A = sp.vstack([B, B[:5] * 2.0, B[7:8] * 1e6]).tocsr()
+    r = A @ rng.normal(size=120)
+    d = least_norm_correction(A, r)
+    assert np.allclose(d, np.linalg.pinv(A.toarray()) @ r, atol=1e-9)
+    assert np.max(np.abs(A @ d - r)) <= 1e-9 * np.max(np.abs(r))

@@ -3,6 +3,7 @@ reduction, and certificates of the sparse programs through the public API and th
 checked by the trust gate, which knows nothing of sparsity — with their negatives."""
 
 import json
+from collections import Counter
 
 import pytest
 from own_robots import planar_box
@@ -32,15 +33,17 @@ def test_separable_quartic_splits_into_its_cross_free_cliques():
     basis = _basis(x, y, x * x, x * y, y * y)
     for steps in (1, 0):
         for mode in ("block", "chordal"):
-            (cliques,) = term_cliques([x, y], (), [Polynomial(x**4 + y**4)],
-                                      [(basis, Polynomial(1))], [], mode, steps)
+            (cliques,) = term_cliques(
+                [x, y], (), [Polynomial(x**4 + y**4)], [(basis, Polynomial(1))], [], mode, steps
+            )
             assert _names(cliques) == [["x"], ["x * y"], ["x^2", "y^2"], ["y"]]
 
 
 def test_dense_support_keeps_one_block():
     basis = _basis(x, y)
-    (cliques,) = term_cliques([x, y], (), [Polynomial((x + y) ** 2)], [(basis, Polynomial(1))],
-                              [], "chordal")
+    (cliques,) = term_cliques(
+        [x, y], (), [Polynomial((x + y) ** 2)], [(basis, Polynomial(1))], [], "chordal"
+    )
     assert _names(cliques) == [["x", "y"]]
 
 
@@ -77,8 +80,9 @@ def test_sparse_certificate_of_a_box_is_verified_by_the_trust_gate():
     program's, and its certificate passes `validate` (which rebuilds every condition)."""
     box = planar_box(m=1.2, w=0.5, h=0.7)
     dense = cs.verify_region(box, 2, max_iters=3, n_samples=2000)
-    sparse = cs.verify_region(box, 2, max_iters=3, n_samples=2000,
-                              options=CompileOptions(sparsity="chordal"))
+    sparse = cs.verify_region(
+        box, 2, max_iters=3, n_samples=2000, options=CompileOptions(sparsity="chordal")
+    )
     assert sparse.verified and cs.validate(sparse).verified
     assert sparse.stats["largest_block"] < dense.stats["largest_block"]
     assert sparse.rho >= 0.9 * dense.rho
@@ -88,15 +92,31 @@ def test_sparse_program_rejects_a_wrong_V(bean_bag_system):
     """½ m‖v‖² + 2 m g z grows while the bag rises: not certified with sparsity either."""
     (yd, zd), z = bean_bag_system.v, bean_bag_system.q[1]
     for mode in ("block", "chordal"):
-        result = cs.verify_global(bean_bag_system, 0.5 * (yd**2 + zd**2) + 2 * 9.81 * z,
-                                  options=CompileOptions(sparsity=mode))
+        result = cs.verify_global(
+            bean_bag_system,
+            0.5 * (yd**2 + zd**2) + 2 * 9.81 * z,
+            options=CompileOptions(sparsity=mode),
+        )
         assert not result.verified
 
 
 def test_cli_sparsity_flag_writes_a_checked_certificate(tmp_path, capsys):
     out = tmp_path / "box.json"
-    code = main(["verify", "--model", "own_robots:planar_box", "--param", "w=0.5",
-                 "--sparsity", "chordal", "--max-iters", "2", "--out", str(out)])
+    code = main(
+        [
+            "verify",
+            "--model",
+            "own_robots:planar_box",
+            "--param",
+            "w=0.5",
+            "--sparsity",
+            "chordal",
+            "--max-iters",
+            "2",
+            "--out",
+            str(out),
+        ]
+    )
     assert code == 0
     assert main(["check", str(out)]) == 0
     blocks = json.loads(out.read_text())
@@ -110,7 +130,34 @@ def test_the_plan_of_every_condition_is_guarded_before_any_gram_matrix():
     """With sparsity the dense σ₀ estimate is no bound, so the compiled plan is guarded:
     block sparsity leaves the quartic wheel's 40-wide block, refused at max_block = 30."""
     wheel = cs.examples.rimless_wheel()
-    with pytest.raises(cs.ModelError, match="planned program has Gram blocks 40 wide.*"
-                                            "block term sparsity.*--sparsity chordal"):
-        cs.verify_region(wheel, 4, max_iters=1,
-                         options=CompileOptions(sparsity="block", max_block=30))
+    with pytest.raises(
+        cs.ModelError,
+        match="planned program has Gram blocks 40 wide.*block term sparsity.*--sparsity chordal",
+    ):
+        cs.verify_region(
+            wheel, 4, max_iters=1, options=CompileOptions(sparsity="block", max_block=30)
+        )
+
+
+def _wheel_program(**options):
+    from contactsos.analysis.common import candidate
+    from contactsos.analysis.regional import region_program, region_setup
+    from contactsos.sos import compile_problem
+
+    wheel = cs.examples.rimless_wheel()
+    shape, g_O, opts, _, mirror = region_setup(wheel, None, None, CompileOptions(**options))
+    V, decision = candidate(wheel, 4, mirror=mirror)
+    problem = region_program(wheel, V, decision, g_O, shape, 0.5, mirror=mirror)
+    return compile_problem(problem, opts)
+
+
+def test_sparsity_splits_the_wide_blocks_and_leaves_the_narrow():
+    """By default only multipliers at least half as wide as the widest are split; with
+    sparsity_from = 0 every one is. The plan the guard reads is the program built."""
+    dense = _wheel_program().size.psd_blocks
+    wide = _wheel_program(sparsity="chordal").size.psd_blocks
+    every = _wheel_program(sparsity="chordal", sparsity_from=0.0)
+    assert dense[0] == 40 and wide[0] < 30
+    assert not Counter(b for b in dense if b < 20) - Counter(wide)  # the narrow ones stay
+    assert len(every.size.psd_blocks) > len(wide)
+    assert every.planned.psd_blocks == every.size.psd_blocks

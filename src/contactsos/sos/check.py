@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import block_diag
-from scipy.sparse.linalg import lsqr
+from scipy.sparse.linalg import lsqr, splu
 from pydrake.symbolic import DecomposeAffineExpression, Polynomial
 
 from ..poly import as_expression
@@ -157,9 +157,33 @@ def _equality_system(prog):
     return A, np.array(b)
 
 
+REFINE = 4          # refinement steps of the factorised least-norm correction
+
+
 def least_norm_correction(A, r: np.ndarray) -> np.ndarray:
-    """The least-norm d with A d ≈ r (sparse A)."""
-    return lsqr(A, r, atol=1e-15, btol=1e-15, iter_lim=20 * A.shape[1])[0]
+    """The least-norm d with A d ≈ r (sparse A): d = Aᵀy with (AAᵀ + δI) y = r, by a sparse
+    LU and iterative refinement. Every such d lies in range(Aᵀ), so it is the least-norm
+    solution whatever y's null part; δ = 10⁻¹³·max diag(AAᵀ) keeps a rank-deficient A
+    factorable. LSQR finishes when the factorisation fails or leaves a residual above
+    10⁻¹⁰ of r's (LSQR alone took 54 658 iterations, 8.2 s, on the quartic wheel's
+    853 × 3509 system, the factorisation 0.02 s: docs/benchmarks.md)."""
+    d = np.zeros(A.shape[1])
+    rest = np.asarray(r, dtype=float)
+    normal = (A @ A.T).tocsc()
+    if normal.shape[0]:
+        shift = 1e-13 * max(float(abs(normal.diagonal()).max()), 1e-300)
+        try:
+            lu = splu(normal + shift * sp.identity(normal.shape[0], format="csc"))
+        except RuntimeError:
+            lu = None
+        for _ in range(REFINE if lu is not None else 0):
+            d = d + A.T @ lu.solve(rest)
+            rest = r - A @ d
+    if not np.all(np.isfinite(d)):
+        d, rest = np.zeros(A.shape[1]), np.asarray(r, dtype=float)
+    if np.max(np.abs(rest), initial=0.0) > 1e-10 * np.max(np.abs(r), initial=0.0):
+        d = d + lsqr(A, rest, atol=1e-15, btol=1e-15, iter_lim=20 * A.shape[1])[0]
+    return d
 
 
 def project(prog, x: np.ndarray) -> np.ndarray:

@@ -89,6 +89,8 @@ class CompileOptions:
     sparsity: str = ""            # term sparsity (`sparsity.py`): "" dense, "block" (the
                                   # graphs' components) or "chordal" (their cliques)
     sparsity_steps: int = 1       # term-sparsity steps (0: to the fixed point)
+    sparsity_from: float = 0.5    # applied to multipliers whose Gram block is at least this
+                                  # share of the widest planned one (0: to every multiplier)
 
 
 @dataclass
@@ -441,7 +443,7 @@ def _term_blocks(term: _Term, mirror) -> list[int]:
 
 def _planned_size(plans, psd, mirror) -> ProgramSize:
     """The Gram blocks of every planned condition and the problem's own PSD matrices."""
-    blocks = [n for _, plan, _ in plans if plan is not None for t in plan
+    blocks = [n for _, plan, _, _ in plans if plan is not None for t in plan
               for n in _term_blocks(t, mirror)]
     blocks += [np.asarray(M, dtype=object).shape[0] for M in psd]
     return ProgramSize(tuple(sorted(blocks, reverse=True)), 0, 0)
@@ -493,9 +495,14 @@ class CompiledProgram:
         self.mirror = mirror
         plans = [self._planned(cond, pre, problem, role)
                  for cond, pre, role in zip(problem.conditions, pres, roles)]
+        if options.sparsity:
+            floor = options.sparsity_from * _planned_size(plans, (), mirror).largest_block
+            for rec, plan, _, variables in plans:
+                if plan is not None:
+                    self._sparsify(rec.condition, plan, variables, floor)
         self.planned = _planned_size(plans, problem.psd, mirror)
         _guard(self.planned, options)
-        for rec, plan, reduce in plans:
+        for rec, plan, reduce, _ in plans:
             self.records.append(self._emitted(rec, plan, reduce))
         for M in problem.psd:
             M = np.asarray(M, dtype=object)
@@ -562,24 +569,22 @@ class CompiledProgram:
         return poly, Q
 
     def _planned(self, cond: Condition, presolved, problem: SOSProblem, role: Orbit):
-        """One condition's record and its plan — every multiplier's basis, pruned and split
-        by term sparsity — before any decision variable exists; (record, None, None) for a
-        trivial condition or a mirror image."""
+        """One condition's record, its plan — every multiplier's basis, pruned — its
+        reduction and variables, before any decision variable exists; (record, None, None,
+        ()) for a trivial condition or a mirror image."""
         pre, eliminated, trivial = presolved
         if role.image_of is not None:
             trivial = Trivial(Case.MIRROR, problem.conditions[role.image_of].name)
         rec = CertificateRecord(pre if pre is not None else cond, cond, eliminated=eliminated,
                                 trivial=trivial)
         if pre is None or trivial:
-            return rec, None, None
+            return rec, None, None, ()
         ideal = pre.ideal if (self.options.quotient and pre.ideal) else None
         variables = _indeterminates_in(pre, [pre.p, *pre.inequalities, *pre.equalities])
         cert = problem.certificates.get(cond.name, Putinar())
         plan = self._plan(pre, cert, role, variables, ideal)
         self._prune(cond.name, pre, plan, variables)
-        if self.options.sparsity:
-            self._sparsify(pre, plan, variables)
-        return rec, plan, (ideal.reduce if ideal else (lambda p: p))
+        return rec, plan, (ideal.reduce if ideal else (lambda p: p)), variables
 
     def _emitted(self, rec: CertificateRecord, plan, reduce) -> CertificateRecord:
         """The planned multipliers created into `rec`, p's coefficients matched."""
@@ -643,9 +648,14 @@ class CompiledProgram:
                     t.basis = tuple(m for m in t.basis
                                     if (name, t.label, str(m)) not in opts.face)
 
-    def _sparsify(self, pre: Condition, plan: list, variables) -> None:
-        """Each SOS term's cliques of its term-sparsity graph (`sparsity.term_cliques`)."""
+    def _sparsify(self, pre: Condition, plan: list, variables, floor: float) -> None:
+        """The cliques of each SOS term's term-sparsity graph (`sparsity.term_cliques`), for
+        the terms with a Gram block at least `floor` wide: the blocks that decide the solve
+        time (cost ≈ Σn⁶), while restricting a narrow one saves little and may cost
+        feasibility (docs/benchmarks.md: the stool's positivity condition)."""
         sos = [t for t in plan if t.kind == "sos" and t.basis]
+        if not any(max(_term_blocks(t, self.mirror)) >= floor for t in sos):
+            return
         given = [pre.p, *pre.inequalities, *pre.equalities] + [
             t.fixed * t.g for t in plan if t.kind == "fixed"]
         free = [(t.basis, t.g) for t in plan if t.kind == "free" and t.basis]
@@ -653,7 +663,8 @@ class CompiledProgram:
         cliques = term_cliques(variables, pairs, given, [(t.basis, t.g) for t in sos], free,
                                self.options.sparsity, self.options.sparsity_steps)
         for t, c in zip(sos, cliques):
-            t.cliques = tuple(c)
+            if max(_term_blocks(t, self.mirror)) >= floor:
+                t.cliques = tuple(c)
 
     def _emit_terms(self, rec: CertificateRecord, plan: list, p: Polynomial,
                     reduce) -> Polynomial:
