@@ -11,6 +11,7 @@ from pydrake.symbolic import Polynomial, Variable
 
 import contactsos as cs
 from contactsos.cli import main
+from contactsos.examples import rimless_wheel
 from contactsos.sos import CompileOptions
 from contactsos.sos.sparsity import term_cliques
 
@@ -101,7 +102,6 @@ def test_sparse_program_rejects_a_wrong_V(bean_bag_system):
 
 
 def test_cli_sparsity_flag_writes_a_checked_certificate(tmp_path, capsys):
-    out = tmp_path / "box.json"
     code = main(
         [
             "verify",
@@ -114,13 +114,13 @@ def test_cli_sparsity_flag_writes_a_checked_certificate(tmp_path, capsys):
             "--max-iters",
             "2",
             "--out",
-            str(out),
+            str(tmp_path),
         ]
     )
     assert code == 0
-    assert main(["check", str(out)]) == 0
-    blocks = json.loads(out.read_text())
-    assert blocks["kind"] == "region"
+    (out,) = tmp_path.glob("*.json")
+    assert json.loads(out.read_text())["kind"] == "region"
+    assert main(["check", str(out), "--samples", "5000"]) == 0
     code = main(["verify", "bean-bag", "--sparsity", "tssos"])
     assert code == 2
     assert "invalid choice" in capsys.readouterr().err
@@ -129,7 +129,7 @@ def test_cli_sparsity_flag_writes_a_checked_certificate(tmp_path, capsys):
 def test_the_plan_of_every_condition_is_guarded_before_any_gram_matrix():
     """With sparsity the dense σ₀ estimate is no bound, so the compiled plan is guarded:
     block sparsity leaves the quartic wheel's 40-wide block, refused at max_block = 30."""
-    wheel = cs.examples.rimless_wheel()
+    wheel = rimless_wheel()
     with pytest.raises(
         cs.ModelError,
         match="planned program has Gram blocks 40 wide.*block term sparsity.*--sparsity chordal",
@@ -144,7 +144,7 @@ def _wheel_program(**options):
     from contactsos.analysis.regional import region_program, region_setup
     from contactsos.sos import compile_problem
 
-    wheel = cs.examples.rimless_wheel()
+    wheel = rimless_wheel()
     shape, g_O, opts, _, mirror = region_setup(wheel, None, None, CompileOptions(**options))
     V, decision = candidate(wheel, 4, mirror=mirror)
     problem = region_program(wheel, V, decision, g_O, shape, 0.5, mirror=mirror)

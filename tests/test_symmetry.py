@@ -158,3 +158,46 @@ def test_kind_bump_raises_only_that_kind_of_condition():
             assert b1[name] > b0[name], name
         else:
             assert b1[name] == b0[name], name
+
+
+def test_a_mirror_image_carries_a_multiplier_of_an_equality_mapped_to_its_negative():
+    """The stool's u ∥ J_f v equality maps to −h under the mirror: the image certificate
+    multiplies h with τ's image sign-flipped, and checks (it used to be left unproved, and
+    the trust gate refused the file)."""
+    import numpy as np
+    from pydrake.symbolic import Polynomial, Variable
+
+    from contactsos.conditions import Condition
+    from contactsos.sos.check import Block, Identity, check_identity, mirrored
+    from contactsos.sos.symmetry import Mirror
+
+    x, y = Variable("x"), Variable("y")
+    mirror = Mirror(frozenset({x.get_id()}))
+    # p = x² + x y² on {x y = 0}: kept as τ·(x y) with τ = y, and σ₀ = x²
+    kept = Condition(
+        "kept",
+        "contact",
+        Polynomial(x * x + x * y * y),
+        (),
+        (Polynomial(x * y),),
+        (x, y),
+        eq_labels=("h",),
+    )
+    (mx,), (my,) = (list(Polynomial(v).monomial_to_coefficient_map()) for v in (x, y))
+    blocks = (
+        Block("σ₀", Polynomial(1), "sos", (mx,), np.array([[1.0]])),
+        Block("h", Polynomial(x * y), "free", (my,), np.array([1.0])),
+    )
+    image = Condition(
+        "image",
+        "contact",
+        Polynomial(x * x - x * y * y),
+        (),
+        (Polynomial(x * y),),
+        (x, y),
+        eq_labels=("h",),
+    )
+    carried = mirrored(Identity("kept", kept, blocks), "image", image, mirror)
+    assert carried is not None
+    assert check_identity(carried).passed
+    assert carried.blocks[1].value[0] == -1.0

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import block_diag
-from scipy.sparse.linalg import lsqr, splu
+from scipy.sparse.linalg import lsqr
 from pydrake.symbolic import DecomposeAffineExpression, Polynomial
 
 from ..poly import as_expression
@@ -157,33 +157,11 @@ def _equality_system(prog):
     return A, np.array(b)
 
 
-REFINE = 4          # refinement steps of the factorised least-norm correction
-
-
 def least_norm_correction(A, r: np.ndarray) -> np.ndarray:
-    """The least-norm d with A d ≈ r (sparse A): d = Aᵀy with (AAᵀ + δI) y = r, by a sparse
-    LU and iterative refinement. Every such d lies in range(Aᵀ), so it is the least-norm
-    solution whatever y's null part; δ = 10⁻¹³·max diag(AAᵀ) keeps a rank-deficient A
-    factorable. LSQR finishes when the factorisation fails or leaves a residual above
-    10⁻¹⁰ of r's (LSQR alone took 54 658 iterations, 8.2 s, on the quartic wheel's
-    853 × 3509 system, the factorisation 0.02 s: docs/benchmarks.md)."""
-    d = np.zeros(A.shape[1])
-    rest = np.asarray(r, dtype=float)
-    normal = (A @ A.T).tocsc()
-    if normal.shape[0]:
-        shift = 1e-13 * max(float(abs(normal.diagonal()).max()), 1e-300)
-        try:
-            lu = splu(normal + shift * sp.identity(normal.shape[0], format="csc"))
-        except RuntimeError:
-            lu = None
-        for _ in range(REFINE if lu is not None else 0):
-            d = d + A.T @ lu.solve(rest)
-            rest = r - A @ d
-    if not np.all(np.isfinite(d)):
-        d, rest = np.zeros(A.shape[1]), np.asarray(r, dtype=float)
-    if np.max(np.abs(rest), initial=0.0) > 1e-10 * np.max(np.abs(r), initial=0.0):
-        d = d + lsqr(A, rest, atol=1e-15, btol=1e-15, iter_lim=20 * A.shape[1])[0]
-    return d
+    """The least-norm d with A d ≈ r (sparse A). LSQR, whose early stop also damps the
+    near-null directions of A; a factorised AAᵀ + δI solve, 400× faster, amplified them
+    and broke the exact step and the alternation (docs/benchmarks.md, term sparsity)."""
+    return lsqr(A, r, atol=1e-15, btol=1e-15, iter_lim=20 * A.shape[1])[0]
 
 
 def project(prog, x: np.ndarray) -> np.ndarray:
@@ -242,19 +220,29 @@ def mirrored(ident: Identity, name: str, target, mirror) -> Identity | None:
     blocks = []
     for b in ident.blocks:
         D = np.array([mirror.sign(m) for m in b.basis], dtype=float)
-        if b.is_sigma0:
-            label, g = b.label, b.g
-        else:
-            pool = (zip(target.eq_labels, target.equalities) if b.kind == "free"
-                    else zip(target.labels, target.inequalities))
-            image = mirror.apply(b.g)
-            label, g = next(((lab, h) for lab, h in pool if equal(image, h)), (None, None))
+        label, g, sign = b.label, b.g, 1.0
+        if not b.is_sigma0:
+            label, g, sign = _image_constraint(b, target, mirror)
             if g is None:
                 return None
         value = (D[:, None] * b.value * D[None, :] if b.kind == "sos" else
-                 D * b.value if b.kind == "free" else mirror.apply(b.value))
+                 sign * D * b.value if b.kind == "free" else mirror.apply(b.value))
         blocks.append(Block(label, g, b.kind, b.basis, value))
     return Identity(name, target, tuple(blocks))
+
+
+def _image_constraint(block: Block, target, mirror):
+    """(label, constraint, sign) of target's constraint that block's g∘T is: an inequality
+    itself, an equality h or −h (the edge-circle's u ∥ J_f v maps to its negative: then τ's
+    image multiplies h with the sign flipped); (None, None, 0) when there is none."""
+    image = mirror.apply(block.g)
+    if block.kind == "free":
+        pool = [(lab, h, sign) for lab, h in zip(target.eq_labels, target.equalities)
+                for sign in (1.0, -1.0)]
+    else:
+        pool = [(lab, g, 1.0) for lab, g in zip(target.labels, target.inequalities)]
+    return next(((lab, h, sign) for lab, h, sign in pool if equal(image, sign * h)),
+                (None, None, 0.0))
 
 
 def untie(ident, mirror):

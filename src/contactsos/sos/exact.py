@@ -541,7 +541,7 @@ def _build(idents, env, problem, faces=None, pinned=()) -> _Built:
 
 def _least_norm(A, r: np.ndarray) -> np.ndarray:
     """Least-norm d with A d ≈ r: dense SVD when small (accurate on rank-deficient systems),
-    factorised (`check.least_norm_correction`) otherwise."""
+    iterative (`check.least_norm_correction`) otherwise."""
     if A.shape[0] * A.shape[1] <= DENSE:
         return np.linalg.lstsq(A.toarray(), r, rcond=None)[0]
     return least_norm_correction(A, r)
