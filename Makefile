@@ -32,6 +32,7 @@ bench: install
 	$(BIN)/python benchmarks/simulate_bench.py
 	$(BIN)/python benchmarks/sweep_bench.py
 	$(BIN)/python benchmarks/dask_bench.py
+	$(BIN)/python benchmarks/sparsity_bench.py --modes dense,chordal
 
 clean:
 	rm -rf out .pytest_cache
