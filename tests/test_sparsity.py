@@ -71,7 +71,9 @@ def test_a_chordal_extension_covers_every_edge_of_a_cycle():
     assert max(len(c) for c in cliques) == 3
 
 
-def test_unknown_mode_is_refused():
+def test_unknown_mode_is_refused(bean_bag_system):
+    with pytest.raises(cs.ModelError, match="sparsity='tssos'.*'block', 'chordal'"):
+        cs.verify_global(bean_bag_system, "energy", options=CompileOptions(sparsity="tssos"))
     with pytest.raises(ValueError, match="block"):
         term_cliques([x], (), [Polynomial(x**2)], [(_basis(x), Polynomial(1))], [], "tssos")
 

@@ -34,7 +34,7 @@ from ..errors import ModelError
 from ..poly import as_expression, is_constant, substitute
 from .check import decision_values
 from .solvers import Status, run_solver
-from .sparsity import term_cliques
+from .sparsity import MODES, term_cliques
 from .symmetry import Mirror, Orbit, orbits
 from .trivial import Case, Trivial
 
@@ -496,6 +496,9 @@ class CompiledProgram:
         plans = [self._planned(cond, pre, problem, role)
                  for cond, pre, role in zip(problem.conditions, pres, roles)]
         if options.sparsity:
+            if options.sparsity not in MODES:
+                raise ModelError(f"CompileOptions(sparsity={options.sparsity!r}): use one "
+                                 f"of {MODES}, or '' for the dense program")
             floor = options.sparsity_from * _planned_size(plans, (), mirror).largest_block
             for rec, plan, _, variables in plans:
                 if plan is not None:
