@@ -158,9 +158,9 @@ def _equality_system(prog):
 
 
 def least_norm_correction(A, r: np.ndarray) -> np.ndarray:
-    """The least-norm d with A d ≈ r (sparse A). LSQR, whose early stop also damps the
-    near-null directions of A; a factorised AAᵀ + δI solve, 400× faster, amplified them
-    and broke the exact step and the alternation (docs/benchmarks.md, term sparsity)."""
+    """The least-norm d with A d ≈ r (sparse A), by LSQR: its early stop also damps A's
+    near-null directions, which a shifted factorisation of AAᵀ amplifies
+    (docs/benchmarks.md, "Term sparsity")."""
     return lsqr(A, r, atol=1e-15, btol=1e-15, iter_lim=20 * A.shape[1])[0]
 
 
