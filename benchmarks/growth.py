@@ -20,24 +20,29 @@ from contactsos.examples import EXAMPLES
 from contactsos.sos import CompileOptions, compile_problem
 
 
-def compiled(system, degree, sparsity, solve_below):
-    """(largest block, Σn⁶, build s, solve s or "—") of program (33) at half the limit."""
+def build(system, degree, sparsity="", rho=None):
+    """(compiled program (33), build seconds) at ρ (default: half the containment limit of
+    the default shapes), with the analyses' own setup (frame, mirror, scaling)."""
     shape, g_O, options, _, mirror = region_setup(
         system, None, None, CompileOptions(sparsity=sparsity)
     )
-    rho = 0.5 * containment_limit(system, shape, g_O)
+    rho = 0.5 * containment_limit(system, shape, g_O) if rho is None else rho
     V, decision = candidate(system, degree, mirror=mirror)
+    problem = region_program(system, V, decision, g_O, shape, rho, mirror=mirror)
     t = time.perf_counter()
-    program = compile_problem(
-        region_program(system, V, decision, g_O, shape, rho, mirror=mirror), options
-    )
-    build = time.perf_counter() - t
+    program = compile_problem(problem, options)
+    return program, time.perf_counter() - t
+
+
+def compiled(system, degree, sparsity, solve_below):
+    """(largest block, Σn⁶, build s, solve s or "—") of program (33) at half the limit."""
+    program, build_s = build(system, degree, sparsity)
     size = program.size
     solve = "—"
     if size.largest_block <= solve_below:
         solution = program.solve("clarabel")
         solve = f"{solution.solve_seconds:.2f} ({solution.status.value})"
-    return size.largest_block, sum(b**6 for b in size.psd_blocks), build, solve
+    return size.largest_block, sum(b**6 for b in size.psd_blocks), build_s, solve
 
 
 def row(name, degree, sparsity, solve_below):

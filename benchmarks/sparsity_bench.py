@@ -14,6 +14,8 @@ import argparse
 import time
 import warnings
 
+from growth import build
+
 from contactsos.analysis.common import candidate
 from contactsos.analysis.region import verify_region
 from contactsos.analysis.regional import region_program, region_setup
@@ -36,19 +38,11 @@ def _size(size):
 
 
 def program_row(make, degree, rho, mode):
-    system = make()
-    shape, g_O, options, _, mirror = region_setup(
-        system, None, None, CompileOptions(sparsity=mode)
-    )
-    V, decision = candidate(system, degree, mirror=mirror)
-    problem = region_program(system, V, decision, g_O, shape, rho, mirror=mirror)
-    t = time.perf_counter()
-    program = compile_problem(problem, options)
-    build = time.perf_counter() - t
+    program, build_s = build(make(), degree, mode, rho)
     solution = program.solve("clarabel")
     return (
         _size(program.size),
-        build,
+        build_s,
         solution.solve_seconds,
         f"{solution.status.value} ({solution.raw_status})",
     )
