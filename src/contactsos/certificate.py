@@ -106,7 +106,7 @@ def claim_to_json(claim: Claim) -> dict:
                            [polynomial_to_json(u) for u in claim.controller]),
             "eps": claim.eps, "friction": claim.friction, "lift": claim.lift,
             "unsafe": [[name, [polynomial_to_json(u) for u in us]]
-                       for name, us in claim.unsafe]}
+                       for name, us in claim.unsafe], "decay": claim.decay}
 
 
 def _claim_from_json(data, kind: str, x) -> Claim:
@@ -136,6 +136,9 @@ def _claim_from_json(data, kind: str, x) -> Claim:
     eps = data.get("eps")
     if eps is not None:
         eps = finite(eps, "the claim's eps")
+    decay = data.get("decay")
+    if decay is not None:
+        decay = finite(decay, "the claim's decay")
     lift = data.get("lift", False)
     if not isinstance(lift, bool):
         raise CertificateError(f"the claim's lift must be true or false, got {lift!r}")
@@ -145,7 +148,7 @@ def _claim_from_json(data, kind: str, x) -> Claim:
     try:
         return Claim(kind, V, g_O=poly("g_O"), g_I=poly("g_I"), inner=data.get("inner"),
                      controller=controller, eps=eps, friction=data.get("friction"),
-                     lift=lift, unsafe=unsafe)
+                     lift=lift, unsafe=unsafe, decay=decay)
     except ContactSOSError as exc:
         raise CertificateError(f"the file's claim is ill-formed: {exc}") from None
 
@@ -261,7 +264,8 @@ def weaker(new: dict, old: dict) -> str | None:
     """Why the existing certificate `old` (a file's dict) is stronger than the new result
     `new` (`result_to_dict`), so that it must be kept; None when `new` may replace it. A
     verified file beats a not-verified one; a verified file of another kind or model is
-    kept; of two verified files of the same kind and model, the larger `rho` wins when both
+    kept; so is one whose claim proves a faster decay (`Claim.decay`, none counting as 0);
+    of two verified files of the same kind and model, the larger `rho` wins when both
     have one (bisection, safety), else the smaller `stats["trace_GI"]` when both have one
     (alternation, control); at equal strength a file that records an exact certificate
     beats one that does not."""
@@ -277,6 +281,11 @@ def weaker(new: dict, old: dict) -> str | None:
     if f_old != f_new:
         return (f"it is verified for another model (hash {f_old}, the new result's {f_new}: "
                 "other parameters)")
+    d_old, d_new = (_number_or_none((c.get("claim") or {}).get("decay")) or 0.0
+                    for c in (old, new))
+    if d_old > d_new:
+        return (f"its claim proves convergence at the rate {d_old:.6g}, the new result's "
+                + (f"only at {d_new:.6g}" if d_new else "none"))
     r_old, r_new = _number_or_none(old.get("rho")), _number_or_none(new.get("rho"))
     t_old = _number_or_none((old.get("stats") or {}).get("trace_GI"))
     t_new = _number_or_none((new.get("stats") or {}).get("trace_GI"))

@@ -286,7 +286,8 @@ def cmd_verify(args):
     with _dask(args) as client:
         result = verify_region(system, degree=args.degree, method=args.method,
                                solver=args.solver, max_iters=args.max_iters,
-                               options=_options(args), progress=print, client=client)
+                               options=_options(args), progress=print, client=client,
+                               decay=args.decay)
     if "shapes" in result.stats:
         print(f"  {result.stats['shapes']}")
     saved = _print_result(result, args.out, system.name)
@@ -611,6 +612,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: one at a time, here)")
     r.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="try ρ on the workers of an existing Dask scheduler")
+    r.add_argument("--decay", type=positive_float, default=None, metavar="RATE",
+                   help="prove convergence to the rest too: −dV/dt ≥ RATE·V along the "
+                        "continuous dynamics, so V ≤ e^(−RATE t) V(0) (bisection only)")
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
     ds = sub.add_parser("design", help="Algorithm 1: a feedback law and its certificate")

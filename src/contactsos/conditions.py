@@ -224,10 +224,12 @@ def _positivity_condition(s: _Setting, eps: float, positivity: str) -> Condition
                      tuple(s.l_adm + s.l_reg), (), "(30)")
 
 
-def _continuous_condition(s: _Setting, controller) -> Condition:
+def _continuous_condition(s: _Setting, controller, decay: float = 0.0) -> Condition:
     """V decreases along the continuous dynamics on A (∩ G_O), (9), or (35) for the closed
     loop u = `controller`: −[∂V/∂pos · q̇ · det H + ∂V/∂v · adj(H)(Bu − C)] ≥ 0 (H⁻¹ cleared),
-    or −[∂V/∂pos · q̇ + ∂V/∂v · z] ≥ 0 on {H z = Bu − C} (lifted)."""
+    or −[∂V/∂pos · q̇ + ∂V/∂v · z] ≥ 0 on {H z = Bu − C} (lifted). With `decay` = α > 0,
+    −V̇ ≥ α V instead (α V det H added to the cleared form): the exponential decrease of
+    docs/theory.md, "Exponential convergence"."""
     pm = s.pm
     force = [-c for c in pm.C]
     if controller is not None:
@@ -238,10 +240,11 @@ def _continuous_condition(s: _Setting, controller) -> Condition:
     vdot_num, det, bind, bind_l = s.times_Hinv(force)
     pos_part = sum((s.V.Differentiate(xv) * pm.qdot[xv.get_id()] for xv in pm.positions),
                    Polynomial(0.0))
-    pdot = pm.ideal.reduce(-(pos_part * det + _dot(s.dVdv, vdot_num)))
+    pdot = pm.ideal.reduce(-(pos_part * det + _dot(s.dVdv, vdot_num)) - decay * s.V * det)
+    equation = "(35)" if controller is not None else "(9)"
     return Condition(ConditionName.CONTINUOUS, "continuous", pdot, tuple(s.g_adm + s.g_reg),
                      bind, tuple(pm.x) + s.z, pm.ideal, tuple(s.l_adm + s.l_reg), bind_l,
-                     "(35)" if controller is not None else "(9)", auxiliary=s.z)
+                     f"{equation}, −V̇ ≥ {decay:g} V" if decay else equation, auxiliary=s.z)
 
 
 @dataclass(frozen=True, eq=False)
@@ -358,7 +361,8 @@ def _contact_conditions(s: _Setting, i: int, friction: str) -> list[Condition]:
 
 def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynomial = None,
                         controller=None, eps: float = 1e-3, positivity: str | None = "local",
-                        friction: str = "edges", lift: tuple = ()) -> list[Condition]:
+                        friction: str = "edges", lift: tuple = (),
+                        decay: float = 0.0) -> list[Condition]:
     """Theorem 4's conditions for V on A (or A ∩ G_O when `region` = g_O is given): V
     positive (unless `positivity` is None), the continuous dynamics, then each contact's.
 
@@ -370,6 +374,8 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
         (`lifted_variables`), lifted: ∂V/∂v H⁻¹f becomes ∂V/∂v z on {H z = f} (z auxiliary,
         solved for when sampling) — the same conditions (H ≻ 0), of lower degree when H
         depends on q, as z enters linearly instead of through adj(H)·f.
+    decay: α ≥ 0; α > 0 asks −V̇ ≥ α V of the continuous dynamics (9)/(35) — with the
+        contact conditions, V decays at least like e^{−αt} (docs/theory.md).
     """
     if friction not in FRICTION_MODES:
         raise ValueError(f"friction must be one of {FRICTION_MODES}, got {friction!r}")
@@ -377,7 +383,7 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
     if positivity not in ("local", "global", None):
         raise ValueError(f"positivity must be 'local', 'global' or None, got {positivity!r}")
     out = [_positivity_condition(s, eps, positivity)] if positivity else []
-    out.append(_continuous_condition(s, controller))
+    out.append(_continuous_condition(s, controller, decay))
     for i in range(len(system.contacts)):
         out += _contact_conditions(s, i, friction)
     return out
@@ -474,7 +480,10 @@ class Claim:
         every set of `unsafe`, ((name, (u_k, ...)), ...) with X_u = {u_k ≥ 0}.
     V, g_O, g_I, controller are Polynomials in the analysis state; V may hold decision
     variables while an analysis searches it. eps is the absolute positivity margin
-    (None for safety, which needs no positivity); lift: H⁻¹ lifted to indeterminates."""
+    (None for safety, which needs no positivity); lift: H⁻¹ lifted to indeterminates.
+    decay α > 0 (not for safety): −V̇ ≥ α V along the continuous dynamics besides, so that
+    V(x(t)) ≤ e^{−αt} V(x(0)) on every solution from C (for "global", from anywhere), and
+    x(t) → the rest set (docs/theory.md, "Exponential convergence")."""
     kind: str
     V: Polynomial
     g_O: Polynomial | None = None
@@ -485,6 +494,7 @@ class Claim:
     friction: str = "edges"
     lift: bool = False
     unsafe: tuple = ()
+    decay: float | None = None
 
     def __post_init__(self):
         """Refuse an ill-formed claim at construction (`problems`)."""
@@ -506,8 +516,7 @@ class Claim:
                 out.append("a safety claim needs at least one unsafe set")
         else:
             eps = self.eps
-            if not (isinstance(eps, (int, float)) and not isinstance(eps, bool)
-                    and math.isfinite(eps) and eps > 0):
+            if not _positive_number(eps):
                 out.append(f"the positivity margin eps must be a finite number > 0, got "
                            f"{eps!r}")
             if self.unsafe:
@@ -523,9 +532,17 @@ class Claim:
                 out.append("needs g_O")
             if self.inner == "containment" and (k != "region" or self.g_O is None):
                 out.append("the containment form is a region claim's with a g_O")
+        if self.decay is not None and (k == "safety" or not _positive_number(self.decay)):
+            out.append(f"a decay rate is a finite number > 0 of a stability claim, got "
+                       f"{self.decay!r} for a {k!r} claim")
         if (k == "control") != (self.controller is not None):
             out.append("a controller belongs to (and only to) a control claim")
         return out
+
+
+def _positive_number(v) -> bool:
+    return (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            and v > 0)
 
 
 def claim_conditions(system: ContactSystem, claim: Claim) -> list[Condition]:
@@ -535,7 +552,7 @@ def claim_conditions(system: ContactSystem, claim: Claim) -> list[Condition]:
     z = lifted_variables(system) if claim.lift else ()
     out = lyapunov_conditions(system, claim.V, region=claim.g_O, controller=claim.controller,
                               eps=claim.eps or 0.0, positivity=positivity,
-                              friction=claim.friction, lift=z)
+                              friction=claim.friction, lift=z, decay=claim.decay or 0.0)
     if claim.g_O is not None:
         out.append(boundary_condition(system, claim.V, claim.g_O))
     if claim.inner == "sublevel":

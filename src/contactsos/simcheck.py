@@ -484,7 +484,8 @@ def validate_by_simulation(system: ContactSystem, certificate, n: int = 1000,
     Sampled set: G_I ∩ A ∩ Ω₁ (`Result.inner_contains`) when the certificate has g_I; else
     {V ≤ level} ∩ A (level default 1). Checked at every sample: V ≤ level and V ≤ V(x(0)),
     each up to tol·s with s = max(level, max V(x(0))) (tol: the integration tolerance,
-    relative; the worst V is reported), g_O ≤ 1 + tol when there is a G_O,
+    relative; the worst V is reported), V ≤ e^{−αt} V(x(0)) likewise when the claim has a
+    decay rate α (`Claim.decay`), g_O ≤ 1 + tol when there is a G_O,
     φ ≥ −penetration, and outside every `unsafe` set — callables f(Q, V) -> bool per
     row, or expressions u_k in q, v for X_u = {u_k ≥ 0} (required for safety results).
     controller: u(q, v) for a closed-loop certificate (kind "control"; default: the
@@ -554,6 +555,7 @@ def _promise_checks(system, result, tests, lvl, slack, tol, penetration):
     time)."""
     pm = system.poly          # compiled here: summarize holds numbers, for Dask workers
     states, V = pm.state_map, compile_polynomial(result.V, pm.x)
+    decay = result.decay
     g_O = None if result.g_O is None else compile_polynomial(result.g_O, pm.x)
     phis = [(compile_polynomial(phi, pm.x), name)
             for phi, name in zip(pm.phi, system.contact_names)]
@@ -562,6 +564,9 @@ def _promise_checks(system, result, tests, lvl, slack, tol, penetration):
         """(mask over the samples, reason) per promise of the certificate."""
         checks = [(values > lvl + slack, f"V > {lvl:g}(1 + {tol:g})"),
                   (values > values[0] + slack, f"V rose by more than {tol:g} of its scale")]
+        if decay:
+            checks.append((values > values[0] * np.exp(-decay * (tr.t - tr.t[0])) + slack,
+                           f"V above e^(−{decay:g} t) V(0) by more than {tol:g} of its scale"))
         if g_O is not None:
             checks.append((g_O(X) > 1 + tol, "left G_O"))
         for phi, name in phis:

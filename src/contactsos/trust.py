@@ -48,12 +48,13 @@ from pydrake.symbolic import Expression, Polynomial, Variable
 
 from .certificate import check_model, finite as cert_number, from_dict, load, result_to_dict
 from .analysis.shapes import sampling_widths
-from .conditions import EPS_MIN, INNER_LABEL, claim_conditions, lifted_variables
+from .conditions import (EPS_MIN, INNER_LABEL, ConditionName, claim_conditions,
+                         lifted_variables)
 from .errors import CertificateError, ModelError
 from .defaults import N_SAMPLES
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
-from .sos.check import Identity, check_identity, plain_fields, untie
+from .sos.check import Identity, check_identity, construction_size, plain_fields, untie
 from .sos.exact import SHARED_BOX, ExactReport, exact_identities, verify_exact
 from .sos.program import presolve
 from .sos.trivial import Case, is_empty_set
@@ -213,7 +214,7 @@ def _check(cert, system, n_samples, exact, source, status_note, own_exact) -> Va
     elif exact or (exact is None and any(not c.strict for c in plan.checks)):
         report, V_exact, counts, note = _exact_step(plan, own_exact)
     parts = [status_note] if status_note else []
-    weak = _weakness(claim)
+    weak = _weakness(plan)
     if weak:
         parts.append(weak)
     rows = _rows(plan.idents, plan.checks, samples, report, counts, n_samples,
@@ -412,15 +413,35 @@ def _derived_rho(cert, system, claim, source) -> float | None:
     return derived
 
 
-def _weakness(claim) -> str:
-    """Why the claim is too weak to certify what its kind promises ("" when it is not)."""
-    if claim.eps is None:
-        return ""
+def _weakness(plan) -> str:
+    """Why the claim is too weak to certify what it promises ("" when it is not): a
+    positivity margin, or a decay rate's term α V det H in (9), below EPS_MIN of the scale
+    it is judged against (V's; the continuous identity's construction size), where the
+    check's tolerance could absorb it."""
+    claim, out = plan.claim, []
     size = max(abs(c.Evaluate()) for c in claim.V.monomial_to_coefficient_map().values())
-    if claim.eps < EPS_MIN * size:
-        return (f"the positivity margin eps = {claim.eps:.3g} is {claim.eps / size:.3g} of V's "
-                f"scale, below {EPS_MIN:g}: too small to show V positive definite")
-    return ""
+    if claim.eps is not None and claim.eps < EPS_MIN * size:
+        out.append(f"the positivity margin eps = {claim.eps:.3g} is {claim.eps / size:.3g} of "
+                   f"V's scale, below {EPS_MIN:g}: too small to show V positive definite")
+    if claim.decay is not None:
+        share = _decay_share(plan)
+        if share < EPS_MIN:
+            out.append(f"the decay rate {claim.decay:.3g} makes {share:.3g} of the continuous "
+                       f"condition's scale, below {EPS_MIN:g}: too small to show V decaying")
+    return "; ".join(out)
+
+
+def _decay_share(plan) -> float:
+    """‖α V det H‖_max over the construction size of the continuous identity (det H = 1
+    when H⁻¹ is lifted): how much of (9) the decay term is."""
+    claim, pm = plan.claim, plan.system.poly
+    det = Polynomial(1.0) if claim.lift else pm.detH
+    term = (claim.decay * claim.V * det).monomial_to_coefficient_map().values()
+    ident = next((i for i in plan.symbolic if i.name == ConditionName.CONTINUOUS), None)
+    if ident is None:           # no continuous identity to judge against: not shown
+        return 0.0
+    scale = construction_size(ident.condition.p, plan.env)
+    return max(abs(c.Evaluate()) for c in term) / max(scale, 1e-300)
 
 
 def _sample(ident: Identity, widths, n, scale) -> SampleCheck:

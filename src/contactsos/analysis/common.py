@@ -43,7 +43,8 @@ def _is_int(v) -> bool:
 def check_arguments(**given) -> None:
     """Refuse, with a ModelError naming the fix, an analysis argument out of its range:
     degree and n_samples (integers ≥ 1), max_iters (an integer ≥ 0), eps (a finite number
-    ≥ EPS_MIN), tol (a finite number in (0, 1)). None means "not given"."""
+    ≥ EPS_MIN), tol (a finite number in (0, 1)), decay (a finite number > 0). None means
+    "not given"."""
     for name, v in given.items():
         if v is None:
             continue
@@ -60,6 +61,11 @@ def check_arguments(**given) -> None:
                                  f"≥ {EPS_MIN:g} (relative to V's scale; below that the check's "
                                  "tolerance could absorb it and V would not be shown positive "
                                  "definite)")
+        elif name == "decay":
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                    and math.isfinite(v) and v > 0):
+                raise ModelError(f"decay = {v!r}: give the rate α of −V̇ ≥ α V, a finite "
+                                 "number > 0 (in 1/s)")
         elif name == "tol":
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v < 1):
                 raise ModelError(f"tol = {v!r}: give a relative tolerance in (0, 1)")

@@ -23,7 +23,8 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
                   rho_max: float | None = None, eps: float = 1e-3,
                   friction: str = "edges", initial: Result | None = None,
                   options: CompileOptions | None = None, solver_options: dict | None = None,
-                  n_samples: int = N_SAMPLES, progress=None, client=None) -> Result:
+                  n_samples: int = N_SAMPLES, progress=None, client=None,
+                  decay: float | None = None) -> Result:
     """Largest verified inner set for a V of `degree` (program (33)).
 
     inner, outer: shapes (expressions in q, v with sin/cos allowed; Polynomials or matrices
@@ -36,13 +37,20 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
     What is certified is the connected component of Ω₁ ∩ A containing the rest
     (Theorem 2); `Result.inner_contains` tests its inner approximation G_I ∩ G_O ∩ A.
     client: a dask.distributed Client (or scheduler address): the bisection tries k values
-    of ρ per round on its k workers (`bisection.kary_bisect`)."""
-    check_arguments(degree=degree, eps=eps, n_samples=n_samples, max_iters=max_iters, tol=tol)
+    of ρ per round on its k workers (`bisection.kary_bisect`).
+    decay: a rate α > 0 asks −V̇ ≥ α V of the continuous dynamics besides (bisection only):
+    every solution from C then converges to the rest, V(x(t)) ≤ e^{−αt} V(x(0))
+    (docs/theory.md, "Exponential convergence")."""
+    check_arguments(degree=degree, eps=eps, n_samples=n_samples, max_iters=max_iters, tol=tol,
+                    decay=decay)
     guard_size(system, degree, options, progress=progress)
     common = dict(inner=inner, outer=outer, solver=solver, max_iters=max_iters, tol=tol,
                   eps=eps, friction=friction, options=options, solver_options=solver_options,
                   n_samples=n_samples, progress=progress)
     if method == "alternation":
+        if decay is not None:
+            raise ModelError("decay= is asked by the bisection (fixed shapes); use "
+                             "method='bisection' or leave decay unset")
         if client is not None:
             raise ModelError("client= runs the bisection's trials in parallel; an "
                              "alternation's steps depend on each other: use "
@@ -53,4 +61,5 @@ def verify_region(system: ContactSystem, degree: int = 2, method: str = "bisecti
     if initial is not None:
         raise ModelError("initial= starts an alternation; use method='alternation'")
     with optional(client) as dask_client:
-        return bisect_region(system, degree, rho_max=rho_max, client=dask_client, **common)
+        return bisect_region(system, degree, rho_max=rho_max, client=dask_client,
+                             decay=decay, **common)

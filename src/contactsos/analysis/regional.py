@@ -26,6 +26,8 @@ from .result import Result
 from .shapes import (containment_limit, default_shapes, frame_scale, sampling_widths,
                      shape_polynomial)
 
+DECAY_SHRINK = 2.0      # a decay claim's default G_O: {g_O ≤ 1/2} (`region_setup`)
+
 __all__ = ["outer_conditions", "region_claim", "region_program", "shapes_note",
            "scaled_options", "scaled_widths", "region_setup", "bisect_region",
            "region_trial"]
@@ -40,16 +42,19 @@ def outer_conditions(system, V, g_O, eps=1e-3, friction="edges", controller=None
     return conds
 
 
-def region_claim(V, g_O, g_I, eps=1e-3, friction="edges", inner="sublevel") -> Claim:
-    """Program (33)'s claim: C invariant within G_O, G_I ∩ A ⊆ Ω₁ (`Claim`)."""
-    return Claim("region", V, g_O=g_O, g_I=g_I, inner=inner, eps=eps, friction=friction)
+def region_claim(V, g_O, g_I, eps=1e-3, friction="edges", inner="sublevel",
+                 decay=None) -> Claim:
+    """Program (33)'s claim: C invariant within G_O, G_I ∩ A ⊆ Ω₁ (`Claim`); with a
+    `decay` rate α, V ≤ e^{−αt} V(0) on C besides."""
+    return Claim("region", V, g_O=g_O, g_I=g_I, inner=inner, eps=eps, friction=friction,
+                 decay=decay)
 
 
 def region_program(system, V, decision, g_O, shape, rho, eps=1e-3, friction="edges",
-                   mirror=None) -> SOSProblem:
+                   mirror=None, decay=None) -> SOSProblem:
     """Program (33) at a fixed inner scale: the SOSProblem for trial ρ."""
-    return claim_problem(system, region_claim(V, g_O, (1.0 / rho) * shape, eps, friction),
-                         decision, mirror=mirror)
+    claim = region_claim(V, g_O, (1.0 / rho) * shape, eps, friction, decay=decay)
+    return claim_problem(system, claim, decision, mirror=mirror)
 
 
 def shapes_note(system: ContactSystem, inner, outer) -> str:
@@ -79,15 +84,20 @@ def scaled_widths(options, widths) -> dict:
     return {vid: (w / scaled[vid] if vid in scaled else w) for vid, w in widths.items()}
 
 
-def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | None):
+def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | None,
+                 decay: float | None = None):
     """Shapes as Polynomials in x, the scaled compile options (G_O ≈ unit ball), the
-    sampling half-widths in the scaled frame, and the mirror (None when not applicable)."""
+    sampling half-widths in the scaled frame, and the mirror (None when not applicable).
+    With a decay rate and no outer shape given, the default G_O shrinks to
+    {g_O ≤ 1/DECAY_SHRINK}: −V̇ ≥ αV cannot hold at a resting state other than the rest
+    (V > 0 there, V̇ = 0), and a derived G_O reaches the pass, an equilibrium."""
+    shrink = DECAY_SHRINK if decay is not None and outer is None else 1.0
     if inner is None or outer is None:
         found = default_shapes(system, _missing(inner, outer))
         inner = found.inner if inner is None else inner
         outer = found.outer if outer is None else outer
     shape = shape_polynomial(system, inner, "inner")
-    g_O = shape_polynomial(system, outer, "outer")
+    g_O = shrink * shape_polynomial(system, outer, "outer")
     widths = sampling_widths(system, g_O)
     options = scaled_options(system, options, g_O)
     mirror = problem_mirror(system, options, shape, g_O)
@@ -98,18 +108,23 @@ def bisect_region(system: ContactSystem, degree: int, *, inner=None, outer=None,
                   solver: str = "clarabel", max_iters: int = REGION_MAX_ITERS, tol: float = 0.01,
                   rho_max: float | None = None, eps: float = 1e-3, friction: str = "edges",
                   options: CompileOptions | None = None, solver_options: dict | None = None,
-                  n_samples: int = N_SAMPLES, progress=None, client=None) -> Result:
+                  n_samples: int = N_SAMPLES, progress=None, client=None,
+                  decay: float | None = None) -> Result:
     """Program (33) with fixed shapes, ρ bisected on (0, ρ_max] for the largest verified
     {inner ≤ ρ} ∩ A (ρ_max: the largest ρ with {inner ≤ ρ} ⊆ G_O unless given); with a
-    Dask `client`, k trials per round on its k workers (`bisection.kary_bisect`)."""
+    Dask `client`, k trials per round on its k workers (`bisection.kary_bisect`); with a
+    `decay` rate α, −V̇ ≥ α V is asked of the continuous dynamics (`Claim`)."""
     note = shapes_note(system, inner, outer)
     given = options
-    shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options)
+    shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options, decay)
+    if decay is not None and outer is None:
+        note += f"; G_O shrunk to {{g_O ≤ 1/{DECAY_SHRINK:g}}} for the decay claim"
     hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
     V, decision = candidate(system, degree, mirror=mirror)
 
     def problem_at(rho):
-        return region_program(system, V, decision, g_O, shape, rho, eps, friction, mirror)
+        return region_program(system, V, decision, g_O, shape, rho, eps, friction, mirror,
+                              decay)
     search = (problem_at, hi, solver, options, solver_options, n_samples, widths, max_iters,
               tol, progress)
     if client is None:
@@ -118,6 +133,7 @@ def bisect_region(system: ContactSystem, degree: int, *, inner=None, outer=None,
         trial = functools.partial(
             region_trial, portable_model(system, given), degree, polynomial_to_json(shape),
             polynomial_to_json(g_O), dict(solver=solver, eps=eps, friction=friction,
+                                          decay=decay,
                                           options=given,
                                           solver_options=worker_options(solver, solver_options),
                                           n_samples=n_samples))

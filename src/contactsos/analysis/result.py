@@ -72,6 +72,11 @@ class Result:
         return None if self.claim is None else self.claim.friction
 
     @property
+    def decay(self) -> float | None:
+        """The proved decay rate α, V(x(t)) ≤ e^{−αt} V(x(0)) (the claim's; None without)."""
+        return None if self.claim is None else self.claim.decay
+
+    @property
     def lift(self) -> bool | None:
         """Whether H⁻¹ is lifted to indeterminates (the claim's)."""
         return None if self.claim is None else self.claim.lift

@@ -56,7 +56,7 @@ from .symmetry import equal
 
 __all__ = ["ConditionCheck", "ProgramCheck", "Block", "Identity", "identity", "identities",
            "mirrored", "plain_fields", "check_identity", "check_record", "check_solution",
-           "project", "scale_floor",
+           "project", "scale_floor", "construction_size",
            "numeric_polynomial", "gram_polynomial", "decision_values", "least_norm_correction",
            "problem_psd_min"]
 
