@@ -7,6 +7,7 @@ where the largest block is at most --solve-below wide. Prints a Markdown table; 
 nothing about time.
 
     python benchmarks/growth.py [--degree 2] [--solve-below 60] [--sparsity chordal]
+                                [--examples bean-bag,rimless-wheel,...]
 """
 
 import argparse
@@ -62,6 +63,11 @@ def main():
     ap.add_argument("--degree", type=int, default=2)
     ap.add_argument("--solve-below", type=int, default=60)
     ap.add_argument("--sparsity", default="chordal", choices=("block", "chordal"))
+    ap.add_argument(
+        "--examples",
+        default=",".join(EXAMPLES),
+        help="comma-separated example names (default: all)",
+    )
     args = ap.parse_args()
     warnings.simplefilter("ignore", UserWarning)  # derived-shape notes: sizes are the point
     print(f"program (33), V of degree {args.degree}; each pair: dense / {args.sparsity}\n")
@@ -70,7 +76,7 @@ def main():
         "| build s | solve s |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
-    for name in EXAMPLES:
+    for name in args.examples.split(","):
         try:
             print(row(name, args.degree, args.sparsity, args.solve_below), flush=True)
         except Exception as exc:  # a row that cannot be built says why, the others go on

@@ -58,7 +58,7 @@ def _edited(path, change, name="edited.json"):
 def test_a_users_puck_converges_and_the_gate_agrees(converging):
     system, result, path = converging
     assert 1e-4 < result.rho < 1e-2  # the unit ball's G_I, in the puck's units
-    assert "shrunk" in result.stats["shapes"]
+    assert "unit ball" in result.stats["shapes"] and "shrunk" not in result.stats["shapes"]
     assert validate(result, n_samples=2000).verified
     assert check_file(path, n_samples=2000).verified
     written = write_report(path, path.parent, n_samples=500)
@@ -90,10 +90,12 @@ def test_a_frictionless_mass_is_stable_but_not_certified_to_converge():
     assert not result.verified and result.V is None
 
 
+@pytest.mark.slow  # one quartic solve and the gate on the box: ≈ 40 s
 def test_a_box_with_slipping_corners_converges_with_default_shapes():
     box = planar_box(mu=0.2)
     result = cs.verify_region(box, 4, decay=0.01, rho_max=0.25, max_iters=1)
-    assert result.verified and "derived from the energy" in result.stats["shapes"]
+    note = result.stats["shapes"]
+    assert result.verified and "derived from the energy" in note and "shrunk" in note
     assert validate(result, n_samples=2000).verified
 
 
@@ -137,7 +139,7 @@ def test_a_decay_certificate_is_not_overwritten_by_one_without(converging, tmp_p
     system, result, path = converging
     target = tmp_path / "puck.json"
     result.save(target)
-    plain = cs.verify_region(system, 4, rho_max=4 * result.rho, max_iters=1)
+    plain = cs.verify_region(system, 4, max_iters=12)
     assert plain.verified and plain.rho > result.rho
     written, reason = save_guarded(plain, target)
     assert written != str(target) and "convergence at the rate 1" in reason
@@ -171,7 +173,7 @@ def test_cli_verify_decay(tmp_path, capsys):
     )
     assert code == 0
     printed = capsys.readouterr().out
-    assert "VERIFIED" in printed and "shrunk" in printed
+    assert "VERIFIED" in printed and "converges: V ≤ e^(−1 t) V(0)" in printed
     saved = load(out / "bean_bag.json")
     assert saved["claim"]["decay"] == 1.0
     assert main(["check", str(out / "bean_bag.json"), "--samples", "500"]) == 0

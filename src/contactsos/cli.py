@@ -214,6 +214,9 @@ def _print_result(result, out_dir, stem):
               f"{st.get('build_seconds', 0):.2f} s, solve {st.get('solve_seconds', 0):.2f} s")
     if result.rho is not None:
         print(f"  rho = {result.rho:.6g}, bracket {result.bracket}")
+    if result.verified and result.decay is not None:
+        print(f"  converges: V ≤ e^(−{result.decay:g} t) V(0) on the certified set (decay "
+              f"rate {result.decay:g} /s)")
     for row in result.report():
         flag = "ok " if row.get("sos_passed", True) and row.get("sample_passed", True) else "FAIL"
         print(f"  [{flag}] {row['condition']}: margin {row.get('margin', float('nan')):.3g}, "

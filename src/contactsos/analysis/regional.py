@@ -29,7 +29,7 @@ from .shapes import (containment_limit, default_shapes, frame_scale, sampling_wi
 DECAY_SHRINK = 2.0      # a decay claim's default G_O: {g_O ≤ 1/2} (`region_setup`)
 
 __all__ = ["outer_conditions", "region_claim", "region_program", "shapes_note",
-           "scaled_options", "scaled_widths", "region_setup", "bisect_region",
+           "decay_shrink", "scaled_options", "scaled_widths", "region_setup", "bisect_region",
            "region_trial"]
 
 
@@ -84,14 +84,23 @@ def scaled_widths(options, widths) -> dict:
     return {vid: (w / scaled[vid] if vid in scaled else w) for vid, w in widths.items()}
 
 
+def decay_shrink(system: ContactSystem, decay, outer) -> float:
+    """DECAY_SHRINK for a decay claim on a default G_O of the energy landscape (declared or
+    derived: it reaches the pass), else 1 (`region_setup`)."""
+    if decay is None or outer is not None:
+        return 1.0
+    return 1.0 if default_shapes(system, ("outer",)).source == "unit ball" else DECAY_SHRINK
+
+
 def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | None,
                  decay: float | None = None):
     """Shapes as Polynomials in x, the scaled compile options (G_O ≈ unit ball), the
     sampling half-widths in the scaled frame, and the mirror (None when not applicable).
-    With a decay rate and no outer shape given, the default G_O shrinks to
-    {g_O ≤ 1/DECAY_SHRINK}: −V̇ ≥ αV cannot hold at a resting state other than the rest
-    (V > 0 there, V̇ = 0), and a derived G_O reaches the pass, an equilibrium."""
-    shrink = DECAY_SHRINK if decay is not None and outer is None else 1.0
+    With a decay rate and no outer shape given, a default G_O of the energy landscape
+    (declared or derived, not the unit ball) shrinks to {g_O ≤ 1/DECAY_SHRINK}: −V̇ ≥ αV
+    cannot hold at a resting state other than the rest (V > 0 there, V̇ = 0), and such a
+    G_O reaches the pass, an equilibrium."""
+    shrink = decay_shrink(system, decay, outer)
     if inner is None or outer is None:
         found = default_shapes(system, _missing(inner, outer))
         inner = found.inner if inner is None else inner
@@ -117,7 +126,7 @@ def bisect_region(system: ContactSystem, degree: int, *, inner=None, outer=None,
     note = shapes_note(system, inner, outer)
     given = options
     shape, g_O, options, widths, mirror = region_setup(system, inner, outer, options, decay)
-    if decay is not None and outer is None:
+    if decay_shrink(system, decay, outer) != 1.0:
         note += f"; G_O shrunk to {{g_O ≤ 1/{DECAY_SHRINK:g}}} for the decay claim"
     hi = rho_max if rho_max is not None else containment_limit(system, shape, g_O)
     V, decision = candidate(system, degree, mirror=mirror)
