@@ -63,7 +63,7 @@ def test_a_users_puck_converges_and_the_gate_agrees(converging):
     assert check_file(path, n_samples=2000).verified
     written = write_report(path, path.parent, n_samples=500)
     markdown = next(f for f in written if f.endswith(".md"))
-    assert "decay rate α = 1 /s" in open(markdown).read()
+    assert "decay rate α = 1.0 /s" in open(markdown).read()
 
 
 def test_simulations_from_the_certified_set_decay_at_the_rate(converging):
@@ -173,8 +173,26 @@ def test_cli_verify_decay(tmp_path, capsys):
     )
     assert code == 0
     printed = capsys.readouterr().out
-    assert "VERIFIED" in printed and "converges: V ≤ e^(−1 t) V(0)" in printed
+    assert "VERIFIED" in printed and "converges: V ≤ e^(−1.0 t) V(0)" in printed
     saved = load(out / "bean_bag.json")
     assert saved["claim"]["decay"] == 1.0
     assert main(["check", str(out / "bean_bag.json"), "--samples", "500"]) == 0
     assert main(["verify", "bean-bag", "--decay", "-1"]) == 2
+
+
+def test_huge_numbers_are_refused_not_crashed(converging, tmp_path, capsys):
+    system, result, path = converging
+    with pytest.raises(cs.ModelError, match="decay"):
+        cs.verify_region(system, 4, decay=10**400)
+    with pytest.raises(cs.ModelError, match="eps"):
+        cs.verify_region(system, 4, eps=10**400)
+    target = tmp_path / "puck.json"
+    huge = _edited(path, lambda d: d["claim"].update(decay=10**400), "huge.json")
+    target.write_text(huge.read_text())
+    written, reason = save_guarded(result, target)  # the old file's number is not a rate
+    assert str(written) == str(target) and reason is None
+
+
+def test_check_states_the_rate(converging, capsys):
+    assert main(["check", str(converging[2]), "--samples", "500"]) == 0
+    assert "decay rate α = 1.0 /s" in capsys.readouterr().out

@@ -301,8 +301,11 @@ def weaker(new: dict, old: dict) -> str | None:
 
 
 def _number_or_none(x):
-    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) \
-        and math.isfinite(x) else None
+    try:
+        return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) \
+            and math.isfinite(x) else None
+    except OverflowError:            # an integer too large for a float
+        return None
 
 
 def save_guarded(result, path, validation=None) -> tuple[str, str | None]:

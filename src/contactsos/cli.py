@@ -215,8 +215,7 @@ def _print_result(result, out_dir, stem):
     if result.rho is not None:
         print(f"  rho = {result.rho:.6g}, bracket {result.bracket}")
     if result.verified and result.decay is not None:
-        print(f"  converges: V ≤ e^(−{result.decay:g} t) V(0) on the certified set (decay "
-              f"rate {result.decay:g} /s)")
+        print(f"  converges: V ≤ e^(−{result.decay!r} t) V(0) on the certified set")
     for row in result.report():
         flag = "ok " if row.get("sos_passed", True) and row.get("sample_passed", True) else "FAIL"
         print(f"  [{flag}] {row['condition']}: margin {row.get('margin', float('nan')):.3g}, "

@@ -46,7 +46,7 @@ __all__ = ["Condition", "Claim", "claim_conditions", "lyapunov_conditions",
            "lifted_variables", "boundary_condition", "inner_condition",
            "inner_containment_condition", "unsafe_condition", "unsafe_conditions",
            "quadratic_form", "Role", "ConditionName", "INNER_LABEL", "UNSAFE_PREFIX",
-           "FRICTION_MODES", "KINDS", "INNER_FORMS", "EPS_MIN"]
+           "FRICTION_MODES", "KINDS", "INNER_FORMS", "EPS_MIN", "positive_number"]
 
 FRICTION_MODES = ("edges", "indeterminate")
 KINDS = ("global", "region", "safety", "control")
@@ -516,7 +516,7 @@ class Claim:
                 out.append("a safety claim needs at least one unsafe set")
         else:
             eps = self.eps
-            if not _positive_number(eps):
+            if not positive_number(eps):
                 out.append(f"the positivity margin eps must be a finite number > 0, got "
                            f"{eps!r}")
             if self.unsafe:
@@ -532,7 +532,7 @@ class Claim:
                 out.append("needs g_O")
             if self.inner == "containment" and (k != "region" or self.g_O is None):
                 out.append("the containment form is a region claim's with a g_O")
-        if self.decay is not None and (k == "safety" or not _positive_number(self.decay)):
+        if self.decay is not None and (k == "safety" or not positive_number(self.decay)):
             out.append(f"a decay rate is a finite number > 0 of a stability claim, got "
                        f"{self.decay!r} for a {k!r} claim")
         if (k == "control") != (self.controller is not None):
@@ -540,9 +540,13 @@ class Claim:
         return out
 
 
-def _positive_number(v) -> bool:
-    return (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            and v > 0)
+def positive_number(v) -> bool:
+    """A finite int or float > 0 (not a bool; an int too large for a float is not)."""
+    try:
+        return (isinstance(v, (int, float)) and not isinstance(v, bool)
+                and math.isfinite(v) and v > 0)
+    except OverflowError:            # an integer too large for a float
+        return False
 
 
 def claim_conditions(system: ContactSystem, claim: Claim) -> list[Condition]:

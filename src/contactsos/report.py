@@ -48,7 +48,7 @@ def _claim_line(claim) -> str:
     if claim.eps is not None:
         parts.append(f"positivity margin eps = {claim.eps:.3g}")
     if claim.decay is not None:
-        parts.append(f"decay rate α = {claim.decay:.3g} /s (V ≤ e^(−αt) V(0): the state "
+        parts.append(f"decay rate α = {claim.decay!r} /s (V ≤ e^(−αt) V(0): the state "
                      "converges to the rest)")
     if claim.inner:
         parts.append(f"inner form {claim.inner}")

@@ -88,30 +88,33 @@ def _draw(variables, pairs, half_widths, n, rng):
     return np.column_stack([cols[v.get_id()] for v in variables])
 
 
-def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
-    """Gauss–Newton (least-norm steps) on the equalities over the columns `cols` and the
-    angles θ of the column pairs `pairs` ((s, w) = (sin θ, 1 − cos θ), so samples stay on
-    the circle), sample by sample (vectorised, converged rows frozen), from the random start
-    in X: puts samples on the equalities."""
-    eps = 1e-7
+def _jacobian(equalities, variables, cols, pairs) -> list:
+    """Compiled ∂h/∂u for every unknown u of `_solve_auxiliary` (a column, then the angle θ
+    of a pair (s, w), through ds/dθ = cos θ = 1 − w, dw/dθ = sin θ = s), per equality h."""
+    out = [[compile_polynomial(h.Differentiate(variables[c]), variables) for h in equalities]
+           for c in cols]
+    for s, w in pairs:
+        vs, vw = variables[s], variables[w]
+        out.append([compile_polynomial(h.Differentiate(vs) * Polynomial(1 - vw)
+                                       + h.Differentiate(vw) * Polynomial(vs), variables)
+                    for h in equalities])
+    return out
+
+
+def _turn(Xa, s, w, delta):
+    """Rotate the angle of pair (s, w) by delta, in place (θ = atan2(s, 1 − w))."""
+    th = np.arctan2(Xa[:, s], 1 - Xa[:, w]) + delta
+    Xa[:, s], Xa[:, w] = np.sin(th), 1 - np.cos(th)
+
+
+def _solve_auxiliary(X, cols, hs, jac, pairs=(), iters=20):
+    """Gauss–Newton (least-norm steps, the Jacobian `jac` of `_jacobian`) on the equalities
+    `hs` over the columns `cols` and the angles θ of the column pairs `pairs`
+    ((s, w) = (sin θ, 1 − cos θ), so samples stay on the circle), sample by sample
+    (vectorised, converged rows frozen), from the random start in X: puts samples on the
+    equalities."""
     X = X.copy()
-
-    def turn(Xa, s, w, delta):
-        """Rotate the angle of pair (s, w) by delta, in place (θ = atan2(s, 1 − w))."""
-        th = np.arctan2(Xa[:, s], 1 - Xa[:, w]) + delta
-        Xa[:, s], Xa[:, w] = np.sin(th), 1 - np.cos(th)
-
-    def moved(Xa, k, delta):
-        """Xa with unknown k (a column, then an angle) moved by delta."""
-        Xp = Xa.copy()
-        if k < len(cols):
-            Xp[:, cols[k]] += delta
-        else:
-            turn(Xp, *pairs[k - len(cols)], delta)
-        return Xp
-
     active = np.arange(X.shape[0])
-    k = len(cols) + len(pairs)
     for _ in range(iters):
         Xa = X[active]
         r = np.column_stack([f(Xa) for f in hs])                  # n × m
@@ -119,10 +122,8 @@ def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
         active, Xa, r = active[moving], Xa[moving], r[moving]
         if not len(active):
             break
-        J = np.empty((len(active), r.shape[1], k))
-        for a in range(k):
-            J[:, :, a] = (np.column_stack([f(moved(Xa, a, eps)) for f in hs]) - r) / eps
-        m = r.shape[1]
+        J = np.stack([np.column_stack([d(Xa) for d in row]) for row in jac], axis=2)
+        m, k = r.shape[1], J.shape[2]
         reg = 1e-12 * np.eye(min(m, k))
         if m <= k:       # underdetermined: δ = −Jᵀ (J Jᵀ)⁻¹ r
             y = np.linalg.solve(np.einsum("nma,nba->nmb", J, J) + reg, r[..., None])[..., 0]
@@ -130,10 +131,9 @@ def _solve_auxiliary(X, cols, hs, pairs=(), iters=20):
         else:            # overdetermined: δ = −(JᵀJ)⁻¹ Jᵀ r
             step = -np.linalg.solve(np.einsum("nma,nmb->nab", J, J) + reg,
                                     np.einsum("nma,nm->na", J, r)[..., None])[..., 0]
-        Xa = X[active]
         Xa[:, cols] += step[:, :len(cols)]
         for j, (s, w) in enumerate(pairs):
-            turn(Xa, s, w, step[:, len(cols) + j])
+            _turn(Xa, s, w, step[:, len(cols) + j])
         X[active] = Xa
     return X
 
@@ -176,11 +176,12 @@ def _admissible_draws(variables, pairs, inequalities, equalities, auxiliary, hal
     gfuns = [compile_polynomial(g, variables) for g in inequalities]
     efuns = [compile_polynomial(h, variables) for h in equalities]
     hfuns = efuns if aux or moved_pairs else []
+    jac = _jacobian(equalities, variables, aux, moved_pairs) if hfuns else []
 
     def draw():
         X = _draw(variables, pairs, half_widths, n, rng)
         if hfuns:
-            X = _solve_auxiliary(X, aux, hfuns, moved_pairs)
+            X = _solve_auxiliary(X, aux, hfuns, jac, moved_pairs)
         for g in gfuns:          # each test on the samples that passed the ones before
             X = X[g(X) >= 0]
         for h in efuns:

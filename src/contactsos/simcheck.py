@@ -306,8 +306,9 @@ class SimulationReport:
 
     passed:    every requested trajectory was simulated, none escaped, no step failed.
     worst_V:   the largest V(x(t)) over all samples of all trajectories (worst_index: which).
-    escapes:   trajectories that exceeded level + tol, left G_O or A, or entered an unsafe
-               set, with their initial states; failures: trajectories whose step failed.
+    escapes:   trajectories that broke a promise — exceeded level + tol, rose, fell slower
+               than e^{−αt} V(0) (a decay claim), left G_O or A, or entered an unsafe
+               set — with their initial states; failures: trajectories whose step failed.
     converged: trajectories ending within CONVERGENCE_TOL of the equilibrium set
                (informative: an invariance certificate does not promise convergence)."""
     system: str

@@ -111,6 +111,11 @@ class Validation:
     claim: object = None
     model: str = ""            # which model was checked (a file's: example or embedded)
 
+    @property
+    def decay(self) -> float | None:
+        """The decay rate the checked claim states (None without one)."""
+        return getattr(self.claim, "decay", None)
+
     def failed(self) -> list:
         return [c for c in self.conditions if not c.passed]
 
@@ -120,7 +125,7 @@ class Validation:
     def as_dict(self) -> dict:
         return {"verified": self.verified, "proved": self.proved, "reason": self.reason,
                 "seconds": self.seconds, "source": self.source, "rho": self.rho,
-                "model": self.model,
+                "decay": self.decay, "model": self.model,
                 "conditions": self.report(),
                 "exact": self.exact.as_dict() if self.exact is not None else None}
 
@@ -133,6 +138,9 @@ class Validation:
             lines.append(f"  model: {self.model}")
         if self.rho is not None:
             lines.append(f"  ρ = {self.rho:.6g} (re-derived: g_I = shape/ρ)")
+        if self.decay is not None:
+            lines.append(f"  decay rate α = {self.decay!r} /s: V ≤ e^(−αt) V(0) on the "
+                         "certified set")
         lines.append(f"  {'condition':34s} {'margin':>10s} {'N₀ε+δ':>9s} {'residual':>9s} "
                      f"{'Löfberg':>7s} {'exact':>5s} {'samples':>8s} {'worst':>10s}")
         for c in self.conditions:
@@ -376,7 +384,8 @@ def _same_p(entry, pre, ratio, source):
     if any(abs(c.Evaluate()) > SAME_P * max(scale, 1e-300) for c in diff):
         raise CertificateError(
             f"{source}: condition {entry['name']!r} re-expanded from the model differs from "
-            "the one certified (another ε, friction model or compile options?); re-run the "
+            "the one certified (another ε, decay rate, friction model or compile options?); "
+            "re-run the "
             "analysis and save it again")
 
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 from pydrake.symbolic import Expression, MonomialBasis, Polynomial, Variable, Variables
 
-from ..conditions import EPS_MIN, Claim, claim_conditions
+from ..conditions import EPS_MIN, Claim, claim_conditions, positive_number
 from ..errors import ModelError
 from ..model import ContactSystem
 from ..sos import CompileOptions, SOSProblem, Status, compile_problem
@@ -55,15 +55,13 @@ def check_arguments(**given) -> None:
             if not (_is_int(v) and v >= 0):
                 raise ModelError(f"{name} = {v!r}: give an integer ≥ 0")
         elif name == "eps":
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool)
-                    and math.isfinite(v) and v >= EPS_MIN):
+            if not (positive_number(v) and v >= EPS_MIN):
                 raise ModelError(f"eps = {v!r}: the positivity margin must be a finite number "
                                  f"≥ {EPS_MIN:g} (relative to V's scale; below that the check's "
                                  "tolerance could absorb it and V would not be shown positive "
                                  "definite)")
         elif name == "decay":
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool)
-                    and math.isfinite(v) and v > 0):
+            if not positive_number(v):
                 raise ModelError(f"decay = {v!r}: give the rate α of −V̇ ≥ α V, a finite "
                                  "number > 0 (in 1/s)")
         elif name == "tol":
