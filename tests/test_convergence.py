@@ -196,3 +196,12 @@ def test_huge_numbers_are_refused_not_crashed(converging, tmp_path, capsys):
 def test_check_states_the_rate(converging, capsys):
     assert main(["check", str(converging[2]), "--samples", "500"]) == 0
     assert "decay rate α = 1.0 /s" in capsys.readouterr().out
+
+
+def test_the_parallel_bisection_keeps_the_rate(converging, dask_client):
+    """Trials on Dask workers (the model rebuilt there) ask the same (9α)."""
+    system, result, _ = converging
+    found = cs.verify_region(
+        system, 4, decay=1.0, rho_max=2 * result.rho, max_iters=2, client=dask_client
+    )
+    assert found.verified and found.decay == 1.0 and found.rho <= 2 * result.rho
