@@ -46,7 +46,8 @@ __all__ = ["Condition", "Claim", "claim_conditions", "lyapunov_conditions",
            "lifted_variables", "boundary_condition", "inner_condition",
            "inner_containment_condition", "unsafe_condition", "unsafe_conditions",
            "quadratic_form", "Role", "ConditionName", "INNER_LABEL", "UNSAFE_PREFIX",
-           "FRICTION_MODES", "KINDS", "INNER_FORMS", "EPS_MIN", "positive_number"]
+           "FRICTION_MODES", "KINDS", "INNER_FORMS", "EPS_MIN", "positive_number",
+           "margin_weakness"]
 
 FRICTION_MODES = ("edges", "indeterminate")
 KINDS = ("global", "region", "safety", "control")
@@ -538,6 +539,20 @@ class Claim:
         if (k == "control") != (self.controller is not None):
             out.append("a controller belongs to (and only to) a control claim")
         return out
+
+
+def margin_weakness(V: Polynomial, eps) -> str:
+    """Why the positivity margin eps is too small to show the numeric V positive definite
+    ("" when it is not): below EPS_MIN of ‖V‖_max, where the identity's tolerance could
+    absorb it — the rule of the analyses' verdict and of the trust gate alike."""
+    if eps is None:
+        return ""
+    size = max([0.0] + [abs(c.Evaluate()) for c in V.monomial_to_coefficient_map().values()])
+    if eps < EPS_MIN * size:
+        return (f"the positivity margin eps = {eps:.3g} is {eps / size:.3g} of V's scale, "
+                f"below {EPS_MIN:g}: too small to show V positive definite (ask a larger "
+                "eps)")
+    return ""
 
 
 def positive_number(v) -> bool:

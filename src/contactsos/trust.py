@@ -49,7 +49,7 @@ from pydrake.symbolic import Expression, Polynomial, Variable
 from .certificate import check_model, finite as cert_number, from_dict, load, result_to_dict
 from .analysis.shapes import sampling_widths
 from .conditions import (EPS_MIN, INNER_LABEL, ConditionName, claim_conditions,
-                         lifted_variables)
+                         lifted_variables, margin_weakness)
 from .errors import CertificateError, ModelError
 from .defaults import N_SAMPLES
 from .sampling import SampleCheck, sample_condition
@@ -427,11 +427,8 @@ def _weakness(plan) -> str:
     positivity margin, or a decay rate's term α V det H in (9), below EPS_MIN of the scale
     it is judged against (V's; the continuous identity's construction size), where the
     check's tolerance could absorb it."""
-    claim, out = plan.claim, []
-    size = max(abs(c.Evaluate()) for c in claim.V.monomial_to_coefficient_map().values())
-    if claim.eps is not None and claim.eps < EPS_MIN * size:
-        out.append(f"the positivity margin eps = {claim.eps:.3g} is {claim.eps / size:.3g} of "
-                   f"V's scale, below {EPS_MIN:g}: too small to show V positive definite")
+    claim = plan.claim
+    out = [weak] if (weak := margin_weakness(claim.V, claim.eps)) else []
     if claim.decay is not None:
         share = _decay_share(plan)
         if share < EPS_MIN:

@@ -2,6 +2,8 @@
 
 1. the solver reported success (its own status, not Drake's `is_success()`),
 2. the projected certificate passes the Gram-margin / residual check (`sos.check`), and
+   its positivity margin is not too small for V's scale (`conditions.margin_weakness`,
+   the trust gate's rule),
 3. every condition holds on sampled admissible points (`sampling`; up to n_samples each,
    the count reached named in the reason when a thin set gets fewer).
 
@@ -13,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..conditions import INNER_LABEL as INNER
+from ..conditions import INNER_LABEL as INNER, margin_weakness
 from ..defaults import N_SAMPLES
 from ..sampling import inner_box, sample_condition
 from ..sos import ProgramCheck, Status, check_solution
@@ -74,6 +76,10 @@ def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
             f"a region matrix has λ_min = {check.psd_min_eig:.3g}"]
         return Verdict(False, "not verified: " + "; ".join(parts), check, ())
     env = numeric_solution_env(solution)
+    claim = solution.program.problem.claim
+    weak = "" if claim is None else margin_weakness(_numeric(claim.V, env), claim.eps)
+    if weak:
+        return Verdict(False, "not verified: " + weak, check, ())
     floor = scale_floor(solution.program.problem.V, env, solution.program.options.scale)
     samples = []
     for rec in solution.program.records:
