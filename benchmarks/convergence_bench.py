@@ -12,15 +12,16 @@ import warnings
 import contactsos as cs
 from contactsos.examples import bean_bag, rimless_wheel
 
-ROWS = {  # name: (model, degree, bisection steps, decay rates; None first: the baseline)
-    "bean-bag": (bean_bag, 4, 14, (None, 0.1, 1.0, 3.0, 10.0)),  # the unit ball: ρ ≈ 2⁻⁹
-    "wheel-slip": (lambda: rimless_wheel(mu=0.3), 4, 7, (None, 0.01, 0.1)),
+ROWS = {  # name: (model, degree, bisection steps, eps, decay rates; None first: baseline)
+    "bean-bag": (bean_bag, 4, 14, 1e-3, (None, 0.1, 1.0, 3.0, 10.0)),  # unit ball: ρ ≈ 2⁻⁹
+    # eps 0.01: the wheel's decaying V has ‖V‖_max ≈ 4e3 in own units (the margin rule)
+    "wheel-slip": (lambda: rimless_wheel(mu=0.3), 4, 7, 0.01, (None, 0.01, 0.1)),
 }
 
 
-def bisect(system, degree, decay, max_iters):
+def bisect(system, degree, decay, max_iters, eps):
     t = time.perf_counter()
-    r = cs.verify_region(system, degree, decay=decay, max_iters=max_iters)
+    r = cs.verify_region(system, degree, decay=decay, max_iters=max_iters, eps=eps)
     return r, time.perf_counter() - t
 
 
@@ -32,10 +33,10 @@ def main():
     print("| system | degree | α (1/s) | verified ρ | ρ / ρ(no decay) | trials | seconds |")
     print("|---|---|---|---|---|---|---|")
     for name in args.rows.split(","):
-        model, degree, steps, rates = ROWS[name]
+        model, degree, steps, eps, rates = ROWS[name]
         base = None
         for decay in rates:
-            r, seconds = bisect(model(), degree, decay, steps)
+            r, seconds = bisect(model(), degree, decay, steps, eps)
             rho = r.rho if r.verified else 0.0
             base = rho if decay is None else base
             ratio = f"{rho / base:.3f}" if base else "—"

@@ -157,27 +157,16 @@ def test_bad_rates_are_refused_before_any_work(converging):
 
 def test_cli_verify_decay(tmp_path, capsys):
     out = tmp_path / "out"
-    code = main(
-        [
-            "verify",
-            "bean-bag",
-            "--degree",
-            "4",
-            "--decay",
-            "1",
-            "--max-iters",
-            "12",
-            "--out",
-            str(out),
-        ]
-    )
+    args = "verify bean-bag --degree 4 --decay 1 --eps 0.002 --max-iters 12 --out"
+    code = main(args.split() + [str(out)])
     assert code == 0
     printed = capsys.readouterr().out
     assert "VERIFIED" in printed and "converges: V ≤ e^(−1.0 t) V(0)" in printed
     saved = load(out / "bean_bag.json")
-    assert saved["claim"]["decay"] == 1.0
+    assert saved["claim"]["decay"] == 1.0 and saved["claim"]["eps"] == 0.002
     assert main(["check", str(out / "bean_bag.json"), "--samples", "500"]) == 0
     assert main(["verify", "bean-bag", "--decay", "-1"]) == 2
+    assert main(["verify", "bean-bag", "--eps", "0"]) == 2
 
 
 def test_huge_numbers_are_refused_not_crashed(converging, tmp_path, capsys):

@@ -289,7 +289,8 @@ def cmd_verify(args):
         result = verify_region(system, degree=args.degree, method=args.method,
                                solver=args.solver, max_iters=args.max_iters,
                                options=_options(args), progress=print, client=client,
-                               decay=args.decay)
+                               decay=args.decay,
+                               **({} if args.eps is None else {"eps": args.eps}))
     if "shapes" in result.stats:
         print(f"  {result.stats['shapes']}")
     saved = _print_result(result, args.out, system.name)
@@ -617,6 +618,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--decay", type=positive_float, default=None, metavar="RATE",
                    help="prove convergence to the rest too: −dV/dt ≥ RATE·V along the "
                         "continuous dynamics, so V ≤ e^(−RATE t) V(0) (bisection only)")
+    r.add_argument("--eps", type=positive_float, default=None,
+                   help="positivity margin: V ≥ eps‖x‖² on G_O (verify_region's default "
+                        "1e-3); it must be ≥ 1e-6 of V's largest coefficient")
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
     ds = sub.add_parser("design", help="Algorithm 1: a feedback law and its certificate")
