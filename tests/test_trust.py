@@ -547,3 +547,24 @@ def test_a_malformed_bracket_or_shape_is_refused(wheel_file, bracket):
         check_file(_forged(path, dict(data, bracket=bracket)), n_samples=100)
     with pytest.raises(cs.CertificateError, match="shape"):
         check_file(_forged(path, dict(data, shape=[])), n_samples=100)
+
+
+def test_cli_verify_exits_1_when_the_gate_refuses(monkeypatch, tmp_path, capsys):
+    """The CLI's verdict is the analysis's and the gate's: a refusal exits 1 and is what
+    the file records."""
+    import dataclasses
+
+    import contactsos.trust as trust
+
+    real = trust.validate
+
+    def refusing(result, **kwargs):
+        found = real(result, **kwargs)
+        return dataclasses.replace(found, verified=False, proved=False, reason="refused here")
+
+    monkeypatch.setattr(trust, "validate", refusing)
+    code = main(["verify-global", "bean-bag", "--V", "energy", "--out", str(tmp_path)])
+    assert code == 1
+    assert "trust gate: NOT VERIFIED — refused here" in capsys.readouterr().out
+    saved = json.loads((tmp_path / "bean_bag_global.json").read_text())
+    assert saved["verified"] is False and saved["validation"]["reason"] == "refused here"

@@ -207,7 +207,7 @@ def result_to_dict(result, validation=None) -> dict:
                    "fingerprint": sys.fingerprint,
                    "state": [x.get_name() for x in sys.poly.x]},
         "model": model_to_json(sys),
-        "verified": result.verified,
+        "verified": result.verified and (validation is None or validation.verified),
         "status": result.status.value,
         "reason": result.reason,
         "claim": None if claim is None else claim_to_json(claim),

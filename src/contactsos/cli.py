@@ -201,8 +201,25 @@ def _example_name(args):
     return None if getattr(args, "model", None) else args.example
 
 
+GATE_SAMPLES = 2000   # samples per condition of the CLI's gate on a fresh result
+
+
+def _gate(result):
+    """The trust gate on a verified, finished result (`trust.validate`, no exact step,
+    GATE_SAMPLES per condition) — what `contactsos check` will say of its file — printed;
+    None for a result that is not verified or was interrupted."""
+    if not result.verified or _interrupted(result):
+        return None
+    from .trust import validate
+    validation = validate(result, n_samples=GATE_SAMPLES, exact=False)
+    print(f"  trust gate: {'VERIFIED' if validation.verified else 'NOT VERIFIED'} — "
+          f"{validation.reason}")
+    return validation
+
+
 def _print_result(result, out_dir, stem):
-    """Print the result; with `out_dir`, save it (`_save_guarded`) and return the path."""
+    """Print the result and the gate's verdict on it (`_gate`); with `out_dir`, save both
+    (`_save_guarded`). Returns (the path written or None, the gate's Validation or None)."""
     print(f"{result.system.name}: {'VERIFIED' if result.verified else 'NOT VERIFIED'} "
           f"— {result.reason}")
     st = result.stats
@@ -221,16 +238,18 @@ def _print_result(result, out_dir, stem):
         print(f"  [{flag}] {row['condition']}: margin {row.get('margin', float('nan')):.3g}, "
               f"residual {row.get('residual', float('nan')):.2g}, worst sample "
               f"{row.get('worst_sample', float('nan')):.3g} over {row.get('samples', 0)}")
+    validation = _gate(result)
     if out_dir:
-        return _save_guarded(result, os.path.join(out_dir, f"{stem}.json"))
-    return None
+        return _save_guarded(result, os.path.join(out_dir, f"{stem}.json"),
+                             validation), validation
+    return None, validation
 
 
-def _save_guarded(result, path) -> str:
-    """Save `result` at `path` unless a stronger certificate is there (`certificate.
-    save_guarded`); print where it went. Returns the path written."""
+def _save_guarded(result, path, validation=None) -> str:
+    """Save `result` (with the gate's `validation`) at `path` unless a stronger certificate
+    is there (`certificate.save_guarded`); print where it went. Returns the path written."""
     from .certificate import save_guarded
-    target, reason = save_guarded(result, path)
+    target, reason = save_guarded(result, path, validation)
     if reason is None:
         print(f"  wrote {target}")
     else:
@@ -246,15 +265,17 @@ def _figure_path(saved, out_dir, name) -> str:
     return beside(path) if saved and saved.endswith(".new.json") else path
 
 
-def _exit_code(result, saved=None) -> int:
-    """0 verified, 1 not verified; 130 with one line on stderr when interrupted (after what
-    finished was saved)."""
+def _exit_code(result, saved=None, validation=None) -> int:
+    """0 verified (by the analysis and, given its `validation`, by the gate), 1 not
+    verified; 130 with one line on stderr when interrupted (after what finished was
+    saved)."""
     from .sos.solvers import Status
     if result.status is Status.INTERRUPTED:
         where = f"; what finished is saved in {saved}" if saved else ""
         _say(f"contactsos: interrupted (Ctrl-C){where}")
         return EXIT_INTERRUPTED
-    return 0 if result.verified else EXIT_NOT_VERIFIED
+    gated = validation is None or validation.verified
+    return 0 if result.verified and gated else EXIT_NOT_VERIFIED
 
 
 def _interrupted(result) -> bool:
@@ -278,8 +299,8 @@ def cmd_verify_global(args):
                               "for other candidates")
     result = verify_global(system, V, degree=args.degree, solver=args.solver,
                            options=_options(args), progress=print)
-    saved = _print_result(result, args.out, f"{system.name}_global")
-    return _exit_code(result, saved)
+    saved, gate = _print_result(result, args.out, f"{system.name}_global")
+    return _exit_code(result, saved, gate)
 
 
 def cmd_verify(args):
@@ -293,11 +314,11 @@ def cmd_verify(args):
                                **({} if args.eps is None else {"eps": args.eps}))
     if "shapes" in result.stats:
         print(f"  {result.stats['shapes']}")
-    saved = _print_result(result, args.out, system.name)
+    saved, gate = _print_result(result, args.out, system.name)
     if args.out and result.V is not None and not _interrupted(result):
         _save_figure(_example_name(args), result,
                      _figure_path(saved, args.out, system.name + "_slice.png"))
-    return _exit_code(result, saved)
+    return _exit_code(result, saved, gate)
 
 
 def _dask(args):
@@ -343,13 +364,13 @@ def cmd_design(args):
                                n_samples=args.samples, iterate_samples=max(1, args.samples // 10),
                                structure=args.structure, options=_options(args),
                                progress=print)
-    saved = _print_result(result, args.out, f"{system.name}_controller")
+    saved, gate = _print_result(result, args.out, f"{system.name}_controller")
     if args.out and result.V is not None and not _interrupted(result):
         from .analysis.control import controller_function
         _save_figure(_example_name(args), result,
                      _figure_path(saved, args.out, system.name + "_controller_slice.png"),
                      controller_function(system, result.controller))
-    return _exit_code(result, saved)
+    return _exit_code(result, saved, gate)
 
 
 def _print_report(report, json_path):
@@ -420,9 +441,9 @@ def cmd_verify_safety(args):
                            quadratic_in_v=args.quadratic_in_v, solver=args.solver,
                            max_iters=args.max_iters, rho_max=args.rho_max,
                            options=_options(args), progress=print)
-    saved = _print_result(result, args.out, f"{system.name}_safety")
+    saved, gate = _print_result(result, args.out, f"{system.name}_safety")
     if _interrupted(result):
-        return _exit_code(result, saved)
+        return _exit_code(result, saved, gate)
     st = result.stats
     print(f"  first contact of G_I(ρ) with each unsafe set: {st.get('first_contact')}"
           f"; tightest: {st.get('tightest')}; closest to V = 1 (sampled): {st.get('binding')}")
@@ -439,7 +460,7 @@ def cmd_verify_safety(args):
         path = _figure_path(saved, args.out, f"{system.name}_safety_fig5.png")
         save_safety_slices(result, path, figure5_slices(system), sets, st.get("energy_level"))
         print(f"  wrote {path}")
-    return _exit_code(result, saved)
+    return _exit_code(result, saved, gate)
 
 
 def cmd_sweep(args):
