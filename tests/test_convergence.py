@@ -90,7 +90,7 @@ def test_a_frictionless_mass_is_stable_but_not_certified_to_converge():
     assert not result.verified and result.V is None
 
 
-@pytest.mark.slow  # one quartic solve and the gate on the box: ≈ 40 s
+@pytest.mark.slow  # one quartic solve on the box and the gate
 def test_a_box_with_slipping_corners_converges_with_default_shapes():
     box = planar_box(mu=0.2)
     result = cs.verify_region(box, 4, decay=0.01, rho_max=0.25, max_iters=1)
@@ -118,10 +118,17 @@ def test_a_decay_added_to_an_energy_certificate_is_not_verified(bean_bag_energy,
             check_file(added, n_samples=500)
 
 
-def test_a_rate_too_small_to_show_is_not_verified(converging):
+def test_a_rate_too_small_to_show_is_not_verified(converging, monkeypatch):
+    """Refused by the analysis and, were the analysis fooled, by the gate."""
     system, result, _ = converging
     slow = cs.verify_region(system, 4, decay=1e-12, rho_max=result.rho, max_iters=1)
-    checked = validate(slow, n_samples=500)
+    assert not slow.verified and "too small to show V decaying" in slow.reason
+    import contactsos.analysis.certify as certify
+
+    monkeypatch.setattr(certify, "decay_weakness", lambda *args: "")
+    fooled = cs.verify_region(system, 4, decay=1e-12, rho_max=result.rho, max_iters=1)
+    assert fooled.verified
+    checked = validate(fooled, n_samples=500)
     assert not checked.verified and "too small to show V decaying" in checked.reason
 
 

@@ -209,7 +209,9 @@ def result_to_dict(result, validation=None) -> dict:
         "model": model_to_json(sys),
         "verified": result.verified and (validation is None or validation.verified),
         "status": result.status.value,
-        "reason": result.reason,
+        "reason": (result.reason if validation is None or validation.verified
+                   or not result.verified else
+                   f"{result.reason}; trust gate: {validation.reason}"),
         "claim": None if claim is None else claim_to_json(claim),
         "exact": (exact_to_json(validation.V_exact, exact)
                   if validation is not None and validation.proved and exact is not None

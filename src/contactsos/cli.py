@@ -19,7 +19,7 @@ import tempfile
 import traceback
 
 from .errors import ContactSOSError
-from .defaults import N_SAMPLES, REGION_MAX_ITERS
+from .defaults import GATE_SAMPLES, N_SAMPLES, REGION_MAX_ITERS
 
 EXIT_NOT_VERIFIED = 1
 EXIT_ERROR = 2
@@ -201,19 +201,28 @@ def _example_name(args):
     return None if getattr(args, "model", None) else args.example
 
 
-GATE_SAMPLES = 2000   # samples per condition of the CLI's gate on a fresh result
+GATE_INTERRUPTED = "the trust gate was interrupted (Ctrl-C): not checked"
 
 
 def _gate(result):
-    """The trust gate on a verified, finished result (`trust.validate`, no exact step,
-    GATE_SAMPLES per condition) — what `contactsos check` will say of its file — printed;
-    None for a result that is not verified or was interrupted."""
+    """The trust gate on a verified, finished result (`trust.validate`: every identity in
+    the state's own units, GATE_SAMPLES per condition, no exact step), printed; None for a
+    result that is not verified or was interrupted. A gate that is interrupted or fails
+    to run refuses (GATE_INTERRUPTED, or its error), so the result is still saved."""
     if not result.verified or _interrupted(result):
         return None
-    from .trust import validate
-    validation = validate(result, n_samples=GATE_SAMPLES, exact=False)
+    from .errors import ContactSOSError
+    from .trust import Validation, validate
+    try:
+        validation = validate(result, n_samples=GATE_SAMPLES, exact=False)
+    except (KeyboardInterrupt, ContactSOSError) as exc:
+        reason = (GATE_INTERRUPTED if isinstance(exc, KeyboardInterrupt)
+                  else f"the trust gate refused it: {str(exc).splitlines()[0]}")
+        validation = Validation(False, False, reason, (), None, 0.0, "result")
     print(f"  trust gate: {'VERIFIED' if validation.verified else 'NOT VERIFIED'} — "
           f"{validation.reason}")
+    if validation.verified and result.decay is not None:
+        print(f"  converges: V ≤ e^(−{result.decay!r} t) V(0) on the certified set")
     return validation
 
 
@@ -231,8 +240,6 @@ def _print_result(result, out_dir, stem):
               f"{st.get('build_seconds', 0):.2f} s, solve {st.get('solve_seconds', 0):.2f} s")
     if result.rho is not None:
         print(f"  rho = {result.rho:.6g}, bracket {result.bracket}")
-    if result.verified and result.decay is not None:
-        print(f"  converges: V ≤ e^(−{result.decay!r} t) V(0) on the certified set")
     for row in result.report():
         flag = "ok " if row.get("sos_passed", True) and row.get("sample_passed", True) else "FAIL"
         print(f"  [{flag}] {row['condition']}: margin {row.get('margin', float('nan')):.3g}, "
@@ -273,6 +280,10 @@ def _exit_code(result, saved=None, validation=None) -> int:
     if result.status is Status.INTERRUPTED:
         where = f"; what finished is saved in {saved}" if saved else ""
         _say(f"contactsos: interrupted (Ctrl-C){where}")
+        return EXIT_INTERRUPTED
+    if validation is not None and validation.reason == GATE_INTERRUPTED:
+        _say(f"contactsos: interrupted (Ctrl-C) in the trust gate; the result is saved in "
+             f"{saved} as not verified" if saved else "contactsos: interrupted (Ctrl-C)")
         return EXIT_INTERRUPTED
     gated = validation is None or validation.verified
     return 0 if result.verified and gated else EXIT_NOT_VERIFIED
@@ -640,8 +651,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="prove convergence to the rest too: −dV/dt ≥ RATE·V along the "
                         "continuous dynamics, so V ≤ e^(−RATE t) V(0) (bisection only)")
     r.add_argument("--eps", type=positive_float, default=None,
-                   help="positivity margin: V ≥ eps‖x‖² on G_O (verify_region's default "
-                        "1e-3); it must be ≥ 1e-6 of V's largest coefficient")
+                   help="positivity margin: V ≥ eps‖x‖² on G_O (default: verify_region's); "
+                        "a verdict needs it ≥ EPS_MIN (1e-6) of V's largest coefficient")
     r.add_argument("--out", default=None)
     r.set_defaults(fn=cmd_verify)
     ds = sub.add_parser("design", help="Algorithm 1: a feedback law and its certificate")

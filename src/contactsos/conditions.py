@@ -47,7 +47,7 @@ __all__ = ["Condition", "Claim", "claim_conditions", "lyapunov_conditions",
            "inner_containment_condition", "unsafe_condition", "unsafe_conditions",
            "quadratic_form", "Role", "ConditionName", "INNER_LABEL", "UNSAFE_PREFIX",
            "FRICTION_MODES", "KINDS", "INNER_FORMS", "EPS_MIN", "positive_number",
-           "margin_weakness"]
+           "margin_weakness", "decay_weakness"]
 
 FRICTION_MODES = ("edges", "indeterminate")
 KINDS = ("global", "region", "safety", "control")
@@ -245,7 +245,7 @@ def _continuous_condition(s: _Setting, controller, decay: float = 0.0) -> Condit
     equation = "(35)" if controller is not None else "(9)"
     return Condition(ConditionName.CONTINUOUS, "continuous", pdot, tuple(s.g_adm + s.g_reg),
                      bind, tuple(pm.x) + s.z, pm.ideal, tuple(s.l_adm + s.l_reg), bind_l,
-                     f"{equation}, −V̇ ≥ {decay:g} V" if decay else equation, auxiliary=s.z)
+                     f"{equation}, −V̇ ≥ {decay!r} V" if decay else equation, auxiliary=s.z)
 
 
 @dataclass(frozen=True, eq=False)
@@ -380,6 +380,8 @@ def lyapunov_conditions(system: ContactSystem, V: Polynomial, *, region: Polynom
     """
     if friction not in FRICTION_MODES:
         raise ValueError(f"friction must be one of {FRICTION_MODES}, got {friction!r}")
+    if decay != 0 and not positive_number(decay):
+        raise ValueError(f"decay must be 0 or a finite number > 0, got {decay!r}")
     s = _Setting.build(system, V, region, lift)
     if positivity not in ("local", "global", None):
         raise ValueError(f"positivity must be 'local', 'global' or None, got {positivity!r}")
@@ -552,6 +554,24 @@ def margin_weakness(V: Polynomial, eps) -> str:
         return (f"the positivity margin eps = {eps:.3g} is {eps / size:.3g} of V's scale, "
                 f"below {EPS_MIN:g}: too small to show V positive definite (ask a larger "
                 "eps)")
+    return ""
+
+
+def decay_weakness(system: ContactSystem, V: Polynomial, decay, lift: bool,
+                   scale: float) -> str:
+    """Why the decay rate is too small to show for the numeric V ("" when it is not): its
+    term α V det H of (9α) (reduced; det H = 1 when H⁻¹ is lifted) below EPS_MIN of `scale`,
+    the continuous identity's construction size, where the identity's tolerance could
+    absorb it — the rule of the analyses' verdict and of the trust gate alike."""
+    if decay is None:
+        return ""
+    pm = system.poly
+    term = pm.ideal.reduce(decay * V * (Polynomial(1.0) if lift else pm.detH))
+    size = max([0.0] + [abs(c.Evaluate()) for c in term.monomial_to_coefficient_map().values()])
+    share = size / max(scale, 1e-300)
+    if share < EPS_MIN:
+        return (f"the decay rate {decay!r} makes {share:.3g} of the continuous condition's "
+                f"scale, below {EPS_MIN:g}: too small to show V decaying")
     return ""
 
 

@@ -48,8 +48,8 @@ from pydrake.symbolic import Expression, Polynomial, Variable
 
 from .certificate import check_model, finite as cert_number, from_dict, load, result_to_dict
 from .analysis.shapes import sampling_widths
-from .conditions import (EPS_MIN, INNER_LABEL, ConditionName, claim_conditions,
-                         lifted_variables, margin_weakness)
+from .conditions import (INNER_LABEL, ConditionName, claim_conditions,
+                         decay_weakness, lifted_variables, margin_weakness)
 from .errors import CertificateError, ModelError
 from .defaults import N_SAMPLES
 from .sampling import SampleCheck, sample_condition
@@ -429,25 +429,12 @@ def _weakness(plan) -> str:
     check's tolerance could absorb it."""
     claim = plan.claim
     out = [weak] if (weak := margin_weakness(claim.V, claim.eps)) else []
-    if claim.decay is not None:
-        share = _decay_share(plan)
-        if share < EPS_MIN:
-            out.append(f"the decay rate {claim.decay:.3g} makes {share:.3g} of the continuous "
-                       f"condition's scale, below {EPS_MIN:g}: too small to show V decaying")
-    return "; ".join(out)
-
-
-def _decay_share(plan) -> float:
-    """‖α V det H‖_max over the construction size of the continuous identity (det H = 1
-    when H⁻¹ is lifted): how much of (9) the decay term is."""
-    claim, pm = plan.claim, plan.system.poly
-    det = Polynomial(1.0) if claim.lift else pm.detH
-    term = (claim.decay * claim.V * det).monomial_to_coefficient_map().values()
     ident = next((i for i in plan.symbolic if i.name == ConditionName.CONTINUOUS), None)
-    if ident is None:           # no continuous identity to judge against: not shown
-        return 0.0
-    scale = construction_size(ident.condition.p, plan.env)
-    return max(abs(c.Evaluate()) for c in term) / max(scale, 1e-300)
+    if ident is not None:       # a missing condition is refused elsewhere
+        scale = construction_size(ident.condition.p, plan.env)
+        if weak := decay_weakness(plan.system, claim.V, claim.decay, claim.lift, scale):
+            out.append(weak)
+    return "; ".join(out)
 
 
 def _sample(ident: Identity, widths, n, scale) -> SampleCheck:

@@ -15,11 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..conditions import INNER_LABEL as INNER, margin_weakness
+from ..conditions import INNER_LABEL as INNER, ConditionName, decay_weakness, margin_weakness
 from ..defaults import N_SAMPLES
 from ..sampling import inner_box, sample_condition
 from ..sos import ProgramCheck, Status, check_solution
-from ..sos.check import decision_values, numeric_polynomial as _numeric, scale_floor
+from ..sos.check import (construction_size, decision_values, numeric_polynomial as _numeric,
+                         scale_floor)
 from ..sos.program import Solution
 from ..sos.trivial import is_empty_set
 
@@ -57,6 +58,22 @@ def numeric_solution_env(solution: Solution) -> dict:
     return decision_values(solution)
 
 
+def _weakness(solution: Solution, env) -> str:
+    """The gate's rules on the claim's margins (`conditions.margin_weakness`,
+    `decay_weakness`), for the numeric V; "" without a claim or when they hold."""
+    problem = solution.program.problem
+    claim = problem.claim
+    if claim is None:
+        return ""
+    V = _numeric(claim.V, env)
+    weak = [margin_weakness(V, claim.eps)]
+    continuous = [r for r in solution.program.records if r.name == ConditionName.CONTINUOUS]
+    if claim.decay is not None and continuous:
+        scale = construction_size(continuous[0].condition.p, env)
+        weak.append(decay_weakness(problem.system, V, claim.decay, claim.lift, scale))
+    return "; ".join(w for w in weak if w)
+
+
 def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
             seed: int = 0, allow_inaccurate: bool = False) -> Verdict:
     """Apply the three tests above to a solved program. `allow_inaccurate` lets an
@@ -76,8 +93,7 @@ def certify(solution: Solution, n_samples: int = N_SAMPLES, half_widths=None,
             f"a region matrix has λ_min = {check.psd_min_eig:.3g}"]
         return Verdict(False, "not verified: " + "; ".join(parts), check, ())
     env = numeric_solution_env(solution)
-    claim = solution.program.problem.claim
-    weak = "" if claim is None else margin_weakness(_numeric(claim.V, env), claim.eps)
+    weak = _weakness(solution, env)
     if weak:
         return Verdict(False, "not verified: " + weak, check, ())
     floor = scale_floor(solution.program.problem.V, env, solution.program.options.scale)

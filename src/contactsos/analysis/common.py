@@ -65,7 +65,7 @@ def check_arguments(**given) -> None:
                 raise ModelError(f"decay = {v!r}: give the rate α of −V̇ ≥ α V, a finite "
                                  "number > 0 (in 1/s)")
         elif name == "tol":
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v < 1):
+            if not (positive_number(v) and v < 1):
                 raise ModelError(f"tol = {v!r}: give a relative tolerance in (0, 1)")
         else:
             raise TypeError(f"check_arguments: unknown argument {name!r}")
@@ -239,7 +239,7 @@ def claim_problem(system: ContactSystem, claim: Claim, decision=(), **fields) ->
     """The SOSProblem of `claim`'s complete conditions (`conditions.claim_conditions`), over
     `decision` (the searched coefficients the claim's polynomials hold)."""
     return SOSProblem(claim_conditions(system, claim), list(decision), V=claim.V, claim=claim,
-                      **fields)
+                      system=system, **fields)
 
 
 def numeric_claim(solution) -> Claim | None:

@@ -89,7 +89,8 @@ def decay_shrink(system: ContactSystem, decay, outer) -> float:
     derived: it reaches the pass), else 1 (`region_setup`)."""
     if decay is None or outer is not None:
         return 1.0
-    return 1.0 if default_shapes(system, ("outer",)).source == "unit ball" else DECAY_SHRINK
+    source = default_shapes(system, ("outer",)).source
+    return 1.0 if source.endswith("unit ball") else DECAY_SHRINK
 
 
 def region_setup(system: ContactSystem, inner, outer, options: CompileOptions | None,

@@ -106,7 +106,8 @@ class SOSProblem:
     V:          the Lyapunov function the conditions are built from (symbolic while searched):
                 its size at the solution is each identity's scale floor (`sos.check`).
     claim:      the `conditions.Claim` whose complete conditions these are, when they are
-                (a certificate's program; None for an alternation's intermediate step)."""
+                (a certificate's program; None for an alternation's intermediate step),
+                and `system`, the ContactSystem they are built for."""
     conditions: list
     decision_variables: list = field(default_factory=list)
     certificates: dict = field(default_factory=dict)
@@ -117,6 +118,7 @@ class SOSProblem:
     mirror: Mirror | None = None
     V: Polynomial | None = None
     claim: object = None
+    system: object = None
 
 
 @dataclass(frozen=True)
