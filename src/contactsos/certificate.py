@@ -270,7 +270,8 @@ def weaker(new: dict, old: dict) -> str | None:
     of two verified files of the same kind and model, the larger `rho` wins when both
     have one (bisection, safety), else the smaller `stats["trace_GI"]` when both have one
     (alternation, control); at equal strength a file that records an exact certificate
-    beats one that does not."""
+    beats one that does not. Incomparable results keep the old file: a faster decay with a
+    smaller ρ goes beside it (`save_guarded`)."""
     if not old.get("verified"):
         return None
     if not new.get("verified"):

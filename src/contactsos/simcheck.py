@@ -310,7 +310,8 @@ class SimulationReport:
                than e^{−αt} V(0) (a decay claim), left G_O or A, or entered an unsafe
                set — with their initial states; failures: trajectories whose step failed.
     converged: trajectories ending within CONVERGENCE_TOL of the equilibrium set
-               (informative: an invariance certificate does not promise convergence)."""
+               (informative: an invariance certificate does not promise convergence; a decay
+               claim does, and its bound e^{−αt} V(0) is among the promises checked)."""
     system: str
     kind: str
     sampled: str

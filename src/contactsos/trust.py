@@ -2,7 +2,8 @@
 without trusting the solver or the file.
 
 The input may be forged. What must be proved is never read from it: the claim (V, g_I, g_O,
-the inner form, the controller, eps, the friction form, the lift, the unsafe sets) is
+the inner form, the controller, eps, the friction form, the lift, the unsafe sets, the
+decay rate) is
 turned into the complete list of conditions by `conditions.claim_conditions`, from the model
 — Theorem 4 per contact, positivity, ∂G_O, the inner inclusion, each unsafe set — and a
 certificate that lists one condition more or less is refused. Each condition is re-expanded
@@ -31,8 +32,9 @@ recorded exact certificate (rational Gram matrices) is checked in ℚ alone (`so
 verify_exact`); without one, an exact certificate is searched for. When that needs V moved,
 the Validation carries the exact V and certificate found, but a file's proof is not counted
 until `certificate.record_exact` writes them in (`contactsos check --record-exact`).
-A positivity margin below `conditions.EPS_MIN`·‖V‖ is refused as too weak to show V
-positive definite. ρ is re-derived from g_I and the recorded inner shape, never read.
+A positivity margin below `conditions.EPS_MIN`·‖V‖, or a decay term below EPS_MIN of its
+identity's scale, is refused as too weak to show (`conditions.margin_weakness`,
+`decay_weakness`). ρ is re-derived from g_I and the recorded inner shape, never read.
 docs/trust.md says what this does and does not guarantee."""
 
 from __future__ import annotations
