@@ -34,8 +34,8 @@ from pydrake.symbolic import Polynomial
 from .conditions import Claim
 from .embedded import model_digest, model_from_json, model_to_json
 from .errors import CertificateError, ContactSOSError
-from .jsonpoly import (finite, monomial_from_json, monomial_to_json, polynomial_from_json,
-                       polynomial_to_json, term_list)
+from .jsonpoly import (finite, is_finite_number, monomial_from_json, monomial_to_json,
+                       polynomial_from_json, polynomial_to_json, term_list)
 from .sos.check import Block, identities, numeric_polynomial
 from .sos.program import CompileOptions
 
@@ -304,11 +304,7 @@ def weaker(new: dict, old: dict) -> str | None:
 
 
 def _number_or_none(x):
-    try:
-        return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) \
-            and math.isfinite(x) else None
-    except OverflowError:            # an integer too large for a float
-        return None
+    return float(x) if is_finite_number(x) else None
 
 
 def save_guarded(result, path, validation=None) -> tuple[str, str | None]:

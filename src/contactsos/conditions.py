@@ -39,6 +39,7 @@ import numpy as np
 from pydrake.symbolic import Polynomial, Variable
 
 from .errors import ModelError
+from .jsonpoly import is_finite_number
 from .model import ContactSystem
 from .poly import CircleIdeal
 
@@ -576,12 +577,8 @@ def decay_weakness(system: ContactSystem, V: Polynomial, decay, lift: bool,
 
 
 def positive_number(v) -> bool:
-    """A finite int or float > 0 (not a bool; an int too large for a float is not)."""
-    try:
-        return (isinstance(v, (int, float)) and not isinstance(v, bool)
-                and math.isfinite(v) and v > 0)
-    except OverflowError:            # an integer too large for a float
-        return False
+    """A finite int or float > 0 (`jsonpoly.is_finite_number`)."""
+    return is_finite_number(v) and v > 0
 
 
 def claim_conditions(system: ContactSystem, claim: Claim) -> list[Condition]:

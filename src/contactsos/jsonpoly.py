@@ -52,14 +52,19 @@ def monomial_from_json(powers, by_name: dict, what: str = "a monomial") -> Monom
     return Monomial(out) if out else Monomial()
 
 
+def is_finite_number(value) -> bool:
+    """An int or float (not a bool) that is finite as a float — an int too large for one
+    is not."""
+    try:
+        return (isinstance(value, (int, float)) and not isinstance(value, bool)
+                and math.isfinite(float(value)))
+    except OverflowError:
+        return False
+
+
 def finite(value, what: str) -> float:
     """A JSON number that is finite as a float (CertificateError otherwise)."""
-    try:
-        ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
-              and math.isfinite(float(value)))
-    except OverflowError:
-        ok = False
-    if not ok:
+    if not is_finite_number(value):
         raise CertificateError(f"{what} must be a finite number, got {str(value)[:40]!r}")
     return float(value)
 
