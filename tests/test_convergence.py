@@ -10,11 +10,12 @@ import pytest
 from pydrake.symbolic import Variable
 
 import contactsos as cs
-from contactsos.certificate import digest, load, save_guarded
+from contactsos.certificate import load, save_guarded
 from contactsos.cli import main
 from contactsos.report import write_report
 from contactsos.simcheck import validate_by_simulation
 from contactsos.trust import check_file, validate
+from forgery import forged
 from own_robots import planar_box
 
 
@@ -47,12 +48,10 @@ def converging(tmp_path_factory):
 
 
 def _edited(path, change, name="edited.json"):
+    """The file at `path` changed in place by `change(data)` and re-signed beside it."""
     data = json.loads(path.read_text())
     change(data)
-    data["sha256"] = digest(data)
-    out = path.parent / name
-    out.write_text(json.dumps(data))
-    return out
+    return forged(path, data, name)
 
 
 def test_a_users_puck_converges_and_the_gate_agrees(converging):

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import contactsos as cs
-from contactsos.certificate import digest, polynomial_to_json
+from contactsos.certificate import polynomial_to_json
 from contactsos.cli import main
 from contactsos.conditions import claim_conditions
 from contactsos.examples import bean_bag, rimless_wheel
@@ -19,6 +19,7 @@ from contactsos.sampling import sample_condition
 from contactsos.simcheck import validate_by_simulation
 from contactsos.sos.program import CompileOptions, presolve
 from contactsos.trust import check_file, validate
+from forgery import forged as _forged
 
 
 @pytest.fixture(scope="module")
@@ -39,15 +40,6 @@ def wheel_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("trust") / "wheel.json"
     r.save(path)
     return w, r, path
-
-
-def _forged(path, data, name="forged.json"):
-    """`data` written beside `path` and re-signed: the checksum is no defence."""
-    data = dict(data)
-    data["sha256"] = digest(data)
-    out = path.parent / name
-    out.write_text(json.dumps(data))
-    return out
 
 
 def _energy_like(system, a, b):

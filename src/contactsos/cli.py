@@ -211,7 +211,6 @@ def _gate(result):
     to run refuses (GATE_INTERRUPTED, or its error), so the result is still saved."""
     if not result.verified or _interrupted(result):
         return None
-    from .errors import ContactSOSError
     from .trust import Validation, validate
     try:
         validation = validate(result, n_samples=GATE_SAMPLES, exact=False)

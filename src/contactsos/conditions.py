@@ -41,7 +41,7 @@ from pydrake.symbolic import Polynomial, Variable
 from .errors import ModelError
 from .jsonpoly import is_finite_number
 from .model import ContactSystem
-from .poly import CircleIdeal
+from .poly import CircleIdeal, max_coefficient
 
 __all__ = ["Condition", "Claim", "claim_conditions", "lyapunov_conditions",
            "lifted_variables", "boundary_condition", "inner_condition",
@@ -550,7 +550,7 @@ def margin_weakness(V: Polynomial, eps) -> str:
     absorb it — the rule of the analyses' verdict and of the trust gate alike."""
     if eps is None:
         return ""
-    size = max([0.0] + [abs(c.Evaluate()) for c in V.monomial_to_coefficient_map().values()])
+    size = max_coefficient(V)
     if eps < EPS_MIN * size:
         return (f"the positivity margin eps = {eps:.3g} is {eps / size:.3g} of V's scale, "
                 f"below {EPS_MIN:g}: too small to show V positive definite (ask a larger "
@@ -568,8 +568,7 @@ def decay_weakness(system: ContactSystem, V: Polynomial, decay, lift: bool,
         return ""
     pm = system.poly
     term = pm.ideal.reduce(decay * V * (Polynomial(1.0) if lift else pm.detH))
-    size = max([0.0] + [abs(c.Evaluate()) for c in term.monomial_to_coefficient_map().values()])
-    share = size / max(scale, 1e-300)
+    share = max_coefficient(term) / max(scale, 1e-300)
     if share < EPS_MIN:
         return (f"the decay rate {decay!r} makes {share:.3g} of the continuous condition's "
                 f"scale, below {EPS_MIN:g}: too small to show V decaying")

@@ -24,7 +24,13 @@ __all__ = [
     "to_polynomial",
     "substitute",
     "evaluate",
+    "max_coefficient",
 ]
+
+
+def max_coefficient(p: Polynomial) -> float:
+    """‖p‖_max: the largest coefficient magnitude of a numeric p (0 for p = 0)."""
+    return max([0.0] + [abs(c.Evaluate()) for c in p.monomial_to_coefficient_map().values()])
 
 
 def as_expression(e) -> Expression:

@@ -54,6 +54,7 @@ from .conditions import (INNER_LABEL, ConditionName, claim_conditions,
                          decay_weakness, lifted_variables, margin_weakness)
 from .errors import CertificateError, ModelError
 from .defaults import N_SAMPLES
+from .poly import max_coefficient
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
 from .sos.check import Identity, check_identity, construction_size, plain_fields, untie
@@ -381,8 +382,7 @@ def _same_p(entry, pre, ratio, source):
     recorded = _reframed_polynomial(polynomial_from_json(
         entry["p"], pre.indeterminates, f"the p of {entry['name']!r}"), ratio)
     diff = (pre.p - recorded).monomial_to_coefficient_map().values()
-    scale = max([0.0] + [abs(c.Evaluate()) for c in pre.p.monomial_to_coefficient_map()
-                         .values()])
+    scale = max_coefficient(pre.p)
     if any(abs(c.Evaluate()) > SAME_P * max(scale, 1e-300) for c in diff):
         raise CertificateError(
             f"{source}: condition {entry['name']!r} re-expanded from the model differs from "
@@ -454,8 +454,7 @@ def _homogeneous_scale(claim) -> float:
     sets fix V's scale): the exact step's roundings and faces are then scale-free."""
     if claim.kind != "global":
         return 1.0
-    size = max(abs(c.Evaluate()) for c in claim.V.monomial_to_coefficient_map().values())
-    return 2.0 ** -round(math.log2(size))
+    return 2.0 ** -round(math.log2(max_coefficient(claim.V)))
 
 
 def _times(ident: Identity, c: float, p=None) -> Identity:
@@ -546,7 +545,7 @@ def _exact_step(plan: _Plan, own_exact):
 def _check_exact_V(V, V_exact, var_of):
     """A recorded exact V has V's monomials and lies within EXACT_MOVE of it (relative)."""
     coeffs = V.monomial_to_coefficient_map()
-    size = max(abs(c.Evaluate()) for c in coeffs.values())
+    size = max_coefficient(V)
     if {m for m, _ in V_exact} != set(var_of) or len(V_exact) != len(var_of):
         raise CertificateError("the recorded exact V is over other monomials than V")
     far = max(abs(float(c) - coeffs[m].Evaluate()) for m, c in V_exact)

@@ -20,7 +20,7 @@ from .certify import certify, numeric_solution_env
 
 __all__ = ["candidate", "degree_in", "kept_monomials", "fixed_polynomial",
            "solve_certified", "numeric", "problem_mirror", "multiplier_polynomials",
-           "check_arguments", "power_of_two", "size_of", "claim_problem", "numeric_claim",
+           "check_arguments", "power_of_two", "claim_problem", "numeric_claim",
            "predicted_block", "guard_size"]
 
 
@@ -29,11 +29,6 @@ def power_of_two(d: float) -> float:
     point, so a scaled program's compiled coefficients are the original's, exactly — what an
     exact certificate (`sos.exact`) of a tight condition needs (docs/exact_rimless_wheel.md)."""
     return 2.0 ** round(math.log2(d))
-
-
-def size_of(P: Polynomial) -> float:
-    """‖P‖_max: the largest coefficient magnitude (numeric P)."""
-    return max([0.0] + [abs(c.Evaluate()) for c in P.monomial_to_coefficient_map().values()])
 
 
 def _is_int(v) -> bool:

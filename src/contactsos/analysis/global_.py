@@ -7,10 +7,11 @@ import math
 from ..conditions import Claim
 from ..errors import ModelError
 from ..model import ContactSystem
+from ..poly import max_coefficient
 from ..sos import CompileOptions, SOSProblem, Status
 from ..defaults import N_SAMPLES
 from .common import (candidate, check_arguments, claim_problem, fixed_polynomial, guard_size,
-                     numeric_claim, problem_mirror, size_of, solve_certified)
+                     numeric_claim, problem_mirror, solve_certified)
 from .result import Result
 
 __all__ = ["verify_global", "global_claim"]
@@ -34,7 +35,7 @@ def global_claim(system: ContactSystem, V, *, degree: int = 2, eps: float = 1e-3
     V's scale, so this costs nothing) and the margin eps."""
     if V is not None:
         P = fixed_polynomial(system, V)
-        size = size_of(P)
+        size = max_coefficient(P)
         margin = eps * (2.0 ** math.ceil(math.log2(size)) if size > 0 else 1.0)
         return Claim("global", P, eps=margin, friction=friction), [], []
     P, decision = candidate(system, degree, mirror=mirror)

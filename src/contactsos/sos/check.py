@@ -50,7 +50,7 @@ from scipy.linalg import block_diag
 from scipy.sparse.linalg import lsqr
 from pydrake.symbolic import DecomposeAffineExpression, Polynomial
 
-from ..poly import as_expression
+from ..poly import as_expression, max_coefficient
 from .trivial import Trivial
 from .symmetry import equal
 
@@ -305,10 +305,6 @@ def _covered(mono_set, basis, ideal) -> bool:
     return all(str(m) in products for m in mono_set)
 
 
-def _max_abs(p: Polynomial) -> float:
-    return max([0.0] + [abs(c.Evaluate()) for c in p.monomial_to_coefficient_map().values()])
-
-
 def construction_size(p: Polynomial, env) -> float:
     """max over p's monomials of |c₀| + Σ_j |a_j·v_j| for a coefficient c₀ + Σ_j a_j·v_j
     affine in decision variables (their values in env): the size of what p is built from
@@ -374,7 +370,7 @@ def _residual(ident: Identity, env, p: Polynomial, ideal, scale: float):
         if b.kind == "sos" and not b.is_sigma0:
             Q = np.asarray(b.value, dtype=float)
             lam = _min_eig(Q)
-            min_mult = min(min_mult, lam * max(_max_abs(g), 1e-300) / scale)
+            min_mult = min(min_mult, lam * max(max_coefficient(g), 1e-300) / scale)
             mult_strict = mult_strict and lam >= _eig_error(Q)
         term = b.polynomial()
         magnitude += _l1(term) * _l1(g)
