@@ -200,3 +200,11 @@ def test_the_parallel_bisection_keeps_the_rate(converging, dask_client):
         system, 4, decay=1.0, rho_max=2 * result.rho, max_iters=2, client=dask_client
     )
     assert found.verified and found.decay == 1.0 and found.rho <= 2 * result.rho
+
+
+def test_the_analysis_refuses_a_margin_too_small_for_its_V(converging):
+    """The gate's margin rule is the analysis's too: ε ≥ 10⁻⁶ ‖V‖_max (V ≤ 1 on a G_I of
+    radius ≈ 0.04 has coefficients in the hundreds)."""
+    system, result, _ = converging
+    small = cs.verify_region(system, 4, decay=1.0, eps=2e-6, rho_max=result.rho, max_iters=1)
+    assert not small.verified and "too small to show V positive definite" in small.reason
