@@ -34,6 +34,7 @@ bench: install
 	$(BIN)/python benchmarks/dask_bench.py
 	$(BIN)/python benchmarks/sparsity_bench.py --modes dense,chordal
 	$(BIN)/python benchmarks/convergence_bench.py
+	$(BIN)/python benchmarks/projection_bench.py
 
 clean:
 	rm -rf out .pytest_cache

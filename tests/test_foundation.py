@@ -353,8 +353,10 @@ def test_a_small_inner_set_is_sampled_in_its_own_box():
 
 
 def test_least_norm_correction_is_the_pseudo_inverse_on_rank_deficient_systems():
-    """The factorised correction (sparse LU of AAᵀ + δI, refined) equals the least-norm
-    solution A⁺r when rows repeat, and a badly scaled row still meets r."""
+    """The factorised correction (pivoted Cholesky of AAᵀ on unit rows) equals the
+    least-norm solution A⁺r when rows repeat, a badly scaled row still meets r, and a row
+    nearly parallel to another (a near-null direction of AAᵀ) with an inconsistent r is
+    left unmet rather than amplified into a large correction, as A⁺ would."""
     import numpy as np
     import scipy.sparse as sp
 
@@ -367,3 +369,8 @@ def test_least_norm_correction_is_the_pseudo_inverse_on_rank_deficient_systems()
     d = least_norm_correction(A, r)
     assert np.allclose(d, np.linalg.pinv(A.toarray()) @ r, atol=1e-9)
     assert np.max(np.abs(A @ d - r)) <= 1e-9 * np.max(np.abs(r))
+    near = sp.csr_matrix(np.array([[1.0, 0.0, 0.0], [1.0, 1e-9, 0.0], [0.0, 0.0, 1.0]]))
+    r = np.array([1.0, 1.0 + 1e-6, 2.0])
+    d = least_norm_correction(near, r)
+    assert np.linalg.norm(np.linalg.pinv(near.toarray()) @ r) > 500  # A⁺ amplifies
+    assert np.allclose(d, [1.0, 0.0, 2.0]) and abs((near @ d - r)[1]) < 2e-6

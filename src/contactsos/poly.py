@@ -7,6 +7,7 @@ expressions in decision variables (a Lyapunov candidate with unknown coefficient
 
 from __future__ import annotations
 
+import math
 from functools import cache
 
 import numpy as np
@@ -28,9 +29,13 @@ __all__ = [
 ]
 
 
-def max_coefficient(p: Polynomial) -> float:
-    """‖p‖_max: the largest coefficient magnitude of a numeric p (0 for p = 0)."""
-    return max([0.0] + [abs(c.Evaluate()) for c in p.monomial_to_coefficient_map().values()])
+def max_coefficient(p: Polynomial, frame=None) -> float:
+    """‖p‖_max: the largest coefficient magnitude of a numeric p (0 for p = 0); with a frame
+    {variable id: d}, of p(d·x̂) in x̂ (the frame x = d·x̂ of `sos.CompileOptions.scale`)."""
+    frame = frame or {}
+    return max([0.0] + [abs(c.Evaluate()) * math.prod(
+        frame.get(v.get_id(), 1.0) ** k for v, k in m.get_powers().items())
+        for m, c in p.monomial_to_coefficient_map().items()])
 
 
 def as_expression(e) -> Expression:

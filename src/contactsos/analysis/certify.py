@@ -66,11 +66,12 @@ def _weakness(solution: Solution, env) -> str:
     if claim is None:
         return ""
     V = _numeric(claim.V, env)
+    frame = dict(solution.program.options.scale)
     weak = [margin_weakness(V, claim.eps)]
     continuous = [r for r in solution.program.records if r.name == ConditionName.CONTINUOUS]
     if claim.decay is not None and continuous:
         scale = construction_size(continuous[0].condition.p, env)
-        weak.append(decay_weakness(problem.system, V, claim.decay, claim.lift, scale))
+        weak.append(decay_weakness(problem.system, V, claim.decay, claim.lift, scale, frame))
     return "; ".join(w for w in weak if w)
 
 

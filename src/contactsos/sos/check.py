@@ -41,12 +41,13 @@ rational arithmetic instead."""
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.linalg import block_diag
+from scipy.linalg import block_diag, solve_triangular
+from scipy.linalg.lapack import dpstrf
+from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import lsqr
 from pydrake.symbolic import DecomposeAffineExpression, Polynomial
 
@@ -64,6 +65,8 @@ PSD_TOL = 1e-7
 RES_TOL = 1e-7
 UNIT_ROUNDOFF = np.finfo(float).eps / 2
 ROUNDING = 8                 # residual coefficients ≤ ROUNDING·u·Σ|terms| are rounding noise
+PIVOT_TOL = 1e-12            # least_norm_correction: rows with a smaller pivot are dependent
+DENSE_ROWS = 8000            # ... and a component of more rows goes to LSQR
 
 
 def plain_fields(record) -> dict:
@@ -158,10 +161,38 @@ def _equality_system(prog):
 
 
 def least_norm_correction(A, r: np.ndarray) -> np.ndarray:
-    """The least-norm d with A d ≈ r (sparse A), by LSQR: its early stop also damps A's
-    near-null directions, which a shifted factorisation of AAᵀ amplifies
-    (docs/benchmarks.md, "Term sparsity")."""
-    return lsqr(A, r, atol=1e-15, btol=1e-15, iter_lim=20 * A.shape[1])[0]
+    """The least-norm d with A d ≈ r (sparse A), one connected component of AAᵀ at a time
+    (the identities share only V's coefficients), with A's rows scaled to unit length (the
+    same d for a consistent r; a row below PIVOT_TOL of the longest, the rounding residue
+    of a cancelled product, is left out). A pivoted Cholesky factorisation of the
+    component's AAᵀ (LAPACK dpstrf) picks rows B independent to PIVOT_TOL, and
+    d = A_Bᵀ(A_B A_Bᵀ)⁻¹ r_B: the rows left out (coefficient matches implied by others)
+    hold when r is consistent, and A's near-null directions are dropped rather than
+    amplified. A component wider than DENSE_ROWS falls back to LSQR, whose early stop damps
+    those directions too (docs/benchmarks.md, "The projection")."""
+    A = sp.csr_matrix(A)
+    norms = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
+    live = norms > PIVOT_TOL * (norms.max() if len(norms) else 0.0)   # else rounding residue
+    scale = np.where(live, 1.0 / np.where(live, norms, 1.0), 0.0)
+    A, r = sp.diags(scale) @ A, scale * r     # unit rows: the same least-norm d
+    M = (A @ A.T).tocsr()
+    count, label = connected_components(M, directed=False)
+    d = np.zeros(A.shape[1])
+    for c in range(count):
+        rows = np.flatnonzero(label == c)
+        if len(rows) > DENSE_ROWS:
+            d += lsqr(A[rows], r[rows], atol=1e-15, btol=1e-15, iter_lim=20 * A.shape[1])[0]
+            continue
+        block = M[rows][:, rows].toarray()
+        top = float(np.max(np.diag(block)))
+        if top <= 0.0:
+            continue
+        factor, piv, rank, _ = dpstrf(block, lower=1, tol=PIVOT_TOL * top)
+        keep = rows[piv[:rank] - 1]
+        L = np.tril(factor[:rank, :rank])
+        y = solve_triangular(L.T, solve_triangular(L, r[keep], lower=True), lower=False)
+        d += A[keep].T @ y
+    return d
 
 
 def project(prog, x: np.ndarray) -> np.ndarray:
@@ -425,12 +456,7 @@ def scale_floor(V: Polynomial | None, env=None, scale=()) -> float:
     against the size of V, not against its own rounding."""
     if V is None:
         return 0.0
-    d = dict(scale)
-    top = 0.0
-    for m, c in numeric_polynomial(V, env or {}).monomial_to_coefficient_map().items():
-        factor = math.prod(d.get(v.get_id(), 1.0) ** k for v, k in m.get_powers().items())
-        top = max(top, abs(c.Evaluate()) * factor)
-    return top
+    return max_coefficient(numeric_polynomial(V, env or {}), dict(scale))
 
 
 def check_record(rec, env, psd_tol=PSD_TOL, res_tol=RES_TOL) -> ConditionCheck:

@@ -65,7 +65,6 @@ __all__ = ["ExactBlock", "ExactRecord", "ExactReport", "exact_certificate", "exa
 
 DIAG_TOL = 1e-7      # a Gram diagonal ≤ DIAG_TOL·max(1, max diag) is on the face's kernel
 BITS = 48            # rounding grid 2^-BITS for the free unknowns
-DENSE = 4_000_000    # least-norm corrections by dense SVD up to this many matrix entries
 MARGIN = 1e-7        # a re-centred margin above this is strictly feasible (≫ solver accuracy)
 INFEASIBLE = 1e-5    # a re-centred margin below −INFEASIBLE: no PSD point on these faces
 SHRINK = 1e-7        # at the sparsest point, a diagonal ≤ SHRINK·scale is 0
@@ -539,14 +538,6 @@ def _build(idents, env, problem, faces=None, pinned=()) -> _Built:
     return _Built(tuple(idents), shared, system, rings, keys, rows, n_sh, start, seconds)
 
 
-def _least_norm(A, r: np.ndarray) -> np.ndarray:
-    """Least-norm d with A d ≈ r: dense SVD when small (accurate on rank-deficient systems),
-    iterative (`check.least_norm_correction`) otherwise."""
-    if A.shape[0] * A.shape[1] <= DENSE:
-        return np.linalg.lstsq(A.toarray(), r, rcond=None)[0]
-    return least_norm_correction(A, r)
-
-
 def _attempt(built: _Built, x: np.ndarray, bits: int, anchor: dict):
     """Round x after a float (weighted) least-norm correction, then correct exactly; V may
     not leave the trust box around its numeric values `anchor`."""
@@ -554,7 +545,7 @@ def _attempt(built: _Built, x: np.ndarray, bits: int, anchor: dict):
     if len(built.rows):     # V's coefficients weighted SHARED_WEIGHT: Gram entries move first
         D = np.ones(len(x))
         D[:built.n_shared] = SHARED_WEIGHT
-        x = x + _least_norm(A @ sp.diags(1 / D), b - A @ x) / D
+        x = x + least_norm_correction(A @ sp.diags(1 / D), b - A @ x) / D
     u = [_rational(v, bits) for v in x]
     lhs = [{c: v for c, v in row.items() if c is not None} for row in built.rows]
     residual = [-row.get(None, 0) - sum(v * u[c] for c, v in lhs_row.items())
