@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pydrake.symbolic import Polynomial
+from pydrake.symbolic import Monomial, Polynomial
 
 from .poly import compile_polynomial, quadratic_form_matrix
 
@@ -86,6 +86,92 @@ def _draw(variables, pairs, half_widths, n, rng):
             r = half_widths.get(vid, 1.0)
             cols[vid] = rng.uniform(-r, r, n)
     return np.column_stack([cols[v.get_id()] for v in variables])
+
+
+@dataclass(frozen=True)
+class _Slice:
+    """{g ≥ 0} for fixed angles as an ellipsoid in the columns `cols`: g = c(a) + l(a)ᵀy −
+    yᵀPy with P ≻ 0 constant (compiled c, l over all columns; L the Cholesky factor of P)."""
+    cols: list
+    P: np.ndarray
+    L: np.ndarray
+    c: object
+    l: list
+
+    @classmethod
+    def of(cls, g: Polynomial, variables, angle_ids, moved_ids):
+        """The slice form of g, or None when g is not one (another degree, a quadratic
+        part that depends on the angles or is not negative definite, a moved column)."""
+        index = {v.get_id(): i for i, v in enumerate(variables)}
+        ys = sorted({index[v.get_id()] for v in g.indeterminates()
+                     if v.get_id() not in angle_ids})
+        if not ys or any(variables[i].get_id() in moved_ids for i in ys):
+            return None
+        at = {i: k for k, i in enumerate(ys)}
+        P, c, l = np.zeros((len(ys), len(ys))), Polynomial(), [Polynomial() for _ in ys]
+        for m, coeff in g.monomial_to_coefficient_map().items():
+            powers = {index[v.get_id()]: k for v, k in m.get_powers().items()}
+            inside = [(i, k) for i, k in powers.items() if i in at]
+            rest = Polynomial({m: coeff}) if not inside else Polynomial(
+                {_monomial_without(m, variables, at): coeff})
+            degree = sum(k for _, k in inside)
+            if degree == 0:
+                c += rest
+            elif degree == 1:
+                l[at[inside[0][0]]] += rest
+            elif degree == 2 and len(powers) == len(inside):
+                a, b = (inside[0][0],) * 2 if len(inside) == 1 else (inside[0][0], inside[1][0])
+                value = -float(coeff.Evaluate()) / (1 if a == b else 2)
+                P[at[a], at[b]] = P[at[b], at[a]] = value
+            else:
+                return None
+        if np.min(np.linalg.eigvalsh(P)) <= 0:
+            return None
+        return cls(ys, P, np.linalg.cholesky(P), compile_polynomial(c, variables),
+                   [compile_polynomial(li, variables) for li in l])
+
+    def fill(self, X, rng):
+        """X with the slice columns drawn uniformly in each row's ellipsoid (rows whose
+        slice is empty dropped)."""
+        lin = np.column_stack([f(X) for f in self.l])
+        centre = 0.5 * np.linalg.solve(self.P, lin.T).T
+        R2 = self.c(X) + 0.5 * np.sum(lin * centre, axis=1)
+        keep = R2 > 0
+        X, centre, R = X[keep].copy(), centre[keep], np.sqrt(R2[keep])
+        k = len(self.cols)
+        u = rng.normal(size=(len(X), k))
+        u *= (rng.uniform(size=len(X)) ** (1 / k) / np.linalg.norm(u, axis=1))[:, None]
+        X[:, self.cols] = centre + R[:, None] * np.linalg.solve(self.L.T, u.T).T
+        return X
+
+    def chord(self, X, col: int, bounds, rng):
+        """X with column `col` (one of the slice's) redrawn uniformly on its chord of the
+        ellipsoid, cut by the inequalities a·x_col + b ≥ 0 in `bounds` ((compiled g, a),
+        a constant: the three feet of a stool above the ground) — so a set those cut thin
+        is still sampled; rows with an empty cut are dropped."""
+        k = self.cols.index(col)
+        Y = X[:, self.cols].copy()
+        Y[:, k] = 0.0
+        X0 = X.copy()
+        X0[:, col] = 0.0
+        lin = np.column_stack([f(X0) for f in self.l])
+        g0 = self.c(X0) + np.sum(lin * Y, axis=1) - np.einsum("ni,ij,nj->n", Y, self.P, Y)
+        beta, ptt = lin[:, k] - 2 * Y @ self.P[k], self.P[k, k]
+        root = np.sqrt(np.maximum(beta**2 + 4 * ptt * g0, 0.0))
+        lo, hi = (beta - root) / (2 * ptt), (beta + root) / (2 * ptt)
+        for f, a in bounds:
+            cut = -f(X0) / a
+            lo, hi = (np.maximum(lo, cut), hi) if a > 0 else (lo, np.minimum(hi, cut))
+        keep = lo < hi
+        X = X[keep].copy()
+        X[:, col] = rng.uniform(lo[keep], hi[keep])
+        return X
+
+
+def _monomial_without(m, variables, at) -> Monomial:
+    """m with the powers of the columns in `at` removed."""
+    drop = {variables[i].get_id() for i in at}
+    return Monomial({v: k for v, k in m.get_powers().items() if v.get_id() not in drop})
 
 
 def _jacobian(equalities, variables, cols, pairs) -> list:
@@ -171,23 +257,69 @@ def _admissible_draws(variables, pairs, inequalities, equalities, auxiliary, hal
                       rng):
     """draw() -> one batch of n draws from the box (`_draw`), moved onto the equalities
     (`_moved_onto_equalities`, `_solve_auxiliary`) and kept where every inequality holds
-    and every equality to 1e-9 (rows over `variables`)."""
+    and every equality to 1e-9 (rows over `variables`). An inequality in none of the moved
+    columns is tested before the move, which cannot change it: the same samples are kept,
+    without solving for those that fail it."""
     aux, moved_pairs = _moved_onto_equalities(variables, pairs, equalities, auxiliary)
+    moved = {variables[i].get_id() for i in aux} | {
+        variables[i].get_id() for pair in moved_pairs for i in pair}
+    still = [not (moved & {v.get_id() for v in g.indeterminates()}) for g in inequalities]
     gfuns = [compile_polynomial(g, variables) for g in inequalities]
     efuns = [compile_polynomial(h, variables) for h in equalities]
     hfuns = efuns if aux or moved_pairs else []
     jac = _jacobian(equalities, variables, aux, moved_pairs) if hfuns else []
+    before = [g for g, fixed in zip(gfuns, still) if fixed or not hfuns]
+    after = [g for g, fixed in zip(gfuns, still) if hfuns and not fixed]
+    slice_ = _smallest_slice(inequalities, variables, pairs, moved)
+    col, bounds = _cut_column(inequalities, variables, slice_)
 
     def draw():
         X = _draw(variables, pairs, half_widths, n, rng)
+        if slice_ is not None:
+            X = slice_.fill(X, rng)
+        if bounds:
+            X = slice_.chord(X, col, bounds, rng)
+        for g in before:         # each test on the samples that passed the ones before
+            X = X[g(X) >= 0]
         if hfuns:
             X = _solve_auxiliary(X, aux, hfuns, jac, moved_pairs)
-        for g in gfuns:          # each test on the samples that passed the ones before
+        for g in after:
             X = X[g(X) >= 0]
         for h in efuns:
             X = X[np.abs(h(X)) <= 1e-9]
         return X
     return draw
+
+
+def _smallest_slice(inequalities, variables, pairs, moved_ids):
+    """The inequality whose slice for fixed angles is the smallest ellipsoid (largest
+    det P; G_I's before G_O's), as a `_Slice`, or None: its columns are then drawn inside
+    it rather than from the box — in ten dimensions an ellipsoid fills 2 % of its box."""
+    angle_ids = {v.get_id() for pair in pairs for v in pair}
+    found = [f for g in inequalities
+             if (f := _Slice.of(g, variables, angle_ids, moved_ids)) is not None]
+    if not found:
+        return None
+    return max(found, key=lambda f: (len(f.cols), np.linalg.slogdet(f.P)[1]))
+
+
+def _cut_column(inequalities, variables, slice_):
+    """(the slice column that most inequalities are affine in with a constant coefficient,
+    [(compiled g, coefficient), ...]), or (None, []) without a slice or such a column."""
+    if slice_ is None:
+        return None, []
+    best, found = None, []
+    for col in slice_.cols:
+        x = variables[col]
+        cuts = []
+        for g in inequalities:
+            terms = [(m, c) for m, c in g.monomial_to_coefficient_map().items()
+                     if x.get_id() in {v.get_id() for v in m.GetVariables()}]
+            if len(terms) == 1 and terms[0][0].total_degree() == 1:
+                cuts.append((compile_polynomial(g, variables), float(terms[0][1].Evaluate())))
+        if len(cuts) > len(found):
+            best, found = col, cuts
+    return best, found
 
 
 def _moved_onto_equalities(variables, pairs, equalities, auxiliary):
