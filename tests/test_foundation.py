@@ -352,6 +352,37 @@ def test_a_small_inner_set_is_sampled_in_its_own_box():
     assert wrong.samples > 0 and not wrong.passed  # p < 0 near x = ±0.1 is caught
 
 
+def test_a_set_thin_in_its_box_is_sampled_inside_its_ellipsoid_and_cuts():
+    """{Σx_i² + 4w ≤ 1} ∩ {x₀ ≥ 0.8 ± 0.5 s} (a body lifted above two feet, w = 1 − cos θ)
+    fills < 10⁻³ of its box, where rejection keeps next to nothing; drawn inside the ellipsoid's
+    slice and on x₀'s cut chord, every kept point is in the set, they span the cut, and a
+    p negative on a thin part of it is caught."""
+    from contactsos.poly import compile_polynomial
+    from contactsos.sampling import _admissible_draws, _draw, sample_condition
+
+    xs = [Variable(f"x{i}") for i in range(6)]
+    s, w = Variable("s"), Variable("w")
+    variables = [*xs, s, w]
+    ellipsoid = Polynomial(1 - sum(x * x for x in xs) - 4 * w)
+    feet = [Polynomial(xs[0] - 0.8 + 0.5 * s), Polynomial(xs[0] - 0.8 - 0.5 * s)]
+    box = {x.get_id(): 1.0 for x in xs} | {s.get_id(): np.arccos(0.75)}
+    rng = np.random.default_rng(0)
+    X = _admissible_draws(variables, [(s, w)], [ellipsoid, *feet], [], (), box, 20_000, rng)()
+    inside = lambda P: np.all(
+        [compile_polynomial(g, variables)(P) >= 0 for g in (ellipsoid, *feet)], axis=0
+    )
+    in_box = np.sum(inside(_draw(variables, [(s, w)], box, 20_000, rng)))
+    assert len(X) >= 200 and in_box <= len(X) / 20
+    for g in (ellipsoid, *feet):
+        assert np.min(compile_polynomial(g, variables)(X)) >= -1e-12
+    assert np.min(X[:, 0]) < 0.81 and np.max(X[:, 0]) > 0.95
+    args = ([ellipsoid, *feet], [], variables, [(s, w)])
+    wrong = sample_condition("toy", Polynomial(1 - 1.2 * xs[0]), *args, n=2000, half_widths=box)
+    assert wrong.samples > 0 and not wrong.passed  # p < 0 where x₀ > 0.83
+    right = sample_condition("toy", Polynomial(xs[0] - 0.8), *args, n=2000, half_widths=box)
+    assert right.passed
+
+
 def test_least_norm_correction_is_the_pseudo_inverse_on_rank_deficient_systems():
     """The factorised correction (pivoted Cholesky of AAᵀ on unit rows) equals the
     least-norm solution A⁺r when rows repeat, a badly scaled row still meets r, and a row

@@ -42,6 +42,22 @@ def wheel_file(tmp_path_factory):
     return w, r, path
 
 
+def test_the_analysis_judges_its_identities_where_the_gate_does(wheel_file):
+    """The analysis compiles in a scaled frame but checks its identities moved into the
+    state's own units (`sos.check.in_own_units`), as the gate does: the same margins,
+    residuals and scales per condition, so an analysis cannot call verified what the gate
+    then refuses (the stool at ρ = 2.23 once was: docs/benchmarks.md, "The projection")."""
+    _, r, _ = wheel_file
+    assert dict(r.solution.program.options.scale)  # written in a scaled frame
+    gate = {row.name: row for row in validate(r, n_samples=200, exact=False).conditions}
+    checked = [c for c in r.verdict.check.conditions if np.isfinite(c.margin)]
+    assert len(checked) >= 4
+    for c in checked:
+        row = gate[c.name]
+        assert c.margin == pytest.approx(row.margin, rel=1e-6, abs=1e-12 * c.scale), c.name
+        assert c.bound == pytest.approx(row.bound, rel=1e-3, abs=1e-15 * c.scale), c.name
+
+
 def _energy_like(system, a, b):
     """a·½m|v|² + b·m g z as JSON terms over the bean bag's state."""
     (y, z), (yd, zd) = system.q, system.v

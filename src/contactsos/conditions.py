@@ -559,17 +559,17 @@ def margin_weakness(V: Polynomial, eps) -> str:
 
 
 def decay_weakness(system: ContactSystem, V: Polynomial, decay, lift: bool,
-                   scale: float, frame=None) -> str:
+                   scale: float) -> str:
     """Why the decay rate is too small to show for the numeric V ("" when it is not): its
     term α V det H of (9α) (reduced; det H = 1 when H⁻¹ is lifted) below EPS_MIN of `scale`,
-    the continuous identity's construction size, both in the frame {variable id: d} the
-    identity is checked in (x = d·x̂), where its tolerance could absorb it — the rule of the
+    the continuous identity's construction size (both in the state's own units, where the
+    identities are checked), where its tolerance could absorb it — the rule of the
     analyses' verdict and of the trust gate alike."""
     if decay is None:
         return ""
     pm = system.poly
     term = pm.ideal.reduce(decay * V * (Polynomial(1.0) if lift else pm.detH))
-    share = max_coefficient(term, frame) / max(scale, 1e-300)
+    share = max_coefficient(term) / max(scale, 1e-300)
     if share < EPS_MIN:
         return (f"the decay rate {decay!r} makes {share:.3g} of the continuous condition's "
                 f"scale, below {EPS_MIN:g}: too small to show V decaying")

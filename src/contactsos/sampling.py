@@ -227,8 +227,10 @@ def _solve_auxiliary(X, cols, hs, jac, pairs=(), iters=20):
 def sample_condition(name, p, inequalities, equalities, variables, pairs, n=100_000,
                      half_widths=None, tol=1e-7, seed=0, batches=20,
                      auxiliary=(), floor: float = 0.0) -> SampleCheck:
-    """Check p ≥ −tol·max(max|p|, floor) on ≥ n admissible samples (rejection from a box),
-    or on those found among batches·n draws when the set is thin (`trust` draws more):
+    """Check p ≥ −tol·max(max|p|, floor) on ≥ n admissible samples (drawn from a box,
+    inside an ellipsoid slice and on a cut chord where the inequalities give them, then
+    kept by rejection: `_admissible_draws`; not uniform in the set, a check's coverage), or
+    on those found among batches·n draws when the set is thin (`trust` draws more):
     relative to the sampled values' own size, or to `floor` (the size of V, as for the
     identity, `sos.check.scale_floor`), so that scaling p does not change the verdict.
 

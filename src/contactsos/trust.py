@@ -57,7 +57,8 @@ from .defaults import N_SAMPLES
 from .poly import max_coefficient
 from .sampling import SampleCheck, sample_condition
 from .sos import Status
-from .sos.check import Identity, check_identity, construction_size, plain_fields, untie
+from .sos.check import (Identity, check_identity, construction_size, frame_factor, frame_ratio,
+                        plain_fields, reframed_block, reframed_polynomial, untie)
 from .sos.exact import SHARED_BOX, ExactReport, exact_identities, verify_exact
 from .sos.program import presolve
 from .sos.trivial import Case, is_empty_set
@@ -247,7 +248,7 @@ class _Plan:
     trivial condition that is not an empty set keeps a symbolic identity with no
     multiplier, so that an exact V must keep it (p ≡ 0) too. `search`: the same pair in the
     frame the certificate was written in (where its solver worked), for the exact step's
-    search; `to_checked`: the ratio that moves what it finds back (`_reframed`)."""
+    search; `to_checked`: the ratio that moves what it finds back (`reframed_block`)."""
     system: object
     claim: object
     idents: list
@@ -307,7 +308,7 @@ def _plan(cert, system, claim, source) -> _Plan:
     frames = {}
     for frame, options in (("checked", dataclasses.replace(written, scale=())),
                            ("written", written)):
-        ratio = _ratio(written.scale, options.scale)
+        ratio = frame_ratio(written.scale, options.scale)
         frames[frame] = _identities(required, symbolic, options, ratio, entries, cert,
                                     system, source)
     (idents, sym), search = frames["checked"], frames["written"]
@@ -315,7 +316,7 @@ def _plan(cert, system, claim, source) -> _Plan:
               for i, s in zip(idents, sym)]
     return _Plan(system, claim, idents, sym, env, dict(zip(terms, cs)), checks,
                  _derived_rho(cert, system, claim, source), search,
-                 _ratio(written.scale, ()))
+                 frame_ratio(written.scale, ()))
 
 
 def _identities(required, symbolic, options, ratio, entries, cert, system, source):
@@ -337,40 +338,11 @@ def _identities(required, symbolic, options, ratio, entries, cert, system, sourc
                                    f"({entry['trivial']}), but the model's condition is not: "
                                    "a mismatched or edited file")
         _same_p(entry, pre, ratio, source)
-        blocks = tuple(_reframed(b, ratio) for b in cert.blocks(entry, pre))
+        blocks = tuple(reframed_block(b, ratio, b.g) for b in cert.blocks(entry, pre))
         idents.append(untie(Identity(cond.name, pre, blocks), mirror))
         sym.append(untie(Identity(cond.name, presolve(symbolic[cond.name], options)[0],
                                   blocks), mirror))
     return idents, sym
-
-
-def _ratio(written, frame) -> dict:
-    """{variable id: d_frame / d_written}: x̂_written = ratio·x̂_frame, per scaled variable."""
-    w, f = dict(written), dict(frame)
-    return {vid: f.get(vid, 1.0) / w.get(vid, 1.0) for vid in set(w) | set(f)}
-
-
-def _factor(m, ratio) -> float:
-    """m(x̂_written) = factor·m(x̂_frame) (an exact power of two)."""
-    return math.prod(ratio.get(v.get_id(), 1.0) ** k for v, k in m.get_powers().items())
-
-
-def _reframed_polynomial(P: Polynomial, ratio) -> Polynomial:
-    return Polynomial({m: Expression(c.Evaluate() * _factor(m, ratio))
-                       for m, c in P.monomial_to_coefficient_map().items()})
-
-
-def _reframed(block, ratio):
-    """A multiplier written in the certificate's frame, in the checker's: a Gram matrix over
-    b(x̂_written) = R·b(x̂_frame) is R Q R; τ's coefficients and a fixed polynomial's are
-    scaled per monomial alike (exact: every scale is a power of two)."""
-    if not ratio:
-        return block
-    if block.kind == "fixed":
-        return dataclasses.replace(block, value=_reframed_polynomial(block.value, ratio))
-    R = np.array([_factor(m, ratio) for m in block.basis])
-    value = R[:, None] * block.value * R[None, :] if block.kind == "sos" else R * block.value
-    return dataclasses.replace(block, value=value)
 
 
 def _same_p(entry, pre, ratio, source):
@@ -379,7 +351,7 @@ def _same_p(entry, pre, ratio, source):
     from .certificate import polynomial_from_json
     if entry.get("p") is None:
         raise CertificateError(f"{source}: condition {entry['name']!r} records no p")
-    recorded = _reframed_polynomial(polynomial_from_json(
+    recorded = reframed_polynomial(polynomial_from_json(
         entry["p"], pre.indeterminates, f"the p of {entry['name']!r}"), ratio)
     diff = (pre.p - recorded).monomial_to_coefficient_map().values()
     scale = max_coefficient(pre.p)
@@ -487,12 +459,12 @@ def _unscaled(report: ExactReport, c: float) -> ExactReport:
 def _moved_report(report: ExactReport, ratio) -> ExactReport:
     """An exact report found in the frame the certificate was written in, moved into the
     checked frame: each block's entries times the exact power-of-two factors of its basis
-    monomials (`_reframed`, in ℚ)."""
+    monomials (`sos.check.reframed_block`, in ℚ)."""
     if not ratio:
         return report
 
     def block(b):
-        R = [Fraction(_factor(m, ratio)) for m in b.basis]
+        R = [Fraction(frame_factor(m, ratio)) for m in b.basis]
         value = (tuple(tuple(v * R[i] * R[j] for j, v in enumerate(row))
                        for i, row in enumerate(b.value)) if b.kind == "sos"
                  else tuple(v * R[i] for i, v in enumerate(b.value)))

@@ -19,8 +19,8 @@ from ..conditions import INNER_LABEL as INNER, ConditionName, decay_weakness, ma
 from ..defaults import N_SAMPLES
 from ..sampling import inner_box, sample_condition
 from ..sos import ProgramCheck, Status, check_solution
-from ..sos.check import (construction_size, decision_values, numeric_polynomial as _numeric,
-                         scale_floor)
+from ..sos.check import (construction_size, decision_values, frame_ratio,
+                         numeric_polynomial as _numeric, reframed_polynomial, scale_floor)
 from ..sos.program import Solution
 from ..sos.trivial import is_empty_set
 
@@ -60,18 +60,20 @@ def numeric_solution_env(solution: Solution) -> dict:
 
 def _weakness(solution: Solution, env) -> str:
     """The gate's rules on the claim's margins (`conditions.margin_weakness`,
-    `decay_weakness`), for the numeric V; "" without a claim or when they hold."""
+    `decay_weakness`), for the numeric V, in the state's own units as the check was; ""
+    without a claim or when they hold."""
     problem = solution.program.problem
     claim = problem.claim
     if claim is None:
         return ""
     V = _numeric(claim.V, env)
-    frame = dict(solution.program.options.scale)
     weak = [margin_weakness(V, claim.eps)]
     continuous = [r for r in solution.program.records if r.name == ConditionName.CONTINUOUS]
     if claim.decay is not None and continuous:
-        scale = construction_size(continuous[0].condition.p, env)
-        weak.append(decay_weakness(problem.system, V, claim.decay, claim.lift, scale, frame))
+        own = reframed_polynomial(continuous[0].condition.p,
+                                  frame_ratio(solution.program.options.scale, ()))
+        weak.append(decay_weakness(problem.system, V, claim.decay, claim.lift,
+                                   construction_size(own, env)))
     return "; ".join(w for w in weak if w)
 
 

@@ -41,6 +41,7 @@ rational arithmetic instead."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,8 @@ __all__ = ["ConditionCheck", "ProgramCheck", "Block", "Identity", "identity", "i
            "mirrored", "plain_fields", "check_identity", "check_record", "check_solution",
            "project", "scale_floor", "construction_size",
            "numeric_polynomial", "gram_polynomial", "decision_values", "least_norm_correction",
+           "frame_ratio", "frame_factor", "reframed_polynomial", "reframed_block",
+           "in_own_units",
            "problem_psd_min"]
 
 PSD_TOL = 1e-7
@@ -300,6 +303,54 @@ def untie(ident, mirror):
     return dataclasses.replace(ident, blocks=tuple(blocks))
 
 
+def frame_ratio(written, frame) -> dict:
+    """{variable id: d_frame / d_written}: x̂_written = ratio·x̂_frame, per scaled variable,
+    for two frames x = d·x̂ ((variable id, d), ...; () the state's own units)."""
+    w, f = dict(written), dict(frame)
+    return {vid: f.get(vid, 1.0) / w.get(vid, 1.0) for vid in set(w) | set(f)}
+
+
+def frame_factor(m, ratio) -> float:
+    """m(x̂_written) = factor·m(x̂_frame) (an exact power of two when the scales are)."""
+    return math.prod(ratio.get(v.get_id(), 1.0) ** k for v, k in m.get_powers().items())
+
+
+def reframed_polynomial(P: Polynomial, ratio) -> Polynomial:
+    """P written in x̂_written, in x̂_frame (coefficients may hold decision variables)."""
+    if not ratio:
+        return P
+    return Polynomial({m: c * frame_factor(m, ratio)
+                       for m, c in P.monomial_to_coefficient_map().items()})
+
+
+def reframed_block(block: Block, ratio, g: Polynomial | None = None) -> Block:
+    """A multiplier written in one frame, in another: a Gram matrix over b(x̂_written) =
+    R·b(x̂_frame) is R Q R; τ's coefficients and a fixed polynomial are scaled per monomial
+    alike; its constraint is `g` (default: block.g reframed)."""
+    g = reframed_polynomial(block.g, ratio) if g is None else g
+    if block.kind == "fixed":
+        return dataclasses.replace(block, g=g, value=reframed_polynomial(block.value, ratio))
+    R = np.array([frame_factor(m, ratio) for m in block.basis])
+    value = (R[:, None] * block.value * R[None, :] if block.kind == "sos"
+             else R * block.value)
+    return dataclasses.replace(block, g=g, value=value)
+
+
+def in_own_units(ident: Identity, scale) -> Identity:
+    """ident, compiled in the frame x = d·x̂ of `scale`, in the state's own units: where
+    the trust gate judges it, so that no frame moves a tolerance."""
+    if ident.trivial or not scale:
+        return ident
+    ratio = frame_ratio(scale, ())
+    own = lambda P: reframed_polynomial(P, ratio)
+    cond = ident.condition
+    cond = dataclasses.replace(cond, p=own(cond.p),
+                               inequalities=tuple(own(g) for g in cond.inequalities),
+                               equalities=tuple(own(h) for h in cond.equalities))
+    return dataclasses.replace(ident, condition=cond,
+                               blocks=tuple(reframed_block(b, ratio) for b in ident.blocks))
+
+
 def identities(solution, do_project=True) -> tuple:
     """Every record of a solved program as an Identity, and the decision values used. A
     record left out of the SDP as the mirror image of another gets that certificate carried
@@ -476,13 +527,14 @@ def problem_psd_min(program, env) -> float:
 
 def check_solution(solution, psd_tol=PSD_TOL, res_tol=RES_TOL, do_project=True,
                    fixed_ok: bool = False) -> ProgramCheck:
-    """Project `solution` onto the equalities and check every certificate (`fixed_ok`:
-    see `check_identity`)."""
+    """Project `solution` onto the equalities and check every certificate in the state's
+    own units (`in_own_units`, as the trust gate does; `fixed_ok`: see `check_identity`)."""
     program = solution.program
     if not solution.has_values:
         return ProgramCheck((), -np.inf, False, False)
     idents, env = identities(solution, do_project)
-    floor = scale_floor(program.problem.V, env, program.options.scale)
+    idents = [in_own_units(i, program.options.scale) for i in idents]
+    floor = scale_floor(program.problem.V, env)
     checks = tuple(check_identity(i, env, psd_tol, res_tol, fixed_ok, floor) for i in idents)
     psd_min = problem_psd_min(program, env)
     passed = all(c.passed for c in checks) and psd_min >= -psd_tol
