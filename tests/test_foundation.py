@@ -383,6 +383,39 @@ def test_a_set_thin_in_its_box_is_sampled_inside_its_ellipsoid_and_cuts():
     assert right.passed
 
 
+def test_slices_and_cuts_come_only_from_inequalities_the_move_leaves_alone():
+    """An ellipsoid or a cut in a column (or angle) that is then moved onto an equality
+    would be judged before the move: {y² ≤ 1, y + z ≥ 2.5, z = 3} (y ∈ [−0.5, 1]) was
+    "not sampled", and {y² ≤ s, s = sin 0.5} only drawn where |y| ≤ 0.32 (a helper's
+    attack). Both must catch their p < 0."""
+    import math
+
+    from contactsos.sampling import sample_condition
+
+    y, z, s, w = Variable("y"), Variable("z"), Variable("s"), Variable("w")
+    cut = sample_condition(
+        "cut",
+        Polynomial(y),
+        [Polynomial(1 - y * y), Polynomial(y + z - 2.5)],
+        [Polynomial(z - 3)],
+        [y, z],
+        [],
+        n=5000,
+    )
+    assert cut.samples > 0 and not cut.passed  # p = y < 0 on [−0.5, 0)
+    turned = sample_condition(
+        "slice",
+        Polynomial(0.3 - y * y),
+        [Polynomial(s - y * y)],
+        [Polynomial(s - math.sin(0.5))],
+        [y, s, w],
+        [(s, w)],
+        n=5000,
+        half_widths={s.get_id(): 0.1},
+    )
+    assert turned.samples > 0 and not turned.passed  # p < 0 where y² > 0.3
+
+
 def test_least_norm_correction_is_the_pseudo_inverse_on_rank_deficient_systems():
     """The factorised correction (pivoted Cholesky of AAᵀ on unit rows) equals the
     least-norm solution A⁺r when rows repeat, a badly scaled row still meets r, and a row

@@ -261,7 +261,9 @@ def _admissible_draws(variables, pairs, inequalities, equalities, auxiliary, hal
     (`_moved_onto_equalities`, `_solve_auxiliary`) and kept where every inequality holds
     and every equality to 1e-9 (rows over `variables`). An inequality in none of the moved
     columns is tested before the move, which cannot change it: the same samples are kept,
-    without solving for those that fail it."""
+    without solving for those that fail it; only such inequalities give the ellipsoid
+    slice and the cut chord, drawn before the move (one in a moved column would be judged
+    at the values the move then changes, leaving part of the set undrawn)."""
     aux, moved_pairs = _moved_onto_equalities(variables, pairs, equalities, auxiliary)
     moved = {variables[i].get_id() for i in aux} | {
         variables[i].get_id() for pair in moved_pairs for i in pair}
@@ -272,8 +274,9 @@ def _admissible_draws(variables, pairs, inequalities, equalities, auxiliary, hal
     jac = _jacobian(equalities, variables, aux, moved_pairs) if hfuns else []
     before = [g for g, fixed in zip(gfuns, still) if fixed or not hfuns]
     after = [g for g, fixed in zip(gfuns, still) if hfuns and not fixed]
-    slice_ = _smallest_slice(inequalities, variables, pairs, moved)
-    col, bounds = _cut_column(inequalities, variables, slice_)
+    unmoved = [g for g, fixed in zip(inequalities, still) if fixed]   # slices, cuts: drawn
+    slice_ = _smallest_slice(unmoved, variables, pairs, moved)         # before the move
+    col, bounds = _cut_column(unmoved, variables, slice_)
 
     def draw():
         X = _draw(variables, pairs, half_widths, n, rng)
