@@ -170,9 +170,11 @@ def least_norm_correction(A, r: np.ndarray) -> np.ndarray:
     of a cancelled product, is left out). A pivoted Cholesky factorisation of the
     component's AAᵀ (LAPACK dpstrf) picks rows B independent to PIVOT_TOL, and
     d = A_Bᵀ(A_B A_Bᵀ)⁻¹ r_B: the rows left out (coefficient matches implied by others)
-    hold when r is consistent, and A's near-null directions are dropped rather than
-    amplified. A component wider than DENSE_ROWS falls back to LSQR, whose early stop damps
-    those directions too (docs/benchmarks.md, "The projection")."""
+    hold when r is consistent (when it is not, they keep the inconsistency: not least
+    squares, which the check's recomputed residuals then report), and A's near-null
+    directions are dropped rather than amplified. A component wider than DENSE_ROWS falls
+    back to LSQR, whose early stop damps those directions too (docs/benchmarks.md, "The
+    projection")."""
     A = sp.csr_matrix(A)
     norms = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
     live = norms > PIVOT_TOL * (norms.max() if len(norms) else 0.0)   # else rounding residue
