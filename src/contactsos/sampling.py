@@ -99,13 +99,13 @@ class _Slice:
     l: list
 
     @classmethod
-    def of(cls, g: Polynomial, variables, angle_ids, moved_ids):
+    def of(cls, g: Polynomial, variables, angle_ids):
         """The slice form of g, or None when g is not one (another degree, a quadratic
-        part that depends on the angles or is not negative definite, a moved column)."""
+        part that depends on the angles or is not negative definite)."""
         index = {v.get_id(): i for i, v in enumerate(variables)}
         ys = sorted({index[v.get_id()] for v in g.indeterminates()
                      if v.get_id() not in angle_ids})
-        if not ys or any(variables[i].get_id() in moved_ids for i in ys):
+        if not ys:
             return None
         at = {i: k for k, i in enumerate(ys)}
         P, c, l = np.zeros((len(ys), len(ys))), Polynomial(), [Polynomial() for _ in ys]
@@ -275,7 +275,7 @@ def _admissible_draws(variables, pairs, inequalities, equalities, auxiliary, hal
     before = [g for g, fixed in zip(gfuns, still) if fixed or not hfuns]
     after = [g for g, fixed in zip(gfuns, still) if hfuns and not fixed]
     unmoved = [g for g, fixed in zip(inequalities, still) if fixed]   # slices, cuts: drawn
-    slice_ = _smallest_slice(unmoved, variables, pairs, moved)         # before the move
+    slice_ = _smallest_slice(unmoved, variables, pairs)                # before the move
     col, bounds = _cut_column(unmoved, variables, slice_)
 
     def draw():
@@ -296,13 +296,13 @@ def _admissible_draws(variables, pairs, inequalities, equalities, auxiliary, hal
     return draw
 
 
-def _smallest_slice(inequalities, variables, pairs, moved_ids):
+def _smallest_slice(inequalities, variables, pairs):
     """The inequality whose slice for fixed angles is the smallest ellipsoid (largest
     det P; G_I's before G_O's), as a `_Slice`, or None: its columns are then drawn inside
     it rather than from the box — in ten dimensions an ellipsoid fills 2 % of its box."""
     angle_ids = {v.get_id() for pair in pairs for v in pair}
     found = [f for g in inequalities
-             if (f := _Slice.of(g, variables, angle_ids, moved_ids)) is not None]
+             if (f := _Slice.of(g, variables, angle_ids)) is not None]
     if not found:
         return None
     return max(found, key=lambda f: (len(f.cols), np.linalg.slogdet(f.P)[1]))

@@ -338,7 +338,7 @@ def _identities(required, symbolic, options, ratio, entries, cert, system, sourc
                                    f"({entry['trivial']}), but the model's condition is not: "
                                    "a mismatched or edited file")
         _same_p(entry, pre, ratio, source)
-        blocks = tuple(reframed_block(b, ratio, b.g) for b in cert.blocks(entry, pre))
+        blocks = tuple(reframed_block(b, ratio) for b in cert.blocks(entry, pre))
         idents.append(untie(Identity(cond.name, pre, blocks), mirror))
         sym.append(untie(Identity(cond.name, presolve(symbolic[cond.name], options)[0],
                                   blocks), mirror))

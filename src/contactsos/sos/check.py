@@ -178,7 +178,7 @@ def least_norm_correction(A, r: np.ndarray) -> np.ndarray:
     A = sp.csr_matrix(A)
     norms = np.sqrt(np.asarray(A.multiply(A).sum(axis=1)).ravel())
     live = norms > PIVOT_TOL * (norms.max() if len(norms) else 0.0)   # else rounding residue
-    scale = np.where(live, 1.0 / np.where(live, norms, 1.0), 0.0)
+    scale = np.divide(1.0, norms, out=np.zeros_like(norms), where=live)
     A, r = sp.diags(scale) @ A, scale * r     # unit rows: the same least-norm d
     M = (A @ A.T).tocsr()
     count, label = connected_components(M, directed=False)
@@ -188,11 +188,9 @@ def least_norm_correction(A, r: np.ndarray) -> np.ndarray:
         if len(rows) > DENSE_ROWS:
             d += lsqr(A[rows], r[rows], atol=1e-15, btol=1e-15, iter_lim=20 * A.shape[1])[0]
             continue
-        block = M[rows][:, rows].toarray()
-        top = float(np.max(np.diag(block)))
-        if top <= 0.0:
+        if not live[rows].any():
             continue
-        factor, piv, rank, _ = dpstrf(block, lower=1, tol=PIVOT_TOL * top)
+        factor, piv, rank, _ = dpstrf(M[rows][:, rows].toarray(), lower=1, tol=PIVOT_TOL)
         keep = rows[piv[:rank] - 1]
         L = np.tril(factor[:rank, :rank])
         y = solve_triangular(L.T, solve_triangular(L, r[keep], lower=True), lower=False)
@@ -325,17 +323,16 @@ def reframed_polynomial(P: Polynomial, ratio) -> Polynomial:
                        for m, c in P.monomial_to_coefficient_map().items()})
 
 
-def reframed_block(block: Block, ratio, g: Polynomial | None = None) -> Block:
-    """A multiplier written in one frame, in another: a Gram matrix over b(x̂_written) =
-    R·b(x̂_frame) is R Q R; τ's coefficients and a fixed polynomial are scaled per monomial
-    alike; its constraint is `g` (default: block.g reframed)."""
-    g = reframed_polynomial(block.g, ratio) if g is None else g
+def reframed_block(block: Block, ratio) -> Block:
+    """A multiplier's value written in one frame, in another (its g is the caller's): a
+    Gram matrix over b(x̂_written) = R·b(x̂_frame) is R Q R; τ's coefficients and a fixed
+    polynomial are scaled per monomial alike."""
     if block.kind == "fixed":
-        return dataclasses.replace(block, g=g, value=reframed_polynomial(block.value, ratio))
+        return dataclasses.replace(block, value=reframed_polynomial(block.value, ratio))
     R = np.array([frame_factor(m, ratio) for m in block.basis])
     value = (R[:, None] * block.value * R[None, :] if block.kind == "sos"
              else R * block.value)
-    return dataclasses.replace(block, g=g, value=value)
+    return dataclasses.replace(block, value=value)
 
 
 def in_own_units(ident: Identity, scale) -> Identity:
@@ -349,8 +346,9 @@ def in_own_units(ident: Identity, scale) -> Identity:
     cond = dataclasses.replace(cond, p=own(cond.p),
                                inequalities=tuple(own(g) for g in cond.inequalities),
                                equalities=tuple(own(h) for h in cond.equalities))
-    return dataclasses.replace(ident, condition=cond,
-                               blocks=tuple(reframed_block(b, ratio) for b in ident.blocks))
+    blocks = tuple(dataclasses.replace(reframed_block(b, ratio), g=own(b.g))
+                   for b in ident.blocks)
+    return dataclasses.replace(ident, condition=cond, blocks=blocks)
 
 
 def identities(solution, do_project=True) -> tuple:
