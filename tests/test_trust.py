@@ -42,12 +42,20 @@ def wheel_file(tmp_path_factory):
     return w, r, path
 
 
-def test_the_analysis_judges_its_identities_where_the_gate_does(wheel_file):
+@pytest.mark.parametrize("model", ["wheel", "user box"])
+def test_the_analysis_judges_its_identities_where_the_gate_does(wheel_file, model):
     """The analysis compiles in a scaled frame but checks its identities moved into the
     state's own units (`sos.check.in_own_units`), as the gate does: the same margins,
     residuals and scales per condition, so an analysis cannot call verified what the gate
-    then refuses (the stool at ρ = 2.23 once was: docs/benchmarks.md, "The projection")."""
-    _, r, _ = wheel_file
+    then refuses (the stool at ρ = 2.23 once was: docs/benchmarks.md, "The projection").
+    On the wheel and on a box built here (its shapes derived, defaults otherwise)."""
+    if model == "wheel":
+        r = wheel_file[1]
+    else:
+        from own_robots import planar_box
+
+        r = cs.verify_region(planar_box(m=2.0, w=0.5, h=0.3, mu=0.3), 2, max_iters=3)
+        assert r.verified, r.reason
     assert dict(r.solution.program.options.scale)  # written in a scaled frame
     gate = {row.name: row for row in validate(r, n_samples=200, exact=False).conditions}
     checked = [c for c in r.verdict.check.conditions if np.isfinite(c.margin)]
